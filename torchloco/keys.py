@@ -107,3 +107,18 @@ SAMPLE_LOG_PROB = "action_log_prob"
 STATE_VALUE = "state_value"
 ADVANTAGE = "advantage"
 VALUE_TARGET = "value_target"
+
+# --- rollout logs and cross-modal supervision (data/, modules/vision.py, trainers/cms.py) ---
+CAMERA_COUNTER = (CAMERA, "counter")
+"""Frame counter stamped by the camera (int64). On a log's step rows: the counter of the latest frame
+received at that step, -1 before the first frame."""
+CAMERA_DEPTH_U8 = (CAMERA, "depth_u8")
+"""Depth frame quantised to uint8 for logs, ``[H, W]``; metres = value * the log's ``depth_scale``."""
+RUN_TIME = (SENSORS, "run_time")
+"""Seconds since the recording (run) began; strictly increasing over a log (float64)."""
+CMS_PREDICTION = "cms_prediction"
+"""Output of the vision module ``g_i`` in z-scored target units, ``[D]`` (targets in the model's order)."""
+CMS_RUN = "cms_run"
+"""Index of the run a CMS sample came from (int64): the buffer's run table maps it to a name."""
+CMS_TIME = "cms_time"
+"""Run time of a CMS sample's current frame [s] (float64)."""
