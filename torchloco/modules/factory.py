@@ -1,0 +1,167 @@
+"""Build the stage's networks from a config (Hydra ``conf/model/*.yaml``, a dict or :class:`ModelConfig`)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import ProbabilisticActor, ValueOperator
+
+from torchloco.modules.encoders import make_delta_net, make_latent_encoder, make_mu
+from torchloco.modules.freeze import freeze
+from torchloco.modules.policy import make_actor_head, make_critic, make_policy
+
+
+@dataclass
+class ModelConfig:
+    """Network sizes; defaults are the released code's (``conf/model/released.yaml``)."""
+
+    proprio_dim: int = 42
+    """Base observation size (``keys.PROPRIO``)."""
+    extrinsics_dim: int = 23
+    """``e_t`` size (``keys.EXTRINSICS``)."""
+    terrain_dim: int = 2
+    """``h_t`` / ``h_{t+dt}`` size."""
+    action_dim: int = 12
+    z_dim: int = 8
+    gamma_dim: int = 1
+    activation: str = "leaky_relu"
+    mu_hidden: list[int] = field(default_factory=lambda: [256, 128])
+    delta_hidden: list[int] = field(default_factory=lambda: [64, 16])
+    actor_hidden: list[int] = field(default_factory=lambda: [128, 128])
+    """Blind actor ``pi_blind`` hidden sizes."""
+    lookahead_actor_hidden: list[int] = field(default_factory=lambda: [128, 128])
+    """Lookahead actor ``pi`` hidden sizes (paper: [256, 128])."""
+    critic_hidden: list[int] = field(default_factory=lambda: [128, 128])
+    critic_inputs: list[str] = field(default_factory=lambda: ["proprio", "extrinsics", "h_t", "h_ahead"])
+    """Names from ``torchloco.modules.policy.CRITIC_INPUTS``."""
+    init_std: float = 0.3
+    """Initial action standard deviation (action units)."""
+    min_std: float = 0.2
+    """Floor on the action standard deviation."""
+    tanh_mean: bool = True
+    obs_clip: float = 10.0
+    """Normalised observations are clipped to +-obs_clip."""
+    normalize_privileged: bool = True
+    """Normalise ``e_t`` and ``h`` in front of ``mu`` and ``delta`` (the released code normalises every observation)."""
+
+    def input_dims(self) -> dict[str, int]:
+        """Last-dim size of each named input (critic input names)."""
+        return {
+            "proprio": self.proprio_dim,
+            "extrinsics": self.extrinsics_dim,
+            "h_t": self.terrain_dim,
+            "h_ahead": self.terrain_dim,
+            "command": 4,
+            "base_lin_vel": 3,
+        }
+
+
+def model_config(cfg: Any) -> ModelConfig:
+    """Turn a ``ModelConfig``, a mapping or an OmegaConf node into a :class:`ModelConfig`.
+
+    Unknown keys raise (a typo would otherwise silently keep a default); ``name`` is ignored.
+    """
+    if isinstance(cfg, ModelConfig):
+        return cfg
+    if cfg is None:
+        return ModelConfig()
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            cfg = OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover - omegaconf is a dependency
+        pass
+    if not isinstance(cfg, Mapping):
+        raise TypeError(f"model_config: expected a mapping or ModelConfig, got {type(cfg).__name__}")
+    names = {f.name for f in dataclasses.fields(ModelConfig)}
+    values = {k: v for k, v in cfg.items() if k != "name"}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"model config: unknown keys {unknown}; expected some of {sorted(names)}")
+    return ModelConfig(**{k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()})
+
+
+@dataclass
+class Models:
+    """Everything one PPO stage trains or uses."""
+
+    mu: TensorDictModule
+    """Extrinsics encoder ``EXTRINSICS -> LATENT_Z``."""
+    delta: nn.Module
+    """The shared terrain network (``NormalizedMLP``), used on ``h_t`` and ``h_{t+dt}``."""
+    encoder: TensorDictSequential
+    """Latent producer in front of the head: mu and delta as TensorDictModules."""
+    head: TensorDictModule
+    """Actor head ``PROPRIO, LATENT_* -> LOC, SCALE``."""
+    policy: ProbabilisticActor
+    """``encoder -> head -> IndependentNormal``: writes ``ACTION`` and ``SAMPLE_LOG_PROB``."""
+    value: ValueOperator
+    """Critic ``-> STATE_VALUE``."""
+    lookahead: bool
+    """True for the lookahead stage (head reads ``LATENT_GAMMA_AHEAD``)."""
+
+    def encoders_state_dict(self) -> dict[str, Any]:
+        """Weights and normaliser statistics of ``mu`` and ``delta`` (what the lookahead stage inherits)."""
+        return {"mu": self.mu.state_dict(), "delta": self.delta.state_dict()}
+
+    def load_encoders_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Load what :meth:`encoders_state_dict` returned."""
+        missing = [k for k in ("mu", "delta") if k not in state]
+        if missing:
+            raise KeyError(f"encoder state lacks {missing}; expected keys 'mu' and 'delta'")
+        self.mu.load_state_dict(state["mu"])
+        self.delta.load_state_dict(state["delta"])
+
+
+def make_models(cfg: Any = None, *, lookahead: bool = False, freeze_encoders: bool | None = None) -> Models:
+    """Build mu, delta, the actor head, the policy and the critic.
+
+    Args:
+        cfg: model config (see :class:`ModelConfig`).
+        lookahead: build the lookahead actor (adds ``gamma_{t+dt}``) instead of the blind one.
+        freeze_encoders: freeze mu and delta (default: frozen for lookahead, trained for blind).
+    """
+    c = model_config(cfg)
+    mu = make_mu(c.extrinsics_dim, c.mu_hidden, c.z_dim, c.activation, c.normalize_privileged, c.obs_clip)
+    delta = make_delta_net(c.terrain_dim, c.delta_hidden, c.gamma_dim, c.activation, c.normalize_privileged, c.obs_clip)
+    encoder = make_latent_encoder(mu, delta, lookahead=lookahead)
+    head = make_actor_head(
+        lookahead=lookahead,
+        proprio_dim=c.proprio_dim,
+        z_dim=c.z_dim,
+        gamma_dim=c.gamma_dim,
+        action_dim=c.action_dim,
+        hidden=c.lookahead_actor_hidden if lookahead else c.actor_hidden,
+        activation=c.activation,
+        clip=c.obs_clip,
+        init_std=c.init_std,
+        min_std=c.min_std,
+        tanh_mean=c.tanh_mean,
+    )
+    policy = make_policy(head, encoder)
+    value = make_critic(c.critic_inputs, c.input_dims(), c.critic_hidden, c.activation, c.obs_clip)
+    if freeze_encoders if freeze_encoders is not None else lookahead:
+        freeze(mu)
+        freeze(delta)
+    return Models(mu=mu, delta=delta, encoder=encoder, head=head, policy=policy, value=value, lookahead=lookahead)
+
+
+def make_blind_models(cfg: Any = None) -> tuple[ProbabilisticActor, ValueOperator]:
+    """``(policy, value)`` of the blind stage: ``pi_blind(x, z, gamma_t)`` with trainable mu, delta."""
+    m = make_models(cfg, lookahead=False)
+    return m.policy, m.value
+
+
+def make_lookahead_models(cfg: Any = None) -> tuple[ProbabilisticActor, ValueOperator]:
+    """``(policy, value)`` of the lookahead stage: ``pi(x, z, gamma_t, gamma_{t+dt})``, frozen mu, delta.
+
+    Load the blind stage's encoders with :meth:`Models.load_encoders_state_dict` (use
+    :func:`make_models` to keep the handle)."""
+    m = make_models(cfg, lookahead=True)
+    return m.policy, m.value
