@@ -122,3 +122,10 @@ CMS_RUN = "cms_run"
 """Index of the run a CMS sample came from (int64): the buffer's run table maps it to a name."""
 CMS_TIME = "cms_time"
 """Run time of a CMS sample's current frame [s] (float64)."""
+
+# --- PPO stages (modules/policy.py, objectives/ppo.py, trainers/ppo.py) ----------------------
+IMITATION_MASK = (PRIV, "imitation_mask")
+"""bool ``[1]``: True on envs whose samples get the imitation term (released: fractal and up-stairs)."""
+IMITATION = "imitation"
+IMITATION_LOC = (IMITATION, "reference_loc")
+"""Action mean of the frozen reference (flat-ground) policy on this sample, 12 values."""
