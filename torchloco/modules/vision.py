@@ -1,0 +1,330 @@
+"""The vision module ``g_i`` of cross-modal supervision, with our own ShuffleNetV2 backbone.
+
+    frames [B, 3, H, W] uint8 (current, -k, -2k) ─▶ ShuffleNetV2 (no pool, no fc) ─▶ [B, 1024, h, w]
+        ─▶ GELU, 1x1 conv 1024→16, GELU, 1x1 conv 16→2, GELU, flatten ─▶ [B, 2·h·w]
+    imu_history [B, T, 6] ─▶ Linear 6→32, three Conv1d (k 6/4/4, stride 2), Linear → 128 ─▶ [B, 128]
+    concat ─▶ Linear (2·h·w + 128)→128, GELU, →64, GELU, →D ─▶ cms_prediction [B, D] (z-scored)
+
+``h = ceil(H / 32)``, ``w = ceil(W / 32)``: 8 x 10 at the released 240 x 320, so the head input is
+288 there. The prediction is in z-scored target units; the target statistics of the training runs
+live in the module (``target_mean``, ``target_std`` buffers) and :meth:`VisionPredictor.denormalize`
+turns a prediction back into latent units. TensorDict keys: in ``FRAMES``, ``IMU_HISTORY``; out
+``CMS_PREDICTION`` (see :func:`make_vision_module`).
+
+The backbone follows torchvision's ShuffleNetV2 layer for layer (torchvision does not import here),
+so its parameter count equals torchvision's minus the fc: 341,792 at x0.5 and 1,253,604 at x1.0.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Sequence
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from torchloco import keys as K
+
+STAGE_OUT_CHANNELS = {
+    "0.5": (24, 48, 96, 192, 1024),
+    "1.0": (24, 116, 232, 464, 1024),
+    "1.5": (24, 176, 352, 704, 1024),
+    "2.0": (24, 244, 488, 976, 2048),
+}
+"""ShuffleNetV2 channels per stage (conv1, stage2, stage3, stage4, conv5) by width multiplier."""
+STAGE_REPEATS = (4, 8, 4)
+PIXEL_MEAN, PIXEL_STD = 0.45, 0.225  # grayscale normalisation of frames in [0, 1]
+
+
+def channel_shuffle(x: torch.Tensor, groups: int = 2) -> torch.Tensor:
+    """Interleave the channels of ``groups`` groups (``[B, C, H, W]``)."""
+    b, c, h, w = x.shape
+    return x.view(b, groups, c // groups, h, w).transpose(1, 2).reshape(b, c, h, w)
+
+
+def _dw(channels: int, stride: int) -> nn.Conv2d:
+    return nn.Conv2d(channels, channels, 3, stride, 1, groups=channels, bias=False)
+
+
+class ShuffleUnit(nn.Module):
+    """ShuffleNetV2 unit: split (stride 1) or downsample (stride 2), two branches, concat, shuffle."""
+
+    def __init__(self, inp: int, oup: int, stride: int):
+        super().__init__()
+        if stride not in (1, 2):
+            raise ValueError(f"stride must be 1 or 2, got {stride}")
+        half = oup // 2
+        if stride == 1 and inp != oup:
+            raise ValueError(f"a stride-1 unit keeps its channels, got {inp} -> {oup}")
+        self.stride = stride
+        if stride == 2:
+            self.branch1 = nn.Sequential(
+                _dw(inp, 2), nn.BatchNorm2d(inp),
+                nn.Conv2d(inp, half, 1, bias=False), nn.BatchNorm2d(half), nn.ReLU(inplace=True),
+            )  # fmt: skip
+        else:
+            self.branch1 = nn.Sequential()
+        self.branch2 = nn.Sequential(
+            nn.Conv2d(inp if stride == 2 else half, half, 1, bias=False), nn.BatchNorm2d(half), nn.ReLU(inplace=True),
+            _dw(half, stride), nn.BatchNorm2d(half),
+            nn.Conv2d(half, half, 1, bias=False), nn.BatchNorm2d(half), nn.ReLU(inplace=True),
+        )  # fmt: skip
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.stride == 1:
+            a, b = x.chunk(2, dim=1)
+            out = torch.cat((a, self.branch2(b)), 1)
+        else:
+            out = torch.cat((self.branch1(x), self.branch2(x)), 1)
+        return channel_shuffle(out, 2)
+
+
+class ShuffleNetV2Features(nn.Module):
+    """ShuffleNetV2 up to ``conv5`` (no global pool, no fc): ``[B, C_in, H, W] -> [B, 1024, ⌈H/32⌉, ⌈W/32⌉]``.
+
+    Args:
+        width_mult: ``"0.5"``, ``"1.0"``, ``"1.5"`` or ``"2.0"``.
+        in_channels: input channels (3: three stacked grayscale frames).
+    """
+
+    def __init__(self, width_mult: str = "0.5", in_channels: int = 3):
+        super().__init__()
+        width_mult = _width_key(width_mult)
+        ch = STAGE_OUT_CHANNELS[width_mult]
+        self.out_channels = ch[-1]
+        self.conv1 = nn.Sequential(nn.Conv2d(in_channels, ch[0], 3, 2, 1, bias=False), nn.BatchNorm2d(ch[0]), nn.ReLU(inplace=True))
+        self.maxpool = nn.MaxPool2d(3, 2, 1)
+        stages, inp = [], ch[0]
+        for repeats, oup in zip(STAGE_REPEATS, ch[1:4]):
+            stages.append(nn.Sequential(ShuffleUnit(inp, oup, 2), *[ShuffleUnit(oup, oup, 1) for _ in range(repeats - 1)]))
+            inp = oup
+        self.stage2, self.stage3, self.stage4 = stages
+        self.conv5 = nn.Sequential(nn.Conv2d(inp, ch[4], 1, bias=False), nn.BatchNorm2d(ch[4]), nn.ReLU(inplace=True))
+
+    @staticmethod
+    def feature_size(height: int, width: int) -> tuple[int, int]:
+        """Spatial size of the output for an ``height x width`` input (five stride-2 halvings, rounding up)."""
+        h, w = height, width
+        for _ in range(5):
+            h, w = (h - 1) // 2 + 1, (w - 1) // 2 + 1
+        return h, w
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.maxpool(self.conv1(x))
+        return self.conv5(self.stage4(self.stage3(self.stage2(x))))
+
+
+def _width_key(width_mult) -> str:
+    key = f"{float(width_mult):.1f}"
+    if key not in STAGE_OUT_CHANNELS:
+        raise ValueError(f"ShuffleNetV2 width {width_mult!r}, expected one of {sorted(STAGE_OUT_CHANNELS)}")
+    return key
+
+
+class HistoryEncoder(nn.Module):
+    """1-D convolutional encoder of the IMU/command history: ``[B, T, C] -> [B, out_dim]``.
+
+    Per step Linear C→32 + GELU, then Conv1d(32, 32, k) with k = 6, 4, 4 and stride 2 (GELU each),
+    flatten, Linear → ``out_dim`` + GELU (flattened size 128 for T = 50, as released).
+    """
+
+    KERNELS = (6, 4, 4)
+
+    def __init__(self, history: int = 50, in_dim: int = 6, hidden: int = 32, out_dim: int = 128):
+        super().__init__()
+        t = history
+        for k in self.KERNELS:
+            t = (t - k) // 2 + 1
+            if t < 1:
+                raise ValueError(f"history of {history} steps is too short for the IMU encoder (needs >= 20)")
+        self.history, self.in_dim = history, in_dim
+        self.encoder = nn.Linear(in_dim, hidden)
+        self.convs = nn.ModuleList(nn.Conv1d(hidden, hidden, k, stride=2) for k in self.KERNELS)
+        self.out = nn.Linear(hidden * t, out_dim)
+
+    def forward(self, hist: torch.Tensor) -> torch.Tensor:
+        if hist.shape[-2:] != (self.history, self.in_dim):
+            raise ValueError(f"imu_history has shape {tuple(hist.shape)}, expected [B, {self.history}, {self.in_dim}]")
+        x = F.gelu(self.encoder(hist)).transpose(1, 2)  # [B, hidden, T]
+        for conv in self.convs:
+            x = F.gelu(conv(x))
+        return F.gelu(self.out(x.flatten(1)))
+
+
+class VisionPredictor(nn.Module):
+    """``g_i``: three stacked frames + IMU/command history -> z-scored latent targets.
+
+    Args:
+        width_mult: ShuffleNetV2 width (``"0.5"`` or ``"1.0"``; released 1.0).
+        height, width: input resolution [px] (240 x 320 released).
+        history: IMU/command history length [steps].
+        imu_dim: values per history step (roll, pitch, command 4 = 6).
+        out_dim: predicted values (10 for ``[z, gamma_t, gamma_ahead]``).
+        target_names: names of the predicted columns (kept for checkpoints and logs).
+        img_channels: channels after the 1 x 1 reduction (2 released).
+
+    Attributes:
+        in_keys, out_keys: TensorDict keys for :class:`tensordict.nn.TensorDictModule`.
+    """
+
+    in_keys = [K.FRAMES, K.IMU_HISTORY]
+    out_keys = [K.CMS_PREDICTION]
+
+    def __init__(
+        self,
+        width_mult: str = "0.5",
+        height: int = 240,
+        width: int = 320,
+        history: int = 50,
+        imu_dim: int = 6,
+        out_dim: int = 10,
+        target_names: Sequence[str] | None = None,
+        img_channels: int = 2,
+    ):
+        super().__init__()
+        if target_names is not None and len(target_names) != out_dim:
+            raise ValueError(f"{len(target_names)} target names for out_dim {out_dim}")
+        self.config = dict(
+            width_mult=_width_key(width_mult), height=int(height), width=int(width), history=int(history),
+            imu_dim=int(imu_dim), out_dim=int(out_dim), img_channels=int(img_channels),
+            target_names=list(target_names) if target_names is not None else None,
+        )  # fmt: skip
+        self.backbone = ShuffleNetV2Features(width_mult, in_channels=3)
+        self.reduce1 = nn.Conv2d(self.backbone.out_channels, 16, 1)
+        self.reduce2 = nn.Conv2d(16, img_channels, 1)
+        fh, fw = ShuffleNetV2Features.feature_size(height, width)
+        self.image_features = img_channels * fh * fw
+        self.imu = HistoryEncoder(history, imu_dim, out_dim=128)
+        self.fc1 = nn.Linear(self.image_features + 128, 128)
+        self.fc2 = nn.Linear(128, 64)
+        self.fc3 = nn.Linear(64, out_dim)
+        self.register_buffer("target_mean", torch.zeros(out_dim))
+        self.register_buffer("target_std", torch.ones(out_dim))
+        self.frozen: list[str] = []  # names of layers kept frozen (and in eval mode) while fine-tuning
+
+    # --- forward --------------------------------------------------------------------------------
+    def preprocess(self, frames: torch.Tensor) -> torch.Tensor:
+        """uint8 (or float in [0, 1]) ``[B, 3, H, W]`` -> normalised float."""
+        exp = (3, self.config["height"], self.config["width"])
+        if frames.dim() != 4 or tuple(frames.shape[1:]) != exp:
+            raise ValueError(f"frames have shape {tuple(frames.shape)}, expected [B, {exp[0]}, {exp[1]}, {exp[2]}]")
+        x = frames.float() / 255.0 if frames.dtype == torch.uint8 else frames.float()
+        return (x - PIXEL_MEAN) / PIXEL_STD
+
+    def image_embedding(self, frames: torch.Tensor) -> torch.Tensor:
+        """``[B, 2 h w]`` spatial image features."""
+        x = F.gelu(self.backbone(self.preprocess(frames)))
+        x = F.gelu(self.reduce2(F.gelu(self.reduce1(x))))
+        return x.flatten(1)
+
+    def forward(self, frames: torch.Tensor, imu_history: torch.Tensor) -> torch.Tensor:
+        """Predicted targets in z-scored units, ``[B, out_dim]``."""
+        x = torch.cat((self.image_embedding(frames), self.imu(imu_history.float())), -1)
+        return self.fc3(F.gelu(self.fc2(F.gelu(self.fc1(x)))))
+
+    def denormalize(self, pred: torch.Tensor) -> torch.Tensor:
+        """z-scored prediction -> latent units (``pred * target_std + target_mean``)."""
+        return pred * self.target_std + self.target_mean
+
+    def set_target_stats(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Store the training runs' target mean / std (they travel with the checkpoint)."""
+        self.target_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.target_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+    # --- fine-tuning ----------------------------------------------------------------------------
+    def layers(self) -> list[tuple[str, nn.Module]]:
+        """Modules that own parameters, in the order they act (the head's three Linears last)."""
+        return [(n, m) for n, m in self.named_modules() if any(True for _ in m.parameters(recurse=False))]
+
+    def train_last_layers(self, k: int | None) -> list[str]:
+        """Make only the last ``k`` parametrised layers trainable (``None``: all); return their names.
+
+        Frozen layers get ``requires_grad=False`` and stay in eval mode under :meth:`train`, so
+        their BatchNorm statistics do not move either: they are left bit-identical.
+        """
+        layers = self.layers()
+        if k is not None and not 1 <= k <= len(layers):
+            raise ValueError(f"fine-tune layer count must be in [1, {len(layers)}], got {k}")
+        keep = layers if k is None else layers[-k:]
+        keep_names = {n for n, _ in keep}
+        self.frozen = [n for n, _ in layers if n not in keep_names]
+        for n, m in layers:
+            for p in m.parameters(recurse=False):
+                p.requires_grad_(n in keep_names)
+        self.train(self.training)
+        return [n for n, _ in keep]
+
+    def train(self, mode: bool = True) -> "VisionPredictor":
+        super().train(mode)
+        if mode and self.frozen:
+            mods = dict(self.named_modules())
+            for n in self.frozen:
+                mods[n].eval()
+        return self
+
+
+def make_vision_predictor(
+    width_mult: str = "0.5", height: int = 240, width: int = 320, history: int = 50, target_names: Sequence[str] = (), **kw
+) -> VisionPredictor:
+    """A :class:`VisionPredictor` predicting ``target_names`` (one output per name)."""
+    names = list(target_names)
+    return VisionPredictor(width_mult, height, width, history, out_dim=len(names), target_names=names, **kw)
+
+
+def make_vision_module(predictor: VisionPredictor | None = None, **kw):
+    """Wrap a predictor (or build one from ``kw``) as a ``TensorDictModule``.
+
+    In keys ``FRAMES`` (uint8 ``[B, 3, H, W]``) and ``IMU_HISTORY`` (``[B, T, 6]``); out key
+    ``CMS_PREDICTION`` (z-scored; ``module.module.denormalize`` gives latent units).
+    """
+    from tensordict.nn import TensorDictModule
+
+    predictor = predictor if predictor is not None else make_vision_predictor(**kw)
+    return TensorDictModule(predictor, in_keys=list(VisionPredictor.in_keys), out_keys=list(VisionPredictor.out_keys))
+
+
+def fuse_conv_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
+    """A conv equal to ``bn(conv(x))`` in eval mode."""
+    fused = nn.Conv2d(
+        conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
+        conv.dilation, conv.groups, bias=True,
+    )  # fmt: skip
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    with torch.no_grad():
+        fused.weight.copy_(conv.weight * scale.reshape(-1, 1, 1, 1))
+        bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+        fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+    return fused
+
+
+def fused_for_inference(predictor: VisionPredictor) -> VisionPredictor:
+    """A deep copy in eval mode with every Conv2d + BatchNorm2d pair folded into one conv."""
+    model = copy.deepcopy(predictor).eval()
+
+    def fold(seq: nn.Sequential) -> None:
+        mods = list(seq)
+        out, i = [], 0
+        while i < len(mods):
+            if isinstance(mods[i], nn.Conv2d) and i + 1 < len(mods) and isinstance(mods[i + 1], nn.BatchNorm2d):
+                out.append(fuse_conv_bn(mods[i], mods[i + 1]))
+                i += 2
+            else:
+                out.append(mods[i])
+                i += 1
+        for name in list(seq._modules):
+            del seq._modules[name]
+        for j, m in enumerate(out):
+            seq.add_module(str(j), m)
+
+    for m in list(model.modules()):
+        if isinstance(m, nn.Sequential):
+            fold(m)
+    return model
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Number of parameters (trainable or not)."""
+    return sum(p.numel() for p in module.parameters())
+
+
