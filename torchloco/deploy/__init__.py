@@ -1,0 +1,1 @@
+"""Deployment: the exported policy (``export``); no training code and no simulator imports here."""

@@ -1,0 +1,150 @@
+"""Export a trained policy as TorchScript taking one flat observation tensor.
+
+The exported module maps ``obs [B, D] -> action mean [B, 12]`` (the tanh mean of the Gaussian,
+i.e. the deterministic action). ``obs`` concatenates the policy's external inputs in a fixed order:
+``keys.PROPRIO`` first, then the other inputs in the order the policy first reads them. For the
+privileged policies trained in simulation that is
+
+* blind:     ``[proprio (42), extrinsics (23), h_t (2)]``                 -> D = 67
+* lookahead: ``[proprio (42), extrinsics (23), h_t (2), h_ahead (2)]``    -> D = 69
+
+and for a head put behind another latent producer (e.g. ``with_latent_producer(policy, None)``, the
+head alone) ``[proprio (42), z (8), gamma_t (1)(, gamma_ahead (1))]``. The layout is also written
+next to the file as JSON (``<name>.json``: key, start, stop of each slice) and returned.
+Normaliser statistics are baked into the traced graph.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import ProbabilisticTensorDictModule, TensorDictModule, TensorDictSequential
+from torch import nn
+
+from torchloco import keys
+
+
+@dataclass
+class Slice:
+    """One input of the flat observation: ``obs[:, start:stop]`` is ``key``."""
+
+    key: str
+    start: int
+    stop: int
+
+
+def _key_name(key: Any) -> str:
+    return key if isinstance(key, str) else "/".join(key)
+
+
+def deterministic_steps(module: nn.Module) -> list[TensorDictModule]:
+    """The TensorDictModules a policy runs, in order, without its distribution module."""
+    if isinstance(module, ProbabilisticTensorDictModule):
+        return []
+    if isinstance(module, TensorDictSequential):
+        steps: list[TensorDictModule] = []
+        for sub in module.module:
+            steps += deterministic_steps(sub)
+        return steps
+    if isinstance(module, TensorDictModule):
+        return [module]
+    raise TypeError(f"cannot export a {type(module).__name__}: expected TensorDictModule / TensorDictSequential parts")
+
+
+def _input_dim(step: TensorDictModule, i: int) -> int:
+    dims = getattr(step.module, "in_dims", None)
+    if dims is None and hasattr(step.module, "body"):
+        dims = getattr(step.module.body, "in_dims", None)
+    if dims is None:
+        raise TypeError(f"cannot infer the input size of {type(step.module).__name__} for key {step.in_keys[i]!r}")
+    return int(dims[i])
+
+
+class FlatPolicy(nn.Module):
+    """Plain ``nn.Module`` running a policy's deterministic part on a flat observation tensor."""
+
+    def __init__(self, policy: nn.Module, output_key: Any = keys.LOC) -> None:
+        super().__init__()
+        steps = deterministic_steps(policy)
+        produced: set = set()
+        external: list = []
+        dims: dict = {}
+        for step in steps:
+            for i, k in enumerate(step.in_keys):
+                if k not in produced and k not in external:
+                    external.append(k)
+                    dims[k] = _input_dim(step, i)
+            produced.update(step.out_keys)
+        if output_key not in produced:
+            raise ValueError(f"FlatPolicy: no step writes {output_key!r}")
+        if keys.PROPRIO in external:
+            external.remove(keys.PROPRIO)
+            external.insert(0, keys.PROPRIO)
+        self.nets = nn.ModuleList([s.module for s in steps])
+        self._io = [(list(s.in_keys), list(s.out_keys)) for s in steps]
+        self.output_key = output_key
+        self.layout: list[Slice] = []
+        start = 0
+        for k in external:
+            self.layout.append(Slice(_key_name(k), start, start + dims[k]))
+            start += dims[k]
+        self._external = external
+        self.obs_dim = start
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        values: dict = {}
+        for k, s in zip(self._external, self.layout):
+            values[k] = obs[..., s.start : s.stop]
+        for net, (ins, outs) in zip(self.nets, self._io):
+            res = net(*[values[k] for k in ins])
+            if not isinstance(res, tuple):
+                res = (res,)
+            for k, v in zip(outs, res):
+                values[k] = v
+        return values[self.output_key]
+
+
+def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1) -> dict[str, Any]:
+    """Trace ``policy`` into TorchScript at ``path`` (atomically) and write ``path``'s ``.json`` layout.
+
+    Returns the layout dict: ``{"format", "obs_dim", "inputs": [{key, start, stop}], "output"}``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    was_training = policy.training
+    policy.eval()
+    try:
+        flat = FlatPolicy(policy).eval()
+        param = next(policy.parameters(), None)
+        device = param.device if param is not None else torch.device("cpu")
+        example = torch.zeros(batch, flat.obs_dim, device=device)
+        with torch.no_grad():
+            traced = torch.jit.trace(flat, example, check_trace=False)
+    finally:
+        policy.train(was_training)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    traced.save(str(tmp))
+    os.replace(tmp, path)
+    layout = {
+        "format": "torchscript",
+        "obs_dim": flat.obs_dim,
+        "inputs": [asdict(s) for s in flat.layout],
+        "output": {"key": _key_name(keys.ACTION), "meaning": "deterministic action: tanh mean of the Gaussian policy"},
+    }
+    with torch.no_grad():
+        layout["output"]["dim"] = int(traced(example).shape[-1])
+    json_path = path.with_suffix(".json")
+    tmp_json = json_path.with_name(f".{json_path.name}.tmp{os.getpid()}")
+    tmp_json.write_text(json.dumps(layout, indent=2))
+    os.replace(tmp_json, json_path)
+    return layout
+
+
+def load_exported(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> torch.jit.ScriptModule:
+    """Load a policy written by :func:`export_policy`."""
+    return torch.jit.load(str(path), map_location=map_location)

@@ -1,0 +1,119 @@
+"""Atomic checkpoints (temp file + ``os.replace``), keep-last pruning, RNG state capture.
+
+A checkpoint is a plain dict saved with ``torch.save`` and readable with ``weights_only=True``
+(tensors, numbers, strings, lists and dicts only).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+FORMAT = "torchloco.ppo"
+VERSION = 1
+REQUIRED = ("format", "version", "stage", "policy", "value", "optimizer", "lr_schedule", "curriculum", "frames", "iteration", "rng")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, unreadable or not a torchloco PPO checkpoint."""
+
+
+def rng_state() -> dict[str, Any]:
+    """RNG states of torch (CPU and every CUDA device), numpy and python, as checkpoint-safe values."""
+    np_state = np.random.get_state()
+    state: dict[str, Any] = {
+        "torch": torch.get_rng_state(),
+        "numpy": {
+            "name": np_state[0],
+            "keys": torch.from_numpy(np_state[1].astype(np.int64)),
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "cached_gaussian": float(np_state[4]),
+        },
+        "python": _to_lists(random.getstate()),
+    }
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore what :func:`rng_state` returned."""
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"]))
+    random.setstate(_to_tuples(state["python"]))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def _to_lists(x: Any) -> Any:
+    return [_to_lists(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def _to_tuples(x: Any) -> Any:
+    return tuple(_to_tuples(v) for v in x) if isinstance(x, (tuple, list)) else x
+
+
+def save_checkpoint(path: str | os.PathLike, state: dict[str, Any]) -> Path:
+    """Write ``state`` to ``path`` atomically: a temp file in the same folder, fsync, ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read and validate a checkpoint written by the PPO trainer.
+
+    Raises:
+        CheckpointError: if ``path`` does not exist, is not a file, cannot be unpickled, or lacks
+            the expected entries; the message names the path and the problem.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
+    if not p.is_file():
+        raise CheckpointError(f"checkpoint {str(p)!r} is not a file")
+    try:
+        state = torch.load(p, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises several types for corrupt files
+        raise CheckpointError(f"checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})") from err
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {str(p)!r} is not a torchloco PPO checkpoint (expected format {FORMAT!r})")
+    if state.get("version") != VERSION:
+        raise CheckpointError(f"checkpoint {str(p)!r} has version {state.get('version')!r}; this code reads version {VERSION}")
+    missing = [k for k in REQUIRED if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {str(p)!r} lacks entries {missing}")
+    return state
+
+
+def checkpoint_name(frames: int) -> str:
+    """File name of the checkpoint taken after ``frames`` frames."""
+    return f"ckpt_{int(frames):012d}.pt"
+
+
+def prune(paths: list[Path], keep_last: int) -> list[Path]:
+    """Delete all but the last ``keep_last`` of ``paths`` (oldest first); return the kept ones.
+    ``keep_last <= 0`` keeps everything."""
+    if keep_last <= 0 or len(paths) <= keep_last:
+        return list(paths)
+    for p in paths[:-keep_last]:
+        if p.exists():
+            p.unlink()
+    return list(paths[-keep_last:])

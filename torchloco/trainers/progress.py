@@ -1,0 +1,125 @@
+"""Per-iteration statistics of collected batches: episode returns/lengths/falls, velocity tracking,
+reward terms, and the one-line progress report."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from tensordict import TensorDictBase
+
+from torchloco import keys
+
+
+@dataclass
+class EpisodeStats:
+    """Episodes that finished within one batch."""
+
+    returns: list[float] = field(default_factory=list)
+    """Undiscounted return of each finished episode (reward units)."""
+    lengths: list[int] = field(default_factory=list)
+    """Length of each finished episode [control steps]."""
+    terminated: list[bool] = field(default_factory=list)
+    """True if the episode ended by termination (a fall), False if truncated."""
+
+    @property
+    def count(self) -> int:
+        return len(self.returns)
+
+    def mean_return(self) -> float:
+        return sum(self.returns) / self.count if self.count else math.nan
+
+    def mean_length(self) -> float:
+        return sum(self.lengths) / self.count if self.count else math.nan
+
+    def fall_rate(self) -> float:
+        """Terminated episodes / finished episodes (NaN when none finished)."""
+        return sum(self.terminated) / self.count if self.count else math.nan
+
+
+class EpisodeTracker:
+    """Accumulates per-env returns and lengths across batches ``[*B, T]`` (time last)."""
+
+    def __init__(self) -> None:
+        self._ret: torch.Tensor | None = None
+        self._len: torch.Tensor | None = None
+
+    @torch.no_grad()
+    def update(self, batch: TensorDictBase) -> EpisodeStats:
+        """Add ``batch`` (collector output) and return the episodes that finished in it."""
+        steps = batch.shape[-1]
+        reward = batch.get((keys.NEXT, keys.REWARD)).reshape(*batch.shape, -1).sum(-1).reshape(-1, steps).double()
+        done = batch.get((keys.NEXT, keys.DONE)).reshape(-1, steps)
+        term = batch.get((keys.NEXT, keys.TERMINATED), None)
+        term = done if term is None else term.reshape(-1, steps)
+        n = reward.shape[0]
+        if self._ret is None or self._ret.shape[0] != n:
+            self._ret = torch.zeros(n, dtype=torch.float64, device=reward.device)
+            self._len = torch.zeros(n, dtype=torch.long, device=reward.device)
+        stats = EpisodeStats()
+        rets, lens, terms = [], [], []
+        for t in range(steps):
+            self._ret += reward[:, t]
+            self._len += 1
+            d = done[:, t]
+            if d.any():
+                rets.append(self._ret[d].clone())
+                lens.append(self._len[d].clone())
+                terms.append(term[d, t].clone())
+                self._ret[d] = 0.0
+                self._len[d] = 0
+        if rets:
+            stats.returns = torch.cat(rets).tolist()
+            stats.lengths = torch.cat(lens).tolist()
+            stats.terminated = torch.cat(terms).bool().tolist()
+        return stats
+
+
+@torch.no_grad()
+def batch_metrics(batch: TensorDictBase) -> dict[str, float]:
+    """Means over a batch: reward per step, forward velocity and command [m/s], tracking error
+    ``|vx - vx_cmd|`` [m/s], and each reward term under ``("next", *keys.REWARD_TERMS)``.
+    Entries whose keys the batch lacks are left out."""
+    out: dict[str, float] = {"reward_per_step": batch.get((keys.NEXT, keys.REWARD)).float().mean().item()}
+    nxt = batch.get(keys.NEXT)
+    vel = nxt.get(keys.BASE_LIN_VEL, None)
+    cmd = batch.get(keys.COMMAND, None)
+    if vel is not None:
+        out["vx"] = vel[..., 0].float().mean().item()
+    if cmd is not None:
+        out["vx_cmd"] = cmd[..., 0].float().mean().item()
+    if vel is not None and cmd is not None:
+        out["vx_error"] = (vel[..., 0] - cmd[..., 0]).abs().float().mean().item()
+    terms = nxt.get(keys.REWARD_TERMS, None)
+    if terms is not None:
+        for name, value in terms.items(include_nested=True, leaves_only=True):
+            name = name if isinstance(name, str) else "/".join(name)
+            out[f"reward_terms/{name}"] = value.float().mean().item()
+    return out
+
+
+def format_duration(seconds: float) -> str:
+    """``3h05m``, ``4m12s`` or ``37s``."""
+    if not math.isfinite(seconds):
+        return "?"
+    s = int(max(seconds, 0))
+    if s >= 3600:
+        return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+    if s >= 60:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s}s"
+
+
+def _fmt(x: float, spec: str) -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def format_progress(stage: str, iteration: int, frames: int, steps_per_s: float, ep: EpisodeStats, m: dict[str, float], eta_s: float) -> str:
+    """The one-line progress report printed every iteration."""
+    return (
+        f"[{stage}] it {iteration} | {frames / 1e6:.3f}M frames | {steps_per_s:,.0f} steps/s"
+        f" | return {_fmt(ep.mean_return(), '.2f')} | ep len {_fmt(ep.mean_length(), '.0f')}"
+        f" | vx {_fmt(m.get('vx', math.nan), '.2f')}/{_fmt(m.get('vx_cmd', math.nan), '.2f')} m/s"
+        f" | fall {_fmt(100 * ep.fall_rate(), '.0f')}% ({ep.count} ep) | ETA {format_duration(eta_s)}"
+    )
