@@ -1,0 +1,427 @@
+"""The simulation core: N robots in one Newton model, stepped by MuJoCo Warp, read through torch views.
+
+Knows nothing of RL: joint-position targets in, state out. The same code runs on ``cpu`` (the
+default; Warp runs CPU kernels on one thread, so run one process per core) and on ``cuda:K``,
+where the substeps are replayed as a captured CUDA graph.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+import torch
+import warp as wp
+
+import newton
+from newton.sensors import SensorContact
+from torchloco.robots import get_robot
+from torchloco.sim.config import SimConfig
+from torchloco.sim.math import quat_rotate_inverse, quat_to_rpy, yaw_to_quat
+from torchloco.sim.randomization import DomainParams, nominal_domain
+from torchloco.sim.scene import build_scene, box_xform
+from torchloco.sim.terrain import (KIND_INDEX, PARK_Z, HeightMap, TerrainParams, box_layout, fractal_heightfield,
+                                   sample_terrain)
+
+log = logging.getLogger(__name__)
+wp.config.quiet = True
+
+
+@wp.kernel
+def _pd_kernel(
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+    target: wp.array2d(dtype=float),
+    kp: wp.array2d(dtype=float),
+    kd: wp.array2d(dtype=float),
+    strength: wp.array2d(dtype=float),
+    limit: wp.array(dtype=float),
+    q_idx: wp.array(dtype=int),
+    qd_idx: wp.array(dtype=int),
+    coords_per_world: int,
+    dofs_per_world: int,
+    joint_f: wp.array(dtype=float),
+    torque: wp.array2d(dtype=float),
+):
+    w, j = wp.tid()
+    q = joint_q[w * coords_per_world + q_idx[j]]
+    qd = joint_qd[w * dofs_per_world + qd_idx[j]]
+    tau = kp[w, j] * (target[w, j] - q) - kd[w, j] * qd
+    tau = wp.clamp(tau, -limit[j], limit[j]) * strength[w, j]
+    joint_f[w * dofs_per_world + qd_idx[j]] = tau
+    torque[w, j] = tau
+
+
+def _as_ids(ids, n: int) -> torch.Tensor:
+    """World ids from an index tensor/list or a boolean mask, validated."""
+    t = torch.as_tensor(ids)
+    if t.dtype == torch.bool:
+        if t.shape != (n,):
+            raise ValueError(f"world mask has shape {tuple(t.shape)}; expected ({n},)")
+        t = t.nonzero().flatten()
+    t = t.to(torch.long).flatten().cpu()
+    if t.numel() and (t.min() < 0 or t.max() >= n):
+        raise ValueError(f"world ids {t.tolist()[:8]}... out of range; expected 0 <= id < {n}")
+    return t
+
+
+class Simulator:
+    """N worlds of one robot on per-world terrain.
+
+    Torch views (zero-copy where the layout allows; refreshed in place by :meth:`step`):
+    ``base_pos``, ``base_quat`` (xyzw), ``base_lin_vel_w``, ``base_ang_vel_w``, ``joint_q``, ``joint_qd``,
+    ``joint_torque``. Derived quantities are properties computed on access (``base_lin_vel_b``,
+    ``rpy``, ``foot_pos``, ``foot_vel``, ``foot_contact``, ``foot_force``, ``body_contact``).
+    """
+
+    def __init__(self, cfg: SimConfig, terrain: TerrainParams | None = None):
+        self.cfg = cfg
+        self.spec = get_robot(cfg.robot)
+        self.num_worlds = n = cfg.num_worlds
+        self.device = torch.device(cfg.device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device {cfg.device!r} requested but CUDA is not available; use device='cpu'")
+        wp.init()
+        self.wp_device = wp.get_device(str(cfg.device))
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        t0 = time.perf_counter()
+
+        # Terrain: per-world parameters -> shapes; the heightfield data is shared by all worlds.
+        self.terrain = terrain if terrain is not None else sample_terrain(cfg.terrain, n, self.generator)
+        if len(self.terrain) != n:
+            raise ValueError(f"terrain has {len(self.terrain)} worlds; expected num_worlds = {n}")
+        self.hfield = fractal_heightfield(cfg.terrain, seed=cfg.seed) if cfg.terrain.needs_heightfield else None
+        layout = box_layout(self.terrain, cfg.terrain)
+        origin = self._hfield_origin(self.terrain) if self.hfield is not None else None
+        self.scene = build_scene(cfg, self.spec, self.terrain, layout, self.hfield, origin)
+        self.model = self.scene.model
+        idx = self.scene.robot
+        self.idx = idx
+        self.num_joints = len(idx.q_idx)
+        self.heights = HeightMap(cfg.terrain, self.hfield, self.device)
+        self.heights.set_layout(layout, origin)
+
+        self.solver = newton.solvers.SolverMuJoCo(
+            self.model, njmax=cfg.njmax, nconmax=cfg.nconmax, iterations=cfg.solver_iterations)
+        self.state = self.model.state()
+        self.control = self.model.control()
+        newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
+
+        # Zero-copy torch views of Newton's arrays.
+        self._q_all = wp.to_torch(self.state.joint_q).view(n, idx.coords_per_world)
+        self._qd_all = wp.to_torch(self.state.joint_qd).view(n, idx.dofs_per_world)
+        self._body_q = wp.to_torch(self.state.body_q).view(n, idx.bodies_per_world, 7)
+        self._body_qd = wp.to_torch(self.state.body_qd).view(n, idx.bodies_per_world, 6)
+        self._joint_f = wp.to_torch(self.control.joint_f)
+        self.base_pos = self._q_all[:, 0:3]
+        self.base_quat = self._q_all[:, 3:7]
+        self.base_lin_vel_w = self._qd_all[:, 0:3]
+        self.base_ang_vel_w = self._qd_all[:, 3:6]
+        self._q_sel = _slice_or_index(idx.q_idx)
+        self._qd_sel = _slice_or_index(idx.qd_idx)
+        self.default_joint_q = torch.tensor(self.spec.default_joint_q, device=self.device, dtype=torch.float32)
+        self.torque_limits = torch.tensor(idx.torque_limits, device=self.device, dtype=torch.float32)
+
+        # Per-world PD inputs, written by the env and read by the PD kernel inside every substep.
+        J = self.num_joints
+        self.joint_targets = self.default_joint_q.repeat(n, 1).contiguous()
+        self.joint_torque = torch.zeros(n, J, device=self.device)
+        self.kp = torch.full((n, J), self.spec.kp, device=self.device)
+        self.kd = torch.full((n, J), self.spec.kd, device=self.device)
+        self.motor_strength = torch.ones(n, J, device=self.device)
+        self.domain = nominal_domain(n, J, self.spec.kp, self.spec.kd)
+        self._base_mass = self.model.body_mass.numpy().copy()
+        self._base_inertia = self.model.body_inertia.numpy().copy()
+        self._base_com = self.model.body_com.numpy().copy()
+        self._wp_pd_inputs = [
+            self.state.joint_q, self.state.joint_qd, wp.from_torch(self.joint_targets), wp.from_torch(self.kp),
+            wp.from_torch(self.kd), wp.from_torch(self.motor_strength),
+            wp.array(idx.torque_limits, dtype=float, device=self.wp_device),
+            wp.array(idx.q_idx, dtype=int, device=self.wp_device), wp.array(idx.qd_idx, dtype=int, device=self.wp_device),
+            idx.coords_per_world, idx.dofs_per_world]
+        self._wp_pd_outputs = [self.control.joint_f, wp.from_torch(self.joint_torque)]
+
+        # Contacts: foot forces, and any touch of a body that is not a foot (a fall, for the env).
+        self.contacts = None
+        self._foot_sensor = self._body_sensor = self._observables = None
+        if cfg.contact_sensors:
+            self._setup_contact_sensors()
+
+        self._world_mask = wp.zeros(n + 1, dtype=wp.bool, device=self.wp_device)
+        self._articulation_mask = wp.zeros(n, dtype=wp.bool, device=self.wp_device)
+        self.camera = None
+        if cfg.camera is not None:
+            from torchloco.sim.camera import EgocentricCamera
+
+            self.camera = EgocentricCamera(self, cfg.camera)
+        self._graph = None
+        self.setup_seconds = time.perf_counter() - t0
+        log.info("built %d worlds in %.1f s on %s", n, self.setup_seconds, cfg.device)
+
+    # ------------------------------------------------------------------------------------------
+    # set-up helpers
+    # ------------------------------------------------------------------------------------------
+    def _hfield_origin(self, params: TerrainParams) -> torch.Tensor:
+        rough = params.kind == KIND_INDEX["rough"]
+        z = torch.where(rough, torch.zeros(len(params)), torch.full((len(params),), PARK_Z))
+        return torch.cat([params.rough_offset, z[:, None]], dim=-1)
+
+    def _setup_contact_sensors(self) -> None:
+        n, idx = self.num_worlds, self.idx
+        B = idx.bodies_per_world
+        feet = [w * B + b for w in range(n) for b in idx.foot_bodies]
+        allowed = set(idx.foot_bodies) | {idx.body_names.index(b) for b in self.spec.contact_bodies_allowed}
+        others_local = [b for b in range(B) if b not in allowed]
+        others = [w * B + b for w in range(n) for b in others_local]
+        self._foot_sensor = SensorContact(self.model, sensing_bodies=feet, request_contact_attributes=False)
+        self._body_sensor = SensorContact(self.model, sensing_bodies=others, request_contact_attributes=False)
+        self._num_other_bodies = len(others_local)
+        kinds = self._foot_sensor.solver_observable_kinds | self._body_sensor.solver_observable_kinds
+        self.contacts = newton.Contacts(self.solver.get_max_contact_count(), 0, device=self.wp_device,
+                                        requested_attributes=self.model.get_requested_contact_attributes())
+        self._observables = self.solver.observables(contacts=self.contacts, kinds=kinds)
+        self._foot_force = wp.to_torch(self._foot_sensor.total_force).view(n, 4, 3)
+        self._body_force = wp.to_torch(self._body_sensor.total_force).view(n, len(others_local), 3)
+
+    # ------------------------------------------------------------------------------------------
+    # stepping
+    # ------------------------------------------------------------------------------------------
+    @property
+    def control_dt(self) -> float:
+        return self.cfg.control_dt
+
+    def _substeps(self) -> None:
+        n, J = self.num_worlds, self.num_joints
+        for s in range(self.cfg.substeps):
+            wp.launch(_pd_kernel, dim=(n, J), inputs=self._wp_pd_inputs, outputs=self._wp_pd_outputs,
+                      device=self.wp_device)
+            last = s == self.cfg.substeps - 1
+            self.solver.step(self.state, self.state, self.control, self.contacts, self.cfg.physics_dt,
+                             observables=self._observables if last else None)
+        if self._foot_sensor is not None:
+            self._foot_sensor.update(self.state, self.contacts, observables=self._observables)
+            self._body_sensor.update(self.state, self.contacts, observables=self._observables)
+
+    def step(self, joint_targets: torch.Tensor | None = None) -> None:
+        """Advance one control step (``substeps`` physics steps) tracking ``joint_targets`` [rad], ``[N, J]``."""
+        if joint_targets is not None:
+            if joint_targets.shape != self.joint_targets.shape:
+                raise ValueError(f"joint targets have shape {tuple(joint_targets.shape)}; "
+                                 f"expected {tuple(self.joint_targets.shape)}")
+            self.joint_targets.copy_(joint_targets)
+        if self.wp_device.is_cuda and self.cfg.use_cuda_graph:
+            if self._graph is None:
+                self._substeps()  # compile and warm up outside the capture
+                with wp.ScopedCapture(device=self.wp_device) as capture:
+                    self._substeps()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._substeps()
+
+    # ------------------------------------------------------------------------------------------
+    # state views
+    # ------------------------------------------------------------------------------------------
+    @property
+    def joint_q(self) -> torch.Tensor:
+        return self._q_all[:, self._q_sel]
+
+    @property
+    def joint_qd(self) -> torch.Tensor:
+        return self._qd_all[:, self._qd_sel]
+
+    @property
+    def rpy(self) -> torch.Tensor:
+        return quat_to_rpy(self.base_quat)
+
+    @property
+    def base_lin_vel_b(self) -> torch.Tensor:
+        return quat_rotate_inverse(self.base_quat, self.base_lin_vel_w)
+
+    @property
+    def base_ang_vel_b(self) -> torch.Tensor:
+        return quat_rotate_inverse(self.base_quat, self.base_ang_vel_w)
+
+    @property
+    def foot_pos(self) -> torch.Tensor:
+        """Foot centres in the world frame [m], ``[N, 4, 3]`` (FR, FL, RR, RL)."""
+        return self._body_q[:, self.idx.foot_bodies, 0:3]
+
+    @property
+    def foot_vel(self) -> torch.Tensor:
+        return self._body_qd[:, self.idx.foot_bodies, 0:3]
+
+    @property
+    def foot_force(self) -> torch.Tensor:
+        """Total contact force on each foot [N], ``[N, 4, 3]``."""
+        if self._foot_sensor is None:
+            raise RuntimeError("contact sensors are disabled (SimConfig.contact_sensors = False)")
+        return self._foot_force
+
+    @property
+    def foot_contact(self) -> torch.Tensor:
+        """Foot touching the ground, ``[N, 4]`` bool (force above 1 N)."""
+        return self.foot_force.norm(dim=-1) > 1.0
+
+    @property
+    def body_contact(self) -> torch.Tensor:
+        """Some link that is not a foot touches something, ``[N]`` bool."""
+        if self._body_sensor is None:
+            raise RuntimeError("contact sensors are disabled (SimConfig.contact_sensors = False)")
+        return (self._body_force.norm(dim=-1) > 1.0).any(dim=-1)
+
+    def height(self, world_ids, xy: torch.Tensor) -> torch.Tensor:
+        """Terrain height [m] at ``xy`` of the given worlds (see :class:`HeightMap`)."""
+        return self.heights.height(world_ids, xy)
+
+    @property
+    def all_worlds(self) -> torch.Tensor:
+        return torch.arange(self.num_worlds, device=self.device)
+
+    def exploded(self) -> torch.Tensor:
+        """Worlds whose state is non-finite or beyond physical bounds, ``[N]`` bool."""
+        finite = torch.isfinite(self._q_all).all(-1) & torch.isfinite(self._qd_all).all(-1)
+        lim = self.cfg.max_speed
+        fast = (self.base_lin_vel_w.abs() > lim).any(-1) | (self.joint_qd.abs() > 5 * lim).any(-1)
+        fell_through = self.base_pos[:, 2] < -1.0
+        return ~finite | fast | fell_through
+
+    # ------------------------------------------------------------------------------------------
+    # resets
+    # ------------------------------------------------------------------------------------------
+    def start_pose(self, world_ids: torch.Tensor) -> torch.Tensor:
+        """Trunk start position per world: above the terrain at the lane's origin [m], ``[M, 3]``."""
+        ids = world_ids.to(self.device)
+        xy = torch.zeros(len(ids), 2, device=self.device)
+        z = self.height(ids, xy) + self.spec.start_height
+        return torch.cat([xy, z[:, None]], dim=-1)
+
+    def reset(self, world_ids, base_pos: torch.Tensor | None = None, yaw: torch.Tensor | None = None,
+              joint_q: torch.Tensor | None = None) -> None:
+        """Put the given worlds back to a standing start; all other worlds stay bit-identical.
+
+        Defaults: trunk at :meth:`start_pose`, yaw 0, joints at the default pose, all velocities 0.
+        """
+        ids = _as_ids(world_ids, self.num_worlds).to(self.device)
+        m = len(ids)
+        if m == 0:
+            return
+        base_pos = self.start_pose(ids) if base_pos is None else base_pos.to(self.device)
+        yaw = torch.zeros(m, device=self.device) if yaw is None else yaw.to(self.device)
+        joint_q = self.default_joint_q.expand(m, -1) if joint_q is None else joint_q.to(self.device)
+        q = self._q_all[ids]
+        q[:, 0:3] = base_pos
+        q[:, 3:7] = yaw_to_quat(yaw)
+        q[:, self._q_sel] = joint_q
+        self._q_all[ids] = q
+        self._qd_all[ids] = 0.0
+        self.joint_targets[ids] = joint_q
+        self.joint_torque[ids] = 0.0
+        self._joint_f.view(self.num_worlds, -1)[ids] = 0.0
+        mask = torch.zeros(self.num_worlds + 1, dtype=torch.bool)
+        mask[ids.cpu()] = True
+        self._world_mask.assign(mask.numpy())
+        self._articulation_mask.assign(mask[:-1].numpy())
+        # flags=0: keep our joint state, clear MuJoCo's warm-start and applied-force buffers.
+        self.solver.reset(self.state, world_mask=self._world_mask, flags=0)
+        newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
+        if self._foot_sensor is not None:
+            self._foot_force[ids] = 0.0
+            self._body_force[ids] = 0.0
+
+    # ------------------------------------------------------------------------------------------
+    # terrain and randomisation after the model is built
+    # ------------------------------------------------------------------------------------------
+    def set_terrain(self, world_ids, params: TerrainParams) -> None:
+        """Give some worlds new terrain (a curriculum step) without rebuilding the model.
+
+        Boxes move and resize; the heightfield can only be raised (rough) or parked (other kinds).
+        Reset those worlds afterwards so their robots start on the new ground.
+        """
+        ids = _as_ids(world_ids, self.num_worlds)
+        if len(params) != len(ids):
+            raise ValueError(f"terrain for {len(params)} worlds given for {len(ids)} world ids")
+        if params.kind.eq(KIND_INDEX["rough"]).any() and self.hfield is None:
+            raise ValueError("rough terrain requested, but the model was built without a heightfield: "
+                             "include 'rough' in terrain.mix at construction")
+        needs_boxes = ~params.kind.eq(KIND_INDEX["flat"]) & ~params.kind.eq(KIND_INDEX["rough"])
+        if needs_boxes.any() and self.scene.box_shapes.shape[1] == 0:
+            raise ValueError("stairs/incline terrain requested, but the model was built without terrain boxes: "
+                             "include that kind in terrain.mix at construction")
+        self.terrain.assign(ids, params)
+        layout = box_layout(params, self.cfg.terrain)
+        changed = False
+        if self.scene.box_shapes.shape[1] > 0:
+            shapes = self.scene.box_shapes[ids].flatten().numpy()
+            xf = self.model.shape_transform.numpy()
+            sc = self.model.shape_scale.numpy()
+            half = layout.half.reshape(-1, 3).numpy()
+            centers, pitches = layout.center.reshape(-1, 3), layout.pitch.flatten()
+            for s, c, p, h in zip(shapes, centers, pitches, half):
+                t = box_xform(c, float(p))
+                xf[s] = np.array([t.p[0], t.p[1], t.p[2], t.q[0], t.q[1], t.q[2], t.q[3]])
+                sc[s] = h
+            self.model.shape_transform.assign(xf)
+            self.model.shape_scale.assign(sc)
+            changed = True
+        origin = None
+        if self.hfield is not None:
+            origin = self._hfield_origin(params)
+            xf = self.model.shape_transform.numpy()
+            for s, o in zip(self.scene.hfield_shapes[ids].numpy(), origin):
+                xf[s, 0:3] = o.numpy()
+            self.model.shape_transform.assign(xf)
+            changed = True
+        if changed:
+            self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
+        self.heights.update_worlds(ids, layout, origin)
+
+    def apply_domain(self, world_ids, params: DomainParams) -> None:
+        """Set friction, trunk payload and COM, motor strength and PD gains of some worlds."""
+        ids = _as_ids(world_ids, self.num_worlds)
+        if params.kp.shape != (len(ids), self.num_joints):
+            raise ValueError(f"domain params for kp have shape {tuple(params.kp.shape)}; "
+                             f"expected ({len(ids)}, {self.num_joints})")
+        self.domain.assign(ids, params)
+        dev_ids = ids.to(self.device)
+        self.kp[dev_ids] = params.kp.to(self.device, torch.float32)
+        self.kd[dev_ids] = params.kd.to(self.device, torch.float32)
+        self.motor_strength[dev_ids] = params.motor_strength.to(self.device, torch.float32)
+        idx = self.idx
+        mu = self.model.shape_material_mu.numpy()
+        robot_shape_start = self.scene.robot_shape_start
+        for w, f in zip(ids.tolist(), params.friction.tolist()):
+            for s in idx.foot_shapes:
+                mu[robot_shape_start[w] + s] = f
+        self.model.shape_material_mu.assign(mu)
+        mass = self._base_mass.copy()
+        inertia = self._base_inertia.copy()
+        com = self._base_com.copy()
+        cur_mass = self.model.body_mass.numpy()
+        cur_inertia = self.model.body_inertia.numpy()
+        cur_com = self.model.body_com.numpy()
+        B = idx.bodies_per_world
+        for w, p, c in zip(ids.tolist(), params.payload.tolist(), params.com_offset.tolist()):
+            b = w * B + idx.trunk_body
+            scale = (mass[b] + p) / mass[b]
+            cur_mass[b] = mass[b] + p
+            cur_inertia[b] = inertia[b] * scale
+            cur_com[b] = com[b] + np.asarray(c, dtype=np.float32)
+        self.model.body_mass.assign(cur_mass)
+        self.model.body_inv_mass.assign(np.where(cur_mass > 0, 1.0 / np.maximum(cur_mass, 1e-9), 0.0).astype(np.float32))
+        self.model.body_inertia.assign(cur_inertia)
+        self.model.body_inv_inertia.assign(np.linalg.inv(cur_inertia).astype(np.float32))
+        self.model.body_com.assign(cur_com)
+        self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES | newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
+
+    def trunk_mass(self) -> torch.Tensor:
+        m = self.model.body_mass.numpy().reshape(self.num_worlds, -1)[:, self.idx.trunk_body]
+        return torch.as_tensor(m.copy(), device=self.device)
+
+
+def _slice_or_index(idx: list[int]):
+    """A slice when the indices are contiguous and ordered (zero-copy view), else the index list."""
+    if idx == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return torch.tensor(idx)
