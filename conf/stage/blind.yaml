@@ -1,0 +1,25 @@
+# @package _global_
+# Stage 1: PPO trains pi_blind(x_t, z_t, gamma_t) with mu and delta, end to end (torchloco/trainers/ppo.py).
+defaults:
+  - /model: released
+  - /algo: ppo_released
+  - /env: default
+  - _self_
+
+stage: blind
+
+env:
+  num_envs: ${algo.num_envs}   # the algo preset's env count
+
+train:
+  max_frames: 1500000000       # 1.5 B frames (curriculum: 500 M flat, then stairs)
+  max_minutes: null            # wall-clock budget [min]; null = none
+  checkpoint_every: 50         # iterations
+  keep_last: 5
+  resume: null                 # PATH to a checkpoint of this stage
+  init_from: null
+  export: true                 # TorchScript policy in <run_dir>/export/policy.pt
+  num_workers: auto            # CPU: os.cpu_count() env workers; CUDA: 1
+  loggers: [csv, tensorboard]
+  env_module: torchloco.envs.make
+  log_every: 1

@@ -1,0 +1,512 @@
+"""PPO trainer for the blind and lookahead stages: ``run(cfg) -> dict``.
+
+    python recipes/train.py +stage=blind                      # pi_blind with mu and delta
+    python recipes/train.py +stage=lookahead train.init_from=runs/blind/.../checkpoints/ckpt_X.pt
+    python recipes/train.py +stage=blind train.resume=PATH    # continue a run
+
+One iteration: collect ``num_envs x steps_per_env`` frames with ``torchrl.collectors.Collector``
+(batch ``[*B, T]``), GAE (time last), ``epochs x minibatches`` clipped-PPO steps on the flattened
+batch (grad-norm clipping, LR schedule, std floor), then update the observation normalisers from
+the batch (after the epochs, so that log-probabilities of a batch are always computed with the
+statistics that sampled it), advance the curriculum, log, checkpoint.
+
+Config (``conf/stage/{blind,lookahead}.yaml`` + ``conf/model``, ``conf/algo``, ``conf/env``):
+``seed``, ``device`` (``auto``: CUDA if present, else CPU), ``run_dir``, ``stage``, ``model.*``,
+``algo.*`` (:class:`~torchloco.objectives.ppo.PPOConfig`), ``env.*`` (passed to ``make_env``),
+``train.*`` (:class:`TrainConfig`).
+
+Environment contract (``train.env_module``, default ``torchloco.envs.make``): ``make_env(cfg.env,
+device=, num_workers=, seed=)``, ``curriculum_update(env, frames)``, ``curriculum_state(env)``,
+``load_curriculum_state(env, state)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import os
+import random
+import time
+import warnings
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+
+from torchloco import keys
+from torchloco.modules import Models, freeze, make_models, model_config, update_normalizers
+from torchloco.modules.policy import GaussianHead
+from torchloco.objectives.ppo import (
+    PPOConfig,
+    annotate_reference,
+    compute_advantages,
+    make_gae,
+    make_ppo_loss,
+    policy_kl,
+    ppo_config,
+    total_loss,
+)
+from torchloco.trainers.checkpoint import (
+    FORMAT,
+    VERSION,
+    CheckpointError,
+    checkpoint_name,
+    load_checkpoint,
+    prune,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
+from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
+from torchloco.trainers.schedules import make_lr_schedule
+
+STAGES = ("blind", "lookahead")
+
+
+@dataclass
+class TrainConfig:
+    """The trainer's own settings (``train:`` in the stage config)."""
+
+    max_frames: int = 1_000_000_000
+    """Stop after this many environment steps (frames, summed over envs)."""
+    max_minutes: float | None = None
+    """Wall-clock budget [min]; ``None`` or 0: no limit. Checked after each iteration."""
+    checkpoint_every: int = 50
+    """Iterations between checkpoints (a final one is always written); 0: only the final one."""
+    keep_last: int = 5
+    """Checkpoints of this run kept on disk (older ones are deleted); 0: keep all."""
+    resume: str | None = None
+    """Checkpoint to continue from (policy, value, normalisers, optimiser, LR, curriculum, frames, RNG)."""
+    init_from: str | None = None
+    """Lookahead stage: blind checkpoint whose mu and delta are loaded (and frozen)."""
+    export: bool = True
+    """Export the final policy as TorchScript to ``<run_dir>/export/policy.pt``."""
+    num_workers: int | str = "auto"
+    """Env worker processes passed to ``make_env``; ``auto``: 1 on CUDA, ``os.cpu_count()`` on CPU."""
+    loggers: list[str] = field(default_factory=lambda: ["csv", "tensorboard"])
+    """``torchrl.record.loggers.get_logger`` kinds."""
+    env_module: str = "torchloco.envs.make"
+    """Module providing the env contract (make_env, curriculum_*)."""
+    log_every: int = 1
+    """Iterations between progress lines / log writes."""
+
+
+def train_config(cfg: Any) -> TrainConfig:
+    """A :class:`TrainConfig` from a mapping / OmegaConf node (unknown keys raise)."""
+    values = dict(_container(cfg) or {})
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"train config: unknown keys {unknown}; expected some of {sorted(names)}")
+    out = TrainConfig(**values)
+    if int(out.max_frames) <= 0:
+        raise ValueError(f"train.max_frames must be positive, got {out.max_frames}")
+    return out
+
+
+def _container(cfg: Any) -> Any:
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+
+        if isinstance(cfg, (DictConfig, ListConfig)):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return cfg
+
+
+def _get(cfg: Any, name: str, default: Any = None) -> Any:
+    if cfg is None:
+        return default
+    if isinstance(cfg, dict):
+        return cfg.get(name, default)
+    return getattr(cfg, name, default) if not hasattr(cfg, "get") else cfg.get(name, default)
+
+
+def resolve_device(device: str | torch.device | None) -> torch.device:
+    """``auto`` -> ``cuda`` if available else ``cpu``; anything else is passed to ``torch.device``."""
+    if device is None or str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def resolve_num_workers(num_workers: int | str, device: torch.device) -> int:
+    """``auto`` -> 1 on CUDA (the GPU simulator runs every env in one process), ``os.cpu_count()`` on CPU."""
+    if str(num_workers) == "auto":
+        return 1 if device.type == "cuda" else (os.cpu_count() or 1)
+    n = int(num_workers)
+    if n < 1:
+        raise ValueError(f"train.num_workers must be >= 1 or 'auto', got {num_workers}")
+    return n
+
+
+def seed_everything(seed: int) -> None:
+    """Seed python, numpy and torch (CPU and CUDA)."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+@dataclass
+class EnvFns:
+    """The env contract: what the trainer calls on the environment module."""
+
+    make_env: Callable[..., Any]
+    curriculum_update: Callable[[Any, int], None]
+    curriculum_state: Callable[[Any], dict]
+    load_curriculum_state: Callable[[Any, dict], None]
+
+    @classmethod
+    def from_module(cls, name: str) -> "EnvFns":
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            raise RuntimeError(f"cannot import the environment module {name!r} (train.env_module): {err}") from err
+        missing = [f.name for f in dataclasses.fields(cls) if not hasattr(mod, f.name)]
+        if missing:
+            raise RuntimeError(f"environment module {name!r} lacks {missing} (the PPO trainer's env contract)")
+        return cls(**{f.name: getattr(mod, f.name) for f in dataclasses.fields(cls)})
+
+
+def _obs_dims(c) -> dict:
+    return {
+        keys.PROPRIO: c.proprio_dim,
+        keys.EXTRINSICS: c.extrinsics_dim,
+        keys.TERRAIN_NOW: c.terrain_dim,
+        keys.TERRAIN_AHEAD: c.terrain_dim,
+        keys.COMMAND: 4,
+        keys.BASE_LIN_VEL: 3,
+    }
+
+
+def check_env_against_models(env: Any, models: Models, model_cfg: Any) -> None:
+    """Raise a ValueError naming the key if the env lacks an input the networks read, or its size differs."""
+    c = model_config(model_cfg)
+    spec = env.observation_spec
+    present = set(spec.keys(include_nested=True, leaves_only=True))
+    expected = _obs_dims(c)
+    needed = [k for k in dict.fromkeys([*models.policy.in_keys, *models.value.in_keys]) if k in expected]
+    for k in needed:
+        if k not in present:
+            raise ValueError(f"the env's observation spec has no {k!r}, which the networks read; it has {sorted(map(str, present))}")
+        d = spec[k].shape[-1]
+        if d != expected[k]:
+            raise ValueError(f"env observation {k!r} has size {d}, the model config expects {expected[k]}")
+    a = env.action_spec.shape[-1]
+    if a != c.action_dim:
+        raise ValueError(f"env action size is {a}, model.action_dim is {c.action_dim}")
+
+
+def _model_cfg_dict(cfg: Any) -> dict:
+    return dataclasses.asdict(model_config(_get(cfg, "model")))
+
+
+class PPOTrainer:
+    """Blind / lookahead PPO training; ``train()`` runs to the frame or time budget.
+
+    Args:
+        cfg: the composed config (see the module docstring).
+        env_fns: the env contract; default: imported from ``cfg.train.env_module``.
+        log_fn: where progress lines go (default ``print``).
+    """
+
+    def __init__(self, cfg: Any, env_fns: EnvFns | None = None, log_fn: Callable[[str], None] = print) -> None:
+        self.cfg = cfg
+        self.log_fn = log_fn
+        self.stage = str(_get(cfg, "stage", "blind"))
+        if self.stage not in STAGES:
+            raise ValueError(f"PPOTrainer: stage {self.stage!r}; expected one of {STAGES}")
+        self.train_cfg = train_config(_get(cfg, "train"))
+        self.algo: PPOConfig = ppo_config(_get(cfg, "algo"))
+        self.model_cfg = _model_cfg_dict(cfg)
+        # Read every checkpoint named by the config before anything is built or written:
+        # a bad path fails here with a clear error and leaves the disk untouched.
+        tc = self.train_cfg
+        self._resume = load_checkpoint(tc.resume) if tc.resume else None
+        if self._resume is not None and self._resume["stage"] != self.stage:
+            raise CheckpointError(f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}, this run is {self.stage!r}")
+        self._init = None
+        if self.stage == "lookahead" and self._resume is None:
+            if not tc.init_from:
+                raise ValueError("the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt")
+            self._init = load_checkpoint(tc.init_from)
+            if "encoders" not in self._init:
+                raise CheckpointError(f"checkpoint {tc.init_from!r} has no 'encoders' entry (mu and delta)")
+        ref_path = self.algo.imitation.reference if self.algo.imitation.enabled else None
+        if self.algo.imitation.enabled and not ref_path:
+            raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)")
+        self._ref_state = load_checkpoint(ref_path) if ref_path else None
+
+        self.device = resolve_device(_get(cfg, "device", "auto"))
+        self.num_workers = resolve_num_workers(tc.num_workers, self.device)
+        self.seed = int(_get(cfg, "seed", 0) or 0)
+        self.run_dir = Path(str(_get(cfg, "run_dir", None) or f"runs/{self.stage}/{time.strftime('%Y-%m-%d_%H-%M-%S')}"))
+        start_iter = int(self._resume["iteration"]) if self._resume else 0
+        seed_everything(self.seed + start_iter)
+        self.env_fns = env_fns or EnvFns.from_module(tc.env_module)
+
+        # environment (seed offset by the iteration so a resumed run does not replay the same episodes)
+        self.env = self.env_fns.make_env(_get(cfg, "env"), device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter)
+        self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
+        self.models.policy.to(self.device)
+        self.models.value.to(self.device)
+        check_env_against_models(self.env, self.models, self.model_cfg)
+        if self._init is not None:
+            self.models.load_encoders_state_dict(self._init["encoders"])
+            freeze(self.models.mu)
+            freeze(self.models.delta)
+        self.reference = self._make_reference(self._ref_state) if self._ref_state is not None else None
+
+        self.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
+        self.gae = make_gae(self.models.value, self.algo)
+        self.params = self._trainable_parameters()
+        self.optimizer = torch.optim.Adam(self.params, lr=self.algo.lr)
+        self.lr_schedule = make_lr_schedule(self.optimizer, self.algo)
+        self._std_heads = [m for m in self.models.policy.modules() if isinstance(m, GaussianHead)]
+
+        self.frames = 0
+        self.iteration = 0
+        self.batch_envs = int(self.env.batch_size.numel())
+        if self.algo.num_envs and self.batch_envs != int(self.algo.num_envs):
+            warnings.warn(f"the env has {self.batch_envs} envs, algo preset {self.algo.num_envs}; hyperparameters assume the latter")
+        self.frames_per_batch = self.batch_envs * int(self.algo.steps_per_env)
+        self.checkpoints: list[Path] = []
+        if self._resume is not None:
+            self.load_state_dict(self._resume)
+        self.tracker = EpisodeTracker()
+        self.collector = Collector(
+            self.env,
+            self.models.policy,
+            frames_per_batch=self.frames_per_batch,
+            total_frames=-1,
+            device=self.device,
+            storing_device=self.device,
+            auto_register_policy_transforms=False,
+        )
+        if self._resume is not None:
+            # last, so that the first sampled action uses the checkpoint's RNG stream
+            set_rng_state(self._resume["rng"])
+        self._loggers = None
+
+    # --- construction helpers -----------------------------------------------------------------
+    def _trainable_parameters(self) -> list[torch.nn.Parameter]:
+        seen: set[int] = set()
+        params = []
+        for p in [*self.models.policy.parameters(), *self.models.value.parameters()]:
+            if p.requires_grad and id(p) not in seen:
+                seen.add(id(p))
+                params.append(p)
+        return params
+
+    def _make_reference(self, state: dict) -> torch.nn.Module:
+        ref = make_models(state.get("model", self.model_cfg), lookahead=state["stage"] == "lookahead")
+        ref.policy.load_state_dict(state["policy"])
+        ref.policy.to(self.device)
+        return freeze(ref.policy)
+
+    def _make_loggers(self) -> list:
+        from torchrl.record.loggers import get_logger
+
+        out = []
+        for kind in self.train_cfg.loggers:
+            out.append(get_logger(kind, logger_name=str(self.run_dir / "logs"), experiment_name=kind))
+        return [lg for lg in out if lg is not None]
+
+    # --- state ---------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything a checkpoint holds (readable with ``torch.load(weights_only=True)``)."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "stage": self.stage,
+            "model": self.model_cfg,
+            "policy": self.models.policy.state_dict(),
+            "value": self.models.value.state_dict(),
+            "encoders": self.models.encoders_state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "lr_schedule": self.lr_schedule.state_dict(),
+            "curriculum": _container(self.env_fns.curriculum_state(self.env)),
+            "frames": int(self.frames),
+            "iteration": int(self.iteration),
+            "rng": rng_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore networks (with normaliser statistics), optimiser, LR schedule, curriculum and counters.
+        (The RNG state is restored by the constructor once the collector exists.)"""
+        try:
+            self.models.policy.load_state_dict(state["policy"])
+            self.models.value.load_state_dict(state["value"])
+        except RuntimeError as err:
+            raise CheckpointError(f"checkpoint networks do not match this model config: {err}") from err
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.lr_schedule.load_state_dict(state["lr_schedule"])
+        self.env_fns.load_curriculum_state(self.env, state["curriculum"])
+        self.frames = int(state["frames"])
+        self.iteration = int(state["iteration"])
+
+    def save(self, path: str | os.PathLike | None = None) -> Path:
+        """Write a checkpoint (default ``<run_dir>/checkpoints/ckpt_<frames>.pt``) and prune old ones."""
+        if path is None:
+            path = self.run_dir / "checkpoints" / checkpoint_name(self.frames)
+        path = save_checkpoint(path, self.state_dict())
+        if path not in self.checkpoints:
+            self.checkpoints.append(path)
+        self.checkpoints = prune(self.checkpoints, self.train_cfg.keep_last)
+        return path
+
+    # --- one PPO update --------------------------------------------------------------------------
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """GAE + ``epochs x minibatches`` PPO steps on ``batch`` (``[*B, T]``), then the normaliser update."""
+        a = self.algo
+        compute_advantages(self.gae, batch, normalize=a.normalize_advantage == "batch")
+        flat = batch.reshape(-1)
+        if self.reference is not None:
+            annotate_reference(self.reference, flat, a.imitation.reference_key)
+        n = flat.shape[0]
+        mb_size = n // a.minibatches
+        if mb_size < 1:
+            raise ValueError(f"batch of {n} frames cannot be split into {a.minibatches} minibatches")
+        sums: dict[str, float] = defaultdict(float)
+        steps = 0
+        for _ in range(a.epochs):
+            perm = torch.randperm(n, device=flat.device)
+            for i in range(a.minibatches):
+                mb = flat[perm[i * mb_size : (i + 1) * mb_size]]
+                if self.lr_schedule.needs_kl:
+                    kl = policy_kl(self.models.policy, mb).item()
+                    self.lr_schedule.step_minibatch(kl)
+                    sums["kl"] += kl
+                out = self.loss(mb)
+                loss = total_loss(out)
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(self.params, a.max_grad_norm)
+                self.optimizer.step()
+                for head in self._std_heads:
+                    head.project_()
+                steps += 1
+                sums["loss"] += loss.item()
+                sums["grad_norm"] += float(grad_norm)
+                for k, v in out.items():
+                    if isinstance(k, str) and v.numel() == 1:
+                        sums[k] += float(v.detach())
+        update_normalizers(self.models.policy, flat)
+        update_normalizers(self.models.value, flat)
+        stats = {f"train/{k}": v / steps for k, v in sums.items()}
+        stats["train/lr"] = self.lr_schedule.lr
+        stats["train/action_std"] = float(torch.cat([h.std.detach() for h in self._std_heads]).mean()) if self._std_heads else math.nan
+        return stats
+
+    # --- the loop -------------------------------------------------------------------------------
+    def train(self) -> dict[str, Any]:
+        """Run until ``train.max_frames`` or ``train.max_minutes``; returns the summary dict."""
+        tc = self.train_cfg
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._loggers = self._make_loggers()
+        t0 = time.time()
+        frames0 = self.frames
+        stopped_by = "max_frames"
+        last: dict[str, Any] = {}
+        self.models.policy.train()
+        self.models.value.train()
+        budget_s = float(tc.max_minutes) * 60.0 if tc.max_minutes else math.inf
+        if self.frames >= tc.max_frames:
+            stopped_by = "max_frames"
+        else:
+            t_iter = time.time()
+            for batch in self.collector:
+                self.frames += batch.numel()
+                self.iteration += 1
+                episodes = self.tracker.update(batch)
+                metrics = batch_metrics(batch)
+                t_collect = time.time() - t_iter
+                stats = self.update(batch)
+                self.collector.update_policy_weights_()
+                self.env_fns.curriculum_update(self.env, self.frames)
+                now = time.time()
+                dt = now - t_iter
+                t_iter = now
+                elapsed = now - t0
+                steps_per_s = batch.numel() / max(dt, 1e-9)
+                rate = (self.frames - frames0) / max(elapsed, 1e-9)
+                eta = min((tc.max_frames - self.frames) / max(rate, 1e-9), budget_s - elapsed)
+                last = {
+                    "frames": self.frames,
+                    "iteration": self.iteration,
+                    "steps_per_s": steps_per_s,
+                    "collect_s": t_collect,
+                    "update_s": dt - t_collect,
+                    "mean_return": episodes.mean_return(),
+                    "episode_length": episodes.mean_length(),
+                    "fall_rate": episodes.fall_rate(),
+                    "episodes": episodes.count,
+                    **metrics,
+                    **stats,
+                }
+                if self.iteration % max(tc.log_every, 1) == 0:
+                    self.log_fn(format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta))
+                    self._log_scalars(last)
+                if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
+                    self.save()
+                if self.frames >= tc.max_frames:
+                    stopped_by = "max_frames"
+                    break
+                if elapsed >= budget_s:
+                    stopped_by = "max_minutes"
+                    break
+        ckpt = self.save()
+        export_path = None
+        if tc.export:
+            from torchloco.deploy.export import export_policy
+
+            export_path = self.run_dir / "export" / "policy.pt"
+            export_policy(self.models.policy, export_path)
+        minutes = (time.time() - t0) / 60.0
+        return {
+            "stage": self.stage,
+            "stopped_by": stopped_by,
+            "frames": self.frames,
+            "iterations": self.iteration,
+            "minutes": minutes,
+            "device": str(self.device),
+            "num_envs": self.batch_envs,
+            "mean_return": last.get("mean_return", math.nan),
+            "episode_length": last.get("episode_length", math.nan),
+            "fall_rate": last.get("fall_rate", math.nan),
+            "steps_per_s": last.get("steps_per_s", math.nan),
+            "vx": last.get("vx", math.nan),
+            "vx_cmd": last.get("vx_cmd", math.nan),
+            "checkpoint": str(ckpt),
+            "export": str(export_path) if export_path else None,
+            "run_dir": str(self.run_dir),
+        }
+
+    def _log_scalars(self, values: dict[str, Any]) -> None:
+        for lg in self._loggers or []:
+            for k, v in values.items():
+                if isinstance(v, (int, float)) and math.isfinite(float(v)):
+                    lg.log_scalar(k, float(v), step=self.frames)
+
+    def close(self) -> None:
+        """Shut the collector and the env down."""
+        try:
+            self.collector.shutdown()
+        finally:
+            if not self.env.is_closed:
+                self.env.close()
+
+
+def run(cfg: Any, env_fns: EnvFns | None = None) -> dict[str, Any]:
+    """Train the stage ``cfg.stage`` (``blind`` or ``lookahead``) and return the summary dict."""
+    trainer = PPOTrainer(cfg, env_fns=env_fns)
+    try:
+        return trainer.train()
+    finally:
+        trainer.close()
