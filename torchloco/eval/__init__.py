@@ -1,0 +1,1 @@
+"""Evaluation: metrics over rollouts (``metrics``); the evaluate recipe drives the env."""
