@@ -429,6 +429,7 @@ class PPOTrainer:
                 t_collect = time.time() - t_iter
                 stats = self.update(batch)
                 self.collector.update_policy_weights_()
+                self.lr_schedule.step_iteration(self.frames / tc.max_frames)
                 self.env_fns.curriculum_update(self.env, self.frames)
                 now = time.time()
                 dt = now - t_iter
