@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -123,7 +124,11 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1) ->
         param = next(policy.parameters(), None)
         device = param.device if param is not None else torch.device("cpu")
         example = torch.zeros(batch, flat.obs_dim, device=device)
-        with torch.no_grad():
+        with torch.no_grad(), warnings.catch_warnings():
+            # shape checks inside the networks are constant for a given layout; torch.jit is deprecated
+            # in favour of torch.export but remains the loadable-from-C++ format the brief asks for
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
+            warnings.simplefilter("ignore", DeprecationWarning)
             traced = torch.jit.trace(flat, example, check_trace=False)
     finally:
         policy.train(was_training)

@@ -280,6 +280,8 @@ class PPOTrainer:
         if self._resume is not None:
             self.load_state_dict(self._resume)
         self.tracker = EpisodeTracker()
+        self.history: list[dict[str, Any]] = []
+        """Per-iteration statistics of this process's iterations (what is logged)."""
         self.collector = Collector(
             self.env,
             self.models.policy,
@@ -451,6 +453,7 @@ class PPOTrainer:
                     **metrics,
                     **stats,
                 }
+                self.history.append(last)
                 if self.iteration % max(tc.log_every, 1) == 0:
                     self.log_fn(format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta))
                     self._log_scalars(last)

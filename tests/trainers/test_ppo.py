@@ -1,0 +1,229 @@
+"""The PPO trainer on the stand-in env: learning, checkpoints and resume, bad checkpoints, export,
+the stage configs, the lookahead stage and the imitation term."""
+
+import math
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from helpers import point_env
+from torchloco import keys
+from torchloco.deploy.export import load_exported
+from torchloco.modules import is_frozen
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.trainers.ppo import EnvFns, PPOTrainer, run
+
+FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
+SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "lookahead_actor_hidden": [32], "critic_hidden": [32]}
+REPO = Path(__file__).resolve().parents[2]
+
+
+def make_cfg(run_dir, iterations=2, num_envs=16, steps=8, stage="blind", **train):
+    return {
+        "stage": stage,
+        "seed": 0,
+        "device": "cpu",
+        "run_dir": str(run_dir),
+        "env": {"num_envs": num_envs, "max_steps": 6},
+        "model": dict(SMALL_MODEL),
+        "algo": {"num_envs": num_envs, "steps_per_env": steps, "epochs": 2, "minibatches": 2, "lr": 1e-3},
+        "train": {"max_frames": num_envs * steps * iterations, "checkpoint_every": 1, "keep_last": 2, "num_workers": 1, "loggers": ["csv"], **train},
+    }
+
+
+def fixed_obs(n=8, seed=123):
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {
+            keys.PROPRIO: torch.randn(n, 42, generator=g),
+            keys.EXTRINSICS: torch.randn(n, 23, generator=g),
+            keys.TERRAIN_NOW: torch.randn(n, 2, generator=g),
+            keys.TERRAIN_AHEAD: torch.randn(n, 2, generator=g),
+        },
+        [n],
+    )
+
+
+def test_ppo_improves_the_return(tmp_path):
+    n, t, its = 64, 20, 30
+    cfg = make_cfg(tmp_path, iterations=its, num_envs=n, steps=t, checkpoint_every=0, loggers=[], export=False)
+    cfg["env"] = {"num_envs": n, "max_steps": 20, "frames_per_level": 10**9}
+    cfg["model"] = {"mu_hidden": [32], "delta_hidden": [8], "actor_hidden": [64, 64], "critic_hidden": [64, 64]}
+    cfg["algo"] = {"num_envs": n, "steps_per_env": t, "epochs": 4, "minibatches": 4, "lr": 3e-3, "gamma": 0.9, "max_grad_norm": 1.0}
+    trainer = PPOTrainer(cfg, env_fns=FNS, log_fn=lambda s: None)
+    try:
+        summary = trainer.train()
+    finally:
+        trainer.close()
+    returns = [h["mean_return"] for h in trainer.history]
+    assert summary["iterations"] == its and summary["frames"] == n * t * its
+    first, last = sum(returns[:3]) / 3, sum(returns[-5:]) / 5
+    assert last > first + 1.0, f"return did not improve: first {first:.2f}, last {last:.2f}"
+    errs = [h["vx_error"] for h in trainer.history]
+    assert sum(errs[-5:]) / 5 < sum(errs[:3]) / 3
+
+
+def test_checkpoint_resume_restores_everything(tmp_path):
+    a = PPOTrainer(make_cfg(tmp_path / "a", iterations=2, export=False), env_fns=FNS, log_fn=lambda s: None)
+    a.train()
+    ckpt = a.save(tmp_path / "a" / "resume_me.pt")
+    raw = ckpt.read_bytes()
+    obs = fixed_obs()
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        sampled_a = a.models.policy(obs.clone())[keys.ACTION]
+    with torch.no_grad():
+        mean_a = a.models.policy(obs.clone())[keys.ACTION]
+    norm_a = a.models.head.module.body.norm.state_dict()
+    a.close()
+
+    b = PPOTrainer(make_cfg(tmp_path / "b", iterations=3, resume=str(ckpt), export=False), env_fns=FNS, log_fn=lambda s: None)
+    assert b.frames == a.frames == 2 * 16 * 8 and b.iteration == 2
+    assert point_env.curriculum_state(b.env) == point_env.curriculum_state(a.env)
+    assert b.lr_schedule.lr == a.lr_schedule.lr
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        sampled_b = b.models.policy(obs.clone())[keys.ACTION]
+    with torch.no_grad():
+        mean_b = b.models.policy(obs.clone())[keys.ACTION]
+    torch.testing.assert_close(mean_b, mean_a, rtol=0, atol=0)
+    torch.testing.assert_close(sampled_b, sampled_a, rtol=0, atol=0)  # same RNG stream
+    for k, v in b.models.head.module.body.norm.state_dict().items():
+        torch.testing.assert_close(v, norm_a[k])
+    sa, sb = a.optimizer.state_dict()["state"], b.optimizer.state_dict()["state"]
+    assert sa.keys() == sb.keys()
+    for i in sa:
+        torch.testing.assert_close(sa[i]["exp_avg"], sb[i]["exp_avg"])
+    summary = b.train()
+    b.close()
+    assert summary["frames"] == 3 * 16 * 8 and summary["iterations"] == 3
+    assert ckpt.read_bytes() == raw  # the source checkpoint is untouched
+
+
+def test_missing_or_corrupted_checkpoint_is_a_clear_error(tmp_path):
+    missing = tmp_path / "nope.pt"
+    with pytest.raises(CheckpointError, match="does not exist"):
+        PPOTrainer(make_cfg(tmp_path / "run1", resume=str(missing)), env_fns=FNS)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"this is not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupted"):
+        PPOTrainer(make_cfg(tmp_path / "run2", resume=str(bad)), env_fns=FNS)
+    assert bad.read_bytes() == b"this is not a checkpoint"
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    with pytest.raises(CheckpointError, match="not a torchloco PPO checkpoint"):
+        PPOTrainer(make_cfg(tmp_path / "run3", resume=str(other)), env_fns=FNS)
+    with pytest.raises(CheckpointError, match="not a file"):
+        load_checkpoint(tmp_path)
+    # nothing was written for any of the failed runs
+    assert not any((tmp_path / r).exists() for r in ("run1", "run2", "run3"))
+    assert missing.exists() is False
+
+
+def test_checkpoints_keep_last_and_logs(tmp_path):
+    tr = PPOTrainer(make_cfg(tmp_path, iterations=4, keep_last=2, export=False), env_fns=FNS, log_fn=lambda s: None)
+    tr.train()
+    tr.close()
+    kept = sorted(p.name for p in (tmp_path / "checkpoints").glob("ckpt_*.pt"))
+    assert kept == ["ckpt_000000000384.pt", "ckpt_000000000512.pt"]
+    assert not list((tmp_path / "checkpoints").glob(".*tmp*"))
+    csv_dir = tmp_path / "logs" / "csv" / "scalars"
+    names = {str(p.relative_to(csv_dir).with_suffix("")) for p in csv_dir.rglob("*.csv")}
+    assert {"mean_return", "fall_rate", "episode_length", "steps_per_s", "vx", "vx_cmd", "train/loss_objective", "train/lr"} <= names
+    assert {"reward_terms/tracking", "reward_terms/lateral"} <= names
+    rows = (csv_dir / "mean_return.csv").read_text().strip().splitlines()
+    assert len(rows) == 4
+
+
+def test_export_matches_the_module(tmp_path):
+    tr = PPOTrainer(make_cfg(tmp_path, iterations=2), env_fns=FNS, log_fn=lambda s: None)
+    summary = tr.train()
+    tr.close()
+    exported = load_exported(summary["export"])
+    obs = fixed_obs(16)
+    assert tr.models.head.module.body.norm.count > 0  # non-trivial normaliser statistics are baked in
+    with torch.no_grad():
+        ref = tr.models.policy(obs.clone())[keys.ACTION]
+        flat = torch.cat([obs[keys.PROPRIO], obs[keys.EXTRINSICS], obs[keys.TERRAIN_NOW]], -1)
+        torch.testing.assert_close(exported(flat), ref)
+    layout = (Path(summary["export"]).with_suffix(".json")).read_text()
+    assert '"obs_dim": 67' in layout
+
+
+def test_stage_configs_compose_and_run(tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+
+    conf = tmp_path / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    (conf / "env").mkdir(exist_ok=True)
+    (conf / "env" / "default.yaml").write_text("num_envs: 16\nmax_steps: 6\n")  # stand-in for the lead's env config
+    over = [
+        "+stage=blind",
+        f"run_dir={tmp_path / 'run'}",
+        "device=auto",
+        "algo.num_envs=8",
+        "algo.steps_per_env=8",
+        "algo.epochs=1",
+        "algo.minibatches=2",
+        "train.max_frames=128",
+        "train.loggers=[csv,tensorboard]",
+        "train.num_workers=1",
+        "train.env_module=helpers.point_env",
+        "model.mu_hidden=[16]",
+        "model.actor_hidden=[16]",
+        "model.critic_hidden=[16]",
+    ]
+    with initialize_config_dir(str(conf), version_base="1.3"):
+        cfg = compose("config", overrides=over)
+        gpu = compose("config", overrides=["+stage=lookahead", "algo=ppo_gpu", "run_dir=x"])
+    assert cfg.algo.gamma == 0.997 and cfg.algo.clip_epsilon == 0.2 and cfg.model.actor_hidden == [16]
+    assert gpu.algo.num_envs == 4096 and gpu.algo.lr_schedule == "adaptive" and gpu.env.num_envs == 4096
+    summary = run(cfg)
+    assert summary["frames"] == 128 and summary["num_envs"] == 8
+    out = capsys.readouterr().out
+    assert "[blind] it 2 |" in out and "steps/s" in out and "fall" in out and "ETA" in out
+    assert list((tmp_path / "run" / "logs" / "tensorboard").rglob("events.*"))
+
+
+def test_lookahead_stage_inherits_frozen_encoders(tmp_path):
+    blind = PPOTrainer(make_cfg(tmp_path / "blind", iterations=1, export=False), env_fns=FNS, log_fn=lambda s: None)
+    blind.train()
+    blind.close()
+    ckpt = blind.checkpoints[-1]
+    with pytest.raises(ValueError, match="train.init_from"):
+        PPOTrainer(make_cfg(tmp_path / "la0", stage="lookahead"), env_fns=FNS)
+    la = PPOTrainer(make_cfg(tmp_path / "la", iterations=2, stage="lookahead", init_from=str(ckpt)), env_fns=FNS, log_fn=lambda s: None)
+    mu_before = {k: v.clone() for k, v in la.models.mu.state_dict().items()}
+    for k, v in blind.models.mu.state_dict().items():
+        torch.testing.assert_close(mu_before[k], v)
+    assert is_frozen(la.models.mu) and is_frozen(la.models.delta)
+    summary = la.train()
+    la.close()
+    for k, v in la.models.mu.state_dict().items():
+        torch.testing.assert_close(v, mu_before[k])
+    exported = load_exported(summary["export"])
+    obs = fixed_obs(4)
+    flat = torch.cat([obs[keys.PROPRIO], obs[keys.EXTRINSICS], obs[keys.TERRAIN_NOW], obs[keys.TERRAIN_AHEAD]], -1)
+    with torch.no_grad():
+        torch.testing.assert_close(exported(flat), la.models.policy(obs.clone())[keys.ACTION])
+    with pytest.raises(CheckpointError, match="stage 'lookahead'"):
+        PPOTrainer(make_cfg(tmp_path / "wrong", resume=str(la.checkpoints[-1])), env_fns=FNS)
+
+
+def test_imitation_term_in_the_trainer(tmp_path):
+    ref = PPOTrainer(make_cfg(tmp_path / "ref", iterations=1, export=False), env_fns=FNS, log_fn=lambda s: None)
+    ref.train()
+    ref.close()
+    cfg = make_cfg(tmp_path / "im", iterations=1, export=False)
+    cfg["env"]["imitation_fraction"] = 0.5
+    cfg["algo"]["imitation"] = {"enabled": True, "reference": str(ref.checkpoints[-1])}
+    tr = PPOTrainer(cfg, env_fns=FNS, log_fn=lambda s: None)
+    tr.train()
+    tr.close()
+    h = tr.history[-1]
+    assert h["train/loss_imitation"] > 0 and 0 < h["train/imitation_fraction"] < 1
+    cfg["algo"]["imitation"] = {"enabled": True, "reference": None}
+    with pytest.raises(ValueError, match="algo.imitation.reference"):
+        PPOTrainer(cfg, env_fns=FNS)
