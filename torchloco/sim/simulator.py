@@ -20,7 +20,7 @@ from torchloco.robots import get_robot
 from torchloco.sim.config import SimConfig
 from torchloco.sim.math import quat_rotate_inverse, quat_to_rpy, yaw_to_quat
 from torchloco.sim.randomization import DomainParams, nominal_domain
-from torchloco.sim.scene import build_scene, box_xform
+from torchloco.sim.scene import build_scene
 from torchloco.sim.terrain import (KIND_INDEX, PARK_Z, HeightMap, TerrainParams, box_layout, fractal_heightfield,
                                    sample_terrain)
 
@@ -351,69 +351,73 @@ class Simulator:
                              "include that kind in terrain.mix at construction")
         self.terrain.assign(ids, params)
         layout = box_layout(params, self.cfg.terrain)
-        changed = False
+        xf = wp.to_torch(self.model.shape_transform)
+        sc = wp.to_torch(self.model.shape_scale)
         if self.scene.box_shapes.shape[1] > 0:
-            shapes = self.scene.box_shapes[ids].flatten().numpy()
-            xf = self.model.shape_transform.numpy()
-            sc = self.model.shape_scale.numpy()
-            half = layout.half.reshape(-1, 3).numpy()
-            centers, pitches = layout.center.reshape(-1, 3), layout.pitch.flatten()
-            for s, c, p, h in zip(shapes, centers, pitches, half):
-                t = box_xform(c, float(p))
-                xf[s] = np.array([t.p[0], t.p[1], t.p[2], t.q[0], t.q[1], t.q[2], t.q[3]])
-                sc[s] = h
-            self.model.shape_transform.assign(xf)
-            self.model.shape_scale.assign(sc)
-            changed = True
+            shapes = self.scene.box_shapes[ids].flatten().to(xf.device)
+            half_angle = 0.5 * layout.pitch.flatten()
+            quat = torch.stack([torch.zeros_like(half_angle), torch.sin(half_angle), torch.zeros_like(half_angle),
+                                torch.cos(half_angle)], dim=-1)
+            xf[shapes] = torch.cat([layout.center.reshape(-1, 3), quat], dim=-1).to(xf.device, xf.dtype)
+            sc[shapes] = layout.half.reshape(-1, 3).to(sc.device, sc.dtype)
         origin = None
         if self.hfield is not None:
             origin = self._hfield_origin(params)
-            xf = self.model.shape_transform.numpy()
-            for s, o in zip(self.scene.hfield_shapes[ids].numpy(), origin):
-                xf[s, 0:3] = o.numpy()
-            self.model.shape_transform.assign(xf)
-            changed = True
-        if changed:
-            self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
+            xf[self.scene.hfield_shapes[ids].to(xf.device), 0:3] = origin.to(xf.device, xf.dtype)
+        self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
         self.heights.update_worlds(ids, layout, origin)
 
-    def apply_domain(self, world_ids, params: DomainParams) -> None:
-        """Set friction, trunk payload and COM, motor strength and PD gains of some worlds."""
+    def apply_domain(self, world_ids, params: DomainParams, inertial: bool = True) -> None:
+        """Set friction, motor strength and PD gains of some worlds, and (``inertial``) trunk payload and COM.
+
+        Changing masses makes MuJoCo Warp recompute constants for every world (about 90 ms at 256
+        worlds on one core), so callers that randomise often batch the inertial part
+        (:meth:`apply_inertial`) while friction and gains apply at once (about 1 ms).
+        """
         ids = _as_ids(world_ids, self.num_worlds)
         if params.kp.shape != (len(ids), self.num_joints):
             raise ValueError(f"domain params for kp have shape {tuple(params.kp.shape)}; "
                              f"expected ({len(ids)}, {self.num_joints})")
-        self.domain.assign(ids, params)
+        if len(ids) == 0:
+            return
+        for name in ("friction", "motor_strength", "kp", "kd"):
+            getattr(self.domain, name)[ids] = getattr(params, name).to(torch.float32)
         dev_ids = ids.to(self.device)
         self.kp[dev_ids] = params.kp.to(self.device, torch.float32)
         self.kd[dev_ids] = params.kd.to(self.device, torch.float32)
         self.motor_strength[dev_ids] = params.motor_strength.to(self.device, torch.float32)
-        idx = self.idx
-        mu = self.model.shape_material_mu.numpy()
-        robot_shape_start = self.scene.robot_shape_start
-        for w, f in zip(ids.tolist(), params.friction.tolist()):
-            for s in idx.foot_shapes:
-                mu[robot_shape_start[w] + s] = f
-        self.model.shape_material_mu.assign(mu)
-        mass = self._base_mass.copy()
-        inertia = self._base_inertia.copy()
-        com = self._base_com.copy()
-        cur_mass = self.model.body_mass.numpy()
-        cur_inertia = self.model.body_inertia.numpy()
-        cur_com = self.model.body_com.numpy()
-        B = idx.bodies_per_world
-        for w, p, c in zip(ids.tolist(), params.payload.tolist(), params.com_offset.tolist()):
-            b = w * B + idx.trunk_body
-            scale = (mass[b] + p) / mass[b]
-            cur_mass[b] = mass[b] + p
-            cur_inertia[b] = inertia[b] * scale
-            cur_com[b] = com[b] + np.asarray(c, dtype=np.float32)
-        self.model.body_mass.assign(cur_mass)
-        self.model.body_inv_mass.assign(np.where(cur_mass > 0, 1.0 / np.maximum(cur_mass, 1e-9), 0.0).astype(np.float32))
-        self.model.body_inertia.assign(cur_inertia)
-        self.model.body_inv_inertia.assign(np.linalg.inv(cur_inertia).astype(np.float32))
-        self.model.body_com.assign(cur_com)
-        self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES | newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
+        mu = wp.to_torch(self.model.shape_material_mu)
+        starts = torch.as_tensor(self.scene.robot_shape_start)[ids]
+        feet = torch.as_tensor(self.idx.foot_shapes)
+        shape_ids = (starts[:, None] + feet[None, :]).flatten().to(mu.device)
+        mu[shape_ids] = params.friction.to(mu.device, mu.dtype).repeat_interleave(len(feet))
+        self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
+        if inertial:
+            self.apply_inertial(ids, params.payload, params.com_offset)
+
+    def apply_inertial(self, world_ids, payload: torch.Tensor, com_offset: torch.Tensor) -> None:
+        """Trunk payload [kg] (inertia scaled with the mass) and COM offset [m] of some worlds."""
+        ids = _as_ids(world_ids, self.num_worlds)
+        if len(ids) == 0:
+            return
+        self.domain.payload[ids] = payload.to(torch.float32)
+        self.domain.com_offset[ids] = com_offset.to(torch.float32)
+        bodies = ids * self.idx.bodies_per_world + self.idx.trunk_body
+        base_mass = torch.as_tensor(self._base_mass)[bodies]
+        mass = base_mass + payload.to(torch.float32)
+        if (mass <= 0).any():
+            raise ValueError(f"payload {payload.tolist()} makes a trunk mass <= 0 (bare trunk {float(base_mass[0]):.3f} kg)")
+        inertia = torch.as_tensor(self._base_inertia)[bodies] * (mass / base_mass)[:, None, None]
+        com = torch.as_tensor(self._base_com)[bodies] + com_offset.to(torch.float32)
+        views = {name: wp.to_torch(getattr(self.model, name)) for name in
+                 ("body_mass", "body_inv_mass", "body_inertia", "body_inv_inertia", "body_com")}
+        dev_bodies = bodies.to(views["body_mass"].device)
+        views["body_mass"][dev_bodies] = mass.to(views["body_mass"].device)
+        views["body_inv_mass"][dev_bodies] = (1.0 / mass).to(views["body_mass"].device)
+        views["body_inertia"][dev_bodies] = inertia.to(views["body_mass"].device)
+        views["body_inv_inertia"][dev_bodies] = torch.linalg.inv(inertia).to(views["body_mass"].device)
+        views["body_com"][dev_bodies] = com.to(views["body_mass"].device)
+        self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
 
     def trunk_mass(self) -> torch.Tensor:
         m = self.model.body_mass.numpy().reshape(self.num_worlds, -1)[:, self.idx.trunk_body]

@@ -1,0 +1,182 @@
+"""Configuration of :class:`~torchloco.envs.locomotion.LocomotionEnv`: dataclasses, buildable from Hydra."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig, from_mapping
+from torchloco.sim.randomization import RandomizationConfig
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ValueError(msg)
+
+
+@dataclass
+class CommandConfig:
+    """Velocity commands (released ranges by default; ``CommandConfig.paper()`` for the paper's)."""
+
+    slow_prob: float = 0.2
+    """Probability of a slow command (the released code's standing / pushing phase)."""
+    slow_vx: tuple[float, float] = (0.0, 0.15)  # [m/s]
+    vx: tuple[float, float] = (0.35, 0.55)  # [m/s]
+    wz: tuple[float, float] = (-0.4, 0.4)  # [rad/s]
+    stairs_vx: tuple[float, float] = (0.4, 0.5)  # [m/s]
+    stairs_wz: tuple[float, float] = (-0.2, 0.2)  # [rad/s]
+    resample_every: int = 300
+    """Commands are resampled every ``resample_every + U(0, resample_jitter)`` control steps."""
+    resample_jitter: int = 50
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.slow_prob <= 1, f"commands.slow_prob = {self.slow_prob}; expected a probability in [0, 1]")
+        for name in ("slow_vx", "vx", "wz", "stairs_vx", "stairs_wz"):
+            lo, hi = (float(v) for v in getattr(self, name))
+            _check(lo <= hi, f"commands.{name} = {(lo, hi)}; expected low <= high")
+            setattr(self, name, (lo, hi))
+        _check(self.resample_every >= 1 and self.resample_jitter >= 0,
+               f"commands.resample_every = {self.resample_every}, resample_jitter = {self.resample_jitter}; expected >= 1, >= 0")
+
+    @classmethod
+    def paper(cls) -> "CommandConfig":
+        return cls(slow_prob=0.0, vx=(0.0, 0.5), wz=(-0.4, 0.4), stairs_vx=(0.0, 0.5), stairs_wz=(-0.4, 0.4))
+
+
+@dataclass
+class TerminationConfig:
+    """Early termination (released rules); thresholds per terrain family."""
+
+    body_contact: bool = True
+    """Any contact of a link that is not a foot."""
+    max_roll: float = 0.6  # [rad]
+    max_pitch_flat: float = 0.2  # [rad]
+    max_pitch_stairs: float = 0.8  # [rad]
+    min_height_flat: float = 0.24  # [m] trunk above terrain
+    min_height_stairs: float = 0.10  # [m]
+    max_yaw_stairs: float = 0.5  # [rad]
+
+
+@dataclass
+class CurriculumConfig:
+    """Terrain as a function of collected steps: flat first, then stairs rising level by level."""
+
+    enabled: bool = False
+    flat_steps: int = 20_000_000
+    """Steps of flat-only terrain (the paper: 500 M)."""
+    level_steps: int = 5_000_000
+    """Steps per stair-height level (the paper: 100 M)."""
+    levels: tuple[float, ...] = (0.10, 0.13, 0.16, 0.19, 0.21, 0.23)
+    """Highest riser [m] at each level (released: 0.10, 0.13, ..., 0.23)."""
+    min_height: float = 0.10
+    flat_fraction: float = 0.1
+    """Flat worlds kept once stairs begin (against forgetting)."""
+
+    def __post_init__(self) -> None:
+        _check(self.flat_steps >= 0 and self.level_steps >= 1,
+               f"curriculum.flat_steps = {self.flat_steps}, level_steps = {self.level_steps}; expected >= 0 and >= 1")
+        self.levels = tuple(float(v) for v in self.levels)
+        _check(len(self.levels) >= 1 and all(v >= self.min_height for v in self.levels),
+               f"curriculum.levels = {self.levels}; expected heights >= min_height = {self.min_height}")
+        _check(0 <= self.flat_fraction <= 1, f"curriculum.flat_fraction = {self.flat_fraction}; expected in [0, 1]")
+
+
+@dataclass
+class EnvConfig:
+    """Everything that defines the task. ``EnvConfig.from_mapping(hydra_cfg.env)`` builds it from Hydra."""
+
+    num_envs: int = 64
+    device: str = "cpu"
+    seed: int = 0
+    robot: Any = "a1"
+    physics_dt: float = 0.005
+    substeps: int = 2
+    episode_length: int = 1200
+    """Control steps before truncation."""
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    rewards: str = "released"
+    """Reward preset: ``released`` or ``paper``."""
+    reward_scales: dict[str, float] = field(default_factory=dict)
+    """Per-term overrides of the preset's scales (0 disables a term)."""
+    reward_total_scale: float = 0.01
+    """The released code divides the total by 100."""
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    randomize_every: int = 50
+    """Randomisation is resampled every ``randomize_every + U(0, 10)`` steps (and at reset)."""
+    action_scale: float = 0.3
+    """Joint-target offset [rad] per unit action."""
+    action_clip: float = 1.0
+    action_delay: int = 2
+    """Control steps between an action and its effect (released: 2)."""
+    push_force: tuple[float, float] = (400.0, 900.0)
+    """[N] applied for one control step to slow-commanded robots (0, 0 disables)."""
+    push_every: int = 300
+    lookahead: float = 0.15
+    """Distance [m] ahead of the front feet for ``h_{t+dt}``."""
+    lookahead_sweep: tuple[float, ...] = ()
+    """Extra distances [m] for ``h_ahead_sweep`` (e.g. 0, 0.05, 0.15, 0.25, 0.35 for Table I)."""
+    terrain_dead_band: float = 0.08
+    """Height differences below this [m] are zeroed in ``h_t`` / ``h_{t+dt}``."""
+    velocity_filter: float = 0.1
+    """Smoothing factor of the filtered base velocity in ``e_t``."""
+    camera: CameraConfig | None = None
+    camera_rate: float = 15.0
+    """Frames per second [Hz]."""
+    contact_sensors: bool = True
+    njmax: int = 64
+    nconmax: int = 24
+
+    def __post_init__(self) -> None:
+        nested = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
+                  "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}
+        for key, sub in nested.items():
+            value = getattr(self, key)
+            if isinstance(value, Mapping) or (value is not None and not isinstance(value, sub)
+                                               and hasattr(value, "keys")):
+                setattr(self, key, from_mapping(sub, value))
+        _check(isinstance(self.num_envs, int) and self.num_envs >= 1, f"num_envs = {self.num_envs!r}; expected an integer >= 1")
+        _check(self.episode_length >= 2, f"episode_length = {self.episode_length}; expected >= 2")
+        _check(self.rewards in ("released", "paper"), f"rewards = {self.rewards!r}; expected 'released' or 'paper'")
+        _check(self.action_scale > 0 and self.action_clip > 0,
+               f"action_scale = {self.action_scale}, action_clip = {self.action_clip}; expected > 0")
+        _check(isinstance(self.action_delay, int) and 0 <= self.action_delay <= 10,
+               f"action_delay = {self.action_delay!r}; expected an integer in [0, 10]")
+        _check(self.lookahead >= 0.05, f"lookahead = {self.lookahead}; expected >= 0.05 [m] (the point 5 cm behind must lie ahead)")
+        self.lookahead_sweep = tuple(float(v) for v in self.lookahead_sweep)
+        _check(all(v >= 0.05 for v in self.lookahead_sweep), f"lookahead_sweep = {self.lookahead_sweep}; expected >= 0.05 [m]")
+        _check(self.randomize_every >= 1, f"randomize_every = {self.randomize_every}; expected >= 1")
+        _check(0 < self.velocity_filter <= 1, f"velocity_filter = {self.velocity_filter}; expected in (0, 1]")
+        _check(self.camera_rate > 0, f"camera_rate = {self.camera_rate}; expected > 0 [Hz]")
+        self.push_force = tuple(float(v) for v in self.push_force)
+
+    def sim_config(self) -> SimConfig:
+        return SimConfig(num_worlds=self.num_envs, device=self.device, robot=self.robot, physics_dt=self.physics_dt,
+                         substeps=self.substeps, terrain=self.terrain, camera=self.camera,
+                         contact_sensors=self.contact_sensors, njmax=self.njmax, nconmax=self.nconmax, seed=self.seed)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any] | "EnvConfig") -> "EnvConfig":
+        if isinstance(values, cls):
+            return values
+        try:
+            from omegaconf import DictConfig, OmegaConf
+
+            if isinstance(values, DictConfig):
+                values = OmegaConf.to_container(values, resolve=True)
+        except ImportError:  # pragma: no cover
+            pass
+        values = dict(values)
+        nested = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
+                  "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}
+        for key, sub in nested.items():
+            if key in values and values[key] is not None and not isinstance(values[key], sub):
+                if key == "commands" and values[key] == "paper":
+                    values[key] = CommandConfig.paper()
+                elif key == "randomization" and values[key] == "rma":
+                    values[key] = RandomizationConfig.rma()
+                else:
+                    values[key] = from_mapping(sub, values[key])
+        return from_mapping(cls, values)

@@ -1,0 +1,395 @@
+"""``LocomotionEnv``: the CMS task as a batched TorchRL environment on the Newton simulation core.
+
+One env holds ``num_envs`` robots (batch size ``[N]``) on the simulator's device. It never resets
+robots by itself: TorchRL's ``"_reset"`` mask does, so GAE bootstraps from the real next observation
+on truncated steps.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from torchloco import keys
+from torchloco.envs.commands import next_resample, sample_commands
+from torchloco.envs.config import EnvConfig
+from torchloco.envs.curriculum import Curriculum
+from torchloco.envs.observations import (EXTRINSICS_DIM, PROPRIO_DIM, extrinsics, lookahead_points, proprioception,
+                                         terrain_ahead, terrain_now)
+from torchloco.envs.rewards import RewardContext, RewardFunction
+from torchloco.sim.config import TERRAIN_KINDS
+from torchloco.sim.randomization import sample_domain
+from torchloco.sim.terrain import KIND_INDEX, sample_terrain
+
+log = logging.getLogger(__name__)
+STAIR_KINDS = torch.tensor([KIND_INDEX[k] for k in ("stairs_up", "stairs_down", "incline_up", "incline_down")])
+INERTIAL_EVERY = 100  # control steps between batched mass / COM updates (they cost ~90 ms per call)
+
+
+class LocomotionEnv(EnvBase):
+    """Blind or visual quadruped locomotion with privileged observations for the teacher.
+
+    Build from Python with ``LocomotionEnv(EnvConfig(num_envs=256))`` or from Hydra through
+    :func:`torchloco.envs.make.make_env`. All keys are named in :mod:`torchloco.keys`.
+    """
+
+    batch_locked = True
+
+    def __init__(self, cfg: EnvConfig | dict | None = None, **overrides):
+        if cfg is None:
+            cfg = EnvConfig(**overrides)
+        elif not isinstance(cfg, EnvConfig):
+            cfg = EnvConfig.from_mapping({**dict(cfg), **overrides})
+        from torchloco.sim.simulator import Simulator  # Newton is imported only when an env is built
+
+        self.cfg = cfg
+        n = cfg.num_envs
+        super().__init__(device=torch.device(cfg.device), batch_size=torch.Size([n]))
+        self.curriculum = Curriculum(cfg.curriculum, cfg.terrain.mix)
+        self._generator = torch.Generator().manual_seed(cfg.seed)
+        terrain = sample_terrain(cfg.terrain, n, self._generator, kinds=self._curriculum_kinds(n),
+                                 height_range=self.curriculum.height_range(cfg.terrain.step_height))
+        self.sim = Simulator(cfg.sim_config(), terrain=terrain)
+        self.reward_fn = RewardFunction(cfg.rewards, cfg.reward_scales, cfg.reward_total_scale)
+        self.num_joints = J = self.sim.num_joints
+        if J != 12:
+            raise ValueError(f"robot {self.sim.spec.name!r} has {J} actuated joints; the CMS layouts expect 12")
+        dev = self.device
+        self._state = {
+            "command": torch.zeros(n, 4, device=dev),
+            "prev_action": torch.zeros(n, J, device=dev),
+            "action_queue": torch.zeros(cfg.action_delay + 1, n, J, device=dev),
+            "prev_joint_q": self.sim.default_joint_q.repeat(n, 1),
+            "filtered_vel": torch.zeros(n, 3, device=dev),
+            "odometry": torch.zeros(n, 1, device=dev),
+            "step": torch.zeros(n, dtype=torch.long, device=dev),
+            "cmd_timer": torch.zeros(n, dtype=torch.long, device=dev),
+            "rand_timer": torch.zeros(n, dtype=torch.long, device=dev),
+            "push_timer": torch.full((n,), cfg.push_every, dtype=torch.long, device=dev),
+            "episode_id": torch.arange(n, dtype=torch.long, device=dev),
+            "episode_return": torch.zeros(n, 1, device=dev),
+            "frame_clock": torch.full((n,), -1, dtype=torch.long, device=dev),
+        }
+        self._next_episode_id = n
+        self._terrain_stale = torch.zeros(n, dtype=torch.bool)
+        self._inertial_pending = torch.zeros(n, dtype=torch.bool)
+        self._pending_domain = None
+        self._frames: dict[str, torch.Tensor] = {}
+        self._make_specs()
+
+    # ------------------------------------------------------------------------------------------
+    # specs
+    # ------------------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        n, J, dev = self.cfg.num_envs, self.num_joints, self.device
+        B = (n,)
+
+        def unb(*shape, dtype=torch.float32):
+            return Unbounded(shape=(*B, *shape), device=dev, dtype=dtype)
+
+        obs = {
+            keys.PROPRIO: unb(PROPRIO_DIM),
+            keys.COMMAND: unb(4),
+            keys.PRIV: Composite(
+                extrinsics=unb(EXTRINSICS_DIM), h_t=unb(2), h_ahead=unb(2),
+                **({"h_ahead_sweep": unb(len(self.cfg.lookahead_sweep), 2)} if self.cfg.lookahead_sweep else {}),
+                shape=B, device=dev),
+            keys.SENSORS: Composite(
+                roll_pitch=unb(2), base_lin_vel=unb(3), base_ang_vel=unb(3), base_pos=unb(3), odometry=unb(1),
+                joint_torque=unb(J), foot_contact=Binary(n=4, shape=(*B, 4), device=dev, dtype=torch.bool),
+                time=unb(1), episode_id=unb(1, dtype=torch.int64), terrain_height=unb(1),
+                shape=B, device=dev),
+            keys.LOG: Composite(
+                reward_terms=Composite({name: unb(1) for name in self.reward_fn.names}, shape=B, device=dev),
+                exploded=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+                episode_return=unb(1), episode_length=unb(1, dtype=torch.int64), terrain_kind=unb(1, dtype=torch.int64),
+                shape=B, device=dev),
+        }
+        if self.cfg.camera is not None:
+            h, w = self.cfg.camera.height, self.cfg.camera.width
+            obs[keys.CAMERA] = Composite(
+                gray=Bounded(0, 255, shape=(*B, h, w), dtype=torch.uint8, device=dev),
+                depth=unb(h, w),
+                is_new=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+                shape=B, device=dev)
+        self.observation_spec = Composite(obs, shape=B, device=dev)
+        self.action_spec = Bounded(-self.cfg.action_clip, self.cfg.action_clip, shape=(*B, J), device=dev)
+        self.reward_spec = Unbounded(shape=(*B, 1), device=dev)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+            terminated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+            truncated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+            shape=B, device=dev)
+
+    # ------------------------------------------------------------------------------------------
+    # curriculum
+    # ------------------------------------------------------------------------------------------
+    def _curriculum_kinds(self, n: int) -> list[str]:
+        from torchloco.sim.terrain import split_mix
+
+        kinds = split_mix(self.curriculum.mix(), n)
+        perm = torch.randperm(n, generator=self._generator).tolist()
+        return [kinds[i] for i in perm]
+
+    def curriculum_update(self, frames: int) -> bool:
+        """Tell the env how many steps have been collected in all; worlds get new terrain as they reset."""
+        changed = self.curriculum.update(frames)
+        if changed:
+            self._terrain_stale[:] = True
+            log.info("curriculum level %d: mix %s, risers %s", self.curriculum.level, self.curriculum.mix(),
+                     self.curriculum.height_range(self.cfg.terrain.step_height))
+        return changed
+
+    def curriculum_state(self) -> dict:
+        return self.curriculum.state_dict()
+
+    def load_curriculum_state(self, state: dict) -> None:
+        old = self.curriculum.level
+        self.curriculum.load_state_dict(state)
+        if self.curriculum.level != old:
+            self._terrain_stale[:] = True
+
+    def terrain_kinds(self) -> list[str]:
+        return self.sim.terrain.kind_names()
+
+    # ------------------------------------------------------------------------------------------
+    # reset
+    # ------------------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is not None:
+            self._generator.manual_seed(int(seed))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        n = self.cfg.num_envs
+        if tensordict is not None and keys.RESET in tensordict.keys():
+            mask = tensordict.get(keys.RESET).reshape(n).to("cpu", torch.bool)
+        else:
+            mask = torch.ones(n, dtype=torch.bool)
+        ids = mask.nonzero().flatten()
+        if len(ids):
+            self._reset_worlds(ids)
+        return self._observe(torch.zeros(n, dtype=torch.bool, device=self.device), reset=True)
+
+    def _reset_worlds(self, ids: torch.Tensor) -> None:
+        cfg, st, g = self.cfg, self._state, self._generator
+        stale = ids[self._terrain_stale[ids]]
+        if len(stale):
+            kinds = self._curriculum_kinds(len(stale))
+            params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds,
+                                    height_range=self.curriculum.height_range(cfg.terrain.step_height))
+            self.sim.set_terrain(stale, params)
+            self._terrain_stale[stale] = False
+        self._randomize(ids, inertial_now=False)
+        self.sim.reset(ids)
+        dev_ids = ids.to(self.device)
+        on_stairs = self._on_stairs()[dev_ids]
+        st["command"][dev_ids] = sample_commands(cfg.commands, on_stairs, g)
+        st["cmd_timer"][dev_ids] = next_resample(cfg.commands, len(ids), g, self.device)
+        st["rand_timer"][dev_ids] = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g).to(self.device)
+        st["push_timer"][dev_ids] = cfg.push_every
+        for name in ("prev_action", "filtered_vel", "odometry", "step", "episode_return"):
+            st[name][dev_ids] = 0
+        st["action_queue"][:, dev_ids] = 0
+        st["prev_joint_q"][dev_ids] = self.sim.default_joint_q
+        st["frame_clock"][dev_ids] = -1
+        st["episode_id"][dev_ids] = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
+        self._next_episode_id += len(ids)
+
+    def _randomize(self, ids: torch.Tensor, inertial_now: bool) -> None:
+        """Draw new physics for worlds ``ids``; friction and gains apply now, masses in batches."""
+        params = sample_domain(self.cfg.randomization, len(ids), self.num_joints, self._generator,
+                               self.sim.spec.kp, self.sim.spec.kd)
+        self.sim.apply_domain(ids, params, inertial=False)
+        if self._pending_domain is None:
+            self._pending_domain = (torch.zeros(self.cfg.num_envs), torch.zeros(self.cfg.num_envs, 3))
+        self._pending_domain[0][ids] = params.payload
+        self._pending_domain[1][ids] = params.com_offset
+        self._inertial_pending[ids] = True
+        if inertial_now or not self.sim.domain.payload.any() and self._inertial_pending.all():
+            self._flush_inertial()
+
+    def _flush_inertial(self) -> None:
+        ids = self._inertial_pending.nonzero().flatten()
+        if len(ids) and self.cfg.randomization.enabled:
+            self.sim.apply_inertial(ids, self._pending_domain[0][ids], self._pending_domain[1][ids])
+        self._inertial_pending[:] = False
+
+    def _on_stairs(self) -> torch.Tensor:
+        return torch.isin(self.sim.terrain.kind, STAIR_KINDS).to(self.device)
+
+    # ------------------------------------------------------------------------------------------
+    # step
+    # ------------------------------------------------------------------------------------------
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        cfg, st, sim = self.cfg, self._state, self.sim
+        action = tensordict.get(keys.ACTION).to(self.device)
+        action = torch.nan_to_num(action).clamp(-cfg.action_clip, cfg.action_clip)
+        queue = st["action_queue"]
+        queue[:-1] = queue[1:].clone()
+        queue[-1] = action
+        applied = queue[0]  # the action from `action_delay` steps ago
+        st["prev_joint_q"] = sim.joint_q.clone()
+        self._maybe_push()
+        sim.step(sim.default_joint_q + cfg.action_scale * applied)
+        st["step"] += 1
+        exploded = sim.exploded()
+        if exploded.any():
+            log.warning("worlds %s exploded (non-finite or too fast): terminated", exploded.nonzero().flatten().tolist()[:16])
+        st["prev_action"] = action
+        vel = torch.cat([sim.base_lin_vel_b[:, :2], sim.base_ang_vel_b[:, 2:3]], -1)
+        vel = torch.nan_to_num(vel)
+        st["filtered_vel"] += cfg.velocity_filter * (vel - st["filtered_vel"])
+        yaw = sim.rpy[:, 2]
+        heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1)
+        st["odometry"] += torch.nan_to_num((sim.base_lin_vel_w[:, :2] * heading).sum(-1, keepdim=True)) * sim.control_dt
+        td = self._observe(exploded)
+        self._schedule()
+        return td
+
+    def _maybe_push(self) -> None:
+        st, cfg = self._state, self.cfg
+        st["push_timer"] -= 1
+        lo, hi = cfg.push_force
+        due = (st["push_timer"] <= 0) & (st["command"][:, 0] < 0.15)
+        st["push_timer"][st["push_timer"] <= 0] = cfg.push_every
+        if hi <= 0 or not due.any():
+            return
+        ids = due.nonzero().flatten()
+        g = self._generator
+        force = lo + (hi - lo) * torch.rand(len(ids), generator=g)
+        angle = 2 * torch.pi * torch.rand(len(ids), generator=g)
+        mass = self.sim.trunk_mass().to(self.device)[ids] + 7.7  # trunk plus legs [kg]
+        dv = (force * self.sim.control_dt).to(self.device) / mass  # impulse of one control step
+        kick = torch.stack([torch.cos(angle).to(self.device) * dv, torch.sin(angle).to(self.device) * dv], -1)
+        self.sim.base_lin_vel_w[ids, :2] += kick
+
+    def _schedule(self) -> None:
+        """Command resampling, periodic randomisation, batched inertial updates."""
+        st, cfg, g = self._state, self.cfg, self._generator
+        st["cmd_timer"] -= 1
+        due = st["cmd_timer"] <= 0
+        if due.any():
+            ids = due.nonzero().flatten()
+            st["command"][ids] = sample_commands(cfg.commands, self._on_stairs()[ids], g)
+            st["cmd_timer"][ids] = next_resample(cfg.commands, len(ids), g, self.device)
+        st["rand_timer"] -= 1
+        due = st["rand_timer"] <= 0
+        if due.any() and cfg.randomization.enabled:
+            ids = due.nonzero().flatten()
+            self._randomize(ids.cpu(), inertial_now=False)
+            st["rand_timer"][ids] = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g).to(self.device)
+        if int(st["step"].max()) % INERTIAL_EVERY == 0 and self._inertial_pending.any():
+            self._flush_inertial()
+
+    # ------------------------------------------------------------------------------------------
+    # observations, rewards, terminations
+    # ------------------------------------------------------------------------------------------
+    def _observe(self, exploded: torch.Tensor, reset: bool = False) -> TensorDictBase:
+        cfg, st, sim = self.cfg, self._state, self.sim
+        n, dev = cfg.num_envs, self.device
+        rpy = torch.nan_to_num(sim.rpy)
+        q = torch.nan_to_num(sim.joint_q)
+        qd = torch.nan_to_num(sim.joint_qd)
+        lin_vel = torch.nan_to_num(sim.base_lin_vel_b)
+        ang_vel = torch.nan_to_num(sim.base_ang_vel_b)
+        base_pos = torch.nan_to_num(sim.base_pos)
+        foot_pos = torch.nan_to_num(sim.foot_pos)
+        contact = sim.foot_contact if cfg.contact_sensors else torch.zeros(n, 4, dtype=torch.bool, device=dev)
+
+        # One batched height query: trunk (1), feet (4), lookahead points (2 feet x 2 points per distance).
+        distances = (cfg.lookahead, *cfg.lookahead_sweep)
+        pts = [base_pos[:, None, :2], foot_pos[..., :2]]
+        pts += [lookahead_points(foot_pos[..., :2], rpy[:, 2], d).reshape(n, 4, 2) for d in distances]
+        heights = sim.height(sim.all_worlds[:, None], torch.cat(pts, 1))
+        ground = heights[:, 0:1]
+        foot_ground = heights[:, 1:5]
+        ahead = [terrain_ahead(heights[:, 5 + 4 * i: 9 + 4 * i].reshape(n, 2, 2), cfg.terrain_dead_band)
+                 for i in range(len(distances))]
+
+        dom = sim.domain
+        ext = extrinsics(contact, dom.payload.to(dev), dom.com_offset[:, :2].to(dev), dom.motor_strength.to(dev),
+                         dom.friction.to(dev), st["filtered_vel"])
+        proprio = proprioception(rpy[:, :2], q - sim.default_joint_q, qd, st["prev_action"], st["command"])
+
+        on_stairs = self._on_stairs()
+        kind = sim.terrain.kind.to(dev)
+        downstairs = kind == KIND_INDEX["stairs_down"]
+        ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
+                            prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
+                            torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel), foot_contact=contact,
+                            on_stairs=on_stairs, downstairs=downstairs)
+        reward, terms = self.reward_fn(ctx)
+        terminated = self._terminated(rpy, base_pos[:, 2] - ground[:, 0], on_stairs) | exploded
+        reward = torch.where(exploded, torch.zeros_like(reward), reward)
+        if reset:
+            reward = torch.zeros_like(reward)
+            terminated = torch.zeros_like(terminated)
+        truncated = (st["step"] >= cfg.episode_length) & ~terminated
+        st["episode_return"] += reward[:, None]
+
+        out = {
+            keys.PROPRIO: proprio,
+            keys.COMMAND: st["command"].clone(),
+            keys.EXTRINSICS: ext,
+            keys.TERRAIN_NOW: terrain_now(foot_ground, cfg.terrain_dead_band),
+            keys.TERRAIN_AHEAD: ahead[0],
+            keys.ROLL_PITCH: rpy[:, :2],
+            keys.BASE_LIN_VEL: lin_vel,
+            keys.BASE_ANG_VEL: ang_vel,
+            keys.BASE_POS: base_pos,
+            keys.ODOMETRY: st["odometry"].clone(),
+            keys.JOINT_TORQUE: sim.joint_torque.clone(),
+            keys.FOOT_CONTACT: contact,
+            keys.TIME: (st["step"].float() * sim.control_dt)[:, None],
+            keys.EPISODE_ID: st["episode_id"][:, None].clone(),
+            keys.TERRAIN_HEIGHT: ground,
+            keys.EXPLODED: exploded[:, None],
+            (keys.LOG, "episode_return"): st["episode_return"].clone(),
+            (keys.LOG, "episode_length"): st["step"][:, None].clone(),
+            (keys.LOG, "terrain_kind"): kind[:, None],
+        }
+        if cfg.lookahead_sweep:
+            out[keys.TERRAIN_AHEAD_SWEEP] = torch.stack(ahead[1:], 1)
+        for name, value in terms.items():
+            out[(*keys.REWARD_TERMS, name)] = value[:, None]
+        if cfg.camera is not None:
+            out.update(self._camera_frames())
+        td = TensorDict({}, batch_size=self.batch_size, device=dev)
+        for k, v in out.items():
+            td.set(k, v)
+        if not reset:
+            td.set(keys.REWARD, reward[:, None])
+        td.set(keys.TERMINATED, terminated[:, None])
+        td.set(keys.TRUNCATED, truncated[:, None])
+        td.set(keys.DONE, (terminated | truncated)[:, None])
+        return td
+
+    def _terminated(self, rpy: torch.Tensor, height: torch.Tensor, on_stairs: torch.Tensor) -> torch.Tensor:
+        t = self.cfg.terminations
+        roll, pitch, yaw = rpy.unbind(-1)
+        max_pitch = torch.where(on_stairs, t.max_pitch_stairs, t.max_pitch_flat)
+        min_height = torch.where(on_stairs, t.min_height_stairs, t.min_height_flat)
+        done = (roll.abs() > t.max_roll) | (pitch.abs() > max_pitch) | (height < min_height)
+        done |= on_stairs & (yaw.abs() > t.max_yaw_stairs)
+        if t.body_contact and self.cfg.contact_sensors:
+            done |= self.sim.body_contact
+        return done
+
+    def _camera_frames(self) -> dict:
+        """Frames refresh at ``camera_rate``: re-render only when some world's camera clock ticks."""
+        st = self._state
+        clock = (st["step"].float() * self.sim.control_dt * self.cfg.camera_rate).floor().long()
+        is_new = clock != st["frame_clock"]
+        if is_new.any() or not self._frames:
+            frames = self.sim.camera.render()
+            if not self._frames:
+                self._frames = {k: v.to(self.device).clone() for k, v in frames.items()}
+            for k, v in frames.items():
+                self._frames[k][is_new] = v.to(self.device)[is_new]
+            st["frame_clock"] = torch.where(is_new, clock, st["frame_clock"])
+        return {keys.CAMERA_GRAY: self._frames["gray"].clone(), keys.CAMERA_DEPTH: self._frames["depth"].clone(),
+                keys.CAMERA_IS_NEW: is_new[:, None]}

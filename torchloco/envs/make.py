@@ -1,0 +1,103 @@
+"""``make_env(cfg)``: the env with its transforms, in one process or one batched env per worker process.
+
+Warp runs CPU kernels on one thread, so ``num_workers > 1`` runs one :class:`LocomotionEnv` of
+``num_envs / num_workers`` robots per process behind TorchRL's :class:`~torchrl.envs.ParallelEnv`
+(batch size ``[num_workers, num_envs / num_workers]``).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import torch
+from torchrl.envs import EnvBase, ParallelEnv, StepCounter, TransformedEnv
+
+from torchloco.envs.config import EnvConfig
+
+
+def resolve_device(device: str | None) -> str:
+    """``"auto"`` -> ``"cuda:0"`` when CUDA (and Warp CUDA) is present, else ``"cpu"``."""
+    if device in (None, "auto"):
+        return "cuda:0" if torch.cuda.is_available() else "cpu"
+    return str(device)
+
+
+def resolve_workers(num_workers: int | str | None, device: str) -> int:
+    """``"auto"`` -> one worker per core on CPU, one process on CUDA."""
+    if num_workers in (None, "auto"):
+        return 1 if device.startswith("cuda") else max(1, os.cpu_count() or 1)
+    n = int(num_workers)
+    if n < 1:
+        raise ValueError(f"num_workers = {num_workers!r}; expected an integer >= 1 or 'auto'")
+    return n
+
+
+class _EnvFactory:
+    """Picklable constructor for worker processes."""
+
+    def __init__(self, cfg: EnvConfig):
+        self.cfg = cfg
+
+    def __call__(self) -> EnvBase:
+        from torchloco.envs.locomotion import LocomotionEnv
+
+        torch.set_num_threads(1)
+        return LocomotionEnv(self.cfg)
+
+
+def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None = None, seed: int | None = None,
+             step_counter: bool = False) -> EnvBase:
+    """Build the locomotion env from an :class:`EnvConfig` or a Hydra/dict node.
+
+    ``device`` / ``num_workers`` / ``seed`` override the config ("auto" picks CUDA when present, else
+    CPU with one worker per core). Each worker gets ``num_envs / num_workers`` robots and seed
+    ``seed + rank``.
+    """
+    if not isinstance(cfg, EnvConfig):
+        cfg = EnvConfig.from_mapping(cfg)
+    dev = resolve_device(device if device is not None else cfg.device)
+    workers = resolve_workers(num_workers, dev)
+    if cfg.num_envs % workers:
+        raise ValueError(f"num_envs = {cfg.num_envs} does not split over {workers} workers; "
+                         f"choose a multiple of {workers}")
+    base_seed = cfg.seed if seed is None else int(seed)
+    from dataclasses import replace
+
+    if workers == 1:
+        from torchloco.envs.locomotion import LocomotionEnv
+
+        env: EnvBase = LocomotionEnv(replace(cfg, device=dev, seed=base_seed))
+    else:
+        per = cfg.num_envs // workers
+        factories = [_EnvFactory(replace(cfg, num_envs=per, device=dev, seed=base_seed + r)) for r in range(workers)]
+        env = ParallelEnv(workers, factories, mp_start_method="spawn", device=dev)
+    if step_counter:
+        env = TransformedEnv(env, StepCounter(max_steps=cfg.episode_length))
+    return env
+
+
+def _base(env: EnvBase) -> EnvBase:
+    while isinstance(env, TransformedEnv):
+        env = env.base_env
+    return env
+
+
+def _call(env: EnvBase, method: str, *args):
+    base = _base(env)
+    result = getattr(base, method)(*args)
+    return result if isinstance(base, ParallelEnv) else [result]
+
+
+def curriculum_update(env: EnvBase, frames_collected: int) -> bool:
+    """Advance every worker's curriculum to ``frames_collected`` steps in all; True if the level changed."""
+    return any(_call(env, "curriculum_update", int(frames_collected)))
+
+
+def curriculum_state(env: EnvBase) -> dict:
+    """The curriculum state (the same in every worker, since all receive the global frame count)."""
+    return _call(env, "curriculum_state")[0]
+
+
+def load_curriculum_state(env: EnvBase, state: dict) -> None:
+    _call(env, "load_curriculum_state", state)
