@@ -21,7 +21,7 @@ def load_loop():
 def test_own_loop_runs_and_learns():
     train_own_loop = load_loop()
     torch.manual_seed(0)
-    env = make_env({"num_envs": 32, "max_steps": 20, "frames_per_level": 10**9}, seed=0)
+    env = make_env({"num_envs": 32, "max_steps": 20, "frames_per_level": 10**9, "start_level": 3}, seed=0)
     small = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [64, 64], "critic_hidden": [64, 64]}
     rewards = train_own_loop(env, iterations=25, steps_per_env=20, lr=3e-3, model_cfg=small)
     assert len(rewards) == 25

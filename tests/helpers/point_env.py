@@ -37,13 +37,15 @@ class PointEnv(EnvBase):
         seed: int = 0,
         imitation_fraction: float = 0.0,
         frames_per_level: int = 2000,
+        start_level: int = 0,
     ):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.max_steps = max_steps
         self.dt = 0.1
         self.imitation_fraction = imitation_fraction
-        self.level = 0
+        self.start_level = start_level
+        self.level = start_level
         self.frames_seen = 0
         self.frames_per_level = frames_per_level
         self._gen = torch.Generator(device="cpu").manual_seed(seed)
@@ -158,7 +160,7 @@ class PointEnv(EnvBase):
 
 # --- the env-module contract (mirrors torchloco.envs.make) ----------------------------------
 def make_env(cfg_env: Any = None, device: str = "cpu", num_workers: int = 1, seed: int = 0) -> PointEnv:
-    """Build the stand-in env from ``cfg_env`` (keys: num_envs, max_steps, imitation_fraction, frames_per_level)."""
+    """Build the stand-in env from ``cfg_env`` (keys: num_envs, max_steps, imitation_fraction, frames_per_level, start_level)."""
     cfg_env = dict(cfg_env or {})
     return PointEnv(
         num_envs=int(cfg_env.get("num_envs", 16)),
@@ -167,13 +169,14 @@ def make_env(cfg_env: Any = None, device: str = "cpu", num_workers: int = 1, see
         seed=seed,
         imitation_fraction=float(cfg_env.get("imitation_fraction", 0.0)),
         frames_per_level=int(cfg_env.get("frames_per_level", 2000)),
+        start_level=int(cfg_env.get("start_level", 0)),
     )
 
 
 def curriculum_update(env: PointEnv, frames_collected: int) -> None:
     """Raise the command range by one level every ``env.frames_per_level`` frames (at most level 3)."""
     env.frames_seen = int(frames_collected)
-    env.level = min(int(frames_collected) // env.frames_per_level, 3)
+    env.level = max(env.start_level, min(int(frames_collected) // env.frames_per_level, 3))
 
 
 def curriculum_state(env: PointEnv) -> dict:

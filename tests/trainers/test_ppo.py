@@ -51,7 +51,7 @@ def fixed_obs(n=8, seed=123):
 def test_ppo_improves_the_return(tmp_path):
     n, t, its = 64, 20, 30
     cfg = make_cfg(tmp_path, iterations=its, num_envs=n, steps=t, checkpoint_every=0, loggers=[], export=False)
-    cfg["env"] = {"num_envs": n, "max_steps": 20, "frames_per_level": 10**9}
+    cfg["env"] = {"num_envs": n, "max_steps": 20, "frames_per_level": 10**9, "start_level": 3}
     cfg["model"] = {"mu_hidden": [32], "delta_hidden": [8], "actor_hidden": [64, 64], "critic_hidden": [64, 64]}
     cfg["algo"] = {"num_envs": n, "steps_per_env": t, "epochs": 4, "minibatches": 4, "lr": 3e-3, "gamma": 0.9, "max_grad_norm": 1.0}
     trainer = PPOTrainer(cfg, env_fns=FNS, log_fn=lambda s: None)
