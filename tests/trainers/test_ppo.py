@@ -227,3 +227,23 @@ def test_imitation_term_in_the_trainer(tmp_path):
     cfg["algo"]["imitation"] = {"enabled": True, "reference": None}
     with pytest.raises(ValueError, match="algo.imitation.reference"):
         PPOTrainer(cfg, env_fns=FNS)
+
+
+def _parallel_env(cfg_env, device="cpu", num_workers=2, seed=0):
+    from torchrl.envs import ParallelEnv
+
+    return ParallelEnv(num_workers, [lambda i=i: point_env.PointEnv(num_envs=4, max_steps=6, seed=seed + i) for i in range(num_workers)])
+
+
+def test_parallel_env_of_batched_envs(tmp_path):
+    """A ParallelEnv of batched envs gives batches [W, N/W, T]: the trainer flattens them."""
+    fns = EnvFns(_parallel_env, lambda env, frames: None, lambda env: {}, lambda env, state: None)
+    cfg = make_cfg(tmp_path, iterations=2, num_envs=8, export=False, loggers=[], num_workers=2)
+    tr = PPOTrainer(cfg, env_fns=fns, log_fn=lambda s: None)
+    try:
+        assert tuple(tr.env.batch_size) == (2, 4)
+        summary = tr.train()
+    finally:
+        tr.close()
+    assert summary["frames"] == 2 * 8 * 8 and summary["num_envs"] == 8
+    assert tr.history[-1]["episodes"] > 0

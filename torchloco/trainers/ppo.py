@@ -258,7 +258,10 @@ class PPOTrainer:
         self.models.value.to(self.device)
         check_env_against_models(self.env, self.models, self.model_cfg)
         if self._init is not None:
-            self.models.load_encoders_state_dict(self._init["encoders"])
+            try:
+                self.models.load_encoders_state_dict(self._init["encoders"])
+            except RuntimeError as err:
+                raise CheckpointError(f"encoders of {tc.init_from!r} do not match this model config: {err}") from err
             freeze(self.models.mu)
             freeze(self.models.delta)
         self.reference = self._make_reference(self._ref_state) if self._ref_state is not None else None
