@@ -7,6 +7,13 @@
   under load, 0.3 s with one).
 """
 
+import sys
+from pathlib import Path
+
 import torch
+
+# explicit, so that ``import helpers`` keeps working even if tests/ becomes a package
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 torch.set_num_threads(1)
