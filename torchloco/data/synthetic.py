@@ -46,7 +46,7 @@ def make_synthetic_log(
     camera_hz: float = 15.0,
     height: int = 48,
     width: int = 64,
-    view_m: float = 1.0,
+    view_m: float = 0.5,
     stop_prob: float = 0.3,
     with_velocity: bool = True,
     noise: float = 0.02,

@@ -328,3 +328,20 @@ def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
+
+
+def inference_model(predictor: VisionPredictor, channels_last: bool = True, jit: bool = False) -> nn.Module:
+    """A deployable copy of ``predictor``: eval mode, BatchNorm folded, optionally channels-last and
+    TorchScript-frozen (``torch.jit.freeze`` + ``optimize_for_inference``). Same inputs and outputs;
+    call it under ``torch.inference_mode()``. Feed ``frames`` as they come: channels-last models
+    convert them.
+    """
+    model = fused_for_inference(predictor)
+    if channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    if jit:
+        h, w = model.config["height"], model.config["width"]
+        ex = (torch.zeros(1, 3, h, w, dtype=torch.uint8), torch.zeros(1, model.config["history"], model.config["imu_dim"]))
+        with torch.no_grad():
+            model = torch.jit.optimize_for_inference(torch.jit.freeze(torch.jit.trace(model, ex)))
+    return model
