@@ -46,6 +46,12 @@ class LocomotionEnv(EnvBase):
             cfg = EnvConfig.from_mapping({**dict(cfg), **overrides})
         from torchloco.sim.simulator import Simulator  # Newton is imported only when an env is built
 
+        if cfg.device == "auto":
+            from dataclasses import replace
+
+            from torchloco.envs.make import resolve_device
+
+            cfg = replace(cfg, device=resolve_device("auto"))
         self.cfg = cfg
         n = cfg.num_envs
         super().__init__(device=torch.device(cfg.device), batch_size=torch.Size([n]))
@@ -96,6 +102,7 @@ class LocomotionEnv(EnvBase):
             keys.COMMAND: unb(4),
             keys.PRIV: Composite(
                 extrinsics=unb(EXTRINSICS_DIM), h_t=unb(2), h_ahead=unb(2),
+                imitation_mask=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
                 **({"h_ahead_sweep": unb(len(self.cfg.lookahead_sweep), 2)} if self.cfg.lookahead_sweep else {}),
                 shape=B, device=dev),
             keys.SENSORS: Composite(
@@ -337,6 +344,8 @@ class LocomotionEnv(EnvBase):
             keys.EXTRINSICS: ext,
             keys.TERRAIN_NOW: terrain_now(foot_ground, cfg.terrain_dead_band),
             keys.TERRAIN_AHEAD: ahead[0],
+            # The released imitation term applies on fractal and up-stairs terrain.
+            keys.IMITATION_MASK: ((kind == KIND_INDEX["rough"]) | (kind == KIND_INDEX["stairs_up"]))[:, None],
             keys.ROLL_PITCH: rpy[:, :2],
             keys.BASE_LIN_VEL: lin_vel,
             keys.BASE_ANG_VEL: ang_vel,

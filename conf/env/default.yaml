@@ -1,0 +1,35 @@
+# LocomotionEnv (torchloco/envs/config.py: EnvConfig). Every field can be overridden: env.num_envs=256.
+defaults:
+  - /terrain@terrain: flat
+  - /robot@_here_: a1
+  - _self_
+
+num_envs: 64
+device: ${device}          # "auto": CUDA if present, else CPU
+seed: ${seed}
+physics_dt: 0.005          # [s]; the paper's 0.0025 x 4 substeps: env.physics_dt=0.0025 env.substeps=4
+substeps: 2                # 100 Hz control
+episode_length: 1200       # control steps
+rewards: released          # released | paper
+reward_scales: {}          # per-term overrides, e.g. {survival: 0}
+reward_total_scale: 0.01   # the released code divides the total by 100
+commands: {}               # CommandConfig fields (released ranges by default)
+terminations: {}
+curriculum:
+  enabled: false
+  flat_steps: 20000000
+  level_steps: 5000000
+randomization:
+  enabled: true
+randomize_every: 50
+action_scale: 0.3          # [rad] per unit action
+action_clip: 1.0
+action_delay: 2            # control steps (released)
+push_force: [400.0, 900.0] # [N], slow commands only
+push_every: 300
+lookahead: 0.15            # [m] for h_{t+dt}
+lookahead_sweep: []
+terrain_dead_band: 0.08    # [m]
+camera: null               # e.g. {width: 64, height: 48} (CameraConfig)
+camera_rate: 15.0          # [Hz]
+contact_sensors: true

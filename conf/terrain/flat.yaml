@@ -1,0 +1,2 @@
+# TerrainConfig (torchloco/sim/config.py)
+mix: {flat: 1.0}

@@ -1,0 +1,150 @@
+"""Physics that must hold for the simulation core to be trusted."""
+
+import pytest
+import torch
+
+from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig
+from torchloco.sim.randomization import nominal_domain
+
+from helpers.sim_fixtures import flat_sim, stairs_terrain  # noqa: F401
+
+
+def _run(sim, steps):
+    for _ in range(steps):
+        sim.step()
+
+
+def test_a1_stands_on_flat_ground_for_3_s(flat_sim):
+    sim = flat_sim
+    sim.reset(sim.all_worlds)
+    _run(sim, 100)  # the drop from the start height settles within ~1 s
+    feet0 = sim.foot_pos.clone()
+    _run(sim, 200)  # 3 s at 100 Hz in all
+    z = sim.base_pos[:, 2]
+    assert torch.all((z > 0.26) & (z < 0.32)), z
+    slip = (sim.foot_pos[..., :2] - feet0[..., :2]).norm(dim=-1)
+    assert slip.max() < 0.005, slip  # [m] no foot slides while standing
+    assert sim.foot_contact.all()
+    # All the weight rests on the feet: ~12.4 kg * 9.81.
+    total = sim.foot_force[..., 2].sum(-1)
+    assert torch.allclose(total, torch.full_like(total, 12.45 * 9.81), rtol=0.05), total
+    assert not sim.body_contact.any()
+    assert not sim.exploded().any()
+
+
+def test_partial_reset_leaves_other_worlds_bit_identical(flat_sim):
+    sim = flat_sim
+    sim.reset(sim.all_worlds)
+    sim.joint_targets[:] = sim.default_joint_q + 0.2 * torch.randn(4, 12, generator=torch.Generator().manual_seed(1))
+    _run(sim, 30)
+    q, qd, body = sim._q_all.clone(), sim._qd_all.clone(), sim._body_q.clone()
+    sim.reset(torch.tensor([1]))
+    others = torch.tensor([0, 2, 3])
+    assert torch.equal(sim._q_all[others], q[others])
+    assert torch.equal(sim._qd_all[others], qd[others])
+    assert torch.equal(sim._body_q[others], body[others])
+    assert torch.allclose(sim.joint_q[1], sim.default_joint_q)
+    assert torch.all(sim._qd_all[1] == 0)
+
+
+def test_exploded_world_is_reported_and_recovers_after_reset(flat_sim):
+    sim = flat_sim
+    sim.reset(sim.all_worlds)
+    sim._qd_all[2, 0] = float("nan")
+    assert sim.exploded().tolist() == [False, False, True, False]
+    sim.reset(torch.tensor([2]))
+    _run(sim, 5)
+    assert not sim.exploded().any()
+    assert torch.isfinite(sim._q_all).all()
+
+
+def test_payload_lowers_the_trunk_and_friction_resists_sliding():
+    from torchloco.sim.simulator import Simulator
+
+    sim = Simulator(SimConfig(num_worlds=2, terrain=TerrainConfig(mix={"flat": 1.0}), contact_sensors=False))
+    dom = nominal_domain(2, 12, 45.0, 0.6)
+    dom.payload[:] = torch.tensor([0.0, 4.0])
+    dom.friction[:] = torch.tensor([0.1, 1.5])
+    sim.apply_domain(sim.all_worlds, dom)
+    sim.reset(sim.all_worlds)
+    _run(sim, 100)
+    z = sim.base_pos[:, 2].clone()
+    assert z[1] < z[0] - 0.005, z  # the heavier robot sags on its PD springs
+    # Kick both sideways: the low-friction robot slides further.
+    x0 = sim.base_pos[:, 1].clone()
+    sim.base_lin_vel_w[:, 1] = 1.5
+    _run(sim, 50)
+    slide = (sim.base_pos[:, 1] - x0).abs()
+    assert slide[0] > slide[1] + 0.02, slide
+
+
+def test_a1_stands_on_a_stair_tread_at_the_tread_height():
+    from torchloco.sim.simulator import Simulator
+
+    tc = TerrainConfig(mix={"stairs_up": 1.0}, num_steps=4)
+    params = stairs_terrain(tc, ["stairs_up"], height=0.15, length=0.6)
+    sim = Simulator(SimConfig(num_worlds=1, terrain=tc), terrain=params)
+    # Middle of the third tread: riser 2 at first_step + 2 * 0.6, top at 3 * 0.15.
+    x = tc.first_step + 2 * 0.6 + 0.3
+    tread = 3 * 0.15
+    sim.reset([0], base_pos=torch.tensor([[x, 0.0, tread + 0.31]]))
+    _run(sim, 150)
+    assert abs(float(sim.height([0], sim.base_pos[:, :2])) - tread) < 1e-6
+    height_above = float(sim.base_pos[0, 2]) - tread
+    assert 0.26 < height_above < 0.32, height_above
+    assert torch.allclose(sim.foot_pos[0, :, 2], torch.full((4,), tread + 0.02), atol=0.006)
+
+
+def test_camera_sees_a_step_edge():
+    from torchloco.sim.simulator import Simulator
+
+    tc = TerrainConfig(mix={"flat": 1.0, "stairs_up": 1.0}, first_step=0.6)
+    params = stairs_terrain(tc, ["flat", "stairs_up"], height=0.2, length=0.4)
+    sim = Simulator(SimConfig(num_worlds=2, terrain=tc, camera=CameraConfig(width=32, height=24), contact_sensors=False),
+                    terrain=params)
+    sim.reset(sim.all_worlds)
+    sim.step()
+    frames = sim.camera.render()
+    depth, gray = frames["depth"], frames["gray"]
+    assert depth.shape == (2, 24, 32) and gray.dtype == torch.uint8
+    # The riser 0.6 m ahead is nearer than the flat ground seen through the same pixels.
+    diff = (depth[0] - depth[1]).abs()
+    assert diff.max() > 0.2
+    assert (depth[1] < depth[0] - 0.05).float().mean() > 0.1
+    # Re-aiming the camera (the prism test) changes the picture.
+    sim.camera.set_mount(yaw=0.52)
+    turned = sim.camera.render()["depth"]
+    assert (turned[1] - depth[1]).abs().max() > 0.05
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"num_worlds": 0}, "num_worlds"),
+        ({"device": "tpu"}, "device"),
+        ({"terrain": {"mix": {"lava": 1.0}}}, "unknown terrain kind 'lava'"),
+        ({"terrain": {"step_height": (-0.1, 0.2)}}, "step_height"),
+        ({"substeps": 0}, "substeps"),
+    ],
+)
+def test_bad_configuration_gets_a_clear_error(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SimConfig(**kwargs)
+
+
+def test_missing_joint_names_the_joint():
+    from torchloco.robots import get_robot
+    from torchloco.sim.scene import build_robot
+
+    spec = get_robot({"base": "a1", "joint_names": ["FR_hip_joint"] * 11 + ["FR_knee_joint"], "default_joint_q": [0.0] * 12})
+    with pytest.raises(ValueError, match="FR_knee_joint"):
+        build_robot(spec)
+
+
+def test_cuda_device_without_cuda_is_refused(monkeypatch):
+    from torchloco.sim.simulator import Simulator
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        Simulator(SimConfig(num_worlds=1, device="cuda:0"))
