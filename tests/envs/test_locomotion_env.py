@@ -1,0 +1,173 @@
+"""LocomotionEnv behaviour: specs, resets, rewards, terminations, seeding, terrain geometry, curriculum."""
+
+import math
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from torchloco import keys
+from torchloco.envs.config import CurriculumConfig, EnvConfig
+from torchloco.envs.curriculum import Curriculum
+from torchloco.envs.rewards import REWARD_TERMS, RewardContext, RewardFunction
+
+SMALL = dict(num_envs=4, episode_length=60, push_force=(0.0, 0.0))
+
+
+def _env(**kw):
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    return LocomotionEnv(EnvConfig(**{**SMALL, **kw}))
+
+
+@pytest.mark.parametrize("mix", [{"flat": 1.0}, {"stairs_up": 0.5, "stairs_down": 0.5},
+                                 {"flat": 1, "stairs_up": 1, "incline_up": 1, "rough": 1}])
+def test_check_env_specs(mix):
+    env = _env(terrain={"mix": mix, "rough_samples": 40})
+    check_env_specs(env, seed=0)
+    td = env.rollout(3, break_when_any_done=False)
+    assert td[keys.PROPRIO].shape == (4, 3, 42)
+    assert td[keys.EXTRINSICS].shape == (4, 3, 23)
+    assert td[keys.TERRAIN_NOW].shape == (4, 3, 2) and td[keys.TERRAIN_AHEAD].shape == (4, 3, 2)
+    assert set(td["next", *keys.REWARD_TERMS].keys()) == set(RewardFunction("released").names)
+
+
+@pytest.fixture(scope="module")
+def flat_env():
+    return _env()
+
+
+def test_partial_reset_leaves_other_robots_untouched(flat_env):
+    env = flat_env
+    td = env.reset()
+    for _ in range(10):
+        td = env.step(td.set(keys.ACTION, 0.3 * torch.randn(4, 12)))["next"]
+    before = env.sim._q_all.clone(), env.sim._qd_all.clone(), env._state["command"].clone()
+    mask = torch.tensor([False, True, False, False])[:, None]
+    from tensordict import TensorDict
+
+    env.reset(TensorDict({keys.RESET: mask}, batch_size=[4]))
+    keep = torch.tensor([0, 2, 3])
+    assert torch.equal(env.sim._q_all[keep], before[0][keep])
+    assert torch.equal(env.sim._qd_all[keep], before[1][keep])
+    assert torch.equal(env._state["command"][keep], before[2][keep])
+    assert int(env._state["step"][1]) == 0 and int(env._state["step"][0]) == 10
+
+
+def test_forward_term_matches_hand_computed_value():
+    n = 3
+    ctx = RewardContext(
+        command=torch.tensor([[0.5, 0, 0.2, 0], [0.5, 0, 0, 0], [0.1, 0, -0.3, 0]]),
+        lin_vel=torch.tensor([[0.3, 0.1, 0], [0.8, -0.2, 0], [0.1, 0, 0]]),
+        ang_vel=torch.tensor([[0, 0, 0.1], [0, 0, 0.0], [0, 0, 0.3]]),
+        joint_q=torch.zeros(n, 12), prev_joint_q=torch.zeros(n, 12), joint_qd=torch.ones(n, 12),
+        default_joint_q=torch.zeros(12), torque=torch.full((n, 12), 2.0), foot_vel=torch.zeros(n, 4, 3),
+        foot_contact=torch.ones(n, 4, dtype=torch.bool), on_stairs=torch.tensor([False, True, False]),
+        downstairs=torch.zeros(n, dtype=torch.bool))
+    fn = RewardFunction("released", total_scale=1.0)
+    total, terms = fn(ctx)
+    assert torch.allclose(terms["forward"], 60.0 * torch.tensor([0.3, 0.5, 0.1]))
+    assert torch.allclose(terms["lateral"], -1.0 * torch.tensor([0.1, 0.2, 0.0]))
+    # released angular: 35 * (|wz_cmd| - |wz_cmd - wz|)
+    assert torch.allclose(terms["angular_tracking"], 35.0 * torch.tensor([0.2 - 0.1, 0.0, 0.3 - 0.6]))
+    assert torch.allclose(terms["power"], torch.full((3,), -0.05 * 24.0))
+    assert torch.allclose(terms["survival"], torch.tensor([9.0, 18.0, 9.0]))
+    assert torch.allclose(total, sum(terms.values()))
+    paper = RewardFunction("paper", {"survival": 0.0}, total_scale=0.5)
+    _, pterms = paper(ctx)
+    assert "survival" not in pterms
+    assert torch.allclose(pterms["forward"], 0.5 * 65.0 * torch.tensor([0.3, 0.5, 0.1]))
+    assert torch.allclose(pterms["angular_error"], 0.5 * -40.0 * torch.tensor([0.1, 0.0, 0.6]))
+
+
+def test_unknown_reward_term_or_preset_is_rejected():
+    with pytest.raises(ValueError, match="unknown reward term 'speed'"):
+        RewardFunction("released", {"speed": 1.0})
+    with pytest.raises(ValueError, match="rewards = 'fancy'"):
+        EnvConfig(rewards="fancy")
+    assert "forward" in REWARD_TERMS
+
+
+def test_flipped_robot_terminates_and_timed_out_robot_truncates():
+    from torchloco.sim.math import quat_to_rpy  # noqa: F401
+
+    env = _env(num_envs=2, episode_length=5)
+    td = env.reset()
+    env.sim.base_quat[0] = torch.tensor([math.sin(0.5), 0.0, 0.0, math.cos(0.5)])  # roll 1 rad
+    out = env.step(td.set(keys.ACTION, torch.zeros(2, 12)))["next"]
+    assert out[keys.TERMINATED].flatten().tolist() == [True, False]
+    assert not out[keys.TRUNCATED].any()
+    td = env.reset()
+    for i in range(5):
+        out = env.step(td.set(keys.ACTION, torch.zeros(2, 12)))
+        td = out["next"]
+    assert td[keys.TRUNCATED].all() and not td[keys.TERMINATED].any() and td[keys.DONE].all()
+
+
+def test_same_seed_gives_same_first_observations():
+    a, b, c = _env(seed=3), _env(seed=3), _env(seed=4)
+    ta, tb, tc = a.reset(), b.reset(), c.reset()
+    assert torch.equal(ta[keys.PROPRIO], tb[keys.PROPRIO])
+    assert torch.equal(ta[keys.EXTRINSICS], tb[keys.EXTRINSICS])
+    assert not torch.equal(ta[keys.EXTRINSICS], tc[keys.EXTRINSICS])
+
+
+def test_lookahead_sign_in_front_of_up_step_and_down_step():
+    from torchloco.sim.terrain import sample_terrain
+
+    env = _env(num_envs=2, terrain={"mix": {"stairs_up": 1, "stairs_down": 1}, "first_step": 1.0},
+               randomization={"enabled": False})
+    params = sample_terrain(env.cfg.terrain, 2, torch.Generator(), kinds=["stairs_up", "stairs_down"])
+    params.step_height[:] = 0.15
+    params.chamfered[:] = False
+    env.sim.set_terrain(env.sim.all_worlds, params)
+    td = env.reset()
+    # Front feet sit ~0.17 m ahead of the trunk: with the trunk at 0.70 the riser at x = 1.0 lies
+    # between the two probe points (foot + 0.10, foot + 0.15).
+    start = torch.tensor([[0.70, 0.0, 0.31], [0.70, 0.0, 0.31 + 8 * 0.15]])
+    env.sim.reset(env.sim.all_worlds, base_pos=start)
+    td = env.step(td.set(keys.ACTION, torch.zeros(2, 12)))["next"]
+    ahead = td[keys.TERRAIN_AHEAD]
+    assert torch.all(ahead[0] > 0.1), ahead  # up-step: the point ahead is higher
+    assert torch.all(ahead[1] < -0.1), ahead  # down-step: lower
+    assert torch.all(td[keys.TERRAIN_NOW] == 0)  # all four feet on the same tread
+
+
+def test_curriculum_advances_and_resumes_from_saved_state():
+    cfg = CurriculumConfig(enabled=True, flat_steps=100, level_steps=50, levels=(0.10, 0.13, 0.16))
+    cur = Curriculum(cfg, {"flat": 0.1, "stairs_up": 0.9})
+    assert cur.mix() == {"flat": 1.0} and cur.level == -1
+    assert cur.update(120) and cur.level == 0
+    assert cur.mix()["flat"] == pytest.approx(0.1) and cur.height_range((0.1, 0.23)) == (0.10, 0.10)
+    assert cur.update(260) and cur.level == 2
+    assert not cur.update(10_000)  # capped at the last level
+    saved = cur.state_dict()
+    resumed = Curriculum(cfg, {"flat": 0.1, "stairs_up": 0.9})
+    resumed.load_state_dict(saved)
+    assert resumed.level == 2 and resumed.height_range((0.1, 0.23)) == (0.10, 0.16)
+
+
+def test_env_curriculum_gives_new_terrain_on_reset():
+    env = _env(num_envs=4, terrain={"mix": {"flat": 0.25, "stairs_up": 0.75}},
+               curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10, "flat_fraction": 0.25})
+    env.reset()
+    assert env.terrain_kinds() == ["flat"] * 4
+    assert env.curriculum_update(15)
+    env.reset()
+    assert sorted(env.terrain_kinds()) == ["flat", "stairs_up", "stairs_up", "stairs_up"]
+    assert env.curriculum_state() == {"frames": 15, "level": 0}
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"num_envs": 0}, "num_envs"),
+    ({"episode_length": 1}, "episode_length"),
+    ({"action_delay": -1}, "action_delay"),
+    ({"lookahead": 0.01}, "lookahead"),
+    ({"terrain": {"mix": {"moon": 1.0}}}, "unknown terrain kind 'moon'"),
+    ({"commands": {"vx": (0.5, 0.1)}}, "commands.vx"),
+    ({"curriculum": {"flat_fraction": 2.0}}, "flat_fraction"),
+    ({"terrain": {"colour": "red"}}, "unknown TerrainConfig field"),
+])
+def test_bad_config_values_get_clear_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        EnvConfig(**kwargs)
