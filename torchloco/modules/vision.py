@@ -133,15 +133,24 @@ class HistoryEncoder(nn.Module):
 
     def __init__(self, history: int = 50, in_dim: int = 6, hidden: int = 32, out_dim: int = 128):
         super().__init__()
-        t = history
-        for k in self.KERNELS:
-            t = (t - k) // 2 + 1
-            if t < 1:
-                raise ValueError(f"history of {history} steps is too short for the IMU encoder (needs >= 20)")
+        t = self.output_length(history)
+        if t < 1:
+            shortest = next(n for n in range(1, 1000) if self.output_length(n) >= 1)
+            raise ValueError(f"history of {history} steps is too short for the IMU encoder (needs >= {shortest})")
         self.history, self.in_dim = history, in_dim
         self.encoder = nn.Linear(in_dim, hidden)
         self.convs = nn.ModuleList(nn.Conv1d(hidden, hidden, k, stride=2) for k in self.KERNELS)
         self.out = nn.Linear(hidden * t, out_dim)
+
+    @classmethod
+    def output_length(cls, history: int) -> int:
+        """Time steps left after the three strided convolutions (< 1: too short)."""
+        t = history
+        for k in cls.KERNELS:
+            if t < k:
+                return 0
+            t = (t - k) // 2 + 1
+        return t
 
     def forward(self, hist: torch.Tensor) -> torch.Tensor:
         if hist.shape[-2:] != (self.history, self.in_dim):
@@ -220,7 +229,8 @@ class VisionPredictor(nn.Module):
 
     def forward(self, frames: torch.Tensor, imu_history: torch.Tensor) -> torch.Tensor:
         """Predicted targets in z-scored units, ``[B, out_dim]``."""
-        x = torch.cat((self.image_embedding(frames), self.imu(imu_history.float())), -1)
+        imu = self.imu(imu_history.float())  # checks its shape first: cheap
+        x = torch.cat((self.image_embedding(frames), imu), -1)
         return self.fc3(F.gelu(self.fc2(F.gelu(self.fc1(x)))))
 
     def denormalize(self, pred: torch.Tensor) -> torch.Tensor:
