@@ -47,6 +47,20 @@ def test_partial_reset_leaves_other_worlds_bit_identical(flat_sim):
     assert torch.all(sim._qd_all[1] == 0)
 
 
+def test_graph_replay_matches_plain_stepping():
+    from torchloco.sim.simulator import Simulator
+
+    runs = []
+    for graph in (False, True):
+        sim = Simulator(SimConfig(num_worlds=2, terrain=TerrainConfig(mix={"flat": 1.0}), cpu_graph=graph))
+        sim.reset(sim.all_worlds)
+        gen = torch.Generator().manual_seed(0)
+        for _ in range(10):
+            sim.step(sim.default_joint_q + 0.3 * torch.randn(2, 12, generator=gen))
+        runs.append(sim._q_all.clone())
+    assert torch.equal(runs[0], runs[1])
+
+
 def test_exploded_world_is_reported_and_recovers_after_reset(flat_sim):
     sim = flat_sim
     sim.reset(sim.all_worlds)
@@ -62,6 +76,7 @@ def test_payload_lowers_the_trunk_and_friction_resists_sliding():
     from torchloco.sim.simulator import Simulator
 
     sim = Simulator(SimConfig(num_worlds=2, terrain=TerrainConfig(mix={"flat": 1.0}), contact_sensors=False))
+    _run(sim, 3)  # changes after the graph capture must reach the captured physics too
     dom = nominal_domain(2, 12, 45.0, 0.6)
     dom.payload[:] = torch.tensor([0.0, 4.0])
     dom.friction[:] = torch.tensor([0.1, 1.5])

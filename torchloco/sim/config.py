@@ -142,6 +142,8 @@ class SimConfig:
     seed: int = 0
     use_cuda_graph: bool = True
     """Capture the substeps as a CUDA graph on CUDA devices."""
+    cpu_graph: bool = True
+    """Also capture (replay without Python launch overhead) on the CPU."""
 
     def __post_init__(self) -> None:
         _check(isinstance(self.num_worlds, int) and self.num_worlds >= 1,

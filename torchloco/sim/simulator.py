@@ -203,6 +203,19 @@ class Simulator:
             self._foot_sensor.update(self.state, self.contacts, observables=self._observables)
             self._body_sensor.update(self.state, self.contacts, observables=self._observables)
 
+    def _capture(self) -> None:
+        """Record the substeps as a graph. Kernels must be loaded before a capture, so one step runs
+        first and its effect is undone: the graph's first replay is then the first real step."""
+        saved = [t.clone() for t in (self._q_all, self._qd_all, self.joint_torque, self._joint_f)]
+        self._substeps()
+        for t, v in zip((self._q_all, self._qd_all, self.joint_torque, self._joint_f), saved):
+            t.copy_(v)
+        self.solver.reset(self.state, flags=0)
+        newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
+        with wp.ScopedCapture(device=self.wp_device) as capture:
+            self._substeps()
+        self._graph = capture.graph
+
     def step(self, joint_targets: torch.Tensor | None = None) -> None:
         """Advance one control step (``substeps`` physics steps) tracking ``joint_targets`` [rad], ``[N, J]``."""
         if joint_targets is not None:
@@ -210,12 +223,9 @@ class Simulator:
                 raise ValueError(f"joint targets have shape {tuple(joint_targets.shape)}; "
                                  f"expected {tuple(self.joint_targets.shape)}")
             self.joint_targets.copy_(joint_targets)
-        if self.wp_device.is_cuda and self.cfg.use_cuda_graph:
+        if self.cfg.use_cuda_graph and (self.wp_device.is_cuda or self.cfg.cpu_graph):
             if self._graph is None:
-                self._substeps()  # compile and warm up outside the capture
-                with wp.ScopedCapture(device=self.wp_device) as capture:
-                    self._substeps()
-                self._graph = capture.graph
+                self._capture()
             wp.capture_launch(self._graph)
         else:
             self._substeps()

@@ -1,0 +1,87 @@
+"""Environment throughput: env steps per second of LocomotionEnv under random actions, against the
+bare simulation core at the same settings, so the env's own overhead is measured side by side.
+
+    python benchmarks/env_throughput.py --num-envs 1024 --workers 2 --terrain flat --seconds 20
+
+``--num-envs`` is the total, split over ``--workers`` processes (one batched env each). The last
+line printed is one JSON object with ``env_steps_per_s``, ``sim_steps_per_s`` and ``overhead_fraction``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from sim_throughput import TERRAINS, run_newton  # noqa: E402
+
+
+def run_env(args) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from torchloco import keys
+    from torchloco.envs import EnvConfig, make_env
+
+    cfg = EnvConfig(num_envs=args.num_envs, device=args.device, terrain={"mix": TERRAINS[args.terrain]},
+                    physics_dt=args.dt, substeps=args.substeps)
+    t0 = time.perf_counter()
+    env = make_env(cfg, num_workers=args.workers)
+    td = env.reset()
+    spec = env.action_spec
+    gen = torch.Generator(device=spec.device).manual_seed(0)
+
+    def act(td):
+        return td.set(keys.ACTION, 0.5 * torch.randn(spec.shape, device=spec.device, generator=gen))
+
+    for _ in range(5):
+        _, td = env.step_and_maybe_reset(act(td))
+    setup = time.perf_counter() - t0
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < args.seconds:
+        for _ in range(args.chunk):
+            _, td = env.step_and_maybe_reset(act(td))
+        steps += args.chunk
+    if spec.device.type == "cuda":
+        torch.cuda.synchronize()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup}
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--num-envs", type=int, default=1024, help="robots in all")
+    p.add_argument("--workers", type=int, default=1, help="env processes (one batched env each)")
+    p.add_argument("--terrain", choices=sorted(TERRAINS), default="flat")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--dt", type=float, default=0.005)
+    p.add_argument("--substeps", type=int, default=2)
+    p.add_argument("--chunk", type=int, default=10)
+    p.add_argument("--skip-sim", action="store_true", help="skip the sim-only reference run")
+    args = p.parse_args(argv)
+    if args.num_envs % args.workers:
+        p.error(f"--num-envs {args.num_envs} must be a multiple of --workers {args.workers}")
+    result = {"settings": vars(args).copy(),
+              "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]}}
+    result.update(run_env(args))
+    print(f"env: {result['env_steps_per_s']:.0f} steps/s", file=sys.stderr)
+    if not args.skip_sim:
+        sim_args = argparse.Namespace(num_worlds=args.num_envs // args.workers, processes=args.workers,
+                                      terrain=args.terrain, device=args.device, seconds=args.seconds, dt=args.dt,
+                                      substeps=args.substeps, chunk=args.chunk, no_contacts=False)
+        sim = run_newton(sim_args)
+        result["sim_steps_per_s"] = sim["control_steps_per_s"]
+        result["overhead_fraction"] = 1.0 - result["env_steps_per_s"] / sim["control_steps_per_s"]
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
