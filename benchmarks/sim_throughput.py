@@ -144,10 +144,11 @@ def run_mujoco_c(args) -> dict:
     nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     state0 = np.empty(nstate)
     mujoco.mj_getState(model, data, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    nbatch = args.num_worlds * args.processes
+    threads = args.mujoco_threads or args.processes
+    nbatch = args.mujoco_worlds or args.num_worlds * args.processes
     nstep = 100
     control = np.tile(np.asarray(spec.default_joint_q), (nbatch, nstep, 1))
-    datas = [mujoco.MjData(model) for _ in range(args.processes)]
+    datas = [mujoco.MjData(model) for _ in range(threads)]
     initial = np.tile(state0, (nbatch, 1))
     rollout.rollout(model, datas, initial, control[:, :10], persistent_pool=True)  # warm-up
     steps, start = 0, time.perf_counter()
@@ -159,7 +160,8 @@ def run_mujoco_c(args) -> dict:
     z = state[:, -1, 1 + 2]  # FULLPHYSICS starts with time, then qpos
     physics = nbatch * steps / elapsed
     return {"mujoco_c_physics_steps_per_s": physics, "mujoco_c_control_steps_per_s": physics / args.substeps,
-            "mujoco_c_trunk_z_mean": float(z.mean()), "mujoco_c_threads": args.processes}
+            "mujoco_c_trunk_z_mean": float(z.mean()), "mujoco_c_threads": threads,
+            "mujoco_c_worlds": nbatch}
 
 
 def main(argv=None) -> dict:
@@ -174,6 +176,8 @@ def main(argv=None) -> dict:
     p.add_argument("--chunk", type=int, default=10, help="control steps between clock reads")
     p.add_argument("--no-contacts", action="store_true", help="skip the contact sensors")
     p.add_argument("--skip-mujoco-c", action="store_true")
+    p.add_argument("--mujoco-threads", type=int, default=0, help="MuJoCo C threads (default: --processes)")
+    p.add_argument("--mujoco-worlds", type=int, default=0, help="MuJoCo C worlds (default: all worlds)")
     args = p.parse_args(argv)
     if args.num_worlds < 1 or args.processes < 1:
         p.error(f"--num-worlds and --processes must be >= 1 (got {args.num_worlds}, {args.processes})")
@@ -186,6 +190,8 @@ def main(argv=None) -> dict:
         mj = run_mujoco_c(args)
         result.update(mj)
         result["ratio_vs_mujoco_c"] = newton_res["control_steps_per_s"] / mj["mujoco_c_control_steps_per_s"]
+        if mj["mujoco_c_threads"] != args.processes and args.device == "cpu":
+            print("note: MuJoCo C used a different core count than Newton", file=sys.stderr)
     print(json.dumps(result))
     return result
 
