@@ -1,0 +1,95 @@
+"""Smoke test of the recipes as people run them: train the blind stage for two tiny iterations, then
+evaluate its checkpoint (``train.py +stage=eval``) and its export (``evaluate.py``), each in a subprocess.
+
+About a minute on one CPU core (most of it interpreter start-up and env builds).
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+TIMEOUT = 150  # [s] per subprocess
+
+
+def run(args, check=True):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
+    proc = subprocess.run([sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=TIMEOUT)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{args[0]} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def last_json(stdout: str) -> dict:
+    lines = [ln for ln in stdout.strip().splitlines() if ln.strip()]
+    assert lines, "no output"
+    return json.loads(lines[-1])
+
+
+@pytest.fixture(scope="module")
+def blind_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("blind")
+    proc = run(["recipes/train.py", "+stage=blind", "device=cpu", "algo.num_envs=4", "algo.steps_per_env=16",
+                "train.max_frames=128", "train.num_workers=1", f"hydra.run.dir={out}"])
+    return out, proc
+
+
+def test_blind_recipe_trains_checkpoints_and_exports(blind_run):
+    out, proc = blind_run
+    summary = last_json(proc.stdout)
+    assert summary["stage"] == "blind" and summary["frames"] == 128 and summary["iterations"] == 2
+    assert summary["stopped_by"] == "max_frames"
+    assert "[blind] it 1 |" in proc.stdout + proc.stderr  # the progress line
+    ckpt, export = Path(summary["checkpoint"]), Path(summary["export"])
+    assert ckpt.is_file() and ckpt.parent == out / "checkpoints"
+    assert export == out / "export" / "policy.pt" and export.is_file() and export.with_suffix(".json").is_file()
+    assert (out / "logs" / "csv").is_dir()
+
+
+def test_eval_stage_on_the_checkpoint(blind_run):
+    out, proc = blind_run
+    ckpt = last_json(proc.stdout)["checkpoint"]
+    res = run(["recipes/train.py", "+stage=eval", "device=cpu", f"eval.checkpoint={ckpt}", "eval.episodes=2",
+               "env.episode_length=50", f"hydra.run.dir={out / 'eval'}"])
+    s = last_json(res.stdout)
+    assert s["stage"] == "eval" and s["policy"] == "checkpoint" and s["trained_stage"] == "blind"
+    assert s["episodes"] == 2 and s["settings"]["episode_length"] == 50 and s["settings"]["curriculum"] is False
+    assert s["terrain"]["name"] == "flat" and s["by_kind"]["flat"]["episodes"] == 2
+    for k in ("success_rate", "time_to_fall", "fall_rate"):
+        assert 0.0 <= s[k] <= 1.0
+    for k in ("distance", "vx_error", "smoothness", "energy"):
+        assert isinstance(s[k], float) and abs(s[k]) < 1e6
+    assert 1 <= s["episode_length"] <= 50 and s["steps"] <= 50
+
+
+def test_evaluate_recipe_on_the_export_with_pictures(blind_run):
+    out, proc = blind_run
+    export = last_json(proc.stdout)["export"]
+    video, strip, rows = out / "fig" / "stairs.mp4", out / "fig" / "stairs.png", out / "episodes.csv"
+    res = run(["recipes/evaluate.py", "--checkpoint", export, "--device", "cpu", "--terrain", "stairs",
+               "--kinds", "stairs_up", "--stair-height", "0.10", "0.17", "--episodes", "2", "--episode-length", "50",
+               "--video", str(video), "--strip", str(strip), "--episodes-csv", str(rows)])
+    s = last_json(res.stdout)
+    assert s["policy"] == "exported" and s["episodes"] == 2
+    assert s["terrain"] == {"name": "stairs", "mix": {"stairs_up": 1.0}, "step_height": [0.10, 0.17]}
+    assert set(s["by_kind"]) == {"stairs_up"}
+    assert s["recording"]["terrain_kind"] == "stairs_up" and s["recording"]["steps"] >= 1
+    assert 0 < video.stat().st_size < 2**20 and 0 < strip.stat().st_size < 2**20
+    assert cv2.imread(str(strip)) is not None
+    assert len(rows.read_text().strip().splitlines()) == 1 + 2
+
+
+def test_corrupted_checkpoint_gets_a_clear_error(tmp_path):
+    bad = tmp_path / "ckpt_broken.pt"
+    bad.write_bytes(b"\x00not a checkpoint")
+    res = run(["recipes/evaluate.py", "--checkpoint", str(bad), "--episodes", "2"], check=False)
+    assert res.returncode != 0
+    assert f"checkpoint {str(bad)!r} is corrupted or not a torch file" in res.stderr
+    assert "Traceback" not in res.stderr
+    res = run(["recipes/train.py", "+stage=eval", f"eval.checkpoint={bad}", f"hydra.run.dir={tmp_path / 'h'}"], check=False)
+    assert res.returncode != 0 and "is corrupted or not a torch file" in res.stderr
