@@ -27,7 +27,11 @@ from torchloco.sim.terrain import KIND_INDEX, sample_terrain
 
 log = logging.getLogger(__name__)
 STAIR_KINDS = torch.tensor([KIND_INDEX[k] for k in ("stairs_up", "stairs_down", "incline_up", "incline_down")])
-INERTIAL_EVERY = 100  # control steps between batched mass / COM updates (they cost ~90 ms per call)
+# Friction and mass changes make MuJoCo Warp refresh constants for every world (about 1 ms and 90 ms
+# at 256 worlds on one core): they are collected and applied every so many control steps. The
+# extrinsics always report the values in force, so observations and physics agree.
+FRICTION_EVERY = 10
+INERTIAL_EVERY = 100
 
 
 class LocomotionEnv(EnvBase):
@@ -82,8 +86,10 @@ class LocomotionEnv(EnvBase):
         }
         self._next_episode_id = n
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
+        self._friction_pending = torch.zeros(n, dtype=torch.bool)
         self._inertial_pending = torch.zeros(n, dtype=torch.bool)
-        self._pending_domain = None
+        self._pending = None  # DomainParams for all worlds, drawn but not yet applied
+        self._steps_taken = 0
         self._frames: dict[str, torch.Tensor] = {}
         self._make_specs()
 
@@ -190,7 +196,9 @@ class LocomotionEnv(EnvBase):
                                     height_range=self.curriculum.height_range(cfg.terrain.step_height))
             self.sim.set_terrain(stale, params)
             self._terrain_stale[stale] = False
-        self._randomize(ids, inertial_now=False)
+        self._randomize(ids)
+        if len(ids) == cfg.num_envs:  # a full reset starts every world with its own physics at once
+            self._flush(friction=True, inertial=True)
         self.sim.reset(ids)
         dev_ids = ids.to(self.device)
         on_stairs = self._on_stairs()[dev_ids]
@@ -206,24 +214,28 @@ class LocomotionEnv(EnvBase):
         st["episode_id"][dev_ids] = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
         self._next_episode_id += len(ids)
 
-    def _randomize(self, ids: torch.Tensor, inertial_now: bool) -> None:
-        """Draw new physics for worlds ``ids``; friction and gains apply now, masses in batches."""
+    def _randomize(self, ids: torch.Tensor) -> None:
+        """Draw new physics for worlds ``ids``: gains apply now, friction and masses in batches."""
         params = sample_domain(self.cfg.randomization, len(ids), self.num_joints, self._generator,
                                self.sim.spec.kp, self.sim.spec.kd)
-        self.sim.apply_domain(ids, params, inertial=False)
-        if self._pending_domain is None:
-            self._pending_domain = (torch.zeros(self.cfg.num_envs), torch.zeros(self.cfg.num_envs, 3))
-        self._pending_domain[0][ids] = params.payload
-        self._pending_domain[1][ids] = params.com_offset
-        self._inertial_pending[ids] = True
-        if inertial_now or not self.sim.domain.payload.any() and self._inertial_pending.all():
-            self._flush_inertial()
+        self.sim.set_gains(ids, params.kp, params.kd, params.motor_strength)
+        if self._pending is None:
+            from copy import deepcopy
 
-    def _flush_inertial(self) -> None:
-        ids = self._inertial_pending.nonzero().flatten()
-        if len(ids) and self.cfg.randomization.enabled:
-            self.sim.apply_inertial(ids, self._pending_domain[0][ids], self._pending_domain[1][ids])
-        self._inertial_pending[:] = False
+            self._pending = deepcopy(self.sim.domain)
+        self._pending.assign(ids, params)
+        self._friction_pending[ids] = True
+        self._inertial_pending[ids] = self.cfg.randomization.enabled
+
+    def _flush(self, friction: bool, inertial: bool) -> None:
+        if friction and self._friction_pending.any():
+            ids = self._friction_pending.nonzero().flatten()
+            self.sim.apply_friction(ids, self._pending.friction[ids])
+            self._friction_pending[:] = False
+        if inertial and self._inertial_pending.any():
+            ids = self._inertial_pending.nonzero().flatten()
+            self.sim.apply_inertial(ids, self._pending.payload[ids], self._pending.com_offset[ids])
+            self._inertial_pending[:] = False
 
     def _on_stairs(self) -> torch.Tensor:
         return torch.isin(self.sim.terrain.kind, STAIR_KINDS).to(self.device)
@@ -287,10 +299,10 @@ class LocomotionEnv(EnvBase):
         due = st["rand_timer"] <= 0
         if due.any() and cfg.randomization.enabled:
             ids = due.nonzero().flatten()
-            self._randomize(ids.cpu(), inertial_now=False)
+            self._randomize(ids.cpu())
             st["rand_timer"][ids] = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g).to(self.device)
-        if int(st["step"].max()) % INERTIAL_EVERY == 0 and self._inertial_pending.any():
-            self._flush_inertial()
+        self._steps_taken += 1
+        self._flush(friction=self._steps_taken % FRICTION_EVERY == 0, inertial=self._steps_taken % INERTIAL_EVERY == 0)
 
     # ------------------------------------------------------------------------------------------
     # observations, rewards, terminations

@@ -24,4 +24,7 @@ A1 = RobotSpec(
     foot_radius=0.02,
     start_height=0.31,
     nominal_trunk_height=(0.24, 0.34),
+    # The calf box (a1.md) runs down to the foot centre, so its lower end brushes the ground in a
+    # normal gait; counting that as a fall ended 24 of 26 upright episodes of a trained policy.
+    contact_bodies_allowed=tuple(f"{leg}_calf" for leg in LEGS),
 )

@@ -26,6 +26,8 @@ from torchloco.sim.terrain import (KIND_INDEX, PARK_Z, HeightMap, TerrainParams,
 
 log = logging.getLogger(__name__)
 wp.config.quiet = True
+if hasattr(wp.config, "log_level"):  # Warp 1.19 prints a line per loaded module otherwise
+    wp.config.log_level = 30
 
 
 @wp.kernel
@@ -390,20 +392,30 @@ class Simulator:
                              f"expected ({len(ids)}, {self.num_joints})")
         if len(ids) == 0:
             return
-        for name in ("friction", "motor_strength", "kp", "kd"):
-            getattr(self.domain, name)[ids] = getattr(params, name).to(torch.float32)
-        dev_ids = ids.to(self.device)
-        self.kp[dev_ids] = params.kp.to(self.device, torch.float32)
-        self.kd[dev_ids] = params.kd.to(self.device, torch.float32)
-        self.motor_strength[dev_ids] = params.motor_strength.to(self.device, torch.float32)
+        self.set_gains(ids, params.kp, params.kd, params.motor_strength)
+        self.apply_friction(ids, params.friction)
+        if inertial:
+            self.apply_inertial(ids, params.payload, params.com_offset)
+
+    def set_gains(self, world_ids, kp: torch.Tensor, kd: torch.Tensor, motor_strength: torch.Tensor) -> None:
+        """PD gains and motor strength per joint ``[M, J]``: plain tensor writes, free to call every step."""
+        ids = _as_ids(world_ids, self.num_worlds)
+        for name, value in (("kp", kp), ("kd", kd), ("motor_strength", motor_strength)):
+            getattr(self.domain, name)[ids] = value.to(torch.float32).cpu()
+            getattr(self, name)[ids.to(self.device)] = value.to(self.device, torch.float32)
+
+    def apply_friction(self, world_ids, friction: torch.Tensor) -> None:
+        """Foot friction per world ``[M]`` (the terrain's is kept low: MuJoCo takes the larger of the two)."""
+        ids = _as_ids(world_ids, self.num_worlds)
+        if len(ids) == 0:
+            return
+        self.domain.friction[ids] = friction.to(torch.float32).cpu()
         mu = wp.to_torch(self.model.shape_material_mu)
         starts = torch.as_tensor(self.scene.robot_shape_start)[ids]
         feet = torch.as_tensor(self.idx.foot_shapes)
         shape_ids = (starts[:, None] + feet[None, :]).flatten().to(mu.device)
-        mu[shape_ids] = params.friction.to(mu.device, mu.dtype).repeat_interleave(len(feet))
+        mu[shape_ids] = friction.to(mu.device, mu.dtype).repeat_interleave(len(feet))
         self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
-        if inertial:
-            self.apply_inertial(ids, params.payload, params.com_offset)
 
     def apply_inertial(self, world_ids, payload: torch.Tensor, com_offset: torch.Tensor) -> None:
         """Trunk payload [kg] (inertia scaled with the mass) and COM offset [m] of some worlds."""
