@@ -92,7 +92,7 @@ def run_newton(args) -> dict:
             "trunk_z_mean": sum(r["trunk_z_mean"] for r in results) / len(results)}
 
 
-def export_mjcf(args) -> str:
+def export_mjcf(args) -> tuple[str, str]:
     """The same robot and terrain as one MuJoCo model, with native position actuators as the PD."""
     import mujoco
     import newton

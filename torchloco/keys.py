@@ -54,7 +54,7 @@ SENSORS = "sensors"
 ROLL_PITCH = (SENSORS, "roll_pitch")
 """IMU roll and pitch [rad]."""
 BASE_LIN_VEL = (SENSORS, "base_lin_vel")
-"""Trunk linear velocity in the body (heading) frame [m/s]."""
+"""Trunk linear velocity in the trunk (body) frame [m/s]."""
 BASE_ANG_VEL = (SENSORS, "base_ang_vel")
 """Trunk angular velocity in the body frame [rad/s]."""
 BASE_POS = (SENSORS, "base_pos")

@@ -11,7 +11,7 @@ physics_dt: 0.005          # [s]; the paper's 0.0025 x 4 substeps: env.physics_d
 substeps: 2                # 100 Hz control
 episode_length: 1200       # control steps
 rewards: released          # released | paper
-reward_scales: {}          # per-term overrides, e.g. {survival: 0}
+reward_scales: {}          # per-term overrides: +env.reward_scales.survival=0 (the "+" adds a key)
 reward_total_scale: 0.01   # the released code divides the total by 100
 commands: {}               # CommandConfig fields (released ranges by default)
 terminations: {}

@@ -171,3 +171,28 @@ def test_env_curriculum_gives_new_terrain_on_reset():
 def test_bad_config_values_get_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         EnvConfig(**kwargs)
+
+
+def test_episode_ids_are_unique_across_workers():
+    a = _env(num_envs=2, episode_id_offset=0, episode_id_stride=2)
+    b = _env(num_envs=2, episode_id_offset=1, episode_id_stride=2)
+    ids = []
+    for env in (a, b):
+        td = env.reset()
+        ids += td[keys.EPISODE_ID].flatten().tolist()
+        from tensordict import TensorDict
+
+        td = env.reset(TensorDict({keys.RESET: torch.tensor([[True], [False]])}, batch_size=[2]))
+        ids += td[keys.EPISODE_ID].flatten().tolist()[:1]
+    assert len(ids) == len(set(ids)) == 6
+
+
+def test_camera_frames_refresh_at_the_camera_rate():
+    env = _env(num_envs=2, camera={"width": 16, "height": 12}, camera_rate=15.0)
+    td = env.reset()
+    fresh = [bool(td[keys.CAMERA_IS_NEW].all())]
+    for _ in range(20):
+        td = env.step(td.set(keys.ACTION, torch.zeros(2, 12)))["next"]
+        fresh.append(bool(td[keys.CAMERA_IS_NEW].any()))
+    assert sum(fresh) == 3  # 0.2 s at 15 Hz: frames at t = 0, 0.067, 0.133 s
+    assert td[keys.CAMERA_GRAY].shape == (2, 12, 16) and td[keys.CAMERA_DEPTH].dtype == torch.float32

@@ -117,7 +117,8 @@ class EnvConfig:
     lookahead: float = 0.15
     """Distance [m] ahead of the front feet for ``h_{t+dt}``."""
     lookahead_sweep: tuple[float, ...] = ()
-    """Extra distances [m] for ``h_ahead_sweep`` (e.g. 0, 0.05, 0.15, 0.25, 0.35 for Table I)."""
+    """Extra distances [m] for ``h_ahead_sweep`` (e.g. 0.05, 0.15, 0.25, 0.35 for Table I; each must be
+    >= 0.05 because the second probe point lies 5 cm behind the first)."""
     terrain_dead_band: float = 0.08
     """Height differences below this [m] are zeroed in ``h_t`` / ``h_{t+dt}``."""
     velocity_filter: float = 0.1
@@ -126,6 +127,10 @@ class EnvConfig:
     camera_rate: float = 15.0
     """Frames per second [Hz]."""
     contact_sensors: bool = True
+    episode_id_offset: int = 0
+    episode_id_stride: int = 1
+    """Episode ids are ``offset + stride * k``: ``make_env`` gives worker ``r`` of ``W`` offset r, stride W,
+    so ids stay unique across workers."""
     njmax: int = 64
     nconmax: int = 24
 

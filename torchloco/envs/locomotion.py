@@ -80,9 +80,9 @@ class LocomotionEnv(EnvBase):
             "cmd_timer": torch.zeros(n, dtype=torch.long, device=dev),
             "rand_timer": torch.zeros(n, dtype=torch.long, device=dev),
             "push_timer": torch.full((n,), cfg.push_every, dtype=torch.long, device=dev),
-            "episode_id": torch.arange(n, dtype=torch.long, device=dev),
+            "episode_id": cfg.episode_id_offset + cfg.episode_id_stride * torch.arange(n, dtype=torch.long, device=dev),
             "episode_return": torch.zeros(n, 1, device=dev),
-            "frame_clock": torch.full((n,), -1, dtype=torch.long, device=dev),
+            
         }
         self._next_episode_id = n
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
@@ -90,6 +90,7 @@ class LocomotionEnv(EnvBase):
         self._inertial_pending = torch.zeros(n, dtype=torch.bool)
         self._pending = None  # DomainParams for all worlds, drawn but not yet applied
         self._steps_taken = 0
+        self._camera_clock = -1
         self._frames: dict[str, torch.Tensor] = {}
         self._make_specs()
 
@@ -142,11 +143,19 @@ class LocomotionEnv(EnvBase):
     # curriculum
     # ------------------------------------------------------------------------------------------
     def _curriculum_kinds(self, n: int) -> list[str]:
+        """Kinds for ``n`` worlds: exact proportions for the whole batch, weighted draws for the few
+        worlds that reset together after a level change (else a lone reset always got the heaviest kind)."""
         from torchloco.sim.terrain import split_mix
 
-        kinds = split_mix(self.curriculum.mix(), n)
-        perm = torch.randperm(n, generator=self._generator).tolist()
-        return [kinds[i] for i in perm]
+        mix = self.curriculum.mix()
+        if n == self.cfg.num_envs:
+            kinds = split_mix(mix, n)
+            perm = torch.randperm(n, generator=self._generator).tolist()
+            return [kinds[i] for i in perm]
+        names = list(mix)
+        weights = torch.tensor([mix[k] for k in names], dtype=torch.float)
+        draws = torch.multinomial(weights, n, replacement=True, generator=self._generator)
+        return [names[i] for i in draws.tolist()]
 
     def curriculum_update(self, frames: int) -> bool:
         """Tell the env how many steps have been collected in all; worlds get new terrain as they reset."""
@@ -210,8 +219,8 @@ class LocomotionEnv(EnvBase):
             st[name][dev_ids] = 0
         st["action_queue"][:, dev_ids] = 0
         st["prev_joint_q"][dev_ids] = self.sim.default_joint_q
-        st["frame_clock"][dev_ids] = -1
-        st["episode_id"][dev_ids] = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
+        k = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
+        st["episode_id"][dev_ids] = cfg.episode_id_offset + cfg.episode_id_stride * k
         self._next_episode_id += len(ids)
 
     def _randomize(self, ids: torch.Tensor) -> None:
@@ -402,15 +411,14 @@ class LocomotionEnv(EnvBase):
 
     def _camera_frames(self) -> dict:
         """Frames refresh at ``camera_rate``: re-render only when some world's camera clock ticks."""
-        st = self._state
-        clock = (st["step"].float() * self.sim.control_dt * self.cfg.camera_rate).floor().long()
-        is_new = clock != st["frame_clock"]
-        if is_new.any() or not self._frames:
+        # One clock for the whole batch: every world gets a frame at the camera rate, so rendering
+        # (far costlier than physics) happens at 15 Hz however the episodes are staggered.
+        clock = int(self._steps_taken * self.sim.control_dt * self.cfg.camera_rate)
+        fresh = clock != self._camera_clock or not self._frames
+        if fresh:
             frames = self.sim.camera.render()
-            if not self._frames:
-                self._frames = {k: v.to(self.device).clone() for k, v in frames.items()}
-            for k, v in frames.items():
-                self._frames[k][is_new] = v.to(self.device)[is_new]
-            st["frame_clock"] = torch.where(is_new, clock, st["frame_clock"])
+            self._frames = {k: v.to(self.device) for k, v in frames.items()}
+            self._camera_clock = clock
+        is_new = torch.full((self.cfg.num_envs,), fresh, dtype=torch.bool, device=self.device)
         return {keys.CAMERA_GRAY: self._frames["gray"].clone(), keys.CAMERA_DEPTH: self._frames["depth"].clone(),
                 keys.CAMERA_IS_NEW: is_new[:, None]}

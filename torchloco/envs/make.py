@@ -70,7 +70,8 @@ def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None 
         env: EnvBase = LocomotionEnv(replace(cfg, device=dev, seed=base_seed))
     else:
         per = cfg.num_envs // workers
-        factories = [_EnvFactory(replace(cfg, num_envs=per, device=dev, seed=base_seed + r)) for r in range(workers)]
+        factories = [_EnvFactory(replace(cfg, num_envs=per, device=dev, seed=base_seed + r, episode_id_offset=r,
+                                         episode_id_stride=workers)) for r in range(workers)]
         env = ParallelEnv(workers, factories, mp_start_method="spawn", device=dev)
     if step_counter:
         env = TransformedEnv(env, StepCounter(max_steps=cfg.episode_length))

@@ -38,7 +38,7 @@ class RobotSpec:
     nominal_trunk_height: tuple[float, float] = (0.24, 0.34)
     """Range of trunk heights [m] in which the robot counts as standing."""
     contact_bodies_allowed: tuple[str, ...] = field(default=())
-    """Links allowed to touch the ground (the feet and, by default, the calves' lower ends)."""
+    """Links besides the feet allowed to touch the ground without counting as a fall (the A1 allows its calves)."""
 
     def urdf_path(self) -> Path:
         path = Path(self.urdf)

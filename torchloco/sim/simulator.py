@@ -49,8 +49,9 @@ def _pd_kernel(
     w, j = wp.tid()
     q = joint_q[w * coords_per_world + q_idx[j]]
     qd = joint_qd[w * dofs_per_world + qd_idx[j]]
-    tau = kp[w, j] * (target[w, j] - q) - kd[w, j] * qd
-    tau = wp.clamp(tau, -limit[j], limit[j]) * strength[w, j]
+    # A weaker motor scales the PD torque; no motor exceeds the joint's torque limit.
+    tau = strength[w, j] * (kp[w, j] * (target[w, j] - q) - kd[w, j] * qd)
+    tau = wp.clamp(tau, -limit[j], limit[j])
     joint_f[w * dofs_per_world + qd_idx[j]] = tau
     torque[w, j] = tau
 
@@ -173,6 +174,10 @@ class Simulator:
         n, idx = self.num_worlds, self.idx
         B = idx.bodies_per_world
         feet = [w * B + b for w in range(n) for b in idx.foot_bodies]
+        unknown = [b for b in self.spec.contact_bodies_allowed if b not in idx.body_names]
+        if unknown:
+            raise ValueError(f"robot {self.spec.name!r}: contact_bodies_allowed names {unknown}, which are not links "
+                             f"of its URDF; its links are {idx.body_names}")
         allowed = set(idx.foot_bodies) | {idx.body_names.index(b) for b in self.spec.contact_bodies_allowed}
         others_local = [b for b in range(B) if b not in allowed]
         others = [w * B + b for w in range(n) for b in others_local]
