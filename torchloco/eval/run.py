@@ -48,6 +48,7 @@ from torchloco import keys
 from torchloco.eval import metrics
 from torchloco.sim.config import TERRAIN_KINDS  # names of the ``log/terrain_kind`` values, in order
 from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.configutil import cfg_get, to_container
 
 VIEW_AHEAD = 3.0  # [m] shortest stretch of terrain the recording's views show
 METRICS = ("success_rate", "time_to_fall", "distance", "vx_error", "smoothness", "energy", "episode_length", "fall_rate")
@@ -124,23 +125,8 @@ class EvalConfig:
             raise ValueError(f"eval.record_kind = {self.record_kind!r}; expected one of {TERRAIN_KINDS}")
 
 
-def _container(cfg: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(cfg, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return cfg
-
-
-def _get(cfg: Any, name: str, default: Any = None) -> Any:
-    if cfg is None:
-        return default
-    if isinstance(cfg, dict):
-        return cfg.get(name, default)
-    return cfg.get(name, default) if hasattr(cfg, "get") else getattr(cfg, name, default)
+_container = to_container
+_get = cfg_get
 
 
 def eval_config(cfg: Any) -> EvalConfig:

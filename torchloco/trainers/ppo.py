@@ -65,6 +65,7 @@ from torchloco.trainers.checkpoint import (
 )
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
 from torchloco.trainers.schedules import make_lr_schedule
+from torchloco.configutil import cfg_get, to_container
 
 STAGES = ("blind", "lookahead")
 
@@ -110,23 +111,8 @@ def train_config(cfg: Any) -> TrainConfig:
     return out
 
 
-def _container(cfg: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(cfg, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return cfg
-
-
-def _get(cfg: Any, name: str, default: Any = None) -> Any:
-    if cfg is None:
-        return default
-    if isinstance(cfg, dict):
-        return cfg.get(name, default)
-    return getattr(cfg, name, default) if not hasattr(cfg, "get") else cfg.get(name, default)
+_container = to_container
+_get = cfg_get
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:

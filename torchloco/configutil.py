@@ -1,0 +1,26 @@
+"""Small helpers to read Hydra/OmegaConf nodes, dicts and dataclasses alike."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def to_container(cfg: Any) -> Any:
+    """A resolved plain dict/list for OmegaConf nodes; anything else unchanged."""
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+
+        if isinstance(cfg, (DictConfig, ListConfig)):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover - hydra-core is a dependency
+        pass
+    return cfg
+
+
+def cfg_get(cfg: Any, name: str, default: Any = None) -> Any:
+    """``cfg.name`` for mappings, OmegaConf nodes and plain objects, ``default`` when absent."""
+    if cfg is None:
+        return default
+    if hasattr(cfg, "get"):
+        return cfg.get(name, default)
+    return getattr(cfg, name, default)
