@@ -4,7 +4,11 @@ bare simulation core at the same settings, so the env's own overhead is measured
     python benchmarks/env_throughput.py --num-envs 1024 --workers 2 --terrain flat --seconds 20
 
 ``--num-envs`` is the total, split over ``--workers`` processes (one batched env each). The last
-line printed is one JSON object with ``env_steps_per_s``, ``sim_steps_per_s`` and ``overhead_fraction``.
+line printed is one JSON object with ``env_steps_per_s``; ``sim_steps_per_s``, the rate of the physics
+alone in the same run (each worker times its ``sim.step``: same actions, falls and resets);
+``overhead_fraction``, the share of wall time outside the physics (observations, rewards, resets,
+TorchRL and inter-process transfer); and ``sim_standing_steps_per_s``, the bare core with standing
+robots as in ``sim_throughput.py`` (random actions make falls and contacts, so physics costs more).
 """
 
 from __future__ import annotations
@@ -42,6 +46,8 @@ def run_env(args) -> dict:
     for _ in range(5):
         _, td = env.step_and_maybe_reset(act(td))
     setup = time.perf_counter() - t0
+    base = env  # make_env without transforms: a LocomotionEnv or a ParallelEnv of them
+    physics0 = _physics_seconds(base, True)
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < args.seconds:
         for _ in range(args.chunk):
@@ -50,8 +56,18 @@ def run_env(args) -> dict:
     if spec.device.type == "cuda":
         torch.cuda.synchronize()
     elapsed = time.perf_counter() - start
+    physics = _physics_seconds(base, False) - physics0
     env.close()
-    return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup}
+    # Physics time of the same run (same actions, falls and resets): the rest is the env's overhead.
+    per_worker = physics / args.workers
+    return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup,
+            "sim_steps_per_s": args.num_envs * steps / per_worker, "overhead_fraction": 1.0 - per_worker / elapsed}
+
+
+def _physics_seconds(env, enabled: bool) -> float:
+    """Total physics seconds over the workers (each worker times its own ``sim.step``)."""
+    out = env.time_physics(enabled)
+    return float(sum(out)) if isinstance(out, list) else float(out)
 
 
 def main(argv=None) -> dict:
@@ -64,7 +80,7 @@ def main(argv=None) -> dict:
     p.add_argument("--dt", type=float, default=0.005)
     p.add_argument("--substeps", type=int, default=2)
     p.add_argument("--chunk", type=int, default=10)
-    p.add_argument("--skip-sim", action="store_true", help="skip the sim-only reference run")
+    p.add_argument("--skip-sim", action="store_true", help="skip the standing-robot sim-only reference run")
     args = p.parse_args(argv)
     if args.num_envs % args.workers:
         p.error(f"--num-envs {args.num_envs} must be a multiple of --workers {args.workers}")
@@ -77,8 +93,7 @@ def main(argv=None) -> dict:
                                       terrain=args.terrain, device=args.device, seconds=args.seconds, dt=args.dt,
                                       substeps=args.substeps, chunk=args.chunk, no_contacts=False)
         sim = run_newton(sim_args)
-        result["sim_steps_per_s"] = sim["control_steps_per_s"]
-        result["overhead_fraction"] = 1.0 - result["env_steps_per_s"] / sim["control_steps_per_s"]
+        result["sim_standing_steps_per_s"] = sim["control_steps_per_s"]
     print(json.dumps(result))
     return result
 

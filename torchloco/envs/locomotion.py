@@ -175,6 +175,14 @@ class LocomotionEnv(EnvBase):
         if self.curriculum.level != old:
             self._terrain_stale[:] = True
 
+    def time_physics(self, enabled: bool = True) -> float:
+        """Start (or stop) timing the physics inside :meth:`step`; returns the seconds timed so far.
+
+        Benchmarks use it to split the env's wall time into physics and everything else.
+        """
+        self.sim.time_steps = bool(enabled)
+        return self.sim.step_seconds
+
     def terrain_kinds(self) -> list[str]:
         return self.sim.terrain.kind_names()
 

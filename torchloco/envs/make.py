@@ -8,6 +8,7 @@ Warp runs CPU kernels on one thread, so ``num_workers > 1`` runs one :class:`Loc
 from __future__ import annotations
 
 import os
+import time
 from typing import Any
 
 import torch
@@ -31,6 +32,28 @@ def resolve_workers(num_workers: int | str | None, device: str) -> int:
     if n < 1:
         raise ValueError(f"num_workers = {num_workers!r}; expected an integer >= 1 or 'auto'")
     return n
+
+
+class PoliteParallelEnv(ParallelEnv):
+    """A ParallelEnv whose parent sleeps while it waits for the workers.
+
+    TorchRL's parent spin-polls shared-memory flags, which costs a whole core; with one worker per
+    core (Warp's CPU kernels are single-threaded) that core is taken from a worker. Measured on a
+    2-core machine, 2 workers x 512 robots: the parent at 81% CPU and the physics at 58% of its
+    one-worker speed per worker.
+    """
+
+    poll_seconds = 2e-4
+
+    def _wait_for_workers(self, workers_range):
+        if getattr(self, "_use_buffers", False):
+            flags, index = self._shm_done_flags, self._worker_indices
+            start = time.time()
+            while not all(flags[index[i]] for i in workers_range):
+                time.sleep(self.poll_seconds)
+                if time.time() - start > 1.0:  # let TorchRL's own loop check for dead workers and time-outs
+                    break
+        return super()._wait_for_workers(workers_range)
 
 
 class _EnvFactory:
@@ -72,7 +95,8 @@ def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None 
         per = cfg.num_envs // workers
         factories = [_EnvFactory(replace(cfg, num_envs=per, device=dev, seed=base_seed + r, episode_id_offset=r,
                                          episode_id_stride=workers)) for r in range(workers)]
-        env = ParallelEnv(workers, factories, mp_start_method="spawn", device=dev)
+        cls = PoliteParallelEnv if dev == "cpu" else ParallelEnv
+        env = cls(workers, factories, mp_start_method="spawn", device=dev)
     if step_counter:
         env = TransformedEnv(env, StepCounter(max_steps=cfg.episode_length))
     return env

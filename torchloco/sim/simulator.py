@@ -159,6 +159,9 @@ class Simulator:
 
             self.camera = EgocentricCamera(self, cfg.camera)
         self._graph = None
+        self.time_steps = False
+        """When true, :meth:`step` waits for the device and adds its wall time to ``step_seconds``."""
+        self.step_seconds = 0.0
         self.setup_seconds = time.perf_counter() - t0
         log.info("built %d worlds in %.1f s on %s", n, self.setup_seconds, cfg.device)
 
@@ -230,6 +233,14 @@ class Simulator:
                 raise ValueError(f"joint targets have shape {tuple(joint_targets.shape)}; "
                                  f"expected {tuple(self.joint_targets.shape)}")
             self.joint_targets.copy_(joint_targets)
+        t0 = time.perf_counter() if self.time_steps else 0.0
+        self._advance()
+        if self.time_steps:
+            if self.wp_device.is_cuda:
+                wp.synchronize_device(self.wp_device)
+            self.step_seconds += time.perf_counter() - t0
+
+    def _advance(self) -> None:
         if self.cfg.use_cuda_graph and (self.wp_device.is_cuda or self.cfg.cpu_graph):
             if self._graph is None:
                 self._capture()
