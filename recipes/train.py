@@ -10,6 +10,7 @@ overridden on the command line. The last line printed is a JSON summary of the r
 from __future__ import annotations
 
 import json
+import math
 
 import hydra
 from omegaconf import DictConfig
@@ -22,7 +23,18 @@ def main(cfg: DictConfig) -> None:
     if "stage" not in cfg:
         raise SystemExit("no stage chosen: run e.g. `python recipes/train.py +stage=blind`")
     summary = get_stage(cfg.stage)(cfg)
-    print(json.dumps(summary, default=str))
+    print(json.dumps(_strict(summary), default=str))
+
+
+def _strict(value):
+    """NaN / inf (e.g. no episode finished yet) become null: the line stays strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
 
 
 if __name__ == "__main__":
