@@ -7,6 +7,7 @@ from typing import Any, Mapping
 
 from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig, from_mapping
 from torchloco.sim.randomization import RandomizationConfig
+from torchloco.configutil import to_container
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -166,13 +167,7 @@ class EnvConfig:
     def from_mapping(cls, values: Mapping[str, Any] | "EnvConfig") -> "EnvConfig":
         if isinstance(values, cls):
             return values
-        try:
-            from omegaconf import DictConfig, OmegaConf
-
-            if isinstance(values, DictConfig):
-                values = OmegaConf.to_container(values, resolve=True)
-        except ImportError:  # pragma: no cover
-            pass
+        values = to_container(values)
         values = dict(values)
         nested = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
                   "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}

@@ -14,6 +14,7 @@ from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchloco.modules.encoders import make_delta_net, make_latent_encoder, make_mu
 from torchloco.modules.freeze import freeze
 from torchloco.modules.policy import make_actor_head, make_critic, make_policy
+from torchloco.configutil import to_container
 
 
 @dataclass
@@ -70,13 +71,7 @@ def model_config(cfg: Any) -> ModelConfig:
         return cfg
     if cfg is None:
         return ModelConfig()
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(cfg, DictConfig):
-            cfg = OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover - omegaconf is a dependency
-        pass
+    cfg = to_container(cfg)
     if not isinstance(cfg, Mapping):
         raise TypeError(f"model_config: expected a mapping or ModelConfig, got {type(cfg).__name__}")
     names = {f.name for f in dataclasses.fields(ModelConfig)}

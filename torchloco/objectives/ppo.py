@@ -29,6 +29,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from torchloco import keys
+from torchloco.configutil import to_container
 
 
 @dataclass
@@ -81,14 +82,7 @@ class PPOConfig:
 
 
 def _to_container(cfg: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(cfg, DictConfig):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return cfg
+    return to_container(cfg)
 
 
 def _dataclass_from(cls: type, values: Mapping[str, Any], where: str) -> Any:

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, is_dataclass
 from typing import Any, Mapping
 
+from torchloco.configutil import to_container
+
 TERRAIN_KINDS = ("flat", "stairs_up", "stairs_down", "incline_up", "incline_down", "rough")
 
 
@@ -170,13 +172,7 @@ def from_mapping(cls, values: Mapping[str, Any] | Any):
         return values
     if is_dataclass(values):
         return values
-    try:  # OmegaConf nodes
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(values, DictConfig):
-            values = OmegaConf.to_container(values, resolve=True)
-    except ImportError:  # pragma: no cover - hydra is a dependency
-        pass
+    values = to_container(values)
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(values) - names)
     if unknown:
