@@ -52,7 +52,14 @@ class EgocentricCamera:
         model, dev = sim.model, sim.wp_device
         n = sim.num_worlds
         self.sensor = SensorCamera(model)
-        self.sensor.create_default_light(enable_shadows=False)
+        # Light from above and behind the robot so that risers (facing -x) and treads differ in
+        # brightness, a brighter sky than the default, and a checkerboard on the static terrain
+        # shapes: texture gives the vision module something to see on flat ground too.
+        self.sensor.create_default_light(enable_shadows=False, direction=wp.vec3f(0.45, 0.2, -0.87))
+        self.sensor.set_ambient_light((0.35, 0.35, 0.37), (0.1, 0.1, 0.1))
+        static = np.flatnonzero(model.shape_body.numpy() == -1)
+        self.sensor.assign_checkerboard_material(shape_indices=static, resolution=64, checker_size=8)
+        self.sensor.default_render_config.enable_textures = True
         self.rays = SensorCamera.compute_camera_rays_pinhole(cfg.width, cfg.height, camera_fov=math.radians(cfg.fov_y),
                                                              device=dev)
         trunks = [w * sim.idx.bodies_per_world + sim.idx.trunk_body for w in range(n)]

@@ -37,14 +37,6 @@ def yaw_to_quat(yaw: torch.Tensor) -> torch.Tensor:
     return torch.stack([zeros, zeros, torch.sin(half), torch.cos(half)], dim=-1)
 
 
-def heading_frame(yaw: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Express world-frame vectors ``v [..., 3]`` in the yaw-only (heading) frame."""
-    c, s = torch.cos(yaw), torch.sin(yaw)
-    x = c * v[..., 0] + s * v[..., 1]
-    y = -s * v[..., 0] + c * v[..., 1]
-    return torch.stack([x, y, v[..., 2]], dim=-1)
-
-
 def matrix_to_quat(m: "list[list[float]]") -> tuple[float, float, float, float]:
     """``xyzw`` quaternion of a 3x3 rotation matrix (plain floats; used once at set-up)."""
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m

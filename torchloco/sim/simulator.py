@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 import time
 
-import numpy as np
 import torch
 import warp as wp
 
@@ -134,7 +133,7 @@ class Simulator:
         self.kd = torch.full((n, J), self.spec.kd, device=self.device)
         self.motor_strength = torch.ones(n, J, device=self.device)
         self.domain = nominal_domain(n, J, self.spec.kp, self.spec.kd)
-        self._base_mass = self.model.body_mass.numpy().copy()
+        self._base_mass = self.model.body_mass.numpy().copy()  # unrandomised values, for payload and COM
         self._base_inertia = self.model.body_inertia.numpy().copy()
         self._base_com = self.model.body_com.numpy().copy()
         self._wp_pd_inputs = [
