@@ -418,14 +418,12 @@ def record_episode(env: Any, policy: torch.nn.Module, steps: int, deterministic:
 # the stage
 # ----------------------------------------------------------------------------------------------
 def _terrain_choice() -> str | None:
-    try:
-        from hydra.core.hydra_config import HydraConfig
+    """The terrain preset chosen on the Hydra command line, if this runs under Hydra."""
+    from hydra.core.hydra_config import HydraConfig
 
-        if HydraConfig.initialized():
-            return HydraConfig.get().runtime.choices.get("terrain@env.terrain")
-    except Exception:  # pragma: no cover - no Hydra run
-        pass
-    return None
+    if not HydraConfig.initialized():
+        return None
+    return HydraConfig.get().runtime.choices.get("terrain@env.terrain")
 
 
 def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
