@@ -196,3 +196,16 @@ def test_camera_frames_refresh_at_the_camera_rate():
         fresh.append(bool(td[keys.CAMERA_IS_NEW].any()))
     assert sum(fresh) == 3  # 0.2 s at 15 Hz: frames at t = 0, 0.067, 0.133 s
     assert td[keys.CAMERA_GRAY].shape == (2, 12, 16) and td[keys.CAMERA_DEPTH].dtype == torch.float32
+
+
+def test_push_changes_velocity_by_impulse_over_robot_mass():
+    env = _env(num_envs=2, push_force=(500.0, 500.0), push_every=1)
+    env.reset()
+    env._state["command"][:, 0] = torch.tensor([0.0, 0.5])  # only slow-commanded robots are pushed
+    before = env.sim.base_lin_vel_w.clone()
+    env._maybe_push()
+    dv = (env.sim.base_lin_vel_w - before)[:, :2].norm(dim=-1)
+    mass = env.sim.robot_mass()
+    assert float(mass[0]) == pytest.approx(12.45, abs=0.05 + float(env.sim.domain.payload[0].abs()))
+    assert float(dv[0]) == pytest.approx(500.0 * env.sim.control_dt / float(mass[0]), rel=1e-4)
+    assert float(dv[1]) == 0.0

@@ -82,6 +82,10 @@ class CurriculumConfig:
         _check(0 <= self.flat_fraction <= 1, f"curriculum.flat_fraction = {self.flat_fraction}; expected in [0, 1]")
 
 
+_NESTED = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
+           "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}
+
+
 @dataclass
 class EnvConfig:
     """Everything that defines the task. ``EnvConfig.from_mapping(hydra_cfg.env)`` builds it from Hydra."""
@@ -136,13 +140,14 @@ class EnvConfig:
     nconmax: int = 24
 
     def __post_init__(self) -> None:
-        nested = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
-                  "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}
-        for key, sub in nested.items():
+        # Nested groups may come as mappings (Hydra) or as preset names.
+        presets = {("commands", "paper"): CommandConfig.paper, ("randomization", "rma"): RandomizationConfig.rma}
+        for key, sub in _NESTED.items():
             value = getattr(self, key)
-            if isinstance(value, Mapping) or (value is not None and not isinstance(value, sub)
-                                               and hasattr(value, "keys")):
-                setattr(self, key, from_mapping(sub, value))
+            if isinstance(value, str) and (key, value) in presets:
+                setattr(self, key, presets[(key, value)]())
+            elif value is not None and not isinstance(value, sub):
+                setattr(self, key, from_mapping(sub, to_container(value)))
         _check(isinstance(self.num_envs, int) and self.num_envs >= 1, f"num_envs = {self.num_envs!r}; expected an integer >= 1")
         _check(self.episode_length >= 2, f"episode_length = {self.episode_length}; expected >= 2")
         _check(self.rewards in ("released", "paper"), f"rewards = {self.rewards!r}; expected 'released' or 'paper'")
@@ -168,15 +173,4 @@ class EnvConfig:
         if isinstance(values, cls):
             return values
         values = to_container(values)
-        values = dict(values)
-        nested = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
-                  "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}
-        for key, sub in nested.items():
-            if key in values and values[key] is not None and not isinstance(values[key], sub):
-                if key == "commands" and values[key] == "paper":
-                    values[key] = CommandConfig.paper()
-                elif key == "randomization" and values[key] == "rma":
-                    values[key] = RandomizationConfig.rma()
-                else:
-                    values[key] = from_mapping(sub, values[key])
         return from_mapping(cls, values)

@@ -276,13 +276,14 @@ class LocomotionEnv(EnvBase):
         if exploded.any():
             log.warning("worlds %s exploded (non-finite or too fast): terminated", exploded.nonzero().flatten().tolist()[:16])
         st["prev_action"] = action
-        vel = torch.cat([sim.base_lin_vel_b[:, :2], sim.base_ang_vel_b[:, 2:3]], -1)
-        vel = torch.nan_to_num(vel)
+        kin = self._kinematics()
+        rpy, lin_vel, ang_vel = kin
+        vel = torch.cat([lin_vel[:, :2], ang_vel[:, 2:3]], -1)
         st["filtered_vel"] += cfg.velocity_filter * (vel - st["filtered_vel"])
-        yaw = sim.rpy[:, 2]
+        yaw = rpy[:, 2]
         heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1)
         st["odometry"] += torch.nan_to_num((sim.base_lin_vel_w[:, :2] * heading).sum(-1, keepdim=True)) * sim.control_dt
-        td = self._observe(exploded)
+        td = self._observe(exploded, kin=kin)
         self._schedule()
         return td
 
@@ -298,7 +299,7 @@ class LocomotionEnv(EnvBase):
         g = self._generator
         force = lo + (hi - lo) * torch.rand(len(ids), generator=g)
         angle = 2 * torch.pi * torch.rand(len(ids), generator=g)
-        mass = self.sim.trunk_mass().to(self.device)[ids] + 7.7  # trunk plus legs [kg]
+        mass = self.sim.robot_mass()[ids]
         dv = (force * self.sim.control_dt).to(self.device) / mass  # impulse of one control step
         kick = torch.stack([torch.cos(angle).to(self.device) * dv, torch.sin(angle).to(self.device) * dv], -1)
         self.sim.base_lin_vel_w[ids, :2] += kick
@@ -324,14 +325,17 @@ class LocomotionEnv(EnvBase):
     # ------------------------------------------------------------------------------------------
     # observations, rewards, terminations
     # ------------------------------------------------------------------------------------------
-    def _observe(self, exploded: torch.Tensor, reset: bool = False) -> TensorDictBase:
+    def _kinematics(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Roll/pitch/yaw and body-frame linear and angular velocity, NaN-free (computed once a step)."""
+        sim = self.sim
+        return (torch.nan_to_num(sim.rpy), torch.nan_to_num(sim.base_lin_vel_b), torch.nan_to_num(sim.base_ang_vel_b))
+
+    def _observe(self, exploded: torch.Tensor, reset: bool = False, kin=None) -> TensorDictBase:
         cfg, st, sim = self.cfg, self._state, self.sim
         n, dev = cfg.num_envs, self.device
-        rpy = torch.nan_to_num(sim.rpy)
+        rpy, lin_vel, ang_vel = kin if kin is not None else self._kinematics()
         q = torch.nan_to_num(sim.joint_q)
         qd = torch.nan_to_num(sim.joint_qd)
-        lin_vel = torch.nan_to_num(sim.base_lin_vel_b)
-        ang_vel = torch.nan_to_num(sim.base_ang_vel_b)
         base_pos = torch.nan_to_num(sim.base_pos)
         foot_pos = torch.nan_to_num(sim.foot_pos)
         contact = sim.foot_contact if cfg.contact_sensors else torch.zeros(n, 4, dtype=torch.bool, device=dev)

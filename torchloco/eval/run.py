@@ -125,15 +125,13 @@ class EvalConfig:
             raise ValueError(f"eval.record_kind = {self.record_kind!r}; expected one of {TERRAIN_KINDS}")
 
 
-_container = to_container
-_get = cfg_get
 
 
 def eval_config(cfg: Any) -> EvalConfig:
     """An :class:`EvalConfig` from a mapping / OmegaConf node; unknown keys raise, naming them."""
     if isinstance(cfg, EvalConfig):
         return cfg
-    values = dict(_container(cfg) or {})
+    values = dict(to_container(cfg) or {})
     names = {f.name for f in dataclasses.fields(EvalConfig)}
     unknown = sorted(set(values) - names)
     if unknown:
@@ -457,14 +455,14 @@ def run(cfg: Any) -> dict[str, Any]:
     from torchloco.envs.make import resolve_device
 
     t0 = time.time()
-    ev = eval_config(_get(cfg, "eval"))
+    ev = eval_config(cfg_get(cfg, "eval"))
     if not ev.checkpoint:
         raise ValueError("eval.checkpoint is not set: pass eval.checkpoint=PATH (a PPO checkpoint or an exported policy.pt)")
-    seed = int(_get(cfg, "seed", 0) or 0)
+    seed = int(cfg_get(cfg, "seed", 0) or 0)
     torch.manual_seed(seed)
-    device = resolve_device(str(_get(cfg, "device", "auto") or "auto"))
-    policy = load_policy(ev.checkpoint, device, _get(cfg, "model"))
-    env_node = _container(_get(cfg, "env"))
+    device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
+    policy = load_policy(ev.checkpoint, device, cfg_get(cfg, "model"))
+    env_node = to_container(cfg_get(cfg, "env"))
     num_envs = min(ev.episodes, ev.num_envs or 128)
     env_cfg = eval_env_config(env_node, ev, num_envs)
     env = make_env(env_cfg, device=device, num_workers=ev.num_workers, seed=seed)

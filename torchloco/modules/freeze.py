@@ -12,28 +12,26 @@ from torch import nn
 from torchloco.modules.normalizer import RunningNorm
 
 
+def _set_frozen(module: nn.Module, frozen: bool) -> nn.Module:
+    for p in module.parameters():
+        p.requires_grad_(not frozen)
+    module.train(not frozen)
+    for m in module.modules():
+        if isinstance(m, RunningNorm):
+            m.frozen = frozen
+    return module
+
+
 def freeze(module: nn.Module) -> nn.Module:
     """Freeze ``module`` in place: ``requires_grad=False`` on its parameters, eval mode, and its
     normalisers marked ``frozen`` (so a later ``.train()`` on a parent does not update them).
     Returns ``module``."""
-    for p in module.parameters():
-        p.requires_grad_(False)
-    module.eval()
-    for m in module.modules():
-        if isinstance(m, RunningNorm):
-            m.frozen = True
-    return module
+    return _set_frozen(module, True)
 
 
 def unfreeze(module: nn.Module) -> nn.Module:
     """Undo :func:`freeze`: trainable parameters, training mode, updating normalisers."""
-    for p in module.parameters():
-        p.requires_grad_(True)
-    module.train()
-    for m in module.modules():
-        if isinstance(m, RunningNorm):
-            m.frozen = False
-    return module
+    return _set_frozen(module, False)
 
 
 def is_frozen(module: nn.Module) -> bool:

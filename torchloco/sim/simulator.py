@@ -456,9 +456,10 @@ class Simulator:
         views["body_com"][dev_bodies] = com.to(views["body_mass"].device)
         self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
 
-    def trunk_mass(self) -> torch.Tensor:
-        m = self.model.body_mass.numpy().reshape(self.num_worlds, -1)[:, self.idx.trunk_body]
-        return torch.as_tensor(m.copy(), device=self.device)
+    def robot_mass(self) -> torch.Tensor:
+        """Mass of each world's robot including any payload [kg], ``[N]`` (a zero-copy read)."""
+        mass = wp.to_torch(self.model.body_mass).view(self.num_worlds, self.idx.bodies_per_world)
+        return mass.sum(-1).to(self.device)
 
 
 def _slice_or_index(idx: list[int]):

@@ -17,7 +17,6 @@ STAGES: dict[str, str] = {
     "cms": "torchloco.trainers.cms",
     "lifelong": "torchloco.trainers.lifelong",
     "prism": "torchloco.trainers.prism",
-    "demo": "torchloco.sim.demo",
 }
 
 

@@ -100,7 +100,7 @@ class TrainConfig:
 
 def train_config(cfg: Any) -> TrainConfig:
     """A :class:`TrainConfig` from a mapping / OmegaConf node (unknown keys raise)."""
-    values = dict(_container(cfg) or {})
+    values = dict(to_container(cfg) or {})
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(values) - names)
     if unknown:
@@ -111,8 +111,6 @@ def train_config(cfg: Any) -> TrainConfig:
     return out
 
 
-_container = to_container
-_get = cfg_get
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
@@ -190,7 +188,7 @@ def check_env_against_models(env: Any, models: Models, model_cfg: Any) -> None:
 
 
 def _model_cfg_dict(cfg: Any) -> dict:
-    return dataclasses.asdict(model_config(_get(cfg, "model")))
+    return dataclasses.asdict(model_config(cfg_get(cfg, "model")))
 
 
 class PPOTrainer:
@@ -205,11 +203,11 @@ class PPOTrainer:
     def __init__(self, cfg: Any, env_fns: EnvFns | None = None, log_fn: Callable[[str], None] = print) -> None:
         self.cfg = cfg
         self.log_fn = log_fn
-        self.stage = str(_get(cfg, "stage", "blind"))
+        self.stage = str(cfg_get(cfg, "stage", "blind"))
         if self.stage not in STAGES:
             raise ValueError(f"PPOTrainer: stage {self.stage!r}; expected one of {STAGES}")
-        self.train_cfg = train_config(_get(cfg, "train"))
-        self.algo: PPOConfig = ppo_config(_get(cfg, "algo"))
+        self.train_cfg = train_config(cfg_get(cfg, "train"))
+        self.algo: PPOConfig = ppo_config(cfg_get(cfg, "algo"))
         self.model_cfg = _model_cfg_dict(cfg)
         # Read every checkpoint named by the config before anything is built or written:
         # a bad path fails here with a clear error and leaves the disk untouched.
@@ -229,16 +227,16 @@ class PPOTrainer:
             raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)")
         self._ref_state = load_checkpoint(ref_path) if ref_path else None
 
-        self.device = resolve_device(_get(cfg, "device", "auto"))
+        self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         self.num_workers = resolve_num_workers(tc.num_workers, self.device)
-        self.seed = int(_get(cfg, "seed", 0) or 0)
-        self.run_dir = Path(str(_get(cfg, "run_dir", None) or f"runs/{self.stage}/{time.strftime('%Y-%m-%d_%H-%M-%S')}"))
+        self.seed = int(cfg_get(cfg, "seed", 0) or 0)
+        self.run_dir = Path(str(cfg_get(cfg, "run_dir", None) or f"runs/{self.stage}/{time.strftime('%Y-%m-%d_%H-%M-%S')}"))
         start_iter = int(self._resume["iteration"]) if self._resume else 0
         seed_everything(self.seed + start_iter)
         self.env_fns = env_fns or EnvFns.from_module(tc.env_module)
 
         # environment (seed offset by the iteration so a resumed run does not replay the same episodes)
-        self.env = self.env_fns.make_env(_get(cfg, "env"), device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter)
+        self.env = self.env_fns.make_env(cfg_get(cfg, "env"), device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter)
         self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
         self.models.policy.to(self.device)
         self.models.value.to(self.device)
@@ -322,7 +320,7 @@ class PPOTrainer:
             "encoders": self.models.encoders_state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "lr_schedule": self.lr_schedule.state_dict(),
-            "curriculum": _container(self.env_fns.curriculum_state(self.env)),
+            "curriculum": to_container(self.env_fns.curriculum_state(self.env)),
             "frames": int(self.frames),
             "iteration": int(self.iteration),
             "rng": rng_state(),
