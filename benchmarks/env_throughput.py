@@ -33,7 +33,7 @@ def run_env(args) -> dict:
     from torchloco.envs import EnvConfig, make_env
 
     cfg = EnvConfig(num_envs=args.num_envs, device=args.device, terrain={"mix": TERRAINS[args.terrain]},
-                    physics_dt=args.dt, substeps=args.substeps)
+                    physics_dt=args.dt, substeps=args.substeps, cuda_graph=not args.no_graph)
     t0 = time.perf_counter()
     env = make_env(cfg, num_workers=args.workers)
     td = env.reset()
@@ -57,11 +57,24 @@ def run_env(args) -> dict:
         torch.cuda.synchronize()
     elapsed = time.perf_counter() - start
     physics = _physics_seconds(base, False) - physics0
+    if args.profile:
+        _profile(env, act, td, args.profile)
     env.close()
     # Physics time of the same run (same actions, falls and resets): the rest is the env's overhead.
     per_worker = physics / args.workers
     return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup,
             "sim_steps_per_s": args.num_envs * steps / per_worker, "overhead_fraction": 1.0 - per_worker / elapsed}
+
+
+def _profile(env, act, td, steps: int) -> None:
+    """Where the wall time of ``steps`` env steps goes, by operator (printed to stderr)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if env.device.type == "cuda" else [])
+    with profile(activities=activities) as prof:
+        for _ in range(steps):
+            _, td = env.step_and_maybe_reset(act(td))
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25), file=sys.stderr)
 
 
 def _physics_seconds(env, enabled: bool) -> float:
@@ -80,6 +93,8 @@ def main(argv=None) -> dict:
     p.add_argument("--dt", type=float, default=0.005)
     p.add_argument("--substeps", type=int, default=2)
     p.add_argument("--chunk", type=int, default=10)
+    p.add_argument("--no-graph", action="store_true", help="run the env's per-step pass eagerly (no CUDA graph)")
+    p.add_argument("--profile", type=int, default=0, metavar="STEPS", help="afterwards, profile STEPS steps (stderr)")
     p.add_argument("--skip-sim", action="store_true", help="skip the standing-robot sim-only reference run")
     args = p.parse_args(argv)
     if args.num_envs % args.workers:

@@ -33,3 +33,4 @@ terrain_dead_band: 0.08    # [m]
 camera: null               # e.g. {width: 64, height: 48} (CameraConfig)
 camera_rate: 15.0          # [Hz]
 contact_sensors: true
+cuda_graph: true  # GPU only: the per-step observation pass replayed as one CUDA graph

@@ -73,6 +73,10 @@ def test_forward_term_matches_hand_computed_value():
     assert torch.allclose(terms["power"], torch.full((3,), -0.05 * 24.0))
     assert torch.allclose(terms["survival"], torch.tensor([9.0, 18.0, 9.0]))
     assert torch.allclose(total, sum(terms.values()))
+    assert "forward_overshoot" not in terms  # off unless asked for
+    _, tracking = RewardFunction("released", {"forward_overshoot": -60.0}, total_scale=1.0)(ctx)
+    # forward + overshoot = 60 (vx_cmd - |vx_cmd - vx|): the robot at 0.8 m/s for 0.5 asked gets 60 * 0.2
+    assert torch.allclose(tracking["forward"] + tracking["forward_overshoot"], 60.0 * torch.tensor([0.3, 0.2, 0.1]))
     paper = RewardFunction("paper", {"survival": 0.0}, total_scale=0.5)
     _, pterms = paper(ctx)
     assert "survival" not in pterms
@@ -203,7 +207,8 @@ def test_push_changes_velocity_by_impulse_over_robot_mass():
     env.reset()
     env._state["command"][:, 0] = torch.tensor([0.0, 0.5])  # only slow-commanded robots are pushed
     before = env.sim.base_lin_vel_w.clone()
-    env._maybe_push()
+    env._timers[2] = 0  # both push timers due: the periodic pass pushes the slow-commanded robot only
+    env._periodic()
     dv = (env.sim.base_lin_vel_w - before)[:, :2].norm(dim=-1)
     mass = env.sim.robot_mass()
     assert float(mass[0]) == pytest.approx(12.45, abs=0.05 + float(env.sim.domain.payload[0].abs()))

@@ -132,6 +132,8 @@ class EnvConfig:
     camera_rate: float = 15.0
     """Frames per second [Hz]."""
     contact_sensors: bool = True
+    cuda_graph: bool = True
+    """On a GPU, replay the per-step observation/reward pass as one CUDA graph (checked against eager at start)."""
     episode_id_offset: int = 0
     episode_id_stride: int = 1
     """Episode ids are ``offset + stride * k``: ``make_env`` gives worker ``r`` of ``W`` offset r, stride W,

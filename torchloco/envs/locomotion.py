@@ -18,6 +18,7 @@ from torchloco import keys
 from torchloco.envs.commands import next_resample, sample_commands
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.curriculum import Curriculum
+from torchloco.envs.graphed import GraphedPass
 from torchloco.envs.observations import (EXTRINSICS_DIM, PROPRIO_DIM, extrinsics, lookahead_points, proprioception,
                                          terrain_ahead, terrain_now)
 from torchloco.envs.rewards import RewardContext, RewardFunction
@@ -42,6 +43,8 @@ class LocomotionEnv(EnvBase):
     """
 
     batch_locked = True
+    fast_reset = True
+    """Use this env's own :meth:`maybe_reset` (same result as TorchRL's, fewer host syncs)."""
 
     def __init__(self, cfg: EnvConfig | dict | None = None, **overrides):
         if cfg is None:
@@ -77,13 +80,31 @@ class LocomotionEnv(EnvBase):
             "filtered_vel": torch.zeros(n, 3, device=dev),
             "odometry": torch.zeros(n, 1, device=dev),
             "step": torch.zeros(n, dtype=torch.long, device=dev),
-            "cmd_timer": torch.zeros(n, dtype=torch.long, device=dev),
-            "rand_timer": torch.zeros(n, dtype=torch.long, device=dev),
-            "push_timer": torch.full((n,), cfg.push_every, dtype=torch.long, device=dev),
             "episode_id": cfg.episode_id_offset + cfg.episode_id_stride * torch.arange(n, dtype=torch.long, device=dev),
             "episode_return": torch.zeros(n, 1, device=dev),
-            
         }
+        # Timers in one tensor (one decrement a step): command resampling, randomisation, pushes.
+        self._timers = torch.zeros(3, n, dtype=torch.long, device=dev)
+        self._timers[2] = cfg.push_every
+        st = self._state
+        st["cmd_timer"], st["rand_timer"], st["push_timer"] = self._timers.unbind(0)
+        # Device-side copies of per-world values that change rarely; always updated in place.
+        self._world_ids = torch.arange(n, device=dev)
+        self._domain_in_force = torch.zeros(n, 4, device=dev)
+        self._kind = torch.zeros(n, dtype=torch.long, device=dev)
+        self._on_stairs = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._downstairs = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._imitation = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._exploded_seen = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._seen_versions = [-1, -1]  # simulator domain / terrain versions the copies reflect
+        self._refresh_domain()
+        self._refresh_terrain_flags()
+        # The per-step passes read and write the tensors above in place: on a GPU each is one CUDA graph.
+        use_graph = cfg.cuda_graph and self.device.type == "cuda"
+        self._step_pass_graph = GraphedPass(
+            self._step_pass, [st["filtered_vel"], st["odometry"], st["episode_return"], self._exploded_seen],
+            use_graph, name="env step pass")
+        self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"]], use_graph, name="env reset pass")
         self._next_episode_id = n
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
         self._friction_pending = torch.zeros(n, dtype=torch.bool)
@@ -200,9 +221,40 @@ class LocomotionEnv(EnvBase):
         else:
             mask = torch.ones(n, dtype=torch.bool)
         ids = mask.nonzero().flatten()
+        self._sync_cached()
         if len(ids):
             self._reset_worlds(ids)
-        return self._observe(torch.zeros(n, dtype=torch.bool, device=self.device), reset=True)
+        self._sync_cached()
+        return self._to_tensordict(self._reset_pass_graph())
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Reset the worlds that are done, as :meth:`EnvBase.maybe_reset` does, with less overhead.
+
+        TorchRL's generic path checks the done flags several times over (each a host sync) and
+        merges the fresh observations key by key through TensorDict; on a GPU at thousands of
+        envs that cost more than the physics. Here: one sync to find the done worlds, the reset
+        pass (one CUDA graph), and one ``where`` per key. ``fast_reset = False`` restores TorchRL's path.
+        """
+        done = tensordict.get(keys.DONE, None)
+        if not self.fast_reset or done is None:
+            return super().maybe_reset(tensordict)
+        mask = done.reshape(-1)
+        ids = mask.nonzero().flatten().cpu()
+        if not len(ids):
+            return tensordict
+        self._sync_cached()
+        self._reset_worlds(ids)
+        self._sync_cached()
+        fresh = self._reset_pass_graph()
+        if self.cfg.camera is not None:
+            fresh.update(self._camera_frames())
+        for key, value in fresh.items():
+            old = tensordict.get(key, None)
+            if old is None:
+                tensordict.set(key, value)
+            else:
+                tensordict.set(key, torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
+        return tensordict
 
     def _reset_worlds(self, ids: torch.Tensor) -> None:
         cfg, st, g = self.cfg, self._state, self._generator
@@ -213,13 +265,13 @@ class LocomotionEnv(EnvBase):
                                     height_range=self.curriculum.height_range(cfg.terrain.step_height))
             self.sim.set_terrain(stale, params)
             self._terrain_stale[stale] = False
+            self._refresh_terrain_flags()  # commands below depend on the new kinds
         self._randomize(ids)
         if len(ids) == cfg.num_envs:  # a full reset starts every world with its own physics at once
             self._flush(friction=True, inertial=True)
         self.sim.reset(ids)
         dev_ids = ids.to(self.device)
-        on_stairs = self._on_stairs()[dev_ids]
-        st["command"][dev_ids] = sample_commands(cfg.commands, on_stairs, g)
+        st["command"][dev_ids] = sample_commands(cfg.commands, self._on_stairs[dev_ids], g)
         st["cmd_timer"][dev_ids] = next_resample(cfg.commands, len(ids), g, self.device)
         st["rand_timer"][dev_ids] = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g).to(self.device)
         st["push_timer"][dev_ids] = cfg.push_every
@@ -245,17 +297,43 @@ class LocomotionEnv(EnvBase):
         self._inertial_pending[ids] = self.cfg.randomization.enabled
 
     def _flush(self, friction: bool, inertial: bool) -> None:
+        changed = False
         if friction and self._friction_pending.any():
             ids = self._friction_pending.nonzero().flatten()
             self.sim.apply_friction(ids, self._pending.friction[ids])
             self._friction_pending[:] = False
+            changed = True
         if inertial and self._inertial_pending.any():
             ids = self._inertial_pending.nonzero().flatten()
             self.sim.apply_inertial(ids, self._pending.payload[ids], self._pending.com_offset[ids])
             self._inertial_pending[:] = False
+            changed = True
+        if changed:
+            self._refresh_domain()
 
-    def _on_stairs(self) -> torch.Tensor:
-        return torch.isin(self.sim.terrain.kind, STAIR_KINDS).to(self.device)
+    def _sync_cached(self) -> None:
+        """Refresh the device copies if terrain or physics were changed on the simulator (also from outside)."""
+        if self.sim.domain_version != self._seen_versions[0]:
+            self._refresh_domain()
+        if self.sim.terrain_version != self._seen_versions[1]:
+            self._refresh_terrain_flags()
+
+    def _refresh_domain(self) -> None:
+        """Copy the friction, payload and COM in force to the device (read by the extrinsics every step)."""
+        self._seen_versions[0] = self.sim.domain_version
+        dom = self.sim.domain
+        values = torch.cat([dom.payload[:, None], dom.com_offset[:, :2], dom.friction[:, None]], -1)
+        self._domain_in_force.copy_(values)
+
+    def _refresh_terrain_flags(self) -> None:
+        """Per-world terrain flags on the device, updated in place when terrain changes."""
+        self._seen_versions[1] = self.sim.terrain_version
+        kind = self.sim.terrain.kind.to(self.device)
+        self._kind.copy_(kind)
+        self._on_stairs.copy_(torch.isin(kind, STAIR_KINDS.to(self.device)))
+        self._downstairs.copy_(kind == KIND_INDEX["stairs_down"])
+        # The released imitation term applies on fractal and up-stairs terrain.
+        self._imitation.copy_((kind == KIND_INDEX["rough"]) | (kind == KIND_INDEX["stairs_up"]))
 
     # ------------------------------------------------------------------------------------------
     # step
@@ -265,17 +343,28 @@ class LocomotionEnv(EnvBase):
         action = tensordict.get(keys.ACTION).to(self.device)
         action = torch.nan_to_num(action).clamp(-cfg.action_clip, cfg.action_clip)
         queue = st["action_queue"]
-        queue[:-1] = queue[1:].clone()
+        if cfg.action_delay:
+            queue[:-1] = queue[1:].clone()
         queue[-1] = action
         applied = queue[0]  # the action from `action_delay` steps ago
-        st["prev_joint_q"] = sim.joint_q.clone()
-        self._maybe_push()
+        st["prev_joint_q"].copy_(sim.joint_q)
         sim.step(sim.default_joint_q + cfg.action_scale * applied)
         st["step"] += 1
+        st["prev_action"].copy_(action)
+        self._sync_cached()
+        td = self._to_tensordict(self._step_pass_graph())
+        self._schedule()
+        return td
+
+    def _step_pass(self) -> dict:
+        """Everything computed from the new physics state: filters, odometry and :meth:`_observe`.
+
+        Reads and writes tensors in place only, with no host synchronisation: on a GPU it is
+        replayed as one CUDA graph (:class:`GraphedPass`).
+        """
+        cfg, st, sim = self.cfg, self._state, self.sim
         exploded = sim.exploded()
-        if exploded.any():
-            log.warning("worlds %s exploded (non-finite or too fast): terminated", exploded.nonzero().flatten().tolist()[:16])
-        st["prev_action"] = action
+        self._exploded_seen |= exploded
         kin = self._kinematics()
         rpy, lin_vel, ang_vel = kin
         vel = torch.cat([lin_vel[:, :2], ang_vel[:, 2:3]], -1)
@@ -283,44 +372,58 @@ class LocomotionEnv(EnvBase):
         yaw = rpy[:, 2]
         heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1)
         st["odometry"] += torch.nan_to_num((sim.base_lin_vel_w[:, :2] * heading).sum(-1, keepdim=True)) * sim.control_dt
-        td = self._observe(exploded, kin=kin)
-        self._schedule()
-        return td
+        return self._observe(exploded, kin=kin)
 
-    def _maybe_push(self) -> None:
-        st, cfg = self._state, self.cfg
-        st["push_timer"] -= 1
-        lo, hi = cfg.push_force
-        due = (st["push_timer"] <= 0) & (st["command"][:, 0] < 0.15)
-        st["push_timer"][st["push_timer"] <= 0] = cfg.push_every
-        if hi <= 0 or not due.any():
-            return
-        ids = due.nonzero().flatten()
+    def _reset_pass(self) -> dict:
+        return self._observe(torch.zeros(self.cfg.num_envs, dtype=torch.bool, device=self.device), reset=True)
+
+    def _schedule(self) -> None:
+        """Count down the command, randomisation and push timers; act on them every ``FRICTION_EVERY`` steps."""
+        self._timers -= 1
+        self._steps_taken += 1
+        if self._steps_taken % FRICTION_EVERY == 0:
+            self._periodic()
+
+    def _periodic(self) -> None:
+        """Commands, randomisation, pushes and explosion warnings for the worlds that are due.
+
+        Batched every ``FRICTION_EVERY`` control steps so that a step never waits for the device: a
+        world due since k steps gets its next period shortened by k, so the mean periods are kept.
+        """
+        st, cfg, g = self._state, self.cfg, self._generator
+        due = torch.cat([self._timers <= 0, (self._timers[2:3] <= 0) & (st["command"][None, :, 0] < 0.15),
+                         self._exploded_seen[None]])
+        rows, ids = due.nonzero().cpu().unbind(-1)  # the one host synchronisation of this step
+        cmd_ids, rand_ids, timer_ids, push_ids, boom = (ids[rows == r] for r in range(5))
+        if len(cmd_ids):
+            dev_ids = cmd_ids.to(self.device)
+            st["command"][dev_ids] = sample_commands(cfg.commands, self._on_stairs[dev_ids], g)
+            st["cmd_timer"][dev_ids] += next_resample(cfg.commands, len(cmd_ids), g, self.device)
+        if len(rand_ids):
+            dev_ids = rand_ids.to(self.device)
+            if cfg.randomization.enabled:
+                self._randomize(rand_ids)
+            st["rand_timer"][dev_ids] += cfg.randomize_every + torch.randint(0, 11, (len(rand_ids),), generator=g).to(self.device)
+        if len(timer_ids):
+            st["push_timer"][timer_ids.to(self.device)] += cfg.push_every
+        if len(push_ids) and cfg.push_force[1] > 0:
+            self._push(push_ids)
+        if len(boom):
+            log.warning("worlds %s exploded (non-finite or too fast): terminated", boom.tolist()[:16])
+            self._exploded_seen.zero_()
+        self._flush(friction=True, inertial=self._steps_taken % INERTIAL_EVERY == 0)
+
+    def _push(self, ids: torch.Tensor) -> None:
+        """Kick worlds ``ids`` in a random horizontal direction: the impulse of ``push_force`` over one control step."""
+        lo, hi = self.cfg.push_force
         g = self._generator
         force = lo + (hi - lo) * torch.rand(len(ids), generator=g)
         angle = 2 * torch.pi * torch.rand(len(ids), generator=g)
-        mass = self.sim.robot_mass()[ids]
-        dv = (force * self.sim.control_dt).to(self.device) / mass  # impulse of one control step
+        dev_ids = ids.to(self.device)
+        mass = self.sim.robot_mass()[dev_ids]
+        dv = (force * self.sim.control_dt).to(self.device) / mass
         kick = torch.stack([torch.cos(angle).to(self.device) * dv, torch.sin(angle).to(self.device) * dv], -1)
-        self.sim.base_lin_vel_w[ids, :2] += kick
-
-    def _schedule(self) -> None:
-        """Command resampling, periodic randomisation, batched inertial updates."""
-        st, cfg, g = self._state, self.cfg, self._generator
-        st["cmd_timer"] -= 1
-        due = st["cmd_timer"] <= 0
-        if due.any():
-            ids = due.nonzero().flatten()
-            st["command"][ids] = sample_commands(cfg.commands, self._on_stairs()[ids], g)
-            st["cmd_timer"][ids] = next_resample(cfg.commands, len(ids), g, self.device)
-        st["rand_timer"] -= 1
-        due = st["rand_timer"] <= 0
-        if due.any() and cfg.randomization.enabled:
-            ids = due.nonzero().flatten()
-            self._randomize(ids.cpu())
-            st["rand_timer"][ids] = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g).to(self.device)
-        self._steps_taken += 1
-        self._flush(friction=self._steps_taken % FRICTION_EVERY == 0, inertial=self._steps_taken % INERTIAL_EVERY == 0)
+        self.sim.base_lin_vel_w[dev_ids, :2] += kick
 
     # ------------------------------------------------------------------------------------------
     # observations, rewards, terminations
@@ -330,7 +433,8 @@ class LocomotionEnv(EnvBase):
         sim = self.sim
         return (torch.nan_to_num(sim.rpy), torch.nan_to_num(sim.base_lin_vel_b), torch.nan_to_num(sim.base_ang_vel_b))
 
-    def _observe(self, exploded: torch.Tensor, reset: bool = False, kin=None) -> TensorDictBase:
+    def _observe(self, exploded: torch.Tensor, reset: bool = False, kin=None) -> dict:
+        """All observation, reward and done tensors by key (camera frames are added outside)."""
         cfg, st, sim = self.cfg, self._state, self.sim
         n, dev = cfg.num_envs, self.device
         rpy, lin_vel, ang_vel = kin if kin is not None else self._kinematics()
@@ -344,24 +448,21 @@ class LocomotionEnv(EnvBase):
         distances = (cfg.lookahead, *cfg.lookahead_sweep)
         pts = [base_pos[:, None, :2], foot_pos[..., :2]]
         pts += [lookahead_points(foot_pos[..., :2], rpy[:, 2], d).reshape(n, 4, 2) for d in distances]
-        heights = sim.height(sim.all_worlds[:, None], torch.cat(pts, 1))
+        heights = sim.height(self._world_ids[:, None], torch.cat(pts, 1))
         ground = heights[:, 0:1]
         foot_ground = heights[:, 1:5]
         ahead = [terrain_ahead(heights[:, 5 + 4 * i: 9 + 4 * i].reshape(n, 2, 2), cfg.terrain_dead_band)
                  for i in range(len(distances))]
 
-        dom = sim.domain
-        ext = extrinsics(contact, dom.payload.to(dev), dom.com_offset[:, :2].to(dev), dom.motor_strength.to(dev),
-                         dom.friction.to(dev), st["filtered_vel"])
+        dom = self._domain_in_force  # payload, COM x/y, friction
+        ext = extrinsics(contact, dom[:, 0], dom[:, 1:3], sim.motor_strength, dom[:, 3], st["filtered_vel"])
         proprio = proprioception(rpy[:, :2], q - sim.default_joint_q, qd, st["prev_action"], st["command"])
 
-        on_stairs = self._on_stairs()
-        kind = sim.terrain.kind.to(dev)
-        downstairs = kind == KIND_INDEX["stairs_down"]
+        on_stairs = self._on_stairs
         ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
                             prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
                             torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel), foot_contact=contact,
-                            on_stairs=on_stairs, downstairs=downstairs)
+                            on_stairs=on_stairs, downstairs=self._downstairs)
         reward, terms = self.reward_fn(ctx)
         terminated = self._terminated(rpy, base_pos[:, 2] - ground[:, 0], on_stairs) | exploded
         reward = torch.where(exploded, torch.zeros_like(reward), reward)
@@ -377,8 +478,7 @@ class LocomotionEnv(EnvBase):
             keys.EXTRINSICS: ext,
             keys.TERRAIN_NOW: terrain_now(foot_ground, cfg.terrain_dead_band),
             keys.TERRAIN_AHEAD: ahead[0],
-            # The released imitation term applies on fractal and up-stairs terrain.
-            keys.IMITATION_MASK: ((kind == KIND_INDEX["rough"]) | (kind == KIND_INDEX["stairs_up"]))[:, None],
+            keys.IMITATION_MASK: self._imitation[:, None].clone(),
             keys.ROLL_PITCH: rpy[:, :2],
             keys.BASE_LIN_VEL: lin_vel,
             keys.BASE_ANG_VEL: ang_vel,
@@ -392,22 +492,25 @@ class LocomotionEnv(EnvBase):
             keys.EXPLODED: exploded[:, None],
             (keys.LOG, "episode_return"): st["episode_return"].clone(),
             (keys.LOG, "episode_length"): st["step"][:, None].clone(),
-            (keys.LOG, "terrain_kind"): kind[:, None],
+            (keys.LOG, "terrain_kind"): self._kind[:, None].clone(),
         }
         if cfg.lookahead_sweep:
             out[keys.TERRAIN_AHEAD_SWEEP] = torch.stack(ahead[1:], 1)
         for name, value in terms.items():
             out[(*keys.REWARD_TERMS, name)] = value[:, None]
-        if cfg.camera is not None:
+        if not reset:
+            out[keys.REWARD] = reward[:, None]
+        out[keys.TERMINATED] = terminated[:, None]
+        out[keys.TRUNCATED] = truncated[:, None]
+        out[keys.DONE] = (terminated | truncated)[:, None]
+        return out
+
+    def _to_tensordict(self, out: dict) -> TensorDictBase:
+        if self.cfg.camera is not None:
             out.update(self._camera_frames())
-        td = TensorDict({}, batch_size=self.batch_size, device=dev)
+        td = TensorDict({}, batch_size=self.batch_size, device=self.device)
         for k, v in out.items():
             td.set(k, v)
-        if not reset:
-            td.set(keys.REWARD, reward[:, None])
-        td.set(keys.TERMINATED, terminated[:, None])
-        td.set(keys.TRUNCATED, truncated[:, None])
-        td.set(keys.DONE, (terminated | truncated)[:, None])
         return td
 
     def _terminated(self, rpy: torch.Tensor, height: torch.Tensor, on_stairs: torch.Tensor) -> torch.Tensor:

@@ -6,7 +6,7 @@ import torch
 
 PROPRIO_DIM = 42
 EXTRINSICS_DIM = 23
-FRONT, REAR = (0, 1), (2, 3)  # FR, FL / RR, RL
+FRONT, REAR = slice(0, 2), slice(2, 4)  # FR, FL / RR, RL (slices: no index tensor to copy to the GPU)
 
 
 def proprioception(rp: torch.Tensor, q_rel: torch.Tensor, qd: torch.Tensor, prev_action: torch.Tensor,
@@ -28,15 +28,15 @@ def dead_band(x: torch.Tensor, width: float) -> torch.Tensor:
 
 def terrain_now(foot_ground: torch.Tensor, width: float) -> torch.Tensor:
     """``h_t``: terrain height under each rear foot minus under the front foot on the same side, ``[N, 2]`` (right, left)."""
-    return dead_band(foot_ground[:, list(REAR)] - foot_ground[:, list(FRONT)], width)
+    return dead_band(foot_ground[:, REAR] - foot_ground[:, FRONT], width)
 
 
 def lookahead_points(foot_xy: torch.Tensor, yaw: torch.Tensor, distance: float, back: float = 0.05) -> torch.Tensor:
     """Points ``distance`` ahead of each front foot and ``back`` behind that, ``[N, 2 (feet), 2 (ahead, behind), 2 (xy)]``."""
-    heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=-1)[:, None, None, :]
-    front = foot_xy[:, list(FRONT), None, :]
-    offsets = torch.tensor([distance, distance - back], device=foot_xy.device)[None, None, :, None]
-    return front + offsets * heading
+    heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=-1)[:, None, :]
+    front = foot_xy[:, FRONT, :]
+    # Python-float offsets: no host-to-device copy, so the function can be captured in a CUDA graph.
+    return torch.stack([front + distance * heading, front + (distance - back) * heading], dim=2)
 
 
 def terrain_ahead(heights: torch.Tensor, width: float) -> torch.Tensor:

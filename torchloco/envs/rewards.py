@@ -8,7 +8,7 @@ code, the default) and ``paper``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import torch
@@ -30,7 +30,8 @@ class RewardContext:
     foot_contact: torch.Tensor  # [N, 4] bool
     on_stairs: torch.Tensor  # [N] bool (stairs or incline)
     downstairs: torch.Tensor  # [N] bool
-    hip_ids: tuple[int, ...] = (0, 3, 6, 9)
+    # Joints 0, 3, 6, 9; a slice, so that no index tensor is copied to the GPU.
+    hip_ids: slice = field(default_factory=lambda: slice(0, None, 3))
 
 
 RewardFn = Callable[[RewardContext], torch.Tensor]
@@ -53,6 +54,13 @@ def reward_term(name: str):
 def forward(ctx: RewardContext) -> torch.Tensor:
     """min(vx_cmd, vx): no gain from running faster than asked [m/s]."""
     return torch.minimum(ctx.command[:, 0], ctx.lin_vel[:, 0])
+
+
+@reward_term("forward_overshoot")
+def forward_overshoot(ctx: RewardContext) -> torch.Tensor:
+    """max(0, vx - vx_cmd) [m/s] (ours, off in both presets; scale negative). At -1x the forward
+    scale it turns min(vx_cmd, vx) into vx_cmd - |vx_cmd - vx|, which also pays for not overshooting."""
+    return (ctx.lin_vel[:, 0] - ctx.command[:, 0]).clamp(min=0.0)
 
 
 @reward_term("lateral")
@@ -103,7 +111,7 @@ def foot_slip_sq(ctx: RewardContext) -> torch.Tensor:
 @reward_term("hip")
 def hip(ctx: RewardContext) -> torch.Tensor:
     """sum (q_hip - q_hip_default)^2 [rad^2] (released; scale negative)."""
-    ids = list(ctx.hip_ids)
+    ids = ctx.hip_ids
     return ((ctx.joint_q[:, ids] - ctx.default_joint_q[ids]) ** 2).sum(-1)
 
 

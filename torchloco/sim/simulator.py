@@ -120,8 +120,10 @@ class Simulator:
         self.base_quat = self._q_all[:, 3:7]
         self.base_lin_vel_w = self._qd_all[:, 0:3]
         self.base_ang_vel_w = self._qd_all[:, 3:6]
-        self._q_sel = _slice_or_index(idx.q_idx)
-        self._qd_sel = _slice_or_index(idx.qd_idx)
+        # Slices or device index tensors: reading a view then needs no host-to-device copy (graph capture).
+        self._q_sel = _slice_or_index(idx.q_idx, self.device)
+        self._qd_sel = _slice_or_index(idx.qd_idx, self.device)
+        self._foot_sel = _slice_or_index(idx.foot_bodies, self.device)
         self.default_joint_q = torch.tensor(self.spec.default_joint_q, device=self.device, dtype=torch.float32)
         self.torque_limits = torch.tensor(idx.torque_limits, device=self.device, dtype=torch.float32)
 
@@ -158,6 +160,9 @@ class Simulator:
 
             self.camera = EgocentricCamera(self, cfg.camera)
         self._graph = None
+        # Bumped whenever terrain or friction/masses change, so users of cached copies can refresh.
+        self.terrain_version = 0
+        self.domain_version = 0
         self.time_steps = False
         """When true, :meth:`step` waits for the device and adds its wall time to ``step_seconds``."""
         self.step_seconds = 0.0
@@ -273,11 +278,11 @@ class Simulator:
     @property
     def foot_pos(self) -> torch.Tensor:
         """Foot centres in the world frame [m], ``[N, 4, 3]`` (FR, FL, RR, RL)."""
-        return self._body_q[:, self.idx.foot_bodies, 0:3]
+        return self._body_q[:, self._foot_sel, 0:3]
 
     @property
     def foot_vel(self) -> torch.Tensor:
-        return self._body_qd[:, self.idx.foot_bodies, 0:3]
+        return self._body_qd[:, self._foot_sel, 0:3]
 
     @property
     def foot_force(self) -> torch.Tensor:
@@ -393,6 +398,7 @@ class Simulator:
             xf[self.scene.hfield_shapes[ids].to(xf.device), 0:3] = origin.to(xf.device, xf.dtype)
         self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
         self.heights.update_worlds(ids, layout, origin)
+        self.terrain_version += 1
 
     def apply_domain(self, world_ids, params: DomainParams, inertial: bool = True) -> None:
         """Set friction, motor strength and PD gains of some worlds, and (``inertial``) trunk payload and COM.
@@ -431,6 +437,7 @@ class Simulator:
         shape_ids = (starts[:, None] + feet[None, :]).flatten().to(mu.device)
         mu[shape_ids] = friction.to(mu.device, mu.dtype).repeat_interleave(len(feet))
         self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
+        self.domain_version += 1
 
     def apply_inertial(self, world_ids, payload: torch.Tensor, com_offset: torch.Tensor) -> None:
         """Trunk payload [kg] (inertia scaled with the mass) and COM offset [m] of some worlds."""
@@ -455,6 +462,7 @@ class Simulator:
         views["body_inv_inertia"][dev_bodies] = torch.linalg.inv(inertia).to(views["body_mass"].device)
         views["body_com"][dev_bodies] = com.to(views["body_mass"].device)
         self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
+        self.domain_version += 1
 
     def robot_mass(self) -> torch.Tensor:
         """Mass of each world's robot including any payload [kg], ``[N]`` (a zero-copy read)."""
@@ -462,8 +470,10 @@ class Simulator:
         return mass.sum(-1).to(self.device)
 
 
-def _slice_or_index(idx: list[int]):
-    """A slice when the indices are contiguous and ordered (zero-copy view), else the index list."""
-    if idx == list(range(idx[0], idx[0] + len(idx))):
-        return slice(idx[0], idx[0] + len(idx))
-    return torch.tensor(idx)
+def _slice_or_index(idx: list[int], device: torch.device | str = "cpu"):
+    """A slice when the indices are evenly spaced and ordered (a view), else an index tensor on ``device``."""
+    idx = list(idx)
+    step = idx[1] - idx[0] if len(idx) > 1 else 1
+    if step > 0 and idx == list(range(idx[0], idx[0] + step * len(idx), step)):
+        return slice(idx[0], idx[0] + step * (len(idx) - 1) + 1, step)
+    return torch.tensor(idx, device=device)

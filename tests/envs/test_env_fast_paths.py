@@ -1,0 +1,86 @@
+"""The GPU-minded fast paths give the same results as TorchRL's generic ones.
+
+``LocomotionEnv.maybe_reset`` replaces TorchRL's reset-and-merge; the per-step pass is replayed as
+a CUDA graph on GPUs, which is only correct while every tensor it reads keeps its storage.
+"""
+
+import torch
+
+from torchloco import keys
+from torchloco.envs.config import EnvConfig
+
+CFG = dict(num_envs=6, episode_length=25, terrain={"mix": {"flat": 1, "stairs_up": 1}})
+
+
+def _env(**kw):
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    return LocomotionEnv(EnvConfig(**{**CFG, **kw}))
+
+
+def _rollout(env, steps=60):
+    gen = torch.Generator().manual_seed(3)
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td.set(keys.ACTION, 0.8 * torch.randn(6, 12, generator=gen))
+        stepped, td = env.step_and_maybe_reset(td)
+        out.append(stepped.exclude(keys.ACTION).clone())
+        out.append(td.exclude(keys.ACTION).clone())
+    return out
+
+
+def test_fast_maybe_reset_matches_torchrl():
+    fast, generic = _env(seed=11), _env(seed=11)
+    generic.fast_reset = False
+    a, b = _rollout(fast), _rollout(generic)
+    resets = sum(int(t["next", keys.DONE].sum()) for t in a[::2])
+    assert resets >= 6, "the test needs episodes that end (truncation at 25 steps)"
+    for x, y in zip(a, b):
+        for key in y.keys(True, True):
+            assert torch.equal(x[key], y[key]), key
+
+
+def test_state_tensors_keep_their_storage():
+    # A CUDA graph reads fixed addresses: state must be updated in place, never rebound.
+    env = _env(seed=2, curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10})
+    tensors = {**env._state, "timers": env._timers, "domain": env._domain_in_force, "kind": env._kind,
+               "on_stairs": env._on_stairs, "exploded": env._exploded_seen, "targets": env.sim.joint_targets,
+               "kp": env.sim.kp, "strength": env.sim.motor_strength, "corners": env.sim.heights.corners}
+    ptrs = {k: v.data_ptr() for k, v in tensors.items()}
+    env.curriculum_update(1000)  # terrain changes as worlds reset
+    _rollout(env, steps=40)
+    now = {**env._state, "timers": env._timers, "domain": env._domain_in_force, "kind": env._kind,
+           "on_stairs": env._on_stairs, "exploded": env._exploded_seen, "targets": env.sim.joint_targets,
+           "kp": env.sim.kp, "strength": env.sim.motor_strength, "corners": env.sim.heights.corners}
+    assert {k: v.data_ptr() for k, v in now.items()} == ptrs
+
+
+def test_terrain_flags_follow_changes_made_on_the_simulator():
+    from torchloco.sim.terrain import KIND_INDEX, sample_terrain
+
+    env = _env(seed=4)
+    env.reset()
+    params = sample_terrain(env.cfg.terrain, 6, torch.Generator().manual_seed(0), kinds=["stairs_up"] * 6)
+    env.sim.set_terrain(torch.arange(6), params)
+    td = env.reset()
+    assert bool(env._on_stairs.all())
+    assert bool((td[keys.LOG, "terrain_kind"] == KIND_INDEX["stairs_up"]).all())
+
+
+def test_graphed_pass_runs_eagerly_off_gpu():
+    from torchloco.envs.graphed import GraphedPass
+
+    x = torch.zeros(3)
+
+    def fn():
+        x.add_(1)
+        return {"a": x * 2, "b": x > 1}
+
+    p = GraphedPass(fn, [x], enabled=False)
+    assert torch.equal(p()["a"], torch.full((3,), 2.0)) and not p.captured
+    # Packing round-trips every key with its shape and dtype (the layout used for graph replays).
+    out = fn()
+    p._plan(out)
+    back = p._unpack(p._pack(out))
+    assert all(torch.equal(back[k], v) and back[k].dtype == v.dtype for k, v in out.items())
