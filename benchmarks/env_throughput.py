@@ -5,9 +5,10 @@ bare simulation core at the same settings, so the env's own overhead is measured
 
 ``--num-envs`` is the total, split over ``--workers`` processes (one batched env each). The last
 line printed is one JSON object with ``env_steps_per_s``; ``sim_steps_per_s``, the rate of the physics
-alone in the same run (each worker times its ``sim.step``: same actions, falls and resets);
-``overhead_fraction``, the share of wall time outside the physics (observations, rewards, resets,
-TorchRL and inter-process transfer); and ``sim_standing_steps_per_s``, the bare core with standing
+alone under the same actions, falls and resets (a second run in which each worker times its
+``sim.step``; kept apart because on a GPU that timing waits for the device every step);
+``overhead_fraction`` = 1 - env rate / physics rate, the share of wall time outside the physics
+(observations, rewards, resets, TorchRL and inter-process transfer); and ``sim_standing_steps_per_s``, the bare core with standing
 robots as in ``sim_throughput.py`` (random actions make falls and contacts, so physics costs more).
 """
 
@@ -47,23 +48,32 @@ def run_env(args) -> dict:
         _, td = env.step_and_maybe_reset(act(td))
     setup = time.perf_counter() - t0
     base = env  # make_env without transforms: a LocomotionEnv or a ParallelEnv of them
+
+    def run(seconds: float) -> tuple[int, float]:
+        steps, start = 0, time.perf_counter()
+        nonlocal td
+        while time.perf_counter() - start < seconds:
+            for _ in range(args.chunk):
+                _, td = env.step_and_maybe_reset(act(td))
+            steps += args.chunk
+        if spec.device.type == "cuda":
+            torch.cuda.synchronize()
+        return steps, time.perf_counter() - start
+
+    # 1) the env's rate, untouched by any timing; 2) a second run that times the physics inside each
+    # step (on a GPU that waits for the device every step, so it is kept apart from the rate).
+    steps, elapsed = run(args.seconds)
     physics0 = _physics_seconds(base, True)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < args.seconds:
-        for _ in range(args.chunk):
-            _, td = env.step_and_maybe_reset(act(td))
-        steps += args.chunk
-    if spec.device.type == "cuda":
-        torch.cuda.synchronize()
-    elapsed = time.perf_counter() - start
+    steps2, _ = run(max(1.0, args.seconds / 2))
     physics = _physics_seconds(base, False) - physics0
     if args.profile:
         _profile(env, act, td, args.profile)
     env.close()
-    # Physics time of the same run (same actions, falls and resets): the rest is the env's overhead.
-    per_worker = physics / args.workers
-    return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup,
-            "sim_steps_per_s": args.num_envs * steps / per_worker, "overhead_fraction": 1.0 - per_worker / elapsed}
+    # Physics rate under the same actions, falls and resets; the rest of the env's wall time is overhead.
+    env_rate = args.num_envs * steps / elapsed
+    sim_rate = args.num_envs * steps2 / (physics / args.workers)
+    return {"env_steps_per_s": env_rate, "env_setup_s": setup, "sim_steps_per_s": sim_rate,
+            "overhead_fraction": 1.0 - env_rate / sim_rate}
 
 
 def _profile(env, act, td, steps: int) -> None:

@@ -7,22 +7,26 @@ import torch
 from torchloco.envs.config import CommandConfig
 
 
-def _u(lo_hi, n, g, device):
+def _u(lo_hi, n, g):
     lo, hi = lo_hi
-    return (lo + (hi - lo) * torch.rand(n, generator=g)).to(device)
+    return lo + (hi - lo) * torch.rand(n, generator=g)
 
 
 def sample_commands(cfg: CommandConfig, on_stairs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """Commands ``[M, 4]`` = (vx [m/s], vy = 0, wz [rad/s], 0) for worlds flagged ``on_stairs`` or not."""
+    """Commands ``[M, 4]`` = (vx [m/s], vy = 0, wz [rad/s], 0) for worlds flagged ``on_stairs`` or not.
+
+    Drawn on the CPU (``generator``) and returned on ``on_stairs.device`` in one copy.
+    """
     n, device = on_stairs.shape[0], on_stairs.device
-    slow = (torch.rand(n, generator=generator) < cfg.slow_prob).to(device) & ~on_stairs
-    vx = torch.where(on_stairs, _u(cfg.stairs_vx, n, generator, device), _u(cfg.vx, n, generator, device))
-    wz = torch.where(on_stairs, _u(cfg.stairs_wz, n, generator, device), _u(cfg.wz, n, generator, device))
-    vx = torch.where(slow, _u(cfg.slow_vx, n, generator, device), vx)
+    stairs = on_stairs.cpu()
+    slow = (torch.rand(n, generator=generator) < cfg.slow_prob) & ~stairs
+    vx = torch.where(stairs, _u(cfg.stairs_vx, n, generator), _u(cfg.vx, n, generator))
+    wz = torch.where(stairs, _u(cfg.stairs_wz, n, generator), _u(cfg.wz, n, generator))
+    vx = torch.where(slow, _u(cfg.slow_vx, n, generator), vx)
     wz = torch.where(slow, torch.zeros_like(wz), wz)
-    cmd = torch.zeros(n, 4, device=device)
+    cmd = torch.zeros(n, 4)
     cmd[:, 0], cmd[:, 2] = vx, wz
-    return cmd
+    return cmd.to(device)
 
 
 def next_resample(cfg: CommandConfig, n: int, generator: torch.Generator, device) -> torch.Tensor:

@@ -270,10 +270,16 @@ class LocomotionEnv(EnvBase):
         if len(ids) == cfg.num_envs:  # a full reset starts every world with its own physics at once
             self._flush(friction=True, inertial=True)
         self.sim.reset(ids)
-        dev_ids = ids.to(self.device)
-        st["command"][dev_ids] = sample_commands(cfg.commands, self._on_stairs[dev_ids], g)
-        st["cmd_timer"][dev_ids] = next_resample(cfg.commands, len(ids), g, self.device)
-        st["rand_timer"][dev_ids] = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g).to(self.device)
+        # Everything drawn for these worlds travels to the device in one copy (each copy is a host sync).
+        m = len(ids)
+        cmd = sample_commands(cfg.commands, self._on_stairs_cpu(ids), g)
+        timers = torch.stack([next_resample(cfg.commands, m, g, "cpu"),
+                              cfg.randomize_every + torch.randint(0, 11, (m,), generator=g)], -1)
+        packed = torch.cat([ids[:, None].float(), cmd, timers.float()], -1).to(self.device)
+        dev_ids = packed[:, 0].long()
+        st["command"][dev_ids] = packed[:, 1:5]
+        st["cmd_timer"][dev_ids] = packed[:, 5].long()
+        st["rand_timer"][dev_ids] = packed[:, 6].long()
         st["push_timer"][dev_ids] = cfg.push_every
         for name in ("prev_action", "filtered_vel", "odometry", "step", "episode_return"):
             st[name][dev_ids] = 0
@@ -324,6 +330,9 @@ class LocomotionEnv(EnvBase):
         dom = self.sim.domain
         values = torch.cat([dom.payload[:, None], dom.com_offset[:, :2], dom.friction[:, None]], -1)
         self._domain_in_force.copy_(values)
+
+    def _on_stairs_cpu(self, ids: torch.Tensor) -> torch.Tensor:
+        return torch.isin(self.sim.terrain.kind[ids], STAIR_KINDS)
 
     def _refresh_terrain_flags(self) -> None:
         """Per-world terrain flags on the device, updated in place when terrain changes."""
@@ -396,9 +405,11 @@ class LocomotionEnv(EnvBase):
         rows, ids = due.nonzero().cpu().unbind(-1)  # the one host synchronisation of this step
         cmd_ids, rand_ids, timer_ids, push_ids, boom = (ids[rows == r] for r in range(5))
         if len(cmd_ids):
-            dev_ids = cmd_ids.to(self.device)
-            st["command"][dev_ids] = sample_commands(cfg.commands, self._on_stairs[dev_ids], g)
-            st["cmd_timer"][dev_ids] += next_resample(cfg.commands, len(cmd_ids), g, self.device)
+            packed = torch.cat([cmd_ids[:, None].float(), sample_commands(cfg.commands, self._on_stairs_cpu(cmd_ids), g),
+                                next_resample(cfg.commands, len(cmd_ids), g, "cpu")[:, None].float()], -1).to(self.device)
+            dev_ids = packed[:, 0].long()
+            st["command"][dev_ids] = packed[:, 1:5]
+            st["cmd_timer"][dev_ids] += packed[:, 5].long()
         if len(rand_ids):
             dev_ids = rand_ids.to(self.device)
             if cfg.randomization.enabled:

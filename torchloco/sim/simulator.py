@@ -154,6 +154,8 @@ class Simulator:
 
         self._world_mask = wp.zeros(n + 1, dtype=wp.bool, device=self.wp_device)
         self._articulation_mask = wp.zeros(n, dtype=wp.bool, device=self.wp_device)
+        self._world_mask_t = wp.to_torch(self._world_mask)
+        self._articulation_mask_t = wp.to_torch(self._articulation_mask)
         self.camera = None
         if cfg.camera is not None:
             from torchloco.sim.camera import EgocentricCamera
@@ -351,10 +353,10 @@ class Simulator:
         self.joint_targets[ids] = joint_q
         self.joint_torque[ids] = 0.0
         self._joint_f.view(self.num_worlds, -1)[ids] = 0.0
-        mask = torch.zeros(self.num_worlds + 1, dtype=torch.bool)
-        mask[ids.cpu()] = True
-        self._world_mask.assign(mask.numpy())
-        self._articulation_mask.assign(mask[:-1].numpy())
+        # The masks are set through torch views on the device: no host-to-device copy.
+        self._world_mask_t.zero_()
+        self._world_mask_t[ids] = True
+        self._articulation_mask_t.copy_(self._world_mask_t[:-1])
         # flags=0: keep our joint state, clear MuJoCo's warm-start and applied-force buffers.
         self.solver.reset(self.state, world_mask=self._world_mask, flags=0)
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
@@ -421,9 +423,11 @@ class Simulator:
     def set_gains(self, world_ids, kp: torch.Tensor, kd: torch.Tensor, motor_strength: torch.Tensor) -> None:
         """PD gains and motor strength per joint ``[M, J]``: plain tensor writes, free to call every step."""
         ids = _as_ids(world_ids, self.num_worlds)
-        for name, value in (("kp", kp), ("kd", kd), ("motor_strength", motor_strength)):
-            getattr(self.domain, name)[ids] = value.to(torch.float32).cpu()
-            getattr(self, name)[ids.to(self.device)] = value.to(self.device, torch.float32)
+        values = torch.stack([kp, kd, motor_strength]).to(torch.float32).cpu()
+        dev_ids, dev_values = ids.to(self.device), values.to(self.device)  # one copy each to the device
+        for i, name in enumerate(("kp", "kd", "motor_strength")):
+            getattr(self.domain, name)[ids] = values[i]
+            getattr(self, name)[dev_ids] = dev_values[i]
 
     def apply_friction(self, world_ids, friction: torch.Tensor) -> None:
         """Foot friction per world ``[M]`` (the terrain's is kept low: MuJoCo takes the larger of the two)."""
