@@ -7,7 +7,7 @@ bare simulation core at the same settings, so the env's own overhead is measured
 line printed is one JSON object with ``env_steps_per_s``; ``sim_steps_per_s``, the rate of the physics
 alone under the same actions, falls and resets (a second run in which each worker times its
 ``sim.step``; kept apart because on a GPU that timing waits for the device every step);
-``overhead_fraction`` = 1 - env rate / physics rate, the share of wall time outside the physics
+``overhead_fraction``, the share of that second run's wall time spent outside the physics
 (observations, rewards, resets, TorchRL and inter-process transfer); and ``sim_standing_steps_per_s``, the bare core with standing
 robots as in ``sim_throughput.py`` (random actions make falls and contacts, so physics costs more).
 """
@@ -64,16 +64,17 @@ def run_env(args) -> dict:
     # step (on a GPU that waits for the device every step, so it is kept apart from the rate).
     steps, elapsed = run(args.seconds)
     physics0 = _physics_seconds(base, True)
-    steps2, _ = run(max(1.0, args.seconds / 2))
+    steps2, elapsed2 = run(max(1.0, args.seconds / 2))
     physics = _physics_seconds(base, False) - physics0
     if args.profile:
         _profile(env, act, td, args.profile)
     env.close()
-    # Physics rate under the same actions, falls and resets; the rest of the env's wall time is overhead.
-    env_rate = args.num_envs * steps / elapsed
-    sim_rate = args.num_envs * steps2 / (physics / args.workers)
-    return {"env_steps_per_s": env_rate, "env_setup_s": setup, "sim_steps_per_s": sim_rate,
-            "overhead_fraction": 1.0 - env_rate / sim_rate}
+    # Physics rate under the same actions, falls and resets; the rest of the second run's wall time
+    # is the env's overhead (measured within one run: the physics cost drifts as robots fall).
+    per_worker = physics / args.workers
+    return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup,
+            "sim_steps_per_s": args.num_envs * steps2 / per_worker, "overhead_fraction": 1.0 - per_worker / elapsed2,
+            "timed_run_env_steps_per_s": args.num_envs * steps2 / elapsed2}
 
 
 def _profile(env, act, td, steps: int) -> None:
