@@ -280,10 +280,12 @@ class LocomotionEnv(EnvBase):
         st["command"][dev_ids] = packed[:, 1:5]
         st["cmd_timer"][dev_ids] = packed[:, 5].long()
         st["rand_timer"][dev_ids] = packed[:, 6].long()
-        st["push_timer"][dev_ids] = cfg.push_every
+        # index_fill_, not `x[ids] = 0`: a Python scalar written through an index is first copied to
+        # the GPU, and each such copy waits for the device.
+        st["push_timer"].index_fill_(0, dev_ids, cfg.push_every)
         for name in ("prev_action", "filtered_vel", "odometry", "step", "episode_return"):
-            st[name][dev_ids] = 0
-        st["action_queue"][:, dev_ids] = 0
+            st[name].index_fill_(0, dev_ids, 0)
+        st["action_queue"].index_fill_(1, dev_ids, 0)
         st["prev_joint_q"][dev_ids] = self.sim.default_joint_q
         k = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
         st["episode_id"][dev_ids] = cfg.episode_id_offset + cfg.episode_id_stride * k
@@ -416,7 +418,8 @@ class LocomotionEnv(EnvBase):
                 self._randomize(rand_ids)
             st["rand_timer"][dev_ids] += cfg.randomize_every + torch.randint(0, 11, (len(rand_ids),), generator=g).to(self.device)
         if len(timer_ids):
-            st["push_timer"][timer_ids.to(self.device)] += cfg.push_every
+            st["push_timer"].index_add_(0, timer_ids.to(self.device),
+                                        torch.full((len(timer_ids),), cfg.push_every, dtype=torch.long).to(self.device))
         if len(push_ids) and cfg.push_force[1] > 0:
             self._push(push_ids)
         if len(boom):

@@ -349,20 +349,20 @@ class Simulator:
         q[:, 3:7] = yaw_to_quat(yaw)
         q[:, self._q_sel] = joint_q
         self._q_all[ids] = q
-        self._qd_all[ids] = 0.0
+        self._qd_all.index_fill_(0, ids, 0.0)  # index_fill_: no scalar copied to the device (a sync)
         self.joint_targets[ids] = joint_q
-        self.joint_torque[ids] = 0.0
-        self._joint_f.view(self.num_worlds, -1)[ids] = 0.0
+        self.joint_torque.index_fill_(0, ids, 0.0)
+        self._joint_f.view(self.num_worlds, -1).index_fill_(0, ids, 0.0)
         # The masks are set through torch views on the device: no host-to-device copy.
         self._world_mask_t.zero_()
-        self._world_mask_t[ids] = True
+        self._world_mask_t.index_fill_(0, ids, True)
         self._articulation_mask_t.copy_(self._world_mask_t[:-1])
         # flags=0: keep our joint state, clear MuJoCo's warm-start and applied-force buffers.
         self.solver.reset(self.state, world_mask=self._world_mask, flags=0)
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
         if self._foot_sensor is not None:
-            self._foot_force[ids] = 0.0
-            self._body_force[ids] = 0.0
+            self._foot_force.index_fill_(0, ids, 0.0)
+            self._body_force.index_fill_(0, ids, 0.0)
 
     # ------------------------------------------------------------------------------------------
     # terrain and randomisation after the model is built
