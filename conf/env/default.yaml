@@ -17,8 +17,11 @@ commands: {}               # CommandConfig fields (released ranges by default)
 terminations: {}
 curriculum:
   enabled: false
+  mode: frames               # frames: levels follow collected steps; performance: a level per world, by distance walked
   flat_steps: 20000000
-  level_steps: 5000000
+  level_steps: 5000000       # frames mode only
+  promote_distance: 2.5      # performance mode [m]: walked this far in an episode -> next level
+  demote_fraction: 0.5       # performance mode: covered < this share of the commanded distance -> level down
 randomization:
   enabled: true
 randomize_every: 50

@@ -72,8 +72,20 @@ class CurriculumConfig:
     min_height: float = 0.10
     flat_fraction: float = 0.1
     """Flat worlds kept once stairs begin (against forgetting)."""
+    mode: str = "frames"
+    """``frames``: every world's level follows the collected steps (the paper's schedule).
+    ``performance``: after the flat phase each world has its own level, raised when its robot walked
+    ``promote_distance`` in an episode and lowered when it covered less than ``demote_fraction`` of
+    the distance it was commanded (game-inspired, as in Rudin et al. 2022; ``level_steps`` unused)."""
+    promote_distance: float = 2.5
+    """[m] along the heading in one episode (the first riser is 0.8 m ahead; 8 treads of 0.3-0.6 m follow)."""
+    demote_fraction: float = 0.5
 
     def __post_init__(self) -> None:
+        _check(self.mode in ("frames", "performance"), f"curriculum.mode = {self.mode!r}; expected 'frames' or 'performance'")
+        _check(self.promote_distance > 0 and 0 <= self.demote_fraction <= 1,
+               f"curriculum.promote_distance = {self.promote_distance}, demote_fraction = {self.demote_fraction}; "
+               "expected > 0 [m] and in [0, 1]")
         _check(self.flat_steps >= 0 and self.level_steps >= 1,
                f"curriculum.flat_steps = {self.flat_steps}, level_steps = {self.level_steps}; expected >= 0 and >= 1")
         self.levels = tuple(float(v) for v in self.levels)

@@ -3,9 +3,16 @@
 Flat ground only for ``flat_steps``; then the configured non-flat kinds (stairs, inclines, rough) with
 riser heights from ``min_height`` to ``levels[k]``, the level rising every ``level_steps``, and
 ``flat_fraction`` of the worlds kept flat against forgetting.
+
+With ``mode="performance"`` the flat phase is the same, but then every world has its own level:
+raised when its robot walked far enough in an episode, lowered when it fell well short of its
+command, so each world trains at the riser height its robot can nearly manage (a level-up no
+longer waits for a frame count that may come too early or too late for the policy).
 """
 
 from __future__ import annotations
+
+import torch
 
 from torchloco.envs.config import CurriculumConfig
 
@@ -16,6 +23,44 @@ class Curriculum:
         self.final_mix = dict(final_mix)
         self.frames = 0
         self.level = self._level_for(0)
+        self.world_levels: torch.Tensor | None = None
+        """Per-world level in ``performance`` mode (``[N]`` long, CPU), set by :meth:`init_worlds`."""
+
+    @property
+    def per_world(self) -> bool:
+        return self.cfg.enabled and self.cfg.mode == "performance"
+
+    def init_worlds(self, n: int) -> None:
+        if self.per_world and self.world_levels is None:
+            self.world_levels = torch.zeros(n, dtype=torch.long)
+
+    def report(self, ids: torch.Tensor, distance: torch.Tensor, commanded: torch.Tensor) -> torch.Tensor:
+        """Move worlds ``ids`` (non-flat, finishing an episode) up or down; returns the ids whose level changed.
+
+        ``distance``: how far each robot walked along its heading [m]; ``commanded``: how far its
+        commands asked it to walk over the same steps [m].
+        """
+        if not self.per_world or self.level < 0 or not len(ids):
+            return ids[:0]
+        top = len(self.cfg.levels) - 1
+        old = self.world_levels[ids]
+        up = distance >= self.cfg.promote_distance
+        down = ~up & (distance < self.cfg.demote_fraction * commanded)
+        new = (old + up.long() - down.long()).clamp(0, top)
+        self.world_levels[ids] = new
+        return ids[new != old]
+
+    def world_height_range(self, ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Riser range [m] per world in ``performance`` mode: the band between its level and the one below."""
+        levels = torch.tensor(self.cfg.levels)
+        k = self.world_levels[ids]
+        hi = levels[k]
+        lo = torch.where(k > 0, levels[(k - 1).clamp(min=0)], torch.full_like(hi, self.cfg.min_height)).clamp(max=hi)
+        return lo, hi
+
+    def mean_height(self) -> float:
+        """Mean top riser over all worlds' levels [m] (``performance`` mode), for progress logs."""
+        return float(torch.tensor(self.cfg.levels)[self.world_levels].mean()) if self.world_levels is not None else float("nan")
 
     def _level_for(self, frames: int) -> int:
         """-1 during the flat phase, else the stair level index."""
@@ -23,6 +68,8 @@ class Curriculum:
             return len(self.cfg.levels) - 1
         if frames < self.cfg.flat_steps:
             return -1
+        if self.cfg.mode == "performance":
+            return 0  # the stairs phase; heights then follow each world's own level
         return min((frames - self.cfg.flat_steps) // self.cfg.level_steps, len(self.cfg.levels) - 1)
 
     def update(self, frames: int) -> bool:
@@ -55,10 +102,18 @@ class Curriculum:
         return (min(self.cfg.min_height, top), top)
 
     def state_dict(self) -> dict:
-        return {"frames": self.frames, "level": self.level}
+        state = {"frames": self.frames, "level": self.level}
+        if self.world_levels is not None:
+            state["world_levels"] = self.world_levels.tolist()
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         if not {"frames", "level"} <= set(state):
             raise ValueError(f"curriculum state {state!r}; expected keys 'frames' and 'level'")
         self.frames = int(state["frames"])
         self.level = int(state["level"])
+        if self.world_levels is not None and "world_levels" in state:
+            levels = torch.as_tensor(state["world_levels"], dtype=torch.long)
+            if levels.shape != self.world_levels.shape:
+                raise ValueError(f"curriculum state has {levels.numel()} world levels; this env has {self.world_levels.numel()} worlds")
+            self.world_levels.copy_(levels.clamp(0, len(self.cfg.levels) - 1))

@@ -63,6 +63,7 @@ class LocomotionEnv(EnvBase):
         n = cfg.num_envs
         super().__init__(device=torch.device(cfg.device), batch_size=torch.Size([n]))
         self.curriculum = Curriculum(cfg.curriculum, cfg.terrain.mix)
+        self.curriculum.init_worlds(n)
         self._generator = torch.Generator().manual_seed(cfg.seed)
         terrain = sample_terrain(cfg.terrain, n, self._generator, kinds=self._curriculum_kinds(n),
                                  height_range=self.curriculum.height_range(cfg.terrain.step_height))
@@ -79,6 +80,7 @@ class LocomotionEnv(EnvBase):
             "prev_joint_q": self.sim.default_joint_q.repeat(n, 1),
             "filtered_vel": torch.zeros(n, 3, device=dev),
             "odometry": torch.zeros(n, 1, device=dev),
+            "cmd_odometry": torch.zeros(n, 1, device=dev),  # how far the commands asked to walk [m]
             "step": torch.zeros(n, dtype=torch.long, device=dev),
             "episode_id": cfg.episode_id_offset + cfg.episode_id_stride * torch.arange(n, dtype=torch.long, device=dev),
             "episode_return": torch.zeros(n, 1, device=dev),
@@ -102,7 +104,8 @@ class LocomotionEnv(EnvBase):
         # The per-step passes read and write the tensors above in place: on a GPU each is one CUDA graph.
         use_graph = cfg.cuda_graph and self.device.type == "cuda"
         self._step_pass_graph = GraphedPass(
-            self._step_pass, [st["filtered_vel"], st["odometry"], st["episode_return"], self._exploded_seen],
+            self._step_pass, [st["filtered_vel"], st["odometry"], st["cmd_odometry"], st["episode_return"],
+                              self._exploded_seen],
             use_graph, name="env step pass")
         self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"]], use_graph, name="env reset pass")
         self._next_episode_id = n
@@ -183,17 +186,24 @@ class LocomotionEnv(EnvBase):
         changed = self.curriculum.update(frames)
         if changed:
             self._terrain_stale[:] = True
-            log.info("curriculum level %d: mix %s, risers %s", self.curriculum.level, self.curriculum.mix(),
-                     self.curriculum.height_range(self.cfg.terrain.step_height))
+            risers = ("per world, from %.2f m" % self.curriculum.cfg.levels[0] if self.curriculum.per_world
+                      else self.curriculum.height_range(self.cfg.terrain.step_height))
+            log.info("curriculum level %d: mix %s, risers %s", self.curriculum.level, self.curriculum.mix(), risers)
         return changed
 
     def curriculum_state(self) -> dict:
         return self.curriculum.state_dict()
 
     def load_curriculum_state(self, state: dict) -> None:
+        """Restore the curriculum; per-world levels saved from several workers are sliced by this worker's rank."""
+        n = self.cfg.num_envs
+        levels = state.get("world_levels")
+        if levels is not None and len(levels) != n:
+            rank = self.cfg.episode_id_offset
+            state = {**state, "world_levels": list(levels)[rank * n:(rank + 1) * n]}
         old = self.curriculum.level
         self.curriculum.load_state_dict(state)
-        if self.curriculum.level != old:
+        if self.curriculum.level != old or (levels is not None and self.curriculum.per_world):
             self._terrain_stale[:] = True
 
     def time_physics(self, enabled: bool = True) -> float:
@@ -256,13 +266,30 @@ class LocomotionEnv(EnvBase):
                 tensordict.set(key, torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
         return tensordict
 
+    def _grade_episodes(self, ids: torch.Tensor) -> None:
+        """Performance curriculum: worlds on stairs (or other non-flat ground) move a level up or down
+        by how far their robot walked; those that moved get new terrain as they reset."""
+        cur = self.curriculum
+        if not cur.per_world or cur.level < 0:
+            return
+        graded = ids[self.sim.terrain.kind[ids] != KIND_INDEX["flat"]]
+        if not len(graded):
+            return
+        dev_ids = graded.to(self.device)
+        walked = torch.cat([self._state["odometry"][dev_ids], self._state["cmd_odometry"][dev_ids]], -1).cpu()
+        self._terrain_stale[cur.report(graded, walked[:, 0], walked[:, 1])] = True
+
     def _reset_worlds(self, ids: torch.Tensor) -> None:
         cfg, st, g = self.cfg, self._state, self._generator
+        self._grade_episodes(ids)
         stale = ids[self._terrain_stale[ids]]
         if len(stale):
             kinds = self._curriculum_kinds(len(stale))
-            params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds,
-                                    height_range=self.curriculum.height_range(cfg.terrain.step_height))
+            if self.curriculum.per_world and self.curriculum.level >= 0:
+                heights = self.curriculum.world_height_range(stale)
+            else:
+                heights = self.curriculum.height_range(cfg.terrain.step_height)
+            params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds, height_range=heights)
             self.sim.set_terrain(stale, params)
             self._terrain_stale[stale] = False
             self._refresh_terrain_flags()  # commands below depend on the new kinds
@@ -283,7 +310,7 @@ class LocomotionEnv(EnvBase):
         # index_fill_, not `x[ids] = 0`: a Python scalar written through an index is first copied to
         # the GPU, and each such copy waits for the device.
         st["push_timer"].index_fill_(0, dev_ids, cfg.push_every)
-        for name in ("prev_action", "filtered_vel", "odometry", "step", "episode_return"):
+        for name in ("prev_action", "filtered_vel", "odometry", "cmd_odometry", "step", "episode_return"):
             st[name].index_fill_(0, dev_ids, 0)
         st["action_queue"].index_fill_(1, dev_ids, 0)
         st["prev_joint_q"][dev_ids] = self.sim.default_joint_q
@@ -383,6 +410,7 @@ class LocomotionEnv(EnvBase):
         yaw = rpy[:, 2]
         heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1)
         st["odometry"] += torch.nan_to_num((sim.base_lin_vel_w[:, :2] * heading).sum(-1, keepdim=True)) * sim.control_dt
+        st["cmd_odometry"] += st["command"][:, 0:1].abs() * sim.control_dt
         return self._observe(exploded, kin=kin)
 
     def _reset_pass(self) -> dict:
@@ -426,6 +454,12 @@ class LocomotionEnv(EnvBase):
             log.warning("worlds %s exploded (non-finite or too fast): terminated", boom.tolist()[:16])
             self._exploded_seen.zero_()
         self._flush(friction=True, inertial=self._steps_taken % INERTIAL_EVERY == 0)
+        if self.curriculum.per_world and self.curriculum.level >= 0 and self._steps_taken % 1000 == 0:
+            graded = self.sim.terrain.kind != KIND_INDEX["flat"]
+            levels = torch.tensor(self.curriculum.cfg.levels)[self.curriculum.world_levels[graded]]
+            log.info("curriculum: top riser per world %.3f m on average (%.0f%% at the highest level)",
+                     float(levels.mean()) if len(levels) else float("nan"),
+                     100.0 * float((levels == self.curriculum.cfg.levels[-1]).float().mean()) if len(levels) else 0.0)
 
     def _push(self, ids: torch.Tensor) -> None:
         """Kick worlds ``ids`` in a random horizontal direction: the impulse of ``push_force`` over one control step."""

@@ -120,8 +120,13 @@ def curriculum_update(env: EnvBase, frames_collected: int) -> bool:
 
 
 def curriculum_state(env: EnvBase) -> dict:
-    """The curriculum state (the same in every worker, since all receive the global frame count)."""
-    return _call(env, "curriculum_state")[0]
+    """The curriculum state: the global part is the same in every worker (all receive the global
+    frame count); per-world levels (``mode=performance``) are concatenated in worker order."""
+    states = _call(env, "curriculum_state")
+    state = dict(states[0])
+    if "world_levels" in state and len(states) > 1:
+        state["world_levels"] = [v for s in states for v in s["world_levels"]]
+    return state
 
 
 def load_curriculum_state(env: EnvBase, state: dict) -> None:

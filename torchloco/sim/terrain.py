@@ -71,7 +71,8 @@ def sample_terrain(
     """Draw terrain for ``num_worlds`` worlds.
 
     ``kinds`` fixes each world's kind (else the mix is split in proportion, deterministically);
-    ``height_range`` overrides ``cfg.step_height`` (a curriculum level).
+    ``height_range`` overrides ``cfg.step_height`` (a curriculum level): two floats, or two ``[num_worlds]``
+    tensors for a range per world.
     """
     if kinds is None:
         kinds = split_mix(cfg.mix, num_worlds)
@@ -82,8 +83,9 @@ def sample_terrain(
             raise ValueError(f"unknown terrain kind {k!r}; expected one of {TERRAIN_KINDS}")
     kind = torch.tensor([KIND_INDEX[k] for k in kinds], dtype=torch.long)
     lo, hi = height_range if height_range is not None else cfg.step_height
-    if not (0 < lo <= hi):
-        raise ValueError(f"step height range {(lo, hi)}; expected 0 < low <= high [m]")
+    lo, hi = torch.as_tensor(lo, dtype=torch.float32), torch.as_tensor(hi, dtype=torch.float32)
+    if not bool(((0 < lo) & (lo <= hi)).all()):
+        raise ValueError(f"step height range {(lo.tolist(), hi.tolist())}; expected 0 < low <= high [m]")
     u = torch.rand(num_worlds, generator=generator)
     step_height = lo + (hi - lo) * u
     down = kind == KIND_INDEX["stairs_down"]

@@ -1,0 +1,79 @@
+"""Performance curriculum: each world's stair level follows how far its robot walked."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchloco import keys
+from torchloco.envs.config import CurriculumConfig, EnvConfig
+from torchloco.envs.curriculum import Curriculum
+from torchloco.sim.terrain import KIND_INDEX
+
+LEVELS = (0.10, 0.13, 0.16)
+
+
+def _cur(**kw):
+    cfg = CurriculumConfig(enabled=True, mode="performance", flat_steps=100, levels=LEVELS, **kw)
+    cur = Curriculum(cfg, {"flat": 0.1, "stairs_up": 0.9})
+    cur.init_worlds(4)
+    return cur
+
+
+def test_levels_move_up_down_and_stay_in_range():
+    cur = _cur(promote_distance=2.0, demote_fraction=0.5)
+    ids = torch.arange(4)
+    assert not len(cur.report(ids, torch.full((4,), 9.0), torch.full((4,), 5.0)))  # flat phase: no grading
+    assert cur.update(150) and cur.level == 0 and not cur.update(10_000)  # one stairs phase, whatever the frames
+    walked = torch.tensor([2.5, 1.0, 3.0, 0.5])
+    asked = torch.tensor([5.0, 1.5, 5.0, 5.0])  # world 1 fell early but kept up; world 3 stood still
+    changed = cur.report(ids, walked, asked)
+    assert cur.world_levels.tolist() == [1, 0, 1, 0] and changed.tolist() == [0, 2]
+    cur.report(ids, torch.full((4,), 9.0), torch.full((4,), 5.0))
+    cur.report(ids, torch.full((4,), 9.0), torch.full((4,), 5.0))
+    assert cur.world_levels.tolist() == [2, 2, 2, 2]  # capped at the top level
+    cur.report(torch.tensor([1]), torch.tensor([0.2]), torch.tensor([5.0]))
+    lo, hi = cur.world_height_range(ids)
+    assert hi.tolist() == pytest.approx([0.16, 0.13, 0.16, 0.16]) and lo.tolist() == pytest.approx([0.13, 0.10, 0.13, 0.13])
+
+
+def test_world_levels_checkpoint_and_resume():
+    cur = _cur()
+    cur.update(150)
+    cur.report(torch.tensor([2]), torch.tensor([5.0]), torch.tensor([5.0]))
+    state = cur.state_dict()
+    assert state["world_levels"] == [0, 0, 1, 0]
+    back = _cur()
+    back.load_state_dict(state)
+    assert back.world_levels.tolist() == [0, 0, 1, 0] and back.level == 0
+    with pytest.raises(ValueError, match="world levels"):
+        back.load_state_dict({**state, "world_levels": [0, 1]})
+
+
+def test_bad_mode_is_rejected():
+    with pytest.raises(ValueError, match="curriculum.mode"):
+        CurriculumConfig(mode="vibes")
+
+
+def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs():
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    env = LocomotionEnv(EnvConfig(num_envs=4, episode_length=60, push_force=(0.0, 0.0),
+                                  terrain={"mix": {"stairs_up": 1.0}},
+                                  curriculum={"enabled": True, "mode": "performance", "flat_steps": 10,
+                                              "levels": list(LEVELS), "flat_fraction": 0.0}))
+    env.reset()
+    env.curriculum_update(20)
+    env.reset()  # the stairs phase starts: every world on level 0 (10 cm risers)
+    assert env.terrain_kinds() == ["stairs_up"] * 4
+    assert torch.allclose(env.sim.terrain.step_height, torch.full((4,), 0.10))
+    env._state["odometry"][:] = torch.tensor([[3.0], [1.0], [0.0], [0.0]])
+    env._state["cmd_odometry"][:] = 1.0
+    env.reset(TensorDict({keys.RESET: torch.tensor([[True], [True], [False], [False]])}, batch_size=[4]))
+    assert env.curriculum.world_levels.tolist() == [1, 0, 0, 0]
+    h = env.sim.terrain.step_height
+    assert 0.10 <= float(h[0]) <= 0.13 + 1e-6 and float(h[1]) == pytest.approx(0.10)
+    assert int(env.sim.terrain.kind[0]) == KIND_INDEX["stairs_up"]
+    # A second worker's env takes its own slice of a two-worker checkpoint.
+    env.cfg.episode_id_offset = 1
+    env.load_curriculum_state({"frames": 20, "level": 0, "world_levels": [0, 0, 0, 0, 2, 2, 1, 0]})
+    assert env.curriculum.world_levels.tolist() == [2, 2, 1, 0]
