@@ -297,16 +297,9 @@ class LocomotionEnv(EnvBase):
         if len(ids) == cfg.num_envs:  # a full reset starts every world with its own physics at once
             self._flush(friction=True, inertial=True)
         self.sim.reset(ids)
-        # Everything drawn for these worlds travels to the device in one copy (each copy is a host sync).
-        m = len(ids)
-        cmd = sample_commands(cfg.commands, self._on_stairs_cpu(ids), g)
-        timers = torch.stack([next_resample(cfg.commands, m, g, "cpu"),
-                              cfg.randomize_every + torch.randint(0, 11, (m,), generator=g)], -1)
-        packed = torch.cat([ids[:, None].float(), cmd, timers.float()], -1).to(self.device)
-        dev_ids = packed[:, 0].long()
-        st["command"][dev_ids] = packed[:, 1:5]
-        st["cmd_timer"][dev_ids] = packed[:, 5].long()
-        st["rand_timer"][dev_ids] = packed[:, 6].long()
+        rand_period = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g)
+        dev_ids, extra = self._new_commands(ids, rand_period[:, None].float(), add_to_timer=False)
+        st["rand_timer"][dev_ids] = extra[:, 0].long()
         # index_fill_, not `x[ids] = 0`: a Python scalar written through an index is first copied to
         # the GPU, and each such copy waits for the device.
         st["push_timer"].index_fill_(0, dev_ids, cfg.push_every)
@@ -317,6 +310,27 @@ class LocomotionEnv(EnvBase):
         k = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
         st["episode_id"][dev_ids] = cfg.episode_id_offset + cfg.episode_id_stride * k
         self._next_episode_id += len(ids)
+
+    def _new_commands(self, ids: torch.Tensor, extra: torch.Tensor | None = None,
+                      add_to_timer: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Draw commands and their next resampling time for worlds ``ids`` (CPU) and write them.
+
+        The ids, commands, timers and any ``extra`` per-world columns travel to the device in one
+        copy (each copy is a host sync); returns the ids and the extra columns on the device.
+        ``add_to_timer``: add the new period to the timer (a late resample keeps the mean period).
+        """
+        cfg, st, g = self.cfg, self._state, self._generator
+        extra = torch.zeros(len(ids), 0) if extra is None else extra
+        cmd = sample_commands(cfg.commands, self._on_stairs_cpu(ids), g)
+        period = next_resample(cfg.commands, len(ids), g, "cpu")[:, None].float()
+        packed = torch.cat([ids[:, None].float(), cmd, period, extra], -1).to(self.device)
+        dev_ids = packed[:, 0].long()
+        st["command"][dev_ids] = packed[:, 1:5]
+        if add_to_timer:
+            st["cmd_timer"][dev_ids] += packed[:, 5].long()
+        else:
+            st["cmd_timer"][dev_ids] = packed[:, 5].long()
+        return dev_ids, packed[:, 6:]
 
     def _randomize(self, ids: torch.Tensor) -> None:
         """Draw new physics for worlds ``ids``: gains apply now, friction and masses in batches."""
@@ -435,11 +449,7 @@ class LocomotionEnv(EnvBase):
         rows, ids = due.nonzero().cpu().unbind(-1)  # the one host synchronisation of this step
         cmd_ids, rand_ids, timer_ids, push_ids, boom = (ids[rows == r] for r in range(5))
         if len(cmd_ids):
-            packed = torch.cat([cmd_ids[:, None].float(), sample_commands(cfg.commands, self._on_stairs_cpu(cmd_ids), g),
-                                next_resample(cfg.commands, len(cmd_ids), g, "cpu")[:, None].float()], -1).to(self.device)
-            dev_ids = packed[:, 0].long()
-            st["command"][dev_ids] = packed[:, 1:5]
-            st["cmd_timer"][dev_ids] += packed[:, 5].long()
+            self._new_commands(cmd_ids, add_to_timer=True)
         if len(rand_ids):
             dev_ids = rand_ids.to(self.device)
             if cfg.randomization.enabled:
