@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The blind stage's GPU result in one go: train with the stairs curriculum (performance mode by
+# default), then evaluate the exported policy on flat ground (three commands) and on 10-17 cm
+# stairs, 100 episodes each.
+#   usage: bash benchmarks/gpu_blind_run.sh MINUTES [extra Hydra overrides...]
+# Writes to ${OUT:-/tmp/blind_gpu}: train.log, eval_*.json, policy.pt/json and run_logs.tar.gz
+# (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
+# on a lent machine (setsid nohup ... &) and poll train.log: see docs/blind.md.
+set -u
+minutes=${1:?usage: gpu_blind_run.sh MINUTES [overrides...]}
+shift
+out=${OUT:-/tmp/blind_gpu}
+run=${RUN_DIR:-/tmp/blind_gpu_run}
+mkdir -p "$out"
+export PYTHONUNBUFFERED=1
+python recipes/train.py +stage=blind algo=ppo_gpu device=cuda:0 terrain@env.terrain=stairs env.terrain.chamfer=0 \
+  env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps=30000000 \
+  +env.reward_scales.forward_overshoot=-60 \
+  train.max_minutes="$minutes" train.checkpoint_every=20 hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1
+policy=$run/export/policy.pt
+cp "$policy" "$run/export/policy.json" "$out/"
+tar czf "$out/run_logs.tar.gz" -C "$run" logs
+for vx in 0.35 0.45 0.55; do
+  python recipes/evaluate.py --checkpoint "$policy" --episodes 100 --num-envs 100 --command "$vx" 0 \
+    --device cuda:0 --output "$out/eval_flat_cmd$vx.json" >> "$out/eval.log" 2>&1
+done
+python recipes/evaluate.py --checkpoint "$policy" --terrain stairs --kinds stairs_up stairs_down \
+  --stair-height 0.10 0.17 --episodes 100 --num-envs 100 --device cuda:0 --output "$out/eval_stairs.json" \
+  >> "$out/eval.log" 2>&1
+echo "done: $out" >> "$out/train.log"
