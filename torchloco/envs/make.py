@@ -110,6 +110,8 @@ def _base(env: EnvBase) -> EnvBase:
 
 def _call(env: EnvBase, method: str, *args):
     base = _base(env)
+    if isinstance(base, ParallelEnv) and base.is_closed:
+        base.start()  # workers start lazily; a resume restores the curriculum before the first reset
     result = getattr(base, method)(*args)
     return result if isinstance(base, ParallelEnv) else [result]
 
