@@ -65,6 +65,8 @@ def test_ppo_improves_the_return(tmp_path):
     assert last > first + 1.0, f"return did not improve: first {first:.2f}, last {last:.2f}"
     errs = [h["vx_error"] for h in trainer.history]
     assert sum(errs[-5:]) / 5 < sum(errs[:3]) / 3
+    # The curriculum level is logged every iteration (the env's own log lines may stay in workers).
+    assert {h["curriculum_level"] for h in trainer.history} == {3.0}  # this env starts at level 3 and stays
 
 
 def test_checkpoint_resume_restores_everything(tmp_path):

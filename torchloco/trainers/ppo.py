@@ -283,6 +283,24 @@ class PPOTrainer:
             set_rng_state(self._resume["rng"])
         self._loggers = None
 
+    # --- curriculum reporting (the env's own log lines stay inside worker processes) ----------
+    def _curriculum_metrics(self) -> dict[str, float]:
+        """``curriculum_level`` (-1: flat phase) and, with per-world levels, their mean, logged per iteration."""
+        state = self.env_fns.curriculum_state(self.env) or {}
+        out = {}
+        if "level" in state:
+            out["curriculum_level"] = float(state["level"])
+        if state.get("world_levels"):
+            out["curriculum_mean_world_level"] = sum(state["world_levels"]) / len(state["world_levels"])
+        return out
+
+    def _curriculum_summary(self, verbose: bool = False) -> str:
+        m = self._curriculum_metrics()
+        text = f"level {m.get('curriculum_level', float('nan')):.0f}"
+        if "curriculum_mean_world_level" in m:
+            text += f", mean world level {m['curriculum_mean_world_level']:.2f}"
+        return text
+
     # --- construction helpers -----------------------------------------------------------------
     def _trainable_parameters(self) -> list[torch.nn.Parameter]:
         seen: set[int] = set()
@@ -419,7 +437,9 @@ class PPOTrainer:
                 stats = self.update(batch)
                 self.collector.update_policy_weights_()
                 self.lr_schedule.step_iteration(self.frames / tc.max_frames)
-                self.env_fns.curriculum_update(self.env, self.frames)
+                if self.env_fns.curriculum_update(self.env, self.frames):
+                    self.log_fn(f"[{self.stage}] curriculum: {self._curriculum_summary(verbose=True)}")
+                metrics.update(self._curriculum_metrics())
                 now = time.time()
                 dt = now - t_iter
                 t_iter = now
