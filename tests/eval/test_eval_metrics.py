@@ -74,6 +74,14 @@ def test_distance_tracking_smoothness_energy():
     torch.testing.assert_close(metrics.energy(td, dt=0.01), torch.tensor([2 * 24 * 0.01, 5 * 24 * 0.01]))
 
 
+def test_height_change_counts_only_the_first_episode():
+    td = rollout([(4, True), None])
+    h = torch.arange(10, dtype=torch.float32).mul(0.05).expand(2, 10).unsqueeze(-1).clone()  # 5 cm a step up
+    td.set(("next", *keys.TERRAIN_HEIGHT), h)
+    # row 0's first episode ends at step 4 (index 3): 0.15 m up; row 1 runs the whole rollout: 0.45 m
+    torch.testing.assert_close(metrics.height_change(td), torch.tensor([0.15, 0.45]))
+
+
 def test_summary_and_errors():
     td = rollout([(4, True), None])
     s = metrics.summarize(td, max_steps=10, dt=0.01)

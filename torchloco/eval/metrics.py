@@ -7,6 +7,7 @@ collector batch) where every row starts at the beginning of an episode. Each met
 tensors; :func:`summarize` averages them.
 
 Keys read: ``("next", "done")``, ``("next", "terminated")``, ``("next", keys.ODOMETRY)`` (distance),
+``("next", keys.TERRAIN_HEIGHT)`` (height change, only where present),
 ``("next", keys.BASE_LIN_VEL)`` and ``keys.COMMAND`` (tracking), ``("next", keys.JOINT_TORQUE)``
 and the joint velocities ``proprio[..., 14:26]`` (smoothness, energy).
 """
@@ -91,6 +92,14 @@ def _last(td: TensorDictBase, key) -> torch.Tensor:
 def distance(td: TensorDictBase) -> torch.Tensor:
     """Distance travelled along the heading during the first episode [m] ``[B]`` (``ODOMETRY`` at its end)."""
     return _last(td, keys.ODOMETRY).reshape(td.shape[0], -1)[:, 0]
+
+
+def height_change(td: TensorDictBase) -> torch.Tensor:
+    """Terrain height under the trunk at the end of the first episode minus at its start [m] ``[B]``
+    (``TERRAIN_HEIGHT``): how far up (> 0) or down (< 0) a staircase the robot got. Standing still
+    at the bottom scores 0 however long the robot survives, unlike ``success``."""
+    start = td.get(keys.NEXT).get(keys.TERRAIN_HEIGHT)[:, 0]
+    return (_last(td, keys.TERRAIN_HEIGHT) - start).reshape(td.shape[0], -1)[:, 0]
 
 
 def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

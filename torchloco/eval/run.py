@@ -18,7 +18,9 @@ at least ``success_fraction`` of ``env.episode_length`` steps without falling), 
 (steps survived / episode length, 1 if it did not fall), ``distance`` [m] along the heading,
 ``vx_error`` [m/s] ``mean |vx - vx_cmd|``, ``smoothness`` [N m] mean change of torque per step
 (summed over joints), ``energy`` [J] mechanical work ``sum |tau qd| dt``, ``episode_length``
-[steps], ``fall_rate``; ``by_kind`` repeats the main ones per terrain kind.
+[steps], ``fall_rate``; ``by_kind`` repeats the main ones per terrain kind, with ``height_change``
+[m], the terrain height under the trunk at the episode's end minus its start (how far up or down a
+staircase the robots got: a robot that stands in front of the stairs "succeeds" but scores 0 here).
 
 A second, one-robot env with the egocentric camera (``eval.camera``) can record one episode as a
 video (``eval.video``, mp4) and / or an image strip (``eval.strip``, PNG): see :mod:`torchloco.eval.render`.
@@ -279,6 +281,9 @@ def _slim(td: TensorDictBase) -> TensorDict:
     out.set(keys.COMMAND, td.get(keys.COMMAND))
     for k in (keys.DONE, keys.TERMINATED, keys.ODOMETRY, keys.BASE_LIN_VEL, keys.JOINT_TORQUE, keys.PROPRIO):
         out.set((keys.NEXT, *((k,) if isinstance(k, str) else k)), nxt.get(k))
+    height = nxt.get(keys.TERRAIN_HEIGHT, None)  # optional: envs without terrain have no height change
+    if height is not None:
+        out.set((keys.NEXT, *keys.TERRAIN_HEIGHT), height)
     return out
 
 
@@ -293,6 +298,8 @@ def episode_metrics(episodes: TensorDictBase, max_steps: int, dt: float, fractio
         "energy": metrics.energy(episodes, dt).float(),
         "episode_length": metrics.episode_length(episodes).float(),
         "fell": metrics.fell(episodes).float(),
+        **({"height_change": metrics.height_change(episodes).float()}
+           if episodes.get((keys.NEXT, *keys.TERRAIN_HEIGHT), None) is not None else {}),
     }
 
 
@@ -431,6 +438,8 @@ def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
         name = TERRAIN_KINDS[k] if 0 <= k < len(TERRAIN_KINDS) else str(k)
         out[name] = {"episodes": int(sel.sum()), "success_rate": float(per["success"][sel].mean()),
                      "time_to_fall": float(per["time_to_fall"][sel].mean()), "distance": float(per["distance"][sel].mean())}
+        if "height_change" in per:
+            out[name]["height_change"] = float(per["height_change"][sel].mean())
     return out
 
 
@@ -438,7 +447,7 @@ def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     cols = ["episode", "env", "terrain_kind", "success", "fell", "episode_length", "time_to_fall", "distance",
-            "vx_error", "smoothness", "energy"]
+            "vx_error", "smoothness", "energy"] + (["height_change"] if "height_change" in per else [])
     with open(p, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
