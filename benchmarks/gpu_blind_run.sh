@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The blind stage's GPU result in one go: train with the stairs curriculum (performance mode by
-# default), then evaluate the exported policy on flat ground (three commands) and on 10-17 cm
-# stairs, 100 episodes each.
+# The blind stage's GPU result in one go: train with the stairs curriculum (performance mode, with
+# levels from 5 cm: a robot that cannot climb 10 cm gets lower steps), then evaluate the exported
+# policy on flat ground (three commands) and on 10-17 cm stairs, 100 episodes each.
 #   usage: bash benchmarks/gpu_blind_run.sh MINUTES [extra Hydra overrides...]
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log, eval_*.json, policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
@@ -15,6 +15,7 @@ mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 python recipes/train.py +stage=blind algo=ppo_gpu device=cuda:0 terrain@env.terrain=stairs env.terrain.chamfer=0 \
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps=30000000 \
+  "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05 \
   +env.reward_scales.forward_overshoot=-60 \
   train.max_minutes="$minutes" train.checkpoint_every=20 hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1
 policy=$run/export/policy.pt
