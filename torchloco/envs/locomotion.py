@@ -230,12 +230,7 @@ class LocomotionEnv(EnvBase):
             mask = tensordict.get(keys.RESET).reshape(n).to("cpu", torch.bool)
         else:
             mask = torch.ones(n, dtype=torch.bool)
-        ids = mask.nonzero().flatten()
-        self._sync_cached()
-        if len(ids):
-            self._reset_worlds(ids)
-        self._sync_cached()
-        return self._to_tensordict(self._reset_pass_graph())
+        return self._to_tensordict(self._reset_and_observe(mask.nonzero().flatten()))
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the worlds that are done, as :meth:`EnvBase.maybe_reset` does, with less overhead.
@@ -252,10 +247,7 @@ class LocomotionEnv(EnvBase):
         ids = mask.nonzero().flatten().cpu()
         if not len(ids):
             return tensordict
-        self._sync_cached()
-        self._reset_worlds(ids)
-        self._sync_cached()
-        fresh = self._reset_pass_graph()
+        fresh = self._reset_and_observe(ids)
         if self.cfg.camera is not None:
             fresh.update(self._camera_frames())
         for key, value in fresh.items():
@@ -265,6 +257,13 @@ class LocomotionEnv(EnvBase):
             else:
                 tensordict.set(key, torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
         return tensordict
+
+    def _reset_and_observe(self, ids: torch.Tensor) -> dict:
+        """Reset worlds ``ids`` (CPU) and return every world's observations (the reset pass)."""
+        self._sync_cached()  # terrain or physics may have been changed on the simulator from outside
+        if len(ids):
+            self._reset_worlds(ids)  # refreshes the device copies of what it changes itself
+        return self._reset_pass_graph()
 
     def _grade_episodes(self, ids: torch.Tensor) -> None:
         """Performance curriculum: worlds on stairs (or other non-flat ground) move a level up or down
@@ -297,8 +296,7 @@ class LocomotionEnv(EnvBase):
         if len(ids) == cfg.num_envs:  # a full reset starts every world with its own physics at once
             self._flush(friction=True, inertial=True)
         self.sim.reset(ids)
-        rand_period = cfg.randomize_every + torch.randint(0, 11, (len(ids),), generator=g)
-        dev_ids, extra = self._new_commands(ids, rand_period[:, None].float(), add_to_timer=False)
+        dev_ids, extra = self._new_commands(ids, self._rand_period(len(ids))[:, None].float(), add_to_timer=False)
         st["rand_timer"][dev_ids] = extra[:, 0].long()
         # index_fill_, not `x[ids] = 0`: a Python scalar written through an index is first copied to
         # the GPU, and each such copy waits for the device.
@@ -331,6 +329,10 @@ class LocomotionEnv(EnvBase):
         else:
             st["cmd_timer"][dev_ids] = packed[:, 5].long()
         return dev_ids, packed[:, 6:]
+
+    def _rand_period(self, m: int) -> torch.Tensor:
+        """Steps until the next randomisation, ``randomize_every + U{0..10}`` (CPU, ``[m]``)."""
+        return self.cfg.randomize_every + torch.randint(0, 11, (m,), generator=self._generator)
 
     def _randomize(self, ids: torch.Tensor) -> None:
         """Draw new physics for worlds ``ids``: gains apply now, friction and masses in batches."""
@@ -443,7 +445,7 @@ class LocomotionEnv(EnvBase):
         Batched every ``FRICTION_EVERY`` control steps so that a step never waits for the device: a
         world due since k steps gets its next period shortened by k, so the mean periods are kept.
         """
-        st, cfg, g = self._state, self.cfg, self._generator
+        st, cfg = self._state, self.cfg
         due = torch.cat([self._timers <= 0, (self._timers[2:3] <= 0) & (st["command"][None, :, 0] < 0.15),
                          self._exploded_seen[None]])
         rows, ids = due.nonzero().cpu().unbind(-1)  # the one host synchronisation of this step
@@ -454,10 +456,9 @@ class LocomotionEnv(EnvBase):
             dev_ids = rand_ids.to(self.device)
             if cfg.randomization.enabled:
                 self._randomize(rand_ids)
-            st["rand_timer"][dev_ids] += cfg.randomize_every + torch.randint(0, 11, (len(rand_ids),), generator=g).to(self.device)
+            st["rand_timer"][dev_ids] += self._rand_period(len(rand_ids)).to(self.device)
         if len(timer_ids):
-            st["push_timer"].index_add_(0, timer_ids.to(self.device),
-                                        torch.full((len(timer_ids),), cfg.push_every, dtype=torch.long).to(self.device))
+            st["push_timer"][timer_ids.to(self.device)] += cfg.push_every
         if len(push_ids) and cfg.push_force[1] > 0:
             self._push(push_ids)
         if len(boom):
