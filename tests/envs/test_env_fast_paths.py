@@ -84,3 +84,46 @@ def test_graphed_pass_runs_eagerly_off_gpu():
     p._plan(out)
     back = p._unpack(p._pack(out))
     assert all(torch.equal(back[k], v) and back[k].dtype == v.dtype for k, v in out.items())
+
+
+def test_device_mask_reset_matches_host_reset():
+    # The GPU path resets done worlds by a device mask, never learning their ids on the host.
+    on_device, on_host = _env(seed=5), _env(seed=5)
+    on_device.device_reset, on_host.device_reset = True, False
+    a, b = _rollout(on_device), _rollout(on_host)
+    assert sum(int(t["next", keys.DONE].sum()) for t in a[::2]) >= 6
+    for x, y in zip(a, b):
+        for key in y.keys(True, True):
+            assert torch.equal(x[key], y[key]), key
+
+
+def test_device_reset_defers_to_host_when_terrain_is_due():
+    env = _env(seed=6, curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10})
+    env.device_reset = True
+    env.reset()
+    assert env._resets_on_device()
+    env.curriculum_update(1000)  # every world is due new terrain at its next reset
+    assert not env._resets_on_device()
+
+
+def test_reset_draws_are_renewed_and_recorded():
+    env = _env(seed=8, randomization={"enabled": True})
+    env.device_reset = True
+    td = env.reset()
+    first = env._draws.host.clone()
+    for _ in range(30):  # episodes last 25 steps
+        td.set(keys.ACTION, torch.zeros(6, 12))
+        stepped, td = env.step_and_maybe_reset(td)
+        done = stepped["next", keys.DONE].reshape(-1)
+        if bool(done.any()):
+            break
+    assert bool(done.any())
+    for _ in range(10):  # the next periodic host step renews the rows the resets used
+        td.set(keys.ACTION, torch.zeros(6, 12))
+        _, td = env.step_and_maybe_reset(td)
+    assert not bool(env._reset_since.any())
+    assert not torch.equal(env._draws.host[done], first[done])
+    assert torch.equal(env._draws.host[~done], first[~done])
+    # What the simulator runs with is what its host record says.
+    assert torch.equal(env.sim.kp.cpu(), env.sim.domain.kp)
+    assert torch.equal(env.sim.motor_strength.cpu(), env.sim.domain.motor_strength)

@@ -47,6 +47,28 @@ def test_partial_reset_leaves_other_worlds_bit_identical(flat_sim):
     assert torch.all(sim._qd_all[1] == 0)
 
 
+def test_mask_reset_matches_an_explicit_pose_reset(flat_sim):
+    # reset_where (device mask, the GPU path) and reset with an explicit start pose (indexed writes)
+    # put a world in the same state and leave the others alone.
+    sim = flat_sim
+    sim.reset(sim.all_worlds)
+    gen = torch.Generator().manual_seed(2)
+    sim.joint_targets[:] = sim.default_joint_q + 0.2 * torch.randn(4, 12, generator=gen)
+    _run(sim, 20)
+    saved = [t.clone() for t in (sim._q_all, sim._qd_all, sim._body_q, sim.joint_targets)]
+    ids = torch.tensor([0, 3])
+    sim.reset(ids, base_pos=sim.start_pose(ids))
+    by_index = [t.clone() for t in (sim._q_all, sim._qd_all, sim._body_q, sim.joint_targets)]
+    for t, v in zip((sim._q_all, sim._qd_all, sim._body_q, sim.joint_targets), saved):
+        t.copy_(v)
+    sim.reset_where(torch.tensor([True, False, False, True]))
+    for a, b in zip(by_index, (sim._q_all, sim._qd_all, sim._body_q, sim.joint_targets)):
+        assert torch.equal(a, b)
+    assert torch.equal(sim._q_all[1:3], saved[0][1:3])
+    with pytest.raises(ValueError, match="reset mask"):
+        sim.reset_where(torch.tensor([1, 0, 0, 1]))
+
+
 def test_graph_replay_matches_plain_stepping():
     from torchloco.sim.simulator import Simulator
 

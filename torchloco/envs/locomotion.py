@@ -21,6 +21,7 @@ from torchloco.envs.curriculum import Curriculum
 from torchloco.envs.graphed import GraphedPass
 from torchloco.envs.observations import (EXTRINSICS_DIM, PROPRIO_DIM, extrinsics, lookahead_points, proprioception,
                                          terrain_ahead, terrain_now)
+from torchloco.envs.reset_draws import ResetDraws, randomisation_period
 from torchloco.envs.rewards import RewardContext, RewardFunction
 from torchloco.sim.config import TERRAIN_KINDS
 from torchloco.sim.randomization import sample_domain
@@ -45,6 +46,10 @@ class LocomotionEnv(EnvBase):
     batch_locked = True
     fast_reset = True
     """Use this env's own :meth:`maybe_reset` (same result as TorchRL's, fewer host syncs)."""
+    device_reset: bool | None = None
+    """In :meth:`maybe_reset`, reset the done worlds by a device mask without the host learning which
+    they are (no host sync). ``None``: on CUDA devices. Steps that need the host (new terrain for a
+    world, grading a performance curriculum) take the host path whatever this says."""
 
     def __init__(self, cfg: EnvConfig | dict | None = None, **overrides):
         if cfg is None:
@@ -101,6 +106,10 @@ class LocomotionEnv(EnvBase):
         self._seen_versions = [-1, -1]  # simulator domain / terrain versions the copies reflect
         self._refresh_domain()
         self._refresh_terrain_flags()
+        self._draws = ResetDraws(cfg, n, J, self.sim.spec.kp, self.sim.spec.kd, dev)
+        self._draws.draw(torch.arange(n), self._on_stairs_cpu(torch.arange(n)), self._generator)
+        self._reset_since = torch.zeros(n, dtype=torch.bool, device=dev)  # reset, draws not yet renewed
+        self._episode_counter = torch.full((1,), n, dtype=torch.long, device=dev)  # next episode number
         # The per-step passes read and write the tensors above in place: on a GPU each is one CUDA graph.
         use_graph = cfg.cuda_graph and self.device.type == "cuda"
         self._step_pass_graph = GraphedPass(
@@ -108,7 +117,6 @@ class LocomotionEnv(EnvBase):
                               self._exploded_seen],
             use_graph, name="env step pass")
         self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"]], use_graph, name="env reset pass")
-        self._next_episode_id = n
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
         self._friction_pending = torch.zeros(n, dtype=torch.bool)
         self._inertial_pending = torch.zeros(n, dtype=torch.bool)
@@ -227,10 +235,9 @@ class LocomotionEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         n = self.cfg.num_envs
         if tensordict is not None and keys.RESET in tensordict.keys():
-            mask = tensordict.get(keys.RESET).reshape(n).to("cpu", torch.bool)
-        else:
-            mask = torch.ones(n, dtype=torch.bool)
-        return self._to_tensordict(self._reset_and_observe(mask.nonzero().flatten()))
+            ids = tensordict.get(keys.RESET).reshape(n).to("cpu", torch.bool).nonzero().flatten()
+            return self._to_tensordict(self._reset_and_observe(ids))
+        return self._to_tensordict(self._reset_and_observe(torch.arange(n), everything=True))
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the worlds that are done, as :meth:`EnvBase.maybe_reset` does, with less overhead.
@@ -244,10 +251,15 @@ class LocomotionEnv(EnvBase):
         if not self.fast_reset or done is None:
             return super().maybe_reset(tensordict)
         mask = done.reshape(-1)
-        ids = mask.nonzero().flatten().cpu()
-        if not len(ids):
-            return tensordict
-        fresh = self._reset_and_observe(ids)
+        if self._resets_on_device():
+            self._sync_cached()
+            self._reset_masked(mask)
+            fresh = self._reset_pass_graph()
+        else:
+            ids = mask.nonzero().flatten().cpu()
+            if not len(ids):
+                return tensordict
+            fresh = self._reset_and_observe(ids)
         if self.cfg.camera is not None:
             fresh.update(self._camera_frames())
         for key, value in fresh.items():
@@ -258,11 +270,18 @@ class LocomotionEnv(EnvBase):
                 tensordict.set(key, torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
         return tensordict
 
-    def _reset_and_observe(self, ids: torch.Tensor) -> dict:
+    def _resets_on_device(self) -> bool:
+        """Whether resets can skip the host: not when some world needs new terrain or an episode grade."""
+        on_device = self.device.type == "cuda" if self.device_reset is None else self.device_reset
+        if not on_device or bool(self._terrain_stale.any()):  # a CPU tensor: no sync
+            return False
+        return not (self.curriculum.per_world and self.curriculum.level >= 0)
+
+    def _reset_and_observe(self, ids: torch.Tensor, everything: bool = False) -> dict:
         """Reset worlds ``ids`` (CPU) and return every world's observations (the reset pass)."""
         self._sync_cached()  # terrain or physics may have been changed on the simulator from outside
         if len(ids):
-            self._reset_worlds(ids)  # refreshes the device copies of what it changes itself
+            self._reset_worlds(ids, everything)  # refreshes the device copies of what it changes itself
         return self._reset_pass_graph()
 
     def _grade_episodes(self, ids: torch.Tensor) -> None:
@@ -278,8 +297,14 @@ class LocomotionEnv(EnvBase):
         walked = torch.cat([self._state["odometry"][dev_ids], self._state["cmd_odometry"][dev_ids]], -1).cpu()
         self._terrain_stale[cur.report(graded, walked[:, 0], walked[:, 1])] = True
 
-    def _reset_worlds(self, ids: torch.Tensor) -> None:
-        cfg, st, g = self.cfg, self._state, self._generator
+    def _reset_worlds(self, ids: torch.Tensor, everything: bool = False) -> None:
+        """Reset worlds ``ids`` (CPU): new terrain where it is due, then :meth:`_reset_masked`.
+
+        ``everything``: a reset of the whole env (no ``"_reset"`` mask) also applies every world's new
+        friction and masses at once; partial resets leave that to the next periodic flush, whichever
+        path (host or device mask) they take.
+        """
+        cfg, g = self.cfg, self._generator
         self._grade_episodes(ids)
         stale = ids[self._terrain_stale[ids]]
         if len(stale):
@@ -291,59 +316,78 @@ class LocomotionEnv(EnvBase):
             params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds, height_range=heights)
             self.sim.set_terrain(stale, params)
             self._terrain_stale[stale] = False
-            self._refresh_terrain_flags()  # commands below depend on the new kinds
-        self._randomize(ids)
-        if len(ids) == cfg.num_envs:  # a full reset starts every world with its own physics at once
+            self._refresh_terrain_flags()
+            self._draws.draw(stale, self._on_stairs_cpu(stale), g)  # commands follow the new terrain
+        mask = torch.zeros(cfg.num_envs, dtype=torch.bool, device=self.device)
+        self._reset_masked(mask.index_fill_(0, ids.to(self.device), True))
+        if everything:  # a full reset starts every world with its own physics at once
+            self._renew_draws(ids)
             self._flush(friction=True, inertial=True)
-        self.sim.reset(ids)
-        dev_ids, extra = self._new_commands(ids, self._rand_period(len(ids))[:, None].float(), add_to_timer=False)
-        st["rand_timer"][dev_ids] = extra[:, 0].long()
-        # index_fill_, not `x[ids] = 0`: a Python scalar written through an index is first copied to
-        # the GPU, and each such copy waits for the device.
-        st["push_timer"].index_fill_(0, dev_ids, cfg.push_every)
-        for name in ("prev_action", "filtered_vel", "odometry", "cmd_odometry", "step", "episode_return"):
-            st[name].index_fill_(0, dev_ids, 0)
-        st["action_queue"].index_fill_(1, dev_ids, 0)
-        st["prev_joint_q"][dev_ids] = self.sim.default_joint_q
-        k = torch.arange(self._next_episode_id, self._next_episode_id + len(ids), device=self.device)
-        st["episode_id"][dev_ids] = cfg.episode_id_offset + cfg.episode_id_stride * k
-        self._next_episode_id += len(ids)
 
-    def _new_commands(self, ids: torch.Tensor, extra: torch.Tensor | None = None,
-                      add_to_timer: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Draw commands and their next resampling time for worlds ``ids`` (CPU) and write them.
+    def _reset_masked(self, mask: torch.Tensor) -> None:
+        """Reset the worlds where ``mask`` (``[N]`` bool, device) is true, from their reset draws.
 
-        The ids, commands, timers and any ``extra`` per-world columns travel to the device in one
-        copy (each copy is a host sync); returns the ids and the extra columns on the device.
-        ``add_to_timer``: add the new period to the timer (a late resample keeps the mean period).
+        Device operations only, all in place: no host sync. The host's part (recording the physics
+        drawn, applying friction and masses, drawing the next rows) follows in :meth:`_renew_draws`.
         """
+        cfg, st, sim, draws = self.cfg, self._state, self.sim, self._draws
+        m1 = mask[:, None]
+        sim.reset_where(mask)
+        sim.set_gains_where(mask, draws.column("kp"), draws.column("kd"), draws.column("motor_strength"))
+        st["command"].copy_(torch.where(m1, draws.column("command"), st["command"]))
+        st["cmd_timer"].copy_(torch.where(mask, draws.column("cmd_period")[:, 0].long(), st["cmd_timer"]))
+        st["rand_timer"].copy_(torch.where(mask, draws.column("rand_period")[:, 0].long(), st["rand_timer"]))
+        st["push_timer"].masked_fill_(mask, cfg.push_every)
+        for name in ("prev_action", "filtered_vel", "odometry", "cmd_odometry", "step", "episode_return"):
+            st[name].masked_fill_(mask.view(-1, *([1] * (st[name].dim() - 1))), 0)
+        st["action_queue"].masked_fill_(m1[None], 0)
+        st["prev_joint_q"].copy_(torch.where(m1, sim.default_joint_q, st["prev_joint_q"]))
+        # Episode numbers in world order, counted on the device.
+        k = self._episode_counter + torch.cumsum(mask, 0) - 1
+        st["episode_id"].copy_(torch.where(mask, cfg.episode_id_offset + cfg.episode_id_stride * k, st["episode_id"]))
+        self._episode_counter += mask.sum()
+        self._reset_since |= mask
+
+    def _renew_draws(self, ids: torch.Tensor) -> None:
+        """Host side of the resets of worlds ``ids`` (CPU, all those reset since the last call): record the physics they drew, queue their
+        friction and masses for the next flush, and draw their next rows."""
+        dom = self._draws.domain(ids)
+        self.sim.record_gains(ids, dom.kp, dom.kd, dom.motor_strength)
+        self._pending_domain().assign(ids, dom)
+        self._friction_pending[ids] = True
+        self._inertial_pending[ids] = self.cfg.randomization.enabled
+        self._draws.draw(ids, self._on_stairs_cpu(ids), self._generator)
+        self._reset_since.zero_()  # callers pass every world reset since the last renewal
+
+    def _new_commands(self, ids: torch.Tensor) -> None:
+        """New commands for worlds ``ids`` (CPU) mid-episode; the period is added to the timer (a late
+        resample keeps the mean period). Ids, commands and periods travel to the device in one copy."""
         cfg, st, g = self.cfg, self._state, self._generator
-        extra = torch.zeros(len(ids), 0) if extra is None else extra
         cmd = sample_commands(cfg.commands, self._on_stairs_cpu(ids), g)
         period = next_resample(cfg.commands, len(ids), g, "cpu")[:, None].float()
-        packed = torch.cat([ids[:, None].float(), cmd, period, extra], -1).to(self.device)
+        packed = torch.cat([ids[:, None].float(), cmd, period], -1).to(self.device)
         dev_ids = packed[:, 0].long()
         st["command"][dev_ids] = packed[:, 1:5]
-        if add_to_timer:
-            st["cmd_timer"][dev_ids] += packed[:, 5].long()
-        else:
-            st["cmd_timer"][dev_ids] = packed[:, 5].long()
-        return dev_ids, packed[:, 6:]
+        st["cmd_timer"][dev_ids] += packed[:, 5].long()
+
+    def _pending_domain(self):
+        """Friction, payload and COM drawn for every world, applied at the next :meth:`_flush`."""
+        if self._pending is None:
+            from copy import deepcopy
+
+            self._pending = deepcopy(self.sim.domain)
+        return self._pending
 
     def _rand_period(self, m: int) -> torch.Tensor:
         """Steps until the next randomisation, ``randomize_every + U{0..10}`` (CPU, ``[m]``)."""
-        return self.cfg.randomize_every + torch.randint(0, 11, (m,), generator=self._generator)
+        return randomisation_period(self.cfg.randomize_every, m, self._generator)
 
     def _randomize(self, ids: torch.Tensor) -> None:
         """Draw new physics for worlds ``ids``: gains apply now, friction and masses in batches."""
         params = sample_domain(self.cfg.randomization, len(ids), self.num_joints, self._generator,
                                self.sim.spec.kp, self.sim.spec.kd)
         self.sim.set_gains(ids, params.kp, params.kd, params.motor_strength)
-        if self._pending is None:
-            from copy import deepcopy
-
-            self._pending = deepcopy(self.sim.domain)
-        self._pending.assign(ids, params)
+        self._pending_domain().assign(ids, params)
         self._friction_pending[ids] = True
         self._inertial_pending[ids] = self.cfg.randomization.enabled
 
@@ -447,11 +491,13 @@ class LocomotionEnv(EnvBase):
         """
         st, cfg = self._state, self.cfg
         due = torch.cat([self._timers <= 0, (self._timers[2:3] <= 0) & (st["command"][None, :, 0] < 0.15),
-                         self._exploded_seen[None]])
+                         self._exploded_seen[None], self._reset_since[None]])
         rows, ids = due.nonzero().cpu().unbind(-1)  # the one host synchronisation of this step
-        cmd_ids, rand_ids, timer_ids, push_ids, boom = (ids[rows == r] for r in range(5))
+        cmd_ids, rand_ids, timer_ids, push_ids, boom, were_reset = (ids[rows == r] for r in range(6))
+        if len(were_reset):
+            self._renew_draws(were_reset)
         if len(cmd_ids):
-            self._new_commands(cmd_ids, add_to_timer=True)
+            self._new_commands(cmd_ids)
         if len(rand_ids):
             dev_ids = rand_ids.to(self.device)
             if cfg.randomization.enabled:

@@ -156,6 +156,9 @@ class Simulator:
         self._articulation_mask = wp.zeros(n, dtype=wp.bool, device=self.wp_device)
         self._world_mask_t = wp.to_torch(self._world_mask)
         self._articulation_mask_t = wp.to_torch(self._articulation_mask)
+        self._all_worlds = torch.arange(n, device=self.device)
+        self._identity_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
+        self._start_cache: tuple[int, torch.Tensor] | None = None  # (terrain_version, start positions)
         self.camera = None
         if cfg.camera is not None:
             from torchloco.sim.camera import EgocentricCamera
@@ -341,6 +344,10 @@ class Simulator:
         m = len(ids)
         if m == 0:
             return
+        if base_pos is None and yaw is None and joint_q is None:
+            mask = torch.zeros(self.num_worlds, dtype=torch.bool, device=self.device)
+            self.reset_where(mask.index_fill_(0, ids, True))
+            return
         base_pos = self.start_pose(ids) if base_pos is None else base_pos.to(self.device)
         yaw = torch.zeros(m, device=self.device) if yaw is None else yaw.to(self.device)
         joint_q = self.default_joint_q.expand(m, -1) if joint_q is None else joint_q.to(self.device)
@@ -349,20 +356,49 @@ class Simulator:
         q[:, 3:7] = yaw_to_quat(yaw)
         q[:, self._q_sel] = joint_q
         self._q_all[ids] = q
-        self._qd_all.index_fill_(0, ids, 0.0)  # index_fill_: no scalar copied to the device (a sync)
         self.joint_targets[ids] = joint_q
-        self.joint_torque.index_fill_(0, ids, 0.0)
-        self._joint_f.view(self.num_worlds, -1).index_fill_(0, ids, 0.0)
-        # The masks are set through torch views on the device: no host-to-device copy.
         self._world_mask_t.zero_()
         self._world_mask_t.index_fill_(0, ids, True)
-        self._articulation_mask_t.copy_(self._world_mask_t[:-1])
+        self._finish_reset()
+
+    def reset_where(self, mask: torch.Tensor) -> None:
+        """:meth:`reset` (default pose) of the worlds where ``mask`` (``[N]`` bool, on the device) is true.
+
+        Needs no host synchronisation, so on a GPU a batch of robots can be reset without the host
+        knowing which ones: the other worlds keep their state bit for bit.
+        """
+        if mask.shape != (self.num_worlds,) or mask.dtype != torch.bool:
+            raise ValueError(f"reset mask has shape {tuple(mask.shape)} and dtype {mask.dtype}; "
+                             f"expected ({self.num_worlds},) bool")
+        mask = mask.to(self.device)
+        m1 = mask[:, None]
+        start = self._q_all.clone()
+        if self._start_cache is None or self._start_cache[0] != self.terrain_version:
+            self._start_cache = (self.terrain_version, self.start_pose(self._all_worlds))
+        start[:, 0:3] = self._start_cache[1]
+        start[:, 3:7] = self._identity_quat
+        start[:, self._q_sel] = self.default_joint_q
+        self._q_all.copy_(torch.where(m1, start, self._q_all))
+        self.joint_targets.copy_(torch.where(m1, self.default_joint_q, self.joint_targets))
+        self._world_mask_t[:-1].copy_(mask)
+        self._world_mask_t[-1:].zero_()
+        self._finish_reset()
+
+    def _finish_reset(self) -> None:
+        """Zero velocities, torques and forces of the worlds in ``_world_mask`` and let MuJoCo restart them."""
+        mask = self._world_mask_t[:-1]
+        m1 = mask[:, None]
+        self._qd_all.masked_fill_(m1, 0.0)
+        self.joint_torque.masked_fill_(m1, 0.0)
+        self._joint_f.view(self.num_worlds, -1).masked_fill_(m1, 0.0)
+        # The masks are set through torch views on the device: no host-to-device copy.
+        self._articulation_mask_t.copy_(mask)
         # flags=0: keep our joint state, clear MuJoCo's warm-start and applied-force buffers.
         self.solver.reset(self.state, world_mask=self._world_mask, flags=0)
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
         if self._foot_sensor is not None:
-            self._foot_force.index_fill_(0, ids, 0.0)
-            self._body_force.index_fill_(0, ids, 0.0)
+            self._foot_force.masked_fill_(mask.view(-1, *([1] * (self._foot_force.dim() - 1))), 0.0)
+            self._body_force.masked_fill_(mask.view(-1, *([1] * (self._body_force.dim() - 1))), 0.0)
 
     # ------------------------------------------------------------------------------------------
     # terrain and randomisation after the model is built
@@ -428,6 +464,21 @@ class Simulator:
         for i, name in enumerate(("kp", "kd", "motor_strength")):
             getattr(self.domain, name)[ids] = values[i]
             getattr(self, name)[dev_ids] = dev_values[i]
+
+    def set_gains_where(self, mask: torch.Tensor, kp: torch.Tensor, kd: torch.Tensor,
+                        motor_strength: torch.Tensor) -> None:
+        """:meth:`set_gains` for the worlds where ``mask`` (``[N]``, device) is true; values ``[N, J]`` on the
+        device. No host synchronisation: the host record ``domain`` is updated by :meth:`record_gains`."""
+        m1 = mask[:, None]
+        for name, value in (("kp", kp), ("kd", kd), ("motor_strength", motor_strength)):
+            target = getattr(self, name)
+            target.copy_(torch.where(m1, value, target))
+
+    def record_gains(self, world_ids, kp: torch.Tensor, kd: torch.Tensor, motor_strength: torch.Tensor) -> None:
+        """Note in ``domain`` (host) the gains that :meth:`set_gains_where` gave worlds ``world_ids``."""
+        ids = _as_ids(world_ids, self.num_worlds)
+        for name, value in (("kp", kp), ("kd", kd), ("motor_strength", motor_strength)):
+            getattr(self.domain, name)[ids] = value.to("cpu", torch.float32)
 
     def apply_friction(self, world_ids, friction: torch.Tensor) -> None:
         """Foot friction per world ``[M]`` (the terrain's is kept low: MuJoCo takes the larger of the two)."""
