@@ -3,7 +3,8 @@
 # levels from 5 cm: a robot that cannot climb 10 cm gets lower steps), then evaluate the exported
 # policy on flat ground (three commands) and on 10-17 cm stairs, 100 episodes each.
 #   usage: bash benchmarks/gpu_blind_run.sh MINUTES [extra Hydra overrides...]
-# Writes to ${OUT:-/tmp/blind_gpu}: train.log, eval_*.json, policy.pt/json and run_logs.tar.gz
+# Writes to ${OUT:-/tmp/blind_gpu}: train.log, eval_*.json (flat with training commands, flat at
+# 0.35/0.45/0.55 m/s, stairs 10-17 cm), policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
 # on a lent machine (setsid nohup ... &) and poll train.log: see docs/blind.md.
 set -u
@@ -21,6 +22,8 @@ python recipes/train.py +stage=blind algo=ppo_gpu device=cuda:0 terrain@env.terr
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
 tar czf "$out/run_logs.tar.gz" -C "$run" logs
+python recipes/evaluate.py --checkpoint "$policy" --episodes 100 --num-envs 100 --device cuda:0 \
+  --output "$out/eval_flat_sampled.json" >> "$out/eval.log" 2>&1   # commands drawn as in training
 for vx in 0.35 0.45 0.55; do
   python recipes/evaluate.py --checkpoint "$policy" --episodes 100 --num-envs 100 --command "$vx" 0 \
     --device cuda:0 --output "$out/eval_flat_cmd$vx.json" >> "$out/eval.log" 2>&1
