@@ -127,3 +127,20 @@ def test_reset_draws_are_renewed_and_recorded():
     # What the simulator runs with is what its host record says.
     assert torch.equal(env.sim.kp.cpu(), env.sim.domain.kp)
     assert torch.equal(env.sim.motor_strength.cpu(), env.sim.domain.motor_strength)
+
+
+def test_packed_merge_matches_the_per_key_merge():
+    # On a GPU both passes are graphs with packed outputs, and resets are merged one dtype at a time.
+    packed, plain = _env(seed=9), _env(seed=9)
+    for env in (packed, plain):
+        env.device_reset = True
+    calls = []
+    for graphed in (packed._step_pass_graph, packed._reset_pass_graph):
+        graphed.pack_eagerly = True
+    merge = packed._reset_pass_graph.merge_where
+    packed._reset_pass_graph.merge_where = lambda *a: calls.append(1) or merge(*a)
+    a, b = _rollout(packed), _rollout(plain)
+    assert len(calls) >= 50, "the packed merge was not used"
+    for x, y in zip(a, b):
+        for key in y.keys(True, True):
+            assert torch.equal(x[key], y[key]), key

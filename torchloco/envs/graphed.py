@@ -45,10 +45,46 @@ class GraphedPass:
     def __call__(self) -> Outputs:
         if self._graph is not None:
             self._graph.replay()
-            return self._unpack([b.clone() for b in self._static])
+            self.last_packed = [b.clone() for b in self._static]
+            return self._unpack(self.last_packed)
+        self.last_packed = None
         if not self.enabled:
-            return self.fn()
+            if not self.pack_eagerly:
+                return self.fn()
+            out = self.fn()
+            if self._layout is None:
+                self._plan(out)
+            self.last_packed = self._pack(out)
+            return self._unpack(self.last_packed)
         return self._record()
+
+    pack_eagerly = False
+    """Off the graph, still hand out the outputs as views of packed buffers (tests the packed paths on CPU)."""
+
+    last_packed: list[torch.Tensor] | None = None
+    """The buffers (one per dtype) behind the outputs of the last call, when it replayed the graph."""
+
+    @property
+    def signature(self) -> tuple | None:
+        """Keys, dtypes and shapes of the outputs, in buffer order (``None`` before recording)."""
+        return None if self._layout is None else tuple((k, d, s) for k, d, s, _, _ in self._layout)
+
+    def merge_where(self, mask: torch.Tensor, new: list[torch.Tensor], old: list[torch.Tensor]) -> Outputs:
+        """Outputs that take ``new``'s values in the worlds (leading dimension) where ``mask`` is true and
+        ``old``'s elsewhere, for two sets of buffers of this layout: one ``where`` per dtype."""
+        if self._element_world is None:
+            self._element_world = self._element_worlds(mask.device)
+        return self._unpack([torch.where(mask[w], a, b) for w, a, b in zip(self._element_world, new, old)])
+
+    _element_world: list[torch.Tensor] | None = None
+
+    def _element_worlds(self, device) -> list[torch.Tensor]:
+        """For each buffer, the world (leading index) of every element."""
+        parts: dict[int, list[torch.Tensor]] = {}
+        for _key, _d, shape, g, _o in self._layout:
+            per_world = shape[1:].numel()
+            parts.setdefault(g, []).append(torch.arange(shape[0], device=device).repeat_interleave(per_world))
+        return [torch.cat(parts[g]) for g in range(len(self._dtypes))]
 
     # ------------------------------------------------------------------------------------------
     def _pack(self, out: Outputs) -> list[torch.Tensor]:

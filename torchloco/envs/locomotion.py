@@ -117,6 +117,8 @@ class LocomotionEnv(EnvBase):
                               self._exploded_seen],
             use_graph, name="env step pass")
         self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"]], use_graph, name="env reset pass")
+        self._handed_out: dict = {}  # the step pass's outputs, as last handed out
+        self._layouts_match: bool | None = None
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
         self._friction_pending = torch.zeros(n, dtype=torch.bool)
         self._inertial_pending = torch.zeros(n, dtype=torch.bool)
@@ -255,20 +257,42 @@ class LocomotionEnv(EnvBase):
             self._sync_cached()
             self._reset_masked(mask)
             fresh = self._reset_pass_graph()
+            fresh.pop(keys.REWARD)
         else:
             ids = mask.nonzero().flatten().cpu()
             if not len(ids):
                 return tensordict
             fresh = self._reset_and_observe(ids)
+        for key, value in self._merged(tensordict, mask, fresh).items():
+            tensordict.set(key, value)
         if self.cfg.camera is not None:
-            fresh.update(self._camera_frames())
+            for key, value in self._camera_frames().items():
+                old = tensordict.get(key, None)
+                tensordict.set(key, value if old is None else torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
+        return tensordict
+
+    def _merged(self, tensordict: TensorDictBase, mask: torch.Tensor, fresh: dict) -> dict:
+        """``fresh`` in the worlds where ``mask``, ``tensordict``'s values elsewhere.
+
+        When ``tensordict`` still holds what the last step handed out and both passes were replayed
+        from CUDA graphs, the merge runs on their packed buffers (one ``where`` per dtype, not one
+        per key).
+        """
+        step, reset = self._step_pass_graph, self._reset_pass_graph
+        if (step.last_packed is not None and reset.last_packed is not None and self._same_layouts()
+                and all(tensordict.get(k, None) is self._handed_out.get(k) for k in fresh)):
+            merged = reset.merge_where(mask, reset.last_packed, step.last_packed)
+            return {k: merged[k] for k in fresh}
+        out = {}
         for key, value in fresh.items():
             old = tensordict.get(key, None)
-            if old is None:
-                tensordict.set(key, value)
-            else:
-                tensordict.set(key, torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
-        return tensordict
+            out[key] = value if old is None else torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old)
+        return out
+
+    def _same_layouts(self) -> bool:
+        if self._layouts_match is None:
+            self._layouts_match = self._step_pass_graph.signature == self._reset_pass_graph.signature
+        return self._layouts_match
 
     def _resets_on_device(self) -> bool:
         """Whether resets can skip the host: not when some world needs new terrain or an episode grade."""
@@ -282,7 +306,9 @@ class LocomotionEnv(EnvBase):
         self._sync_cached()  # terrain or physics may have been changed on the simulator from outside
         if len(ids):
             self._reset_worlds(ids, everything)  # refreshes the device copies of what it changes itself
-        return self._reset_pass_graph()
+        fresh = self._reset_pass_graph()
+        fresh.pop(keys.REWARD)  # zero, and not an observation
+        return fresh
 
     def _grade_episodes(self, ids: torch.Tensor) -> None:
         """Performance curriculum: worlds on stairs (or other non-flat ground) move a level up or down
@@ -450,7 +476,8 @@ class LocomotionEnv(EnvBase):
         st["step"] += 1
         st["prev_action"].copy_(action)
         self._sync_cached()
-        td = self._to_tensordict(self._step_pass_graph())
+        self._handed_out = self._step_pass_graph()
+        td = self._to_tensordict(dict(self._handed_out))
         self._schedule()
         return td
 
@@ -564,16 +591,18 @@ class LocomotionEnv(EnvBase):
         proprio = proprioception(rpy[:, :2], q - sim.default_joint_q, qd, st["prev_action"], st["command"])
 
         on_stairs = self._on_stairs
-        ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
-                            prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
-                            torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel), foot_contact=contact,
-                            on_stairs=on_stairs, downstairs=self._downstairs)
-        reward, terms = self.reward_fn(ctx)
-        terminated = self._terminated(rpy, base_pos[:, 2] - ground[:, 0], on_stairs) | exploded
-        reward = torch.where(exploded, torch.zeros_like(reward), reward)
-        if reset:
-            reward = torch.zeros_like(reward)
-            terminated = torch.zeros_like(terminated)
+        if reset:  # a fresh episode has no reward and is not over: skip those terms (half the pass)
+            reward = torch.zeros(n, device=dev)
+            terms = {name: reward for name in self.reward_fn.names}
+            terminated = torch.zeros(n, dtype=torch.bool, device=dev)
+        else:
+            ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
+                                prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
+                                torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel),
+                                foot_contact=contact, on_stairs=on_stairs, downstairs=self._downstairs)
+            reward, terms = self.reward_fn(ctx)
+            terminated = self._terminated(rpy, base_pos[:, 2] - ground[:, 0], on_stairs) | exploded
+            reward = torch.where(exploded, torch.zeros_like(reward), reward)
         truncated = (st["step"] >= cfg.episode_length) & ~terminated
         st["episode_return"] += reward[:, None]
 
@@ -603,8 +632,7 @@ class LocomotionEnv(EnvBase):
             out[keys.TERRAIN_AHEAD_SWEEP] = torch.stack(ahead[1:], 1)
         for name, value in terms.items():
             out[(*keys.REWARD_TERMS, name)] = value[:, None]
-        if not reset:
-            out[keys.REWARD] = reward[:, None]
+        out[keys.REWARD] = reward[:, None]  # zero after a reset: kept so both passes share one layout
         out[keys.TERMINATED] = terminated[:, None]
         out[keys.TRUNCATED] = truncated[:, None]
         out[keys.DONE] = (terminated | truncated)[:, None]
