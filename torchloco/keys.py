@@ -93,6 +93,10 @@ REWARD_TERMS = (LOG, "reward_terms")
 """One entry per registered reward term, already scaled."""
 EXPLODED = (LOG, "exploded")
 """True where a world's state went non-finite or beyond physical bounds this step."""
+TERMINATION_CAUSE = (LOG, "termination_cause")
+"""Why a world terminated this step: a bit per rule of ``TERMINATION_CAUSES`` (0 when it did not), int64."""
+TERMINATION_CAUSES = ("roll", "pitch", "height", "yaw", "body_contact", "exploded")
+"""The termination rules in bit order: cause ``c`` is set when ``value & (1 << c)``."""
 
 # --- TorchRL's own names (re-exported so code never spells them) -----------------------------
 REWARD = "reward"

@@ -101,11 +101,37 @@ def test_flipped_robot_terminates_and_timed_out_robot_truncates():
     out = env.step(td.set(keys.ACTION, torch.zeros(2, 12)))["next"]
     assert out[keys.TERMINATED].flatten().tolist() == [True, False]
     assert not out[keys.TRUNCATED].any()
+    roll_bit = 1 << keys.TERMINATION_CAUSES.index("roll")
+    cause = out[keys.TERMINATION_CAUSE].flatten().tolist()
+    assert cause[0] & roll_bit and cause[1] == 0  # the log says which rule ended the episode
     td = env.reset()
     for i in range(5):
         out = env.step(td.set(keys.ACTION, torch.zeros(2, 12)))
         td = out["next"]
     assert td[keys.TRUNCATED].all() and not td[keys.TERMINATED].any() and td[keys.DONE].all()
+
+
+@pytest.mark.parametrize("gain", [1.0, 0.0])
+def test_stairs_yaw_command_holds_the_course_heading(gain):
+    from torchloco.sim.terrain import KIND_INDEX
+
+    env = _env(num_envs=4, terrain={"mix": {"flat": 1, "stairs_up": 1}}, commands={"stairs_heading_gain": gain})
+    td = env.reset()
+    stairs = (td[keys.LOG, "terrain_kind"].flatten() == KIND_INDEX["stairs_up"]).nonzero().flatten().tolist()
+    flat = [i for i in range(4) if i not in stairs]
+    assert len(stairs) == 2
+    before = env._state["command"][:, 2].clone()
+    if gain > 0:
+        assert torch.all(before[stairs] == 0)  # drawn straight: the robot starts along the course
+    yaw = 0.3
+    env.sim.base_quat[stairs] = torch.tensor([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
+    out = env.step(td.set(keys.ACTION, torch.zeros(4, 12)))["next"]
+    wz = out[keys.COMMAND][:, 2]
+    assert torch.equal(wz[flat], before[flat])  # flat ground keeps its drawn yaw rate
+    if gain > 0:  # -1 * 0.3 rad, clipped to the stairs range (-0.2, 0.2)
+        assert torch.allclose(wz[stairs], torch.full((len(stairs),), -0.2))
+    else:
+        assert torch.equal(wz[stairs], before[stairs])
 
 
 def test_same_seed_gives_same_first_observations():

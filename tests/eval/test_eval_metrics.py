@@ -82,6 +82,21 @@ def test_height_change_counts_only_the_first_episode():
     torch.testing.assert_close(metrics.height_change(td), torch.tensor([0.15, 0.45]))
 
 
+def test_termination_cause_of_the_first_episode_only():
+    td = rollout([(4, True), (10, False), (3, True)])
+    yaw, body = (1 << keys.TERMINATION_CAUSES.index(n) for n in ("yaw", "body_contact"))
+    cause = torch.zeros(3, 10, 1, dtype=torch.long)
+    cause[0, 3] = yaw
+    cause[2, 2] = yaw | body
+    cause[1, 5] = body  # row 1 was truncated, not terminated: no cause
+    cause[2, 5] = body  # row 2's second episode: ignored
+    td.set(("next", *keys.TERMINATION_CAUSE), cause)
+    assert metrics.termination_cause(td).tolist() == [yaw, 0, yaw | body]
+    shares = metrics.cause_shares(metrics.termination_cause(td))
+    assert shares["yaw"] == pytest.approx(2 / 3) and shares["body_contact"] == pytest.approx(1 / 3)
+    assert shares["roll"] == 0.0
+
+
 def test_summary_and_errors():
     td = rollout([(4, True), None])
     s = metrics.summarize(td, max_steps=10, dt=0.01)

@@ -21,12 +21,22 @@ def sample_commands(cfg: CommandConfig, on_stairs: torch.Tensor, generator: torc
     stairs = on_stairs.cpu()
     slow = (torch.rand(n, generator=generator) < cfg.slow_prob) & ~stairs
     vx = torch.where(stairs, _u(cfg.stairs_vx, n, generator), _u(cfg.vx, n, generator))
-    wz = torch.where(stairs, _u(cfg.stairs_wz, n, generator), _u(cfg.wz, n, generator))
+    stairs_wz = _u(cfg.stairs_wz, n, generator)
+    if cfg.stairs_heading_gain > 0:  # the env steers along the course (yaw 0 at the start)
+        stairs_wz.zero_()
+    wz = torch.where(stairs, stairs_wz, _u(cfg.wz, n, generator))
     vx = torch.where(slow, _u(cfg.slow_vx, n, generator), vx)
     wz = torch.where(slow, torch.zeros_like(wz), wz)
     cmd = torch.zeros(n, 4)
     cmd[:, 0], cmd[:, 2] = vx, wz
     return cmd.to(device)
+
+
+def hold_heading(cfg: CommandConfig, command: torch.Tensor, yaw: torch.Tensor, on_stairs: torch.Tensor) -> None:
+    """On stairs, set the yaw-rate command to steer back to the course's heading (in place, no host sync)."""
+    lo, hi = cfg.stairs_wz
+    hold = (-cfg.stairs_heading_gain * yaw).clamp(lo, hi)
+    command[:, 2] = torch.where(on_stairs, hold, command[:, 2])
 
 
 def next_resample(cfg: CommandConfig, n: int, generator: torch.Generator, device) -> torch.Tensor:

@@ -29,8 +29,15 @@ class CommandConfig:
     resample_every: int = 300
     """Commands are resampled every ``resample_every + U(0, resample_jitter)`` control steps."""
     resample_jitter: int = 50
+    stairs_heading_gain: float = 1.0
+    """Ours: on stairs and inclines the yaw-rate command holds the heading of the course,
+    ``wz = clip(-gain * yaw, stairs_wz)`` every step. The released random yaw rates (``0``) turn a
+    robot that obeys them past the released ``|yaw| > 0.5`` termination within seconds: measured,
+    it ended 30% of the down-stairs episodes of a GPU policy. [1/s]"""
 
     def __post_init__(self) -> None:
+        _check(self.stairs_heading_gain >= 0,
+               f"commands.stairs_heading_gain = {self.stairs_heading_gain}; expected >= 0 (0: the released random yaw rates)")
         _check(0 <= self.slow_prob <= 1, f"commands.slow_prob = {self.slow_prob}; expected a probability in [0, 1]")
         for name in ("slow_vx", "vx", "wz", "stairs_vx", "stairs_wz"):
             lo, hi = (float(v) for v in getattr(self, name))

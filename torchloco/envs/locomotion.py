@@ -15,7 +15,7 @@ from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchloco import keys
-from torchloco.envs.commands import next_resample, sample_commands
+from torchloco.envs.commands import hold_heading, next_resample, sample_commands
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.curriculum import Curriculum
 from torchloco.envs.graphed import GraphedPass
@@ -97,6 +97,7 @@ class LocomotionEnv(EnvBase):
         st["cmd_timer"], st["rand_timer"], st["push_timer"] = self._timers.unbind(0)
         # Device-side copies of per-world values that change rarely; always updated in place.
         self._world_ids = torch.arange(n, device=dev)
+        self._cause_shift = torch.arange(len(keys.TERMINATION_CAUSES), device=dev)
         self._domain_in_force = torch.zeros(n, 4, device=dev)
         self._kind = torch.zeros(n, dtype=torch.long, device=dev)
         self._on_stairs = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -114,7 +115,7 @@ class LocomotionEnv(EnvBase):
         use_graph = cfg.cuda_graph and self.device.type == "cuda"
         self._step_pass_graph = GraphedPass(
             self._step_pass, [st["filtered_vel"], st["odometry"], st["cmd_odometry"], st["episode_return"],
-                              self._exploded_seen],
+                              self._exploded_seen, st["command"]],
             use_graph, name="env step pass")
         self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"]], use_graph, name="env reset pass")
         self._handed_out: dict = {}  # the step pass's outputs, as last handed out
@@ -154,6 +155,8 @@ class LocomotionEnv(EnvBase):
             keys.LOG: Composite(
                 reward_terms=Composite({name: unb(1) for name in self.reward_fn.names}, shape=B, device=dev),
                 exploded=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+                termination_cause=Bounded(0, 2 ** len(keys.TERMINATION_CAUSES) - 1, shape=(*B, 1), dtype=torch.int64,
+                                          device=dev),
                 episode_return=unb(1), episode_length=unb(1, dtype=torch.int64), terrain_kind=unb(1, dtype=torch.int64),
                 shape=B, device=dev),
         }
@@ -498,6 +501,8 @@ class LocomotionEnv(EnvBase):
         heading = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1)
         st["odometry"] += torch.nan_to_num((sim.base_lin_vel_w[:, :2] * heading).sum(-1, keepdim=True)) * sim.control_dt
         st["cmd_odometry"] += st["command"][:, 0:1].abs() * sim.control_dt
+        if cfg.commands.stairs_heading_gain > 0:
+            hold_heading(cfg.commands, st["command"], yaw, self._on_stairs)
         return self._observe(exploded, kin=kin)
 
     def _reset_pass(self) -> dict:
@@ -595,13 +600,15 @@ class LocomotionEnv(EnvBase):
             reward = torch.zeros(n, device=dev)
             terms = {name: reward for name in self.reward_fn.names}
             terminated = torch.zeros(n, dtype=torch.bool, device=dev)
+            cause = torch.zeros(n, dtype=torch.long, device=dev)
         else:
             ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
                                 prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
                                 torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel),
                                 foot_contact=contact, on_stairs=on_stairs, downstairs=self._downstairs)
             reward, terms = self.reward_fn(ctx)
-            terminated = self._terminated(rpy, base_pos[:, 2] - ground[:, 0], on_stairs) | exploded
+            cause = self._termination_cause(rpy, base_pos[:, 2] - ground[:, 0], on_stairs, exploded)
+            terminated = cause != 0
             reward = torch.where(exploded, torch.zeros_like(reward), reward)
         truncated = (st["step"] >= cfg.episode_length) & ~terminated
         st["episode_return"] += reward[:, None]
@@ -624,6 +631,7 @@ class LocomotionEnv(EnvBase):
             keys.EPISODE_ID: st["episode_id"][:, None].clone(),
             keys.TERRAIN_HEIGHT: ground,
             keys.EXPLODED: exploded[:, None],
+            keys.TERMINATION_CAUSE: cause[:, None],
             (keys.LOG, "episode_return"): st["episode_return"].clone(),
             (keys.LOG, "episode_length"): st["step"][:, None].clone(),
             (keys.LOG, "terrain_kind"): self._kind[:, None].clone(),
@@ -646,16 +654,22 @@ class LocomotionEnv(EnvBase):
             td.set(k, v)
         return td
 
-    def _terminated(self, rpy: torch.Tensor, height: torch.Tensor, on_stairs: torch.Tensor) -> torch.Tensor:
+    def _termination_cause(self, rpy: torch.Tensor, height: torch.Tensor, on_stairs: torch.Tensor,
+                           exploded: torch.Tensor) -> torch.Tensor:
+        """The released termination rules as a bitmask per world (``keys.TERMINATION_CAUSES``), 0 if none."""
         t = self.cfg.terminations
         roll, pitch, yaw = rpy.unbind(-1)
         max_pitch = torch.where(on_stairs, t.max_pitch_stairs, t.max_pitch_flat)
         min_height = torch.where(on_stairs, t.min_height_stairs, t.min_height_flat)
-        done = (roll.abs() > t.max_roll) | (pitch.abs() > max_pitch) | (height < min_height)
-        done |= on_stairs & (yaw.abs() > t.max_yaw_stairs)
+        rules = [roll.abs() > t.max_roll, pitch.abs() > max_pitch, height < min_height,
+                 on_stairs & (yaw.abs() > t.max_yaw_stairs)]
         if t.body_contact and self.cfg.contact_sensors:
-            done |= self.sim.body_contact
-        return done
+            rules.append(self.sim.body_contact)
+        else:
+            rules.append(torch.zeros_like(exploded))
+        rules.append(exploded)
+        bits = torch.stack(rules, -1).long() << self._cause_shift
+        return bits.sum(-1)
 
     def _camera_frames(self) -> dict:
         """Frames refresh at ``camera_rate``: re-render only when some world's camera clock ticks."""

@@ -102,6 +102,17 @@ def height_change(td: TensorDictBase) -> torch.Tensor:
     return (_last(td, keys.TERRAIN_HEIGHT) - start).reshape(td.shape[0], -1)[:, 0]
 
 
+def termination_cause(td: TensorDictBase) -> torch.Tensor:
+    """Bitmask of the rules that ended each first episode (``keys.TERMINATION_CAUSES``), 0 if it did not fall ``[B]``."""
+    cause = _last(td, keys.TERMINATION_CAUSE).reshape(td.shape[0], -1)[:, 0]
+    return torch.where(fell(td), cause, torch.zeros_like(cause))
+
+
+def cause_shares(cause: torch.Tensor) -> dict[str, float]:
+    """Share of episodes ended by each termination rule (several rules may fire on the same step)."""
+    return {name: float(((cause >> i) & 1).float().mean()) for i, name in enumerate(keys.TERMINATION_CAUSES)}
+
+
 def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     m = mask.to(x.dtype)
     return (x * m).sum(1) / m.sum(1).clamp(min=1)

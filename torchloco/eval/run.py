@@ -281,9 +281,10 @@ def _slim(td: TensorDictBase) -> TensorDict:
     out.set(keys.COMMAND, td.get(keys.COMMAND))
     for k in (keys.DONE, keys.TERMINATED, keys.ODOMETRY, keys.BASE_LIN_VEL, keys.JOINT_TORQUE, keys.PROPRIO):
         out.set((keys.NEXT, *((k,) if isinstance(k, str) else k)), nxt.get(k))
-    height = nxt.get(keys.TERRAIN_HEIGHT, None)  # optional: envs without terrain have no height change
-    if height is not None:
-        out.set((keys.NEXT, *keys.TERRAIN_HEIGHT), height)
+    for key in (keys.TERRAIN_HEIGHT, keys.TERMINATION_CAUSE):  # optional: not every env has them
+        value = nxt.get(key, None)
+        if value is not None:
+            out.set((keys.NEXT, *key), value)
     return out
 
 
@@ -300,6 +301,8 @@ def episode_metrics(episodes: TensorDictBase, max_steps: int, dt: float, fractio
         "fell": metrics.fell(episodes).float(),
         **({"height_change": metrics.height_change(episodes).float()}
            if episodes.get((keys.NEXT, *keys.TERRAIN_HEIGHT), None) is not None else {}),
+        **({"cause": metrics.termination_cause(episodes)}
+           if episodes.get((keys.NEXT, *keys.TERMINATION_CAUSE), None) is not None else {}),
     }
 
 
@@ -440,14 +443,22 @@ def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
                      "time_to_fall": float(per["time_to_fall"][sel].mean()), "distance": float(per["distance"][sel].mean())}
         if "height_change" in per:
             out[name]["height_change"] = float(per["height_change"][sel].mean())
+        if "cause" in per:
+            out[name]["fall_causes"] = metrics.cause_shares(per["cause"][sel])
     return out
+
+
+def _cause_names(cause: int) -> str:
+    return "+".join(name for i, name in enumerate(keys.TERMINATION_CAUSES) if cause >> i & 1)
 
 
 def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    cols = ["episode", "env", "terrain_kind", "success", "fell", "episode_length", "time_to_fall", "distance",
-            "vx_error", "smoothness", "energy"] + (["height_change"] if "height_change" in per else [])
+    numeric = ["time_to_fall", "distance", "vx_error", "smoothness", "energy"] + (
+        ["height_change"] if "height_change" in per else [])
+    cols = ["episode", "env", "terrain_kind", "success", "fell", "episode_length", *numeric] + (
+        ["fall_cause"] if "cause" in per else [])
     with open(p, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
@@ -455,7 +466,8 @@ def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
             k = int(per["terrain_kind"][i])
             w.writerow([i, int(per["env"][i]), TERRAIN_KINDS[k] if 0 <= k < len(TERRAIN_KINDS) else k,
                         int(per["success"][i]), int(per["fell"][i]), int(per["episode_length"][i]),
-                        *(f"{float(per[c][i]):.6g}" for c in cols[6:])])
+                        *(f"{float(per[c][i]):.6g}" for c in numeric),
+                        *([_cause_names(int(per["cause"][i]))] if "cause" in per else [])])
 
 
 def run(cfg: Any) -> dict[str, Any]:
@@ -491,6 +503,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "trained_frames": policy.frames,
         "episodes": int(len(per["success"])),
         **_summary(per),
+        **({"fall_causes": metrics.cause_shares(per["cause"])} if "cause" in per else {}),
         "by_kind": _by_kind(per),
         "terrain": {"name": ev.terrain_name or _terrain_choice(), "mix": env_cfg.terrain.mix,
                     "step_height": list(env_cfg.terrain.step_height)},
