@@ -3,10 +3,13 @@
 # levels from 5 cm: a robot that cannot climb 10 cm gets lower steps), then evaluate the exported
 # policy on flat ground (three commands) and on 10-17 cm stairs, 100 episodes each.
 #   usage: bash benchmarks/gpu_blind_run.sh MINUTES [extra Hydra overrides...]
+# Each robot starts the stairs at a level drawn up to 16 cm (a level moves once per episode, so from 5 cm
+# a 10-minute run got only to 7.8 cm on average); stairs up and down in equal shares (the evaluation's).
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log, eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm), policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
-# on a lent machine (setsid nohup ... &) and poll train.log: see docs/blind.md.
+# on a lent machine (setsid nohup ... &) and poll train.log, copying what is there to the call's
+# $OUT at every poll (a lent machine can be taken back at any time): see docs/blind.md.
 set -u
 minutes=${1:?usage: gpu_blind_run.sh MINUTES [overrides...]}
 shift
@@ -15,8 +18,9 @@ run=${RUN_DIR:-/tmp/blind_gpu_run}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 python recipes/train.py +stage=blind algo=ppo_gpu device=cuda:0 terrain@env.terrain=stairs env.terrain.chamfer=0 \
-  env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps=30000000 \
+  env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps=20000000 \
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05 \
+  +env.curriculum.init_max_level=4 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}" \
   +env.reward_scales.forward_overshoot=-60 \
   train.max_minutes="$minutes" train.checkpoint_every=20 hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1
 policy=$run/export/policy.pt

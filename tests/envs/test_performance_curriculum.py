@@ -49,6 +49,43 @@ def test_world_levels_checkpoint_and_resume():
         back.load_state_dict({**state, "world_levels": [0, 1]})
 
 
+def test_worlds_can_start_the_stairs_spread_over_levels():
+    cfg = CurriculumConfig(enabled=True, mode="performance", flat_steps=100, levels=LEVELS, init_max_level=1)
+    cur = Curriculum(cfg, {"stairs_up": 1.0})
+    cur.init_worlds(200, torch.Generator().manual_seed(0))
+    flat_phase = cur.state_dict()  # a checkpoint of the flat phase: levels all 0, not yet used
+    assert cur.world_levels.sum() == 0
+    cur.update(150)  # the stairs begin
+    counts = torch.bincount(cur.world_levels, minlength=3).tolist()
+    assert counts[2] == 0 and min(counts[:2]) > 60  # levels 0 and 1, about half each
+    resumed = Curriculum(cfg, {"stairs_up": 1.0})
+    resumed.init_worlds(200, torch.Generator().manual_seed(1))
+    resumed.load_state_dict(flat_phase)
+    resumed.update(150)  # resumed from the flat phase: the spread is drawn when the stairs begin
+    assert 0 < resumed.world_levels.sum() < 200
+    stairs_phase = cur.state_dict()
+    again = Curriculum(cfg, {"stairs_up": 1.0})
+    again.init_worlds(200)
+    again.load_state_dict(stairs_phase)
+    again.update(200)
+    assert again.world_levels.tolist() == stairs_phase["world_levels"]  # a stairs-phase resume keeps its levels
+    with pytest.raises(ValueError, match="init_max_level"):
+        CurriculumConfig(levels=LEVELS, init_max_level=3)
+
+
+def test_env_built_in_the_stairs_phase_uses_each_worlds_level():
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    env = LocomotionEnv(EnvConfig(num_envs=6, episode_length=60, terrain={"mix": {"stairs_up": 1.0}},
+                                  curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
+                                              "levels": LEVELS, "init_max_level": 2}))
+    levels = env.curriculum.world_levels
+    riser = env.sim.terrain.step_height  # per world [m]
+    hi = torch.tensor(LEVELS)[levels]
+    assert len(levels.unique()) > 1
+    assert torch.all(riser <= hi + 1e-6) and torch.all(riser >= torch.tensor((0.10,) + LEVELS)[levels] - 1e-6)
+
+
 def test_bad_mode_is_rejected():
     with pytest.raises(ValueError, match="curriculum.mode"):
         CurriculumConfig(mode="vibes")

@@ -87,8 +87,16 @@ class CurriculumConfig:
     promote_distance: float = 2.5
     """[m] along the heading in one episode (the first riser is 0.8 m ahead; 8 treads of 0.3-0.6 m follow)."""
     demote_fraction: float = 0.5
+    init_max_level: int = 0
+    """``performance`` mode: each world starts the stairs phase at a level drawn uniformly from
+    ``0..init_max_level`` (as in Rudin et al. 2022). A world's level moves once per episode, so with
+    all worlds at level 0 a run needs as many episodes per world as levels to climb, however large
+    the batch; a spread start shows higher risers from the first stair episode, and worlds that
+    cannot manage them step down after a short (fallen) episode."""
 
     def __post_init__(self) -> None:
+        _check(0 <= self.init_max_level < len(self.levels),
+               f"curriculum.init_max_level = {self.init_max_level}; expected 0 <= level < {len(self.levels)} (levels {tuple(self.levels)})")
         _check(self.mode in ("frames", "performance"), f"curriculum.mode = {self.mode!r}; expected 'frames' or 'performance'")
         _check(self.promote_distance > 0 and 0 <= self.demote_fraction <= 1,
                f"curriculum.promote_distance = {self.promote_distance}, demote_fraction = {self.demote_fraction}; "

@@ -23,6 +23,7 @@ class Curriculum:
         self.final_mix = dict(final_mix)
         self.frames = 0
         self.level = self._level_for(0)
+        self._generator: torch.Generator | None = None
         self.world_levels: torch.Tensor | None = None
         """Per-world level in ``performance`` mode (``[N]`` long, CPU), set by :meth:`init_worlds`."""
 
@@ -30,9 +31,21 @@ class Curriculum:
     def per_world(self) -> bool:
         return self.cfg.enabled and self.cfg.mode == "performance"
 
-    def init_worlds(self, n: int) -> None:
+    def init_worlds(self, n: int, generator: torch.Generator | None = None) -> None:
+        """Per-world levels (``performance`` mode), all 0 until the stairs phase starts them."""
+        self._generator = generator
         if self.per_world and self.world_levels is None:
             self.world_levels = torch.zeros(n, dtype=torch.long)
+            if self.level >= 0:
+                self._start_levels()
+
+    def _start_levels(self) -> None:
+        """Each world's first stairs level, drawn from ``0..init_max_level`` (all 0 by default)."""
+        top = self.cfg.init_max_level
+        if top > 0:
+            self.world_levels.copy_(torch.randint(0, top + 1, self.world_levels.shape, generator=self._generator))
+        else:
+            self.world_levels.zero_()
 
     def report(self, ids: torch.Tensor, distance: torch.Tensor, commanded: torch.Tensor) -> torch.Tensor:
         """Move worlds ``ids`` (non-flat, finishing an episode) up or down; returns the ids whose level changed.
@@ -79,6 +92,8 @@ class Curriculum:
         self.frames = int(frames)
         level = self._level_for(self.frames)
         changed = level != self.level
+        if self.per_world and self.world_levels is not None and self.level < 0 <= level:
+            self._start_levels()  # the stairs phase begins (also when resuming from a flat-phase checkpoint)
         self.level = level
         return changed
 

@@ -68,10 +68,10 @@ class LocomotionEnv(EnvBase):
         n = cfg.num_envs
         super().__init__(device=torch.device(cfg.device), batch_size=torch.Size([n]))
         self.curriculum = Curriculum(cfg.curriculum, cfg.terrain.mix)
-        self.curriculum.init_worlds(n)
         self._generator = torch.Generator().manual_seed(cfg.seed)
+        self.curriculum.init_worlds(n, self._generator)
         terrain = sample_terrain(cfg.terrain, n, self._generator, kinds=self._curriculum_kinds(n),
-                                 height_range=self.curriculum.height_range(cfg.terrain.step_height))
+                                 height_range=self._height_range(torch.arange(n)))
         self.sim = Simulator(cfg.sim_config(), terrain=terrain)
         self.reward_fn = RewardFunction(cfg.rewards, cfg.reward_scales, cfg.reward_total_scale)
         self.num_joints = J = self.sim.num_joints
@@ -193,6 +193,12 @@ class LocomotionEnv(EnvBase):
         weights = torch.tensor([mix[k] for k in names], dtype=torch.float)
         draws = torch.multinomial(weights, n, replacement=True, generator=self._generator)
         return [names[i] for i in draws.tolist()]
+
+    def _height_range(self, ids: torch.Tensor):
+        """Riser range for worlds ``ids``: their own levels' bands in the performance stairs phase."""
+        if self.curriculum.per_world and self.curriculum.level >= 0:
+            return self.curriculum.world_height_range(ids)
+        return self.curriculum.height_range(self.cfg.terrain.step_height)
 
     def curriculum_update(self, frames: int) -> bool:
         """Tell the env how many steps have been collected in all; worlds get new terrain as they reset."""
@@ -338,11 +344,7 @@ class LocomotionEnv(EnvBase):
         stale = ids[self._terrain_stale[ids]]
         if len(stale):
             kinds = self._curriculum_kinds(len(stale))
-            if self.curriculum.per_world and self.curriculum.level >= 0:
-                heights = self.curriculum.world_height_range(stale)
-            else:
-                heights = self.curriculum.height_range(cfg.terrain.step_height)
-            params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds, height_range=heights)
+            params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds, height_range=self._height_range(stale))
             self.sim.set_terrain(stale, params)
             self._terrain_stale[stale] = False
             self._refresh_terrain_flags()
