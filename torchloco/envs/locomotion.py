@@ -380,8 +380,8 @@ class LocomotionEnv(EnvBase):
         self._reset_since |= mask
 
     def _renew_draws(self, ids: torch.Tensor) -> None:
-        """Host side of the resets of worlds ``ids`` (CPU, all those reset since the last call): record the physics they drew, queue their
-        friction and masses for the next flush, and draw their next rows."""
+        """Host side of the resets of worlds ``ids`` (CPU; every world reset since the last call): record
+        the physics they drew, queue their friction and masses for the next flush, draw their next rows."""
         dom = self._draws.domain(ids)
         self.sim.record_gains(ids, dom.kp, dom.kd, dom.motor_strength)
         self._pending_domain().assign(ids, dom)
@@ -600,7 +600,7 @@ class LocomotionEnv(EnvBase):
         on_stairs = self._on_stairs
         if reset:  # a fresh episode has no reward and is not over: skip those terms (half the pass)
             reward = torch.zeros(n, device=dev)
-            terms = {name: reward for name in self.reward_fn.names}
+            terms = {name: torch.zeros(n, device=dev) for name in self.reward_fn.names}
             terminated = torch.zeros(n, dtype=torch.bool, device=dev)
             cause = torch.zeros(n, dtype=torch.long, device=dev)
         else:

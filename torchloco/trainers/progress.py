@@ -96,7 +96,25 @@ def batch_metrics(batch: TensorDictBase) -> dict[str, float]:
         for name, value in terms.items(include_nested=True, leaves_only=True):
             name = name if isinstance(name, str) else "/".join(name)
             out[f"reward_terms/{name}"] = value.float().mean().item()
+    out.update(fall_causes(batch))
     return out
+
+
+@torch.no_grad()
+def fall_causes(batch: TensorDictBase) -> dict[str, float]:
+    """``fall_causes/<rule>``: share of the episodes that ended in ``batch`` which that termination rule
+    ended (``keys.TERMINATION_CAUSES``; truncated episodes count in the total). Empty without the key
+    or when no episode ended."""
+    nxt = batch.get(keys.NEXT)
+    cause, done = nxt.get(keys.TERMINATION_CAUSE, None), nxt.get(keys.DONE, None)
+    if cause is None or done is None:
+        return {}
+    cause = cause.reshape(-1)
+    bits = torch.stack([(cause >> i) & 1 for i in range(len(keys.TERMINATION_CAUSES))])
+    counts = torch.cat([done.reshape(-1).sum()[None], bits.sum(-1)]).tolist()  # one host sync
+    if counts[0] == 0:
+        return {}
+    return {f"fall_causes/{name}": c / counts[0] for name, c in zip(keys.TERMINATION_CAUSES, counts[1:])}
 
 
 def format_duration(seconds: float) -> str:
