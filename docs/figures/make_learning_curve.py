@@ -5,7 +5,8 @@
 
 
 Panels: forward velocity against the command, fall rate of finished episodes, episode length and
-reward per step, each against collected frames (smoothed over 10 iterations).
+reward per step, each against collected frames (smoothed over 10 iterations); with the performance
+curriculum, also the mean of the robots' own stairs levels.
 """
 
 from __future__ import annotations
@@ -80,7 +81,9 @@ def main() -> None:
         read_series = lambda name: series["return" if name == "reward_per_step" else name]  # noqa: E731
     else:
         read_series = lambda name: read(args.run, name)  # noqa: E731
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
+    world_levels = None if args.from_log else args.run / "logs" / "csv" / "scalars" / "curriculum_mean_world_level.csv"
+    with_levels = world_levels is not None and world_levels.is_file()
+    fig, axes = plt.subplots(1, 5 if with_levels else 4, figsize=(18.5 if with_levels else 15, 3.4))
     x, vx = read_series("vx")
     _, cmd = read_series("vx_cmd")
     axes[0].plot(x / 1e6, smooth(vx), label="forward velocity")
@@ -94,6 +97,10 @@ def main() -> None:
         xs, ys = read_series(name)
         ax.plot(xs / 1e6, smooth(ys))
         ax.set_title(label)
+    if with_levels:  # performance curriculum: the mean of the robots' own levels
+        xs, ys = read_series("curriculum_mean_world_level")
+        axes[4].plot(xs / 1e6, ys)
+        axes[4].set_title("mean per-robot stairs level")
     axes[0].set_title("forward velocity vs command")
     for ax in axes:
         ax.set_xlabel("frames [M]")
