@@ -20,7 +20,7 @@ export PYTHONUNBUFFERED=1
 python recipes/train.py +stage=blind algo=ppo_gpu device=cuda:0 terrain@env.terrain=stairs env.terrain.chamfer=0 \
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps=20000000 \
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05 \
-  +env.curriculum.init_max_level=4 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}" \
+  env.curriculum.init_max_level=4 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}" \
   +env.reward_scales.forward_overshoot=-60 \
   train.max_minutes="$minutes" train.checkpoint_every=20 hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1
 policy=$run/export/policy.pt

@@ -22,6 +22,7 @@ curriculum:
   level_steps: 5000000       # frames mode only
   promote_distance: 2.5      # performance mode [m]: walked this far in an episode -> next level
   demote_fraction: 0.5       # performance mode: covered < this share of the commanded distance -> level down
+  init_max_level: 0          # performance mode: first stairs level drawn from 0..this per world
 randomization:
   enabled: true
 randomize_every: 50
