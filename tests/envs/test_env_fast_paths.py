@@ -86,6 +86,24 @@ def test_graphed_pass_runs_eagerly_off_gpu():
     assert all(torch.equal(back[k], v) and back[k].dtype == v.dtype for k, v in out.items())
 
 
+def test_packed_merge_takes_new_values_only_in_masked_worlds():
+    from torchloco.envs.graphed import GraphedPass
+
+    def outputs(scale):
+        return {"a": scale * torch.ones(4, 3), ("n", "b"): torch.full((4, 1), scale > 1), "c": scale * torch.ones(4, 2, 2)}
+
+    p = GraphedPass(lambda: outputs(1.0), [], enabled=False)
+    p.pack_eagerly = True
+    p()  # eager, packed: last_packed holds the buffers of outputs(1.0)
+    old = [b.clone() for b in p.last_packed]
+    new = p._pack(outputs(5.0))
+    mask = torch.tensor([True, False, False, True])
+    merged = p.merge_where(mask, new, old)
+    for key, value in outputs(5.0).items():
+        expect = torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, outputs(1.0)[key])
+        assert torch.equal(merged[key], expect), key
+
+
 def test_device_mask_reset_matches_host_reset():
     # The GPU path resets done worlds by a device mask, never learning their ids on the host.
     on_device, on_host = _env(seed=5), _env(seed=5)
