@@ -263,6 +263,7 @@ class LocomotionEnv(EnvBase):
             return super().maybe_reset(tensordict)
         mask = done.reshape(-1)
         if self._resets_on_device():
+            # Runs every step, done robots or not: asking the GPU whether any is done costs more.
             self._sync_cached()
             self._reset_masked(mask)
             fresh = self._reset_pass_graph()
