@@ -139,6 +139,17 @@ def test_checkpoints_keep_last_and_logs(tmp_path):
     assert len(rows) == 4
 
 
+def test_time_budget_starts_after_the_first_iteration(tmp_path):
+    # The first iteration holds Warp's compile and the graph recording on a fresh GPU machine: not
+    # training time. With a budget of a microsecond the run still trains a second iteration.
+    tr = PPOTrainer(make_cfg(tmp_path, iterations=10, max_minutes=1e-8, export=False, checkpoint_every=0),
+                    env_fns=FNS, log_fn=lambda s: None)
+    summary = tr.train()
+    tr.close()
+    assert summary["stopped_by"] == "max_minutes" and summary["iterations"] == 2
+    assert summary["first_iteration_s"] > 0
+
+
 def test_export_matches_the_module(tmp_path):
     tr = PPOTrainer(make_cfg(tmp_path, iterations=2), env_fns=FNS, log_fn=lambda s: None)
     summary = tr.train()

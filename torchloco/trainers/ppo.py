@@ -77,7 +77,9 @@ class TrainConfig:
     max_frames: int = 1_000_000_000
     """Stop after this many environment steps (frames, summed over envs)."""
     max_minutes: float | None = None
-    """Wall-clock budget [min]; ``None`` or 0: no limit. Checked after each iteration."""
+    """Wall-clock budget of training [min]; ``None`` or 0: no limit. Checked after each iteration;
+    the clock starts when the first iteration is done (on a fresh machine Warp compiles its kernels
+    and the env records its CUDA graphs during the first steps: minutes that are not training)."""
     checkpoint_every: int = 50
     """Iterations between checkpoints (a final one is always written); 0: only the final one."""
     keep_last: int = 5
@@ -418,6 +420,8 @@ class PPOTrainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._loggers = self._make_loggers()
         t0 = time.time()
+        t_train = None  # the budget clock, started after the first iteration
+        first_s = math.nan
         frames0 = self.frames
         stopped_by = "max_frames"
         last: dict[str, Any] = {}
@@ -443,9 +447,11 @@ class PPOTrainer:
                 now = time.time()
                 dt = now - t_iter
                 t_iter = now
-                elapsed = now - t0
+                if t_train is None:
+                    t_train, frames0, first_s = now, self.frames, now - t0
+                elapsed = now - t_train
                 steps_per_s = batch.numel() / max(dt, 1e-9)
-                rate = (self.frames - frames0) / max(elapsed, 1e-9)
+                rate = (self.frames - frames0) / elapsed if elapsed > 0 else steps_per_s
                 eta = min((tc.max_frames - self.frames) / max(rate, 1e-9), budget_s - elapsed)
                 last = {
                     "frames": self.frames,
@@ -486,6 +492,7 @@ class PPOTrainer:
             "frames": self.frames,
             "iterations": self.iteration,
             "minutes": minutes,
+            "first_iteration_s": first_s,
             "device": str(self.device),
             "num_envs": self.batch_envs,
             "mean_return": last.get("mean_return", math.nan),
