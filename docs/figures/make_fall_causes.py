@@ -37,6 +37,8 @@ def main(argv: list[str]) -> None:
         ax.set_title(f"{kind}: share of episodes ended by each rule")
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8, loc="upper left")
+    top = max(ev["by_kind"][k]["fall_causes"][c] for _, ev in evals for k in kinds for c in causes)
+    axes[0].set_ylim(0, max(0.1, 1.4 * top))  # room for the legend above the bars
     fig.tight_layout()
     fig.savefig(out, dpi=80)
     print("wrote", out)
