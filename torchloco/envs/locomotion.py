@@ -278,7 +278,7 @@ class LocomotionEnv(EnvBase):
         if self.cfg.camera is not None:
             for key, value in self._camera_frames().items():
                 old = tensordict.get(key, None)
-                tensordict.set(key, value if old is None else torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old))
+                tensordict.set(key, value if old is None else _where_worlds(mask, value, old))
         return tensordict
 
     def _merged(self, tensordict: TensorDictBase, mask: torch.Tensor, fresh: dict) -> dict:
@@ -296,7 +296,7 @@ class LocomotionEnv(EnvBase):
         out = {}
         for key, value in fresh.items():
             old = tensordict.get(key, None)
-            out[key] = value if old is None else torch.where(mask.view(-1, *([1] * (value.dim() - 1))), value, old)
+            out[key] = value if old is None else _where_worlds(mask, value, old)
         return out
 
     def _same_layouts(self) -> bool:
@@ -385,9 +385,7 @@ class LocomotionEnv(EnvBase):
         the physics they drew, queue their friction and masses for the next flush, draw their next rows."""
         dom = self._draws.domain(ids)
         self.sim.record_gains(ids, dom.kp, dom.kd, dom.motor_strength)
-        self._pending_domain().assign(ids, dom)
-        self._friction_pending[ids] = True
-        self._inertial_pending[ids] = self.cfg.randomization.enabled
+        self._queue_physics(ids, dom)
         self._draws.draw(ids, self._on_stairs_cpu(ids), self._generator)
         self._reset_since.zero_()  # callers pass every world reset since the last renewal
 
@@ -419,6 +417,10 @@ class LocomotionEnv(EnvBase):
         params = sample_domain(self.cfg.randomization, len(ids), self.num_joints, self._generator,
                                self.sim.spec.kp, self.sim.spec.kd)
         self.sim.set_gains(ids, params.kp, params.kd, params.motor_strength)
+        self._queue_physics(ids, params)
+
+    def _queue_physics(self, ids: torch.Tensor, params) -> None:
+        """Friction, payload and COM drawn for worlds ``ids``, applied at the next :meth:`_flush`."""
         self._pending_domain().assign(ids, params)
         self._friction_pending[ids] = True
         self._inertial_pending[ids] = self.cfg.randomization.enabled
@@ -687,3 +689,8 @@ class LocomotionEnv(EnvBase):
         is_new = torch.full((self.cfg.num_envs,), fresh, dtype=torch.bool, device=self.device)
         return {keys.CAMERA_GRAY: self._frames["gray"].clone(), keys.CAMERA_DEPTH: self._frames["depth"].clone(),
                 keys.CAMERA_IS_NEW: is_new[:, None]}
+
+
+def _where_worlds(mask: torch.Tensor, new: torch.Tensor, old: torch.Tensor) -> torch.Tensor:
+    """``new`` in the worlds (leading dimension) where ``mask`` is true, ``old`` elsewhere."""
+    return torch.where(mask.view(-1, *([1] * (new.dim() - 1))), new, old)

@@ -462,8 +462,8 @@ class Simulator:
         values = torch.stack([kp, kd, motor_strength]).to(torch.float32).cpu()
         dev_ids, dev_values = ids.to(self.device), values.to(self.device)  # one copy each to the device
         for i, name in enumerate(("kp", "kd", "motor_strength")):
-            getattr(self.domain, name)[ids] = values[i]
             getattr(self, name)[dev_ids] = dev_values[i]
+        self.record_gains(ids, *values)
 
     def set_gains_where(self, mask: torch.Tensor, kp: torch.Tensor, kd: torch.Tensor,
                         motor_strength: torch.Tensor) -> None:
