@@ -17,7 +17,7 @@ from helpers.point_env import PointEnv
 from torchloco import keys
 from torchloco.deploy.export import export_policy
 from torchloco.eval.render import Trace, side_view, top_view, write_strip, write_video
-from torchloco.eval.run import EvalConfig, eval_config, eval_env_config, evaluate, load_policy
+from torchloco.eval.run import EvalConfig, eval_config, eval_env_config, evaluate, load_policy, with_policy_actuation
 from torchloco.modules import make_models
 from torchloco.trainers.checkpoint import FORMAT, VERSION, CheckpointError, rng_state, save_checkpoint
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -91,6 +91,22 @@ def test_checkpoint_and_export_give_the_same_actions(tmp_path):
         y = b.module(_obs())[keys.ACTION]
     assert x.abs().sum() > 0
     torch.testing.assert_close(x, y)
+
+
+def test_evaluation_adopts_the_policys_action_settings(tmp_path, capsys):
+    trained = {"action_scale": 0.3, "action_clip": 1.0, "action_delay": 2}
+    layout = export_policy(make_models(SMALL).policy, tmp_path / "policy.pt", actuation=trained)
+    assert layout["actuation"] == trained
+    policy = load_policy(tmp_path / "policy.pt")
+    assert policy.actuation == trained
+    node = with_policy_actuation({"num_envs": 4}, policy)  # the config's default is 0.45
+    assert node == {"num_envs": 4, "action_scale": 0.3}
+    assert "env.action_scale=0.3 (config: 0.45)" in capsys.readouterr().err
+    assert eval_env_config(node, EvalConfig(), 4).action_scale == 0.3
+    # a policy that records nothing runs under the config's settings, with a warning
+    export_policy(make_models(SMALL).policy, tmp_path / "old.pt")
+    with pytest.warns(UserWarning, match="records no actuation"):
+        assert with_policy_actuation({"num_envs": 4}, load_policy(tmp_path / "old.pt")) == {"num_envs": 4}
 
 
 def test_load_policy_clear_errors(tmp_path):

@@ -14,7 +14,7 @@ from helpers import point_env
 from torchloco import keys
 from torchloco.deploy.export import load_exported
 from torchloco.modules import is_frozen
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer, run
 
 FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
@@ -122,6 +122,19 @@ def test_missing_or_corrupted_checkpoint_is_a_clear_error(tmp_path):
     # nothing was written for any of the failed runs
     assert not any((tmp_path / r).exists() for r in ("run1", "run2", "run3"))
     assert missing.exists() is False
+
+
+def test_resume_under_other_action_settings_is_refused(tmp_path):
+    a = PPOTrainer(make_cfg(tmp_path / "a", iterations=1, export=False), env_fns=FNS, log_fn=lambda s: None)
+    a.train()
+    state = a.state_dict()
+    a.close()
+    assert state["actuation"] == {"action_scale": 0.45, "action_clip": 1.0, "action_delay": 2}
+    state["actuation"] = dict(state["actuation"], action_scale=0.3)  # as if trained under another scale
+    ckpt = save_checkpoint(tmp_path / "old_scale.pt", state)
+    with pytest.raises(CheckpointError, match=r"env.action_scale=0.3 but this run has env.action_scale=0.45"):
+        PPOTrainer(make_cfg(tmp_path / "b", resume=str(ckpt)), env_fns=FNS)
+    assert not (tmp_path / "b").exists()
 
 
 def test_checkpoints_keep_last_and_logs(tmp_path):

@@ -110,10 +110,13 @@ class FlatPolicy(nn.Module):
         return values[self.output_key]
 
 
-def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1) -> dict[str, Any]:
+def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
+                  actuation: dict[str, Any] | None = None) -> dict[str, Any]:
     """Trace ``policy`` into TorchScript at ``path`` (atomically) and write ``path``'s ``.json`` layout.
 
-    Returns the layout dict: ``{"format", "obs_dim", "inputs": [{key, start, stop}], "output"}``.
+    Returns the layout dict: ``{"format", "obs_dim", "inputs": [{key, start, stop}], "output"}``, plus
+    ``"actuation"`` when given (``action_scale``, ``action_clip``, ``action_delay`` of the env that
+    trained it: a deployment maps the output to joint targets as ``q_default + action_scale * action``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -141,6 +144,8 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1) ->
         "inputs": [asdict(s) for s in flat.layout],
         "output": {"key": _key_name(keys.ACTION), "meaning": "deterministic action: tanh mean of the Gaussian policy"},
     }
+    if actuation is not None:
+        layout["actuation"] = dict(actuation)
     with torch.no_grad():
         layout["output"]["dim"] = int(traced(example).shape[-1])
     json_path = path.with_suffix(".json")

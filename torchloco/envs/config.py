@@ -138,8 +138,8 @@ class EnvConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     randomize_every: int = 50
     """Randomisation is resampled every ``randomize_every + U(0, 10)`` steps (and at reset)."""
-    action_scale: float = 0.3
-    """Joint-target offset [rad] per unit action."""
+    action_scale: float = 0.45
+    """Joint-target offset [rad] per unit action (released: the A1 controller's ``hip_joint_angle``)."""
     action_clip: float = 1.0
     action_delay: int = 2
     """Control steps between an action and its effect (released: 2)."""
@@ -197,9 +197,29 @@ class EnvConfig:
                          substeps=self.substeps, terrain=self.terrain, camera=self.camera,
                          contact_sensors=self.contact_sensors, njmax=self.njmax, nconmax=self.nconmax, seed=self.seed)
 
+    def actuation(self) -> dict[str, Any]:
+        """What an action means: the settings a trained policy is tied to (saved with checkpoints and
+        exported policies; see :func:`actuation_of`)."""
+        return {k: getattr(self, k) for k in ACTUATION_KEYS}
+
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | "EnvConfig") -> "EnvConfig":
         if isinstance(values, cls):
             return values
         values = to_container(values)
         return from_mapping(cls, values)
+
+
+ACTUATION_KEYS = ("action_scale", "action_clip", "action_delay")
+"""The env settings that give an action its meaning: a policy trained under one value acts wrongly under
+another, so checkpoints and exported policies record them and evaluation adopts them."""
+
+
+def actuation_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, Any]:
+    """``{action_scale, action_clip, action_delay}`` of an env config node (defaults where absent)."""
+    node = to_container(env_node) if env_node is not None and not isinstance(env_node, EnvConfig) else env_node
+    if isinstance(node, EnvConfig):
+        return node.actuation()
+    defaults = EnvConfig()
+    node = node or {}
+    return {k: type(getattr(defaults, k))(node.get(k, getattr(defaults, k))) for k in ACTUATION_KEYS}

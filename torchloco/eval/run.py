@@ -33,6 +33,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
 import warnings
 import zipfile
@@ -189,6 +190,8 @@ class LoadedPolicy:
     """Stage that trained it (checkpoints only)."""
     frames: int | None
     """Training frames (checkpoints only)."""
+    actuation: dict[str, Any] | None = None
+    """``action_scale``, ``action_clip``, ``action_delay`` it was trained under (None: not recorded)."""
 
 
 def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None) -> LoadedPolicy:
@@ -216,7 +219,7 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
                 module = torch.jit.load(str(p), map_location=device).eval()
         except Exception as err:  # torch raises several types for corrupt archives
             raise CheckpointError(f"exported policy {str(p)!r} is corrupted ({type(err).__name__}: {err})") from err
-        return LoadedPolicy(ExportedPolicy(module, layout), ins, "exported", None, None)
+        return LoadedPolicy(ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"))
 
     state = load_checkpoint(p, map_location=device)
     from torchloco.deploy.export import FlatPolicy
@@ -230,7 +233,27 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
         raise CheckpointError(f"the networks in {str(p)!r} do not match its model config: {err}") from err
     policy = models.policy.to(device).eval()
     ins = [(_key(s.key), s.stop - s.start) for s in FlatPolicy(policy).layout]
-    return LoadedPolicy(policy, ins, "checkpoint", str(state["stage"]), int(state["frames"]))
+    return LoadedPolicy(policy, ins, "checkpoint", str(state["stage"]), int(state["frames"]), state.get("actuation"))
+
+
+def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
+    """``env_node`` with the action settings the policy was trained under (a note on stderr when they
+    replace the config's); policies that record none are warned about and run under the config's."""
+    from torchloco.envs.config import actuation_of
+    from torchloco.trainers.checkpoint import LEGACY_ACTUATION
+
+    node = dict(env_node or {})
+    current = actuation_of(node)
+    if policy.actuation is None:
+        warnings.warn(f"the policy records no actuation (written before it was recorded; the default then was "
+                      f"{LEGACY_ACTUATION}): evaluating with {current}", stacklevel=2)
+        return node
+    changed = {k: v for k, v in policy.actuation.items() if k in current and current[k] != v}
+    if changed:
+        print(f"evaluate: using the policy's " + ", ".join(f"env.{k}={v} (config: {current[k]})" for k, v in changed.items()),
+              file=sys.stderr)
+        node.update(changed)
+    return node
 
 
 def check_inputs(env: Any, inputs: list[tuple[Any, int]]) -> None:
@@ -483,7 +506,7 @@ def run(cfg: Any) -> dict[str, Any]:
     torch.manual_seed(seed)
     device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
     policy = load_policy(ev.checkpoint, device, cfg_get(cfg, "model"))
-    env_node = to_container(cfg_get(cfg, "env"))
+    env_node = with_policy_actuation(to_container(cfg_get(cfg, "env")), policy)
     num_envs = min(ev.episodes, ev.num_envs or 128)
     env_cfg = eval_env_config(env_node, ev, num_envs)
     env = make_env(env_cfg, device=device, num_workers=ev.num_workers, seed=seed)
@@ -510,7 +533,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "settings": {"num_envs": num_envs, "episode_length": env_cfg.episode_length, "success_fraction": ev.success_fraction,
                      "deterministic": ev.deterministic, "command": ev.command, "curriculum": False,
                      "randomization": env_cfg.randomization.enabled, "seed": seed, "device": str(device),
-                     "control_dt": dt},
+                     "control_dt": dt, "actuation": env_cfg.actuation()},
         "steps": steps,
         "steps_per_s": steps * num_envs / max(sim_s, 1e-9),
     }

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import random
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -117,3 +118,26 @@ def prune(paths: list[Path], keep_last: int) -> list[Path]:
         if p.exists():
             p.unlink()
     return list(paths[-keep_last:])
+
+
+LEGACY_ACTUATION = {"action_scale": 0.3, "action_clip": 1.0, "action_delay": 2}
+"""What checkpoints and exported policies written before torchloco recorded the actuation were trained
+under (unless the run overrode it): the old default ``env.action_scale`` was 0.3 rad."""
+
+
+def check_actuation(state: dict[str, Any] | None, actuation: dict[str, Any], what: str) -> None:
+    """Raise a :class:`CheckpointError` if ``state`` (a checkpoint) was trained under other action
+    settings than ``actuation`` (the env's): its actions would mean other joint targets here."""
+    if state is None:
+        return
+    saved = state.get("actuation")
+    if saved is None:
+        warnings.warn(f"{what}: the checkpoint records no actuation (written before it was recorded; "
+                      f"the default then was {LEGACY_ACTUATION}); this run uses {actuation}", stacklevel=2)
+        return
+    diff = {k: (saved.get(k), v) for k, v in actuation.items() if k in saved and saved[k] != v}
+    if diff:
+        raise CheckpointError(f"{what}: the checkpoint was trained with "
+                              + ", ".join(f"env.{k}={a}" for k, (a, _) in diff.items())
+                              + " but this run has " + ", ".join(f"env.{k}={b}" for k, (_, b) in diff.items())
+                              + ": set them to the checkpoint's values")

@@ -56,6 +56,7 @@ from torchloco.trainers.checkpoint import (
     FORMAT,
     VERSION,
     CheckpointError,
+    check_actuation,
     checkpoint_name,
     load_checkpoint,
     prune,
@@ -66,6 +67,7 @@ from torchloco.trainers.checkpoint import (
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
 from torchloco.trainers.schedules import make_lr_schedule
 from torchloco.configutil import cfg_get, to_container
+from torchloco.envs.config import actuation_of
 
 STAGES = ("blind", "lookahead")
 
@@ -238,6 +240,9 @@ class PPOTrainer:
         self.env_fns = env_fns or EnvFns.from_module(tc.env_module)
 
         # environment (seed offset by the iteration so a resumed run does not replay the same episodes)
+        self.actuation = actuation_of(cfg_get(cfg, "env"))
+        for what, st in (("resume_from", self._resume), ("algo.imitation.reference", self._ref_state)):
+            check_actuation(st, self.actuation, what)
         self.env = self.env_fns.make_env(cfg_get(cfg, "env"), device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter)
         self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
         self.models.policy.to(self.device)
@@ -335,6 +340,7 @@ class PPOTrainer:
             "version": VERSION,
             "stage": self.stage,
             "model": self.model_cfg,
+            "actuation": self.actuation,
             "policy": self.models.policy.state_dict(),
             "value": self.models.value.state_dict(),
             "encoders": self.models.encoders_state_dict(),
@@ -484,7 +490,7 @@ class PPOTrainer:
             from torchloco.deploy.export import export_policy
 
             export_path = self.run_dir / "export" / "policy.pt"
-            export_policy(self.models.policy, export_path)
+            export_policy(self.models.policy, export_path, actuation=self.actuation)
         minutes = (time.time() - t0) / 60.0
         return {
             "stage": self.stage,
