@@ -654,10 +654,19 @@ class LocomotionEnv(EnvBase):
     def _to_tensordict(self, out: dict) -> TensorDictBase:
         if self.cfg.camera is not None:
             out.update(self._camera_frames())
-        td = TensorDict({}, batch_size=self.batch_size, device=self.device)
+        # Built from nested dicts without TensorDict's per-key checks (a sixth of the cost of ~70
+        # ``set`` calls, which showed in the per-step overhead): every value is ours, on the device
+        # and batched [N, ...].
+        nested: dict = {}
         for k, v in out.items():
-            td.set(k, v)
-        return td
+            if isinstance(k, str):
+                nested[k] = v
+                continue
+            node = nested
+            for part in k[:-1]:
+                node = node.setdefault(part, {})
+            node[k[-1]] = v
+        return TensorDict._new_unsafe(nested, batch_size=self.batch_size, device=self.device)
 
     def _termination_cause(self, rpy: torch.Tensor, height: torch.Tensor, on_stairs: torch.Tensor,
                            exploded: torch.Tensor) -> torch.Tensor:

@@ -158,7 +158,7 @@ class Simulator:
         self._articulation_mask_t = wp.to_torch(self._articulation_mask)
         self._all_worlds = torch.arange(n, device=self.device)
         self._identity_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
-        self._start_cache: tuple[int, torch.Tensor] | None = None  # (terrain_version, start positions)
+        self._start_cache: tuple[int, torch.Tensor, torch.Tensor] | None = None  # (terrain_version, start coords, columns)
         self.camera = None
         if cfg.camera is not None:
             from torchloco.sim.camera import EgocentricCamera
@@ -372,17 +372,27 @@ class Simulator:
                              f"expected ({self.num_worlds},) bool")
         mask = mask.to(self.device)
         m1 = mask[:, None]
-        start = self._q_all.clone()
-        if self._start_cache is None or self._start_cache[0] != self.terrain_version:
-            self._start_cache = (self.terrain_version, self.start_pose(self._all_worlds))
-        start[:, 0:3] = self._start_cache[1]
-        start[:, 3:7] = self._identity_quat
-        start[:, self._q_sel] = self.default_joint_q
-        self._q_all.copy_(torch.where(m1, start, self._q_all))
+        start_q, covered = self._start_coords()
+        self._q_all.copy_(torch.where(m1 & covered, start_q, self._q_all))
         self.joint_targets.copy_(torch.where(m1, self.default_joint_q, self.joint_targets))
         self._world_mask_t[:-1].copy_(mask)
         self._world_mask_t[-1:].zero_()
         self._finish_reset()
+
+    def _start_coords(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every world's standing-start coordinates ``[N, C]`` and which columns a reset sets ``[C]``
+        (trunk pose and the robot's joints), rebuilt only when the terrain changes: a reset that
+        runs every step on a GPU should cost one ``where``."""
+        if self._start_cache is None or self._start_cache[0] != self.terrain_version:
+            start = torch.zeros_like(self._q_all)
+            start[:, 0:3] = self.start_pose(self._all_worlds)
+            start[:, 3:7] = self._identity_quat
+            start[:, self._q_sel] = self.default_joint_q
+            covered = torch.zeros(self._q_all.shape[1], dtype=torch.bool, device=self.device)
+            covered[0:7] = True
+            covered[self._q_sel] = True
+            self._start_cache = (self.terrain_version, start, covered)
+        return self._start_cache[1], self._start_cache[2]
 
     def _finish_reset(self) -> None:
         """Zero velocities, torques and forces of the worlds in ``_world_mask`` and let MuJoCo restart them."""
