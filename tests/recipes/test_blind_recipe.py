@@ -35,7 +35,7 @@ def last_json(stdout: str) -> dict:
 def blind_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("blind")
     proc = run(["recipes/train.py", "+stage=blind", "device=cpu", "algo.num_envs=4", "algo.steps_per_env=16",
-                "train.max_frames=128", "train.num_workers=1", f"hydra.run.dir={out}"])
+                "train.max_frames=128", "train.num_workers=1", "env.action_scale=0.4", f"hydra.run.dir={out}"])
     return out, proc
 
 
@@ -49,6 +49,8 @@ def test_blind_recipe_trains_checkpoints_and_exports(blind_run):
     assert ckpt.is_file() and ckpt.parent == out / "checkpoints"
     assert export == out / "export" / "policy.pt" and export.is_file() and export.with_suffix(".json").is_file()
     assert (out / "logs" / "csv").is_dir()
+    trained = {"action_scale": 0.4, "action_clip": 1.0, "action_delay": 2}  # the run's env.action_scale=0.4
+    assert json.loads(export.with_suffix(".json").read_text())["actuation"] == trained
 
 
 def test_eval_stage_on_the_checkpoint(blind_run):
@@ -79,6 +81,9 @@ def test_evaluate_recipe_on_the_export_with_pictures(blind_run):
     assert s["terrain"] == {"name": "stairs", "mix": {"stairs_up": 1.0}, "step_height": [0.10, 0.17]}
     assert set(s["by_kind"]) == {"stairs_up"}
     assert s["recording"]["terrain_kind"] == "stairs_up" and s["recording"]["steps"] >= 1
+    # evaluated under the action scale it was trained with, not the config's default (0.45)
+    assert s["settings"]["actuation"]["action_scale"] == 0.4
+    assert "using the policy's env.action_scale=0.4 (config: 0.45)" in res.stderr
     assert 0 < video.stat().st_size < 2**20 and 0 < strip.stat().st_size < 2**20
     assert cv2.imread(str(strip)) is not None
     assert len(rows.read_text().strip().splitlines()) == 1 + 2
