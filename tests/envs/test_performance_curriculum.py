@@ -114,3 +114,16 @@ def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs():
     env.cfg.episode_id_offset = 1
     env.load_curriculum_state({"frames": 20, "level": 0, "world_levels": [0, 0, 0, 0, 2, 2, 1, 0]})
     assert env.curriculum.world_levels.tolist() == [2, 2, 1, 0]
+
+
+def test_level_summary_splits_the_kinds():
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    env = LocomotionEnv(EnvConfig(num_envs=4, episode_length=60, terrain={"mix": {"stairs_up": 0.5, "stairs_down": 0.5}},
+                                  curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
+                                              "levels": list(LEVELS), "flat_fraction": 0.0}))
+    kinds = env.sim.terrain.kind
+    env.curriculum.world_levels[:] = torch.where(kinds == KIND_INDEX["stairs_down"], 2, 0)  # down at the top
+    text = env._level_summary()
+    assert "stairs_up 0.100 m" in text and "stairs_down 0.160 m" in text
+    assert "top riser per world 0.130 m on average (50% at the highest level" in text

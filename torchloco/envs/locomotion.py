@@ -549,11 +549,21 @@ class LocomotionEnv(EnvBase):
             self._exploded_seen.zero_()
         self._flush(friction=True, inertial=self._steps_taken % INERTIAL_EVERY == 0)
         if self.curriculum.per_world and self.curriculum.level >= 0 and self._steps_taken % 1000 == 0:
-            graded = self.sim.terrain.kind != KIND_INDEX["flat"]
-            levels = torch.tensor(self.curriculum.cfg.levels)[self.curriculum.world_levels[graded]]
-            log.info("curriculum: top riser per world %.3f m on average (%.0f%% at the highest level)",
-                     float(levels.mean()) if len(levels) else float("nan"),
-                     100.0 * float((levels == self.curriculum.cfg.levels[-1]).float().mean()) if len(levels) else 0.0)
+            log.info("curriculum: %s", self._level_summary())
+
+    def _level_summary(self) -> str:
+        """The performance curriculum's levels in words: mean top riser of the graded worlds, the share
+        at the highest level, and the mean per terrain kind (up and down stairs climb apart)."""
+        kind = self.sim.terrain.kind
+        heights = torch.tensor(self.curriculum.cfg.levels)[self.curriculum.world_levels]
+        graded = kind != KIND_INDEX["flat"]
+        if not bool(graded.any()):
+            return "no graded worlds"
+        top = 100.0 * float((heights[graded] == self.curriculum.cfg.levels[-1]).float().mean())
+        per_kind = ", ".join(f"{name} {float(heights[kind == KIND_INDEX[name]].mean()):.3f} m"
+                             for name in TERRAIN_KINDS if name != "flat" and bool((kind == KIND_INDEX[name]).any()))
+        return (f"top riser per world {float(heights[graded].mean()):.3f} m on average "
+                f"({top:.0f}% at the highest level; {per_kind})")
 
     def _push(self, ids: torch.Tensor) -> None:
         """Kick worlds ``ids`` in a random horizontal direction: the impulse of ``push_force`` over one control step."""
