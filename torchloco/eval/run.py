@@ -250,7 +250,7 @@ def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
         return node
     changed = {k: v for k, v in policy.actuation.items() if k in current and current[k] != v}
     if changed:
-        print(f"evaluate: using the policy's " + ", ".join(f"env.{k}={v} (config: {current[k]})" for k, v in changed.items()),
+        print("evaluate: using the policy's " + ", ".join(f"env.{k}={v} (config: {current[k]})" for k, v in changed.items()),
               file=sys.stderr)
         node.update(changed)
     return node
