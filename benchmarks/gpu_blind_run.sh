@@ -8,7 +8,7 @@
 # 13-minute H100 run of December 2026 and in a CPU check, against +0.07 to +0.11 m from a 5 cm start
 # on the CPU; docs/blind.md#stairs). Stairs up and down in equal shares (the evaluation's).
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log, eval_*.json (flat with training commands, flat at
-# 0.35/0.45/0.55 m/s, stairs 10-17 cm), policy.pt/json and run_logs.tar.gz
+# 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
 # on a lent machine (setsid nohup ... &) and poll train.log, copying what is there to the call's
 # $OUT at every poll (a lent machine can be taken back at any time): see docs/blind.md.
@@ -37,4 +37,7 @@ done
 python recipes/evaluate.py --checkpoint "$policy" --terrain stairs --kinds stairs_up stairs_down \
   --stair-height 0.10 0.17 --episodes 100 --num-envs 100 --device cuda:0 --output "$out/eval_stairs.json" \
   >> "$out/eval.log" 2>&1
+python recipes/evaluate.py --checkpoint "$policy" --terrain stairs --kinds stairs_up stairs_down \
+  --stair-height 0.05 0.075 --episodes 100 --num-envs 100 --device cuda:0 --output "$out/eval_stairs_low.json" \
+  >> "$out/eval.log" 2>&1   # 5-7.5 cm: does it climb at all (height_change per kind)?
 echo "done: $out" >> "$out/train.log"
