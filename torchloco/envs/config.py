@@ -217,9 +217,7 @@ another, so checkpoints and exported policies record them and evaluation adopts 
 
 def actuation_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, Any]:
     """``{action_scale, action_clip, action_delay}`` of an env config node (defaults where absent)."""
-    node = to_container(env_node) if env_node is not None and not isinstance(env_node, EnvConfig) else env_node
-    if isinstance(node, EnvConfig):
-        return node.actuation()
-    defaults = EnvConfig()
-    node = node or {}
+    if isinstance(env_node, EnvConfig):
+        return env_node.actuation()
+    node, defaults = to_container(env_node) or {}, EnvConfig()
     return {k: type(getattr(defaults, k))(node.get(k, getattr(defaults, k))) for k in ACTUATION_KEYS}

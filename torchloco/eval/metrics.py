@@ -108,9 +108,20 @@ def termination_cause(td: TensorDictBase) -> torch.Tensor:
     return torch.where(fell(td), cause, torch.zeros_like(cause))
 
 
+def cause_bits(cause: torch.Tensor) -> torch.Tensor:
+    """The ``("log", "termination_cause")`` bitmask unpacked: ``[R, *cause.shape]``, row ``r`` is 1 where
+    rule ``keys.TERMINATION_CAUSES[r]`` fired (several may fire on the same step)."""
+    return torch.stack([(cause >> i) & 1 for i in range(len(keys.TERMINATION_CAUSES))])
+
+
+def cause_names(cause: int) -> str:
+    """The rules in one bitmask, joined by ``+`` (``""`` for none)."""
+    return "+".join(name for name, bit in zip(keys.TERMINATION_CAUSES, cause_bits(torch.tensor(cause)).tolist()) if bit)
+
+
 def cause_shares(cause: torch.Tensor) -> dict[str, float]:
     """Share of episodes ended by each termination rule (several rules may fire on the same step)."""
-    return {name: float(((cause >> i) & 1).float().mean()) for i, name in enumerate(keys.TERMINATION_CAUSES)}
+    return dict(zip(keys.TERMINATION_CAUSES, cause_bits(cause).flatten(1).float().mean(1).tolist()))
 
 
 def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -240,13 +240,12 @@ def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
     """``env_node`` with the action settings the policy was trained under (a note on stderr when they
     replace the config's); policies that record none are warned about and run under the config's."""
     from torchloco.envs.config import actuation_of
-    from torchloco.trainers.checkpoint import LEGACY_ACTUATION
+    from torchloco.trainers.checkpoint import warn_unrecorded_actuation
 
     node = dict(env_node or {})
     current = actuation_of(node)
     if policy.actuation is None:
-        warnings.warn(f"the policy records no actuation (written before it was recorded; the default then was "
-                      f"{LEGACY_ACTUATION}): evaluating with {current}", stacklevel=2)
+        warn_unrecorded_actuation("the policy", current)
         return node
     changed = {k: v for k, v in policy.actuation.items() if k in current and current[k] != v}
     if changed:
@@ -471,10 +470,6 @@ def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
     return out
 
 
-def _cause_names(cause: int) -> str:
-    return "+".join(name for i, name in enumerate(keys.TERMINATION_CAUSES) if cause >> i & 1)
-
-
 def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -490,7 +485,7 @@ def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
             w.writerow([i, int(per["env"][i]), TERRAIN_KINDS[k] if 0 <= k < len(TERRAIN_KINDS) else k,
                         int(per["success"][i]), int(per["fell"][i]), int(per["episode_length"][i]),
                         *(f"{float(per[c][i]):.6g}" for c in numeric),
-                        *([_cause_names(int(per["cause"][i]))] if "cause" in per else [])])
+                        *([metrics.cause_names(int(per["cause"][i]))] if "cause" in per else [])])
 
 
 def run(cfg: Any) -> dict[str, Any]:

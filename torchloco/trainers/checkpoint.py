@@ -125,6 +125,12 @@ LEGACY_ACTUATION = {"action_scale": 0.3, "action_clip": 1.0, "action_delay": 2}
 under (unless the run overrode it): the old default ``env.action_scale`` was 0.3 rad."""
 
 
+def warn_unrecorded_actuation(what: str, actuation: dict[str, Any]) -> None:
+    """Warn that ``what`` (a checkpoint or exported policy) predates the recorded actuation."""
+    warnings.warn(f"{what} records no actuation (written before it was recorded; the default then was "
+                  f"{LEGACY_ACTUATION}): running it with {actuation}", stacklevel=3)
+
+
 def check_actuation(state: dict[str, Any] | None, actuation: dict[str, Any], what: str) -> None:
     """Raise a :class:`CheckpointError` if ``state`` (a checkpoint) was trained under other action
     settings than ``actuation`` (the env's): its actions would mean other joint targets here."""
@@ -132,8 +138,7 @@ def check_actuation(state: dict[str, Any] | None, actuation: dict[str, Any], wha
         return
     saved = state.get("actuation")
     if saved is None:
-        warnings.warn(f"{what}: the checkpoint records no actuation (written before it was recorded; "
-                      f"the default then was {LEGACY_ACTUATION}); this run uses {actuation}", stacklevel=2)
+        warn_unrecorded_actuation(f"{what}: the checkpoint", actuation)
         return
     diff = {k: (saved.get(k), v) for k, v in actuation.items() if k in saved and saved[k] != v}
     if diff:

@@ -10,6 +10,7 @@ import torch
 from tensordict import TensorDictBase
 
 from torchloco import keys
+from torchloco.eval.metrics import cause_bits
 
 
 @dataclass
@@ -109,8 +110,7 @@ def fall_causes(batch: TensorDictBase) -> dict[str, float]:
     cause, done = nxt.get(keys.TERMINATION_CAUSE, None), nxt.get(keys.DONE, None)
     if cause is None or done is None:
         return {}
-    cause = cause.reshape(-1)
-    bits = torch.stack([(cause >> i) & 1 for i in range(len(keys.TERMINATION_CAUSES))])
+    bits = cause_bits(cause.reshape(-1))
     counts = torch.cat([done.reshape(-1).sum()[None], bits.sum(-1)]).tolist()  # one host sync
     if counts[0] == 0:
         return {}
