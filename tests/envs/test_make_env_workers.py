@@ -15,5 +15,9 @@ def test_curriculum_state_round_trips_through_workers_before_any_reset():
         td = env.reset()
         assert td["log", "terrain_kind"].shape == (2, 2, 1)  # [workers, envs per worker, 1]
         assert curriculum_state(env)["world_levels"] == [2, 1, 0, 1]  # a reset keeps the restored levels
+        kinds = ["stairs_up", "flat", "stairs_up", "flat"]  # each worker takes its slice of the saved kinds
+        load_curriculum_state(env, {"frames": 20, "level": 0, "world_levels": [2, 1, 0, 1], "world_kinds": kinds})
+        env.reset()
+        assert curriculum_state(env)["world_kinds"] == kinds
     finally:
         env.close()

@@ -127,3 +127,50 @@ def test_level_summary_splits_the_kinds():
     text = env._level_summary()
     assert "stairs_up 0.100 m" in text and "stairs_down 0.160 m" in text
     assert "top riser per world 0.130 m on average (50% at the highest level" in text
+
+
+def _up_down_env(n=8):
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    return LocomotionEnv(EnvConfig(num_envs=n, episode_length=60, push_force=(0.0, 0.0),
+                                   terrain={"mix": {"stairs_up": 0.5, "stairs_down": 0.5}},
+                                   curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
+                                               "levels": list(LEVELS), "flat_fraction": 0.0}))
+
+
+def test_a_world_keeps_its_kind_when_its_level_moves():
+    # Regression: a promoted world drew a new kind from the mix, so up-stairs worlds got the risers
+    # that other worlds had earned walking down.
+    env = _up_down_env()
+    env.reset()
+    kinds = env.terrain_kinds()
+    assert sorted(set(kinds)) == ["stairs_down", "stairs_up"]
+    for _ in range(4):  # every robot walks far: every world moves up, four times over
+        env._state["odometry"][:] = 5.0
+        env._state["cmd_odometry"][:] = 5.0
+        env.reset(TensorDict({keys.RESET: torch.ones(8, 1, dtype=torch.bool)}, batch_size=[8]))
+        assert env.terrain_kinds() == kinds
+    assert env.curriculum.world_levels.tolist() == [2] * 8
+    env._state["odometry"][:] = 0.0  # and back down
+    env._state["cmd_odometry"][:] = 5.0
+    env.reset(TensorDict({keys.RESET: torch.ones(8, 1, dtype=torch.bool)}, batch_size=[8]))
+    assert env.terrain_kinds() == kinds and env.curriculum.world_levels.tolist() == [1] * 8
+
+
+def test_resume_gives_each_level_back_its_kind():
+    env = _up_down_env()
+    env.reset()
+    env._state["odometry"][:] = torch.tensor([[5.0]] * 4 + [[1.0]] * 4)
+    env._state["cmd_odometry"][:] = 1.0
+    env.reset(TensorDict({keys.RESET: torch.ones(8, 1, dtype=torch.bool)}, batch_size=[8]))
+    state = env.curriculum_state()
+    assert state["world_kinds"] == env.terrain_kinds() and state["world_levels"] == [1] * 4 + [0] * 4
+    other = _up_down_env()  # built with its own random kinds
+    other.load_curriculum_state(state)
+    other.reset()
+    assert other.terrain_kinds() == state["world_kinds"]
+    assert other.curriculum.world_levels.tolist() == state["world_levels"]
+    env._terrain_stale[0] = True  # a world still waiting for new terrain saves no kind: it draws one
+    assert env.curriculum_state()["world_kinds"][0] is None
+    with pytest.raises(ValueError, match="terrain kinds"):
+        other.load_curriculum_state({**state, "world_kinds": ["lava"] * 8})

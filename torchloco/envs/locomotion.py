@@ -121,6 +121,9 @@ class LocomotionEnv(EnvBase):
         self._handed_out: dict = {}  # the step pass's outputs, as last handed out
         self._layouts_match: bool | None = None
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
+        # The kind a stale world keeps at its next new terrain (-1: drawn from the mix): a performance
+        # level is earned on one kind, so a world whose level moved (or a resumed one) keeps its kind.
+        self._next_kind = torch.full((n,), -1, dtype=torch.long)
         self._friction_pending = torch.zeros(n, dtype=torch.bool)
         self._inertial_pending = torch.zeros(n, dtype=torch.bool)
         self._pending = None  # DomainParams for all worlds, drawn but not yet applied
@@ -205,25 +208,37 @@ class LocomotionEnv(EnvBase):
         changed = self.curriculum.update(frames)
         if changed:
             self._terrain_stale[:] = True
+            self._next_kind[:] = -1  # a new phase or level: kinds from its mix
             risers = ("per world, from %.2f m" % self.curriculum.cfg.levels[0] if self.curriculum.per_world
                       else self.curriculum.height_range(self.cfg.terrain.step_height))
             log.info("curriculum level %d: mix %s, risers %s", self.curriculum.level, self.curriculum.mix(), risers)
         return changed
 
     def curriculum_state(self) -> dict:
-        return self.curriculum.state_dict()
+        state = self.curriculum.state_dict()
+        if "world_levels" in state:  # per-world levels belong to the worlds' kinds (None: terrain not yet renewed)
+            state["world_kinds"] = [None if stale else k for k, stale in zip(self.terrain_kinds(), self._terrain_stale.tolist())]
+        return state
 
     def load_curriculum_state(self, state: dict) -> None:
         """Restore the curriculum; per-world levels saved from several workers are sliced by this worker's rank."""
         n = self.cfg.num_envs
-        levels = state.get("world_levels")
+        levels, kinds = state.get("world_levels"), state.get("world_kinds")
+        rank = self.cfg.episode_id_offset
         if levels is not None and len(levels) != n:
-            rank = self.cfg.episode_id_offset
             state = {**state, "world_levels": list(levels)[rank * n:(rank + 1) * n]}
+        if kinds is not None and len(kinds) != n:
+            kinds = list(kinds)[rank * n:(rank + 1) * n]
         old = self.curriculum.level
         self.curriculum.load_state_dict(state)
         if self.curriculum.level != old or (levels is not None and self.curriculum.per_world):
             self._terrain_stale[:] = True
+            self._next_kind[:] = -1
+            if kinds is not None and self.curriculum.per_world and len(kinds) == n:
+                unknown = sorted(set(kinds) - set(KIND_INDEX) - {None})
+                if unknown:
+                    raise ValueError(f"curriculum state has terrain kinds {unknown}; expected some of {TERRAIN_KINDS}")
+                self._next_kind.copy_(torch.tensor([-1 if k is None else KIND_INDEX[k] for k in kinds]))  # levels keep their kinds
 
     def time_physics(self, enabled: bool = True) -> float:
         """Start (or stop) timing the physics inside :meth:`step`; returns the seconds timed so far.
@@ -331,7 +346,9 @@ class LocomotionEnv(EnvBase):
             return
         dev_ids = graded.to(self.device)
         walked = torch.cat([self._state["odometry"][dev_ids], self._state["cmd_odometry"][dev_ids]], -1).cpu()
-        self._terrain_stale[cur.report(graded, walked[:, 0], walked[:, 1])] = True
+        moved = cur.report(graded, walked[:, 0], walked[:, 1])
+        self._terrain_stale[moved] = True
+        self._next_kind[moved] = self.sim.terrain.kind[moved]
 
     def _reset_worlds(self, ids: torch.Tensor, everything: bool = False) -> None:
         """Reset worlds ``ids`` (CPU): new terrain where it is due, then :meth:`_reset_masked`.
@@ -345,6 +362,10 @@ class LocomotionEnv(EnvBase):
         stale = ids[self._terrain_stale[ids]]
         if len(stale):
             kinds = self._curriculum_kinds(len(stale))
+            # Walking 2.5 m down stairs promotes a world too: had it drawn a new kind, up-stairs
+            # worlds would get the risers won going down (as in every run before December 13 2026).
+            kinds = [TERRAIN_KINDS[c] if c >= 0 else k for c, k in zip(self._next_kind[stale].tolist(), kinds)]
+            self._next_kind[stale] = -1
             params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds, height_range=self._height_range(stale))
             self.sim.set_terrain(stale, params)
             self._terrain_stale[stale] = False

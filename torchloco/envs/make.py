@@ -126,8 +126,10 @@ def curriculum_state(env: EnvBase) -> dict:
     frame count); per-world levels (``mode=performance``) are concatenated in worker order."""
     states = _call(env, "curriculum_state")
     state = dict(states[0])
-    if "world_levels" in state and len(states) > 1:
-        state["world_levels"] = [v for s in states for v in s["world_levels"]]
+    if len(states) > 1:
+        for key in ("world_levels", "world_kinds"):
+            if key in state:
+                state[key] = [v for s in states for v in s[key]]
     return state
 
 
