@@ -273,3 +273,14 @@ def test_parallel_env_of_batched_envs(tmp_path):
         tr.close()
     assert summary["frames"] == 2 * 8 * 8 and summary["num_envs"] == 8
     assert tr.history[-1]["episodes"] > 0
+
+
+def test_curriculum_metrics_split_the_levels_by_terrain_kind():
+    from torchloco.trainers.ppo import curriculum_metrics
+
+    state = {"frames": 5, "level": 0, "world_levels": [4, 2, 0, 0, 1],
+             "world_kinds": ["stairs_down", "stairs_down", "stairs_up", "flat", None]}
+    m = curriculum_metrics(state)
+    assert m == {"curriculum_level": 0.0, "curriculum_mean_world_level": 1.4,
+                 "curriculum_mean_world_level_stairs_down": 3.0, "curriculum_mean_world_level_stairs_up": 0.0}
+    assert curriculum_metrics({"frames": 0, "level": -1}) == {"curriculum_level": -1.0}

@@ -195,6 +195,23 @@ def _model_cfg_dict(cfg: Any) -> dict:
     return dataclasses.asdict(model_config(cfg_get(cfg, "model")))
 
 
+def curriculum_metrics(state: dict) -> dict[str, float]:
+    """What a curriculum state logs per iteration: ``curriculum_level`` (-1: flat phase) and, with
+    per-world levels, their mean over all worlds and per graded terrain kind
+    (``curriculum_mean_world_level_stairs_up``: up and down stairs climb their levels apart)."""
+    out = {}
+    if "level" in state:
+        out["curriculum_level"] = float(state["level"])
+    levels = state.get("world_levels")
+    if levels:
+        out["curriculum_mean_world_level"] = sum(levels) / len(levels)
+        kinds = state.get("world_kinds") or []
+        for kind in sorted({k for k in kinds if k not in (None, "flat")}):
+            mine = [lv for lv, k in zip(levels, kinds) if k == kind]
+            out[f"curriculum_mean_world_level_{kind}"] = sum(mine) / len(mine)
+    return out
+
+
 class PPOTrainer:
     """Blind / lookahead PPO training; ``train()`` runs to the frame or time budget.
 
@@ -292,14 +309,7 @@ class PPOTrainer:
 
     # --- curriculum reporting (the env's own log lines stay inside worker processes) ----------
     def _curriculum_metrics(self) -> dict[str, float]:
-        """``curriculum_level`` (-1: flat phase) and, with per-world levels, their mean, logged per iteration."""
-        state = self.env_fns.curriculum_state(self.env) or {}
-        out = {}
-        if "level" in state:
-            out["curriculum_level"] = float(state["level"])
-        if state.get("world_levels"):
-            out["curriculum_mean_world_level"] = sum(state["world_levels"]) / len(state["world_levels"])
-        return out
+        return curriculum_metrics(self.env_fns.curriculum_state(self.env) or {})
 
     def _curriculum_summary(self, verbose: bool = False) -> str:
         m = self._curriculum_metrics()
