@@ -7,6 +7,7 @@
 # raised the levels faster, but its robots climbed far less on 5-7.5 cm steps (+0.02 m, in the
 # 13-minute H100 run of December 2026 and in a CPU check, against +0.07 to +0.11 m from a 5 cm start
 # on the CPU; docs/blind.md#stairs). Stairs up and down in equal shares (the evaluation's).
+# Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
