@@ -174,3 +174,19 @@ def test_resume_gives_each_level_back_its_kind():
     assert env.curriculum_state()["world_kinds"][0] is None
     with pytest.raises(ValueError, match="terrain kinds"):
         other.load_curriculum_state({**state, "world_kinds": ["lava"] * 8})
+
+
+def test_worlds_waiting_for_a_fresh_draw_draw_even_when_their_level_moves():
+    # Regression: after a resume without kinds, worlds whose level moved (mostly those walking down)
+    # kept their kinds while the rest drew new ones, so the mix drifted towards stairs down.
+    env = _up_down_env(n=64)
+    env.reset()
+    before = env.terrain_kinds()
+    env.load_curriculum_state({"frames": 0, "level": 0, "world_levels": [0] * 64})  # no kinds saved
+    env._state["odometry"][:] = 5.0  # every robot walked far: every level moves
+    env._state["cmd_odometry"][:] = 5.0
+    env.reset(TensorDict({keys.RESET: torch.ones(64, 1, dtype=torch.bool)}, batch_size=[64]))
+    assert env.curriculum.world_levels.tolist() == [1] * 64
+    after = env.terrain_kinds()
+    assert after != before  # drawn again (all 64 the same by chance: 2^-64)
+    assert 16 <= after.count("stairs_up") <= 48  # and from the 50/50 mix

@@ -347,8 +347,12 @@ class LocomotionEnv(EnvBase):
         dev_ids = graded.to(self.device)
         walked = torch.cat([self._state["odometry"][dev_ids], self._state["cmd_odometry"][dev_ids]], -1).cpu()
         moved = cur.report(graded, walked[:, 0], walked[:, 1])
+        # A world already waiting for a fresh draw (a new phase, a resume without kinds) keeps
+        # waiting: were the movers (mostly robots walking down) to keep their kinds while the
+        # others drew new ones, the mix would drift towards the kinds whose levels move.
+        settled = moved[~self._terrain_stale[moved]]
+        self._next_kind[settled] = self.sim.terrain.kind[settled]
         self._terrain_stale[moved] = True
-        self._next_kind[moved] = self.sim.terrain.kind[moved]
 
     def _reset_worlds(self, ids: torch.Tensor, everything: bool = False) -> None:
         """Reset worlds ``ids`` (CPU): new terrain where it is due, then :meth:`_reset_masked`.
