@@ -172,8 +172,10 @@ def test_resume_gives_each_level_back_its_kind():
     assert other.curriculum.world_levels.tolist() == state["world_levels"]
     env._terrain_stale[0] = True  # a world still waiting for new terrain saves no kind: it draws one
     assert env.curriculum_state()["world_kinds"][0] is None
-    with pytest.raises(ValueError, match="terrain kinds"):
+    with pytest.raises(ValueError, match="terrain kinds.*unknown"):
         other.load_curriculum_state({**state, "world_kinds": ["lava"] * 8})
+    with pytest.raises(ValueError, match="3 terrain kinds for this env's 8 worlds"):
+        other.load_curriculum_state({**state, "world_kinds": ["flat"] * 3})
 
 
 def test_worlds_waiting_for_a_fresh_draw_draw_even_when_their_level_moves():

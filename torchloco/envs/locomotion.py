@@ -207,8 +207,7 @@ class LocomotionEnv(EnvBase):
         """Tell the env how many steps have been collected in all; worlds get new terrain as they reset."""
         changed = self.curriculum.update(frames)
         if changed:
-            self._terrain_stale[:] = True
-            self._next_kind[:] = -1  # a new phase or level: kinds from its mix
+            self._renew_all_terrain()
             risers = ("per world, from %.2f m" % self.curriculum.cfg.levels[0] if self.curriculum.per_world
                       else self.curriculum.height_range(self.cfg.terrain.step_height))
             log.info("curriculum level %d: mix %s, risers %s", self.curriculum.level, self.curriculum.mix(), risers)
@@ -227,18 +226,25 @@ class LocomotionEnv(EnvBase):
         rank = self.cfg.episode_id_offset
         if levels is not None and len(levels) != n:
             state = {**state, "world_levels": list(levels)[rank * n:(rank + 1) * n]}
-        if kinds is not None and len(kinds) != n:
-            kinds = list(kinds)[rank * n:(rank + 1) * n]
+        if kinds is not None:
+            kinds = list(kinds)[rank * n:(rank + 1) * n] if len(kinds) != n else list(kinds)
+            unknown = sorted(set(kinds) - set(KIND_INDEX) - {None})
+            if len(kinds) != n or unknown:
+                raise ValueError(f"curriculum state has {len(kinds)} terrain kinds for this env's {n} worlds"
+                                 + (f", unknown {unknown}" if unknown else "") + f"; expected some of {TERRAIN_KINDS}")
         old = self.curriculum.level
         self.curriculum.load_state_dict(state)
         if self.curriculum.level != old or (levels is not None and self.curriculum.per_world):
-            self._terrain_stale[:] = True
-            self._next_kind[:] = -1
-            if kinds is not None and self.curriculum.per_world and len(kinds) == n:
-                unknown = sorted(set(kinds) - set(KIND_INDEX) - {None})
-                if unknown:
-                    raise ValueError(f"curriculum state has terrain kinds {unknown}; expected some of {TERRAIN_KINDS}")
-                self._next_kind.copy_(torch.tensor([-1 if k is None else KIND_INDEX[k] for k in kinds]))  # levels keep their kinds
+            self._renew_all_terrain(kinds if self.curriculum.per_world else None)
+
+    def _renew_all_terrain(self, kinds: list[str | None] | None = None) -> None:
+        """Every world gets new terrain at its next reset: of ``kinds[i]`` (a resumed level keeps the
+        kind that earned it), else of a kind drawn from the current mix (``None``: draw)."""
+        self._terrain_stale[:] = True
+        if kinds:
+            self._next_kind.copy_(torch.tensor([-1 if k is None else KIND_INDEX[k] for k in kinds]))
+        else:
+            self._next_kind.fill_(-1)
 
     def time_physics(self, enabled: bool = True) -> float:
         """Start (or stop) timing the physics inside :meth:`step`; returns the seconds timed so far.
