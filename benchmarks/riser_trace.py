@@ -5,8 +5,8 @@
 Runs ``--robots`` robots on up-stairs with ``--height`` risers (0.4 m treads, randomisation off,
 no slow commands) under the policy's mean action (plus Gaussian noise of ``--noise`` per unit
 action, to mimic training), prints every 10th step of the first robots (trunk x/z, yaw, pitch and
-each foot's x, z, ``*`` = in contact; feet FL FR RL RR) and, per robot, the highest a front foot
-rose and the furthest the trunk got. The first riser stands at x = 0.8 m (``terrain.first_step``).
+each foot's x, z, ``*`` = in contact; feet FL FR RL RR), per robot, the highest a front foot
+rose and the furthest the trunk got, and which links touched when episodes ended on a body contact. The first riser stands at x = 0.8 m (``terrain.first_step``).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ def main() -> None:
     env = LocomotionEnv(cfg)
     sim, td = env.sim, env.reset()
     trace = []
+    ending_links = torch.zeros(len(sim.contact_link_names), dtype=torch.long)
     alive = torch.ones(a.robots, dtype=torch.bool)
     torch.manual_seed(0)
     with torch.no_grad():
@@ -47,6 +48,8 @@ def main() -> None:
             if a.noise > 0:
                 td.set(keys.ACTION, td.get(keys.ACTION) + a.noise * torch.randn_like(td.get(keys.ACTION)))
             td = env.step(td)
+            ending = alive & td["next", "done"].squeeze(-1) & sim.body_contact
+            ending_links += sim.body_contact_links[ending].long().sum(0).cpu()
             trace.append((sim.foot_pos.clone(), sim.foot_contact.clone(), sim.rpy.clone(), sim.base_pos.clone(), alive.clone()))
             alive &= ~td["next", "done"].squeeze(-1)
             td = td["next"]
@@ -64,6 +67,8 @@ def main() -> None:
         m = live[:, w]
         print(f"robot {w:2d}: highest front foot {float(feet[m, w, :2, 2].max()):.3f} m, "
               f"furthest trunk x {float(base[m, w, 0].max()):.2f} m, {int(m.sum())} steps alive")
+    touched = {n: int(c) for n, c in zip(sim.contact_link_names, ending_links) if c > 0}
+    print(f"links touching when an episode ended on a body contact: {touched or 'none'}")
 
 
 if __name__ == "__main__":

@@ -192,6 +192,8 @@ def test_env_curriculum_gives_new_terrain_on_reset():
     ({"num_envs": 0}, "num_envs"),
     ({"episode_length": 1}, "episode_length"),
     ({"action_delay": -1}, "action_delay"),
+    ({"action_scale": (0.4, 0.8)}, r"action_scale = \(0.4, 0.8\); expected a number > 0 \[rad\] or three of them"),
+    ({"action_scale": 0.0}, "action_scale = 0.0"),
     ({"lookahead": 0.01}, "lookahead"),
     ({"terrain": {"mix": {"moon": 1.0}}}, "unknown terrain kind 'moon'"),
     ({"commands": {"vx": (0.5, 0.1)}}, "commands.vx"),
@@ -201,6 +203,16 @@ def test_env_curriculum_gives_new_terrain_on_reset():
 def test_bad_config_values_get_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         EnvConfig(**kwargs)
+
+
+@pytest.mark.parametrize("scale, per_leg", [(0.3, [0.3, 0.3, 0.3]), ((0.45, 0.8, 0.7), [0.45, 0.8, 0.7])])
+def test_action_scale_per_joint_sets_the_joint_targets(scale, per_leg):
+    env = _env(action_scale=scale, action_delay=0)
+    td = env.reset()
+    td.set(keys.ACTION, torch.ones(4, 12))
+    env.step(td)
+    offset = env.sim.joint_targets - env.sim.default_joint_q
+    torch.testing.assert_close(offset, torch.tensor(per_leg * 4).expand(4, 12))
 
 
 def test_episode_ids_are_unique_across_workers():

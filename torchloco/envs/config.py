@@ -138,8 +138,11 @@ class EnvConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     randomize_every: int = 50
     """Randomisation is resampled every ``randomize_every + U(0, 10)`` steps (and at reset)."""
-    action_scale: float = 0.45
-    """Joint-target offset [rad] per unit action (released: the A1 controller's ``hip_joint_angle``)."""
+    action_scale: float | tuple[float, float, float] = (0.45, 0.8, 0.8)
+    """Joint-target offset [rad] per unit action: one number for every joint, or (hip, thigh, calf) for
+    every leg. The hip's 0.45 is the released A1 controller's ``hip_joint_angle``; thigh and calf get 0.8
+    because at 0.45 a swing foot rises at most 10.8 cm, below a 10 cm riser plus the foot's radius
+    (docs/blind.md#what-an-action-means)."""
     action_clip: float = 1.0
     action_delay: int = 2
     """Control steps between an action and its effect (released: 2)."""
@@ -180,8 +183,8 @@ class EnvConfig:
         _check(isinstance(self.num_envs, int) and self.num_envs >= 1, f"num_envs = {self.num_envs!r}; expected an integer >= 1")
         _check(self.episode_length >= 2, f"episode_length = {self.episode_length}; expected >= 2")
         _check(self.rewards in ("released", "paper"), f"rewards = {self.rewards!r}; expected 'released' or 'paper'")
-        _check(self.action_scale > 0 and self.action_clip > 0,
-               f"action_scale = {self.action_scale}, action_clip = {self.action_clip}; expected > 0")
+        self.action_scale = canonical_action_scale(self.action_scale)
+        _check(self.action_clip > 0, f"action_clip = {self.action_clip}; expected > 0")
         _check(isinstance(self.action_delay, int) and 0 <= self.action_delay <= 10,
                f"action_delay = {self.action_delay!r}; expected an integer in [0, 10]")
         _check(self.lookahead >= 0.05, f"lookahead = {self.lookahead}; expected >= 0.05 [m] (the point 5 cm behind must lie ahead)")
@@ -200,7 +203,15 @@ class EnvConfig:
     def actuation(self) -> dict[str, Any]:
         """What an action means: the settings a trained policy is tied to (saved with checkpoints and
         exported policies; see :func:`actuation_of`)."""
-        return {k: getattr(self, k) for k in ACTUATION_KEYS}
+        return canonical_actuation({k: getattr(self, k) for k in ACTUATION_KEYS})
+
+    def joint_action_scale(self, num_joints: int) -> list[float]:
+        """``action_scale`` per joint: a (hip, thigh, calf) triple repeated over the legs."""
+        if isinstance(self.action_scale, float):
+            return [self.action_scale] * num_joints
+        _check(num_joints % 3 == 0, f"action_scale = {list(self.action_scale)} gives (hip, thigh, calf) per leg, "
+                                    f"but the robot has {num_joints} joints; expected a multiple of 3 (or one number)")
+        return list(self.action_scale) * (num_joints // 3)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | "EnvConfig") -> "EnvConfig":
@@ -215,9 +226,31 @@ ACTUATION_KEYS = ("action_scale", "action_clip", "action_delay")
 another, so checkpoints and exported policies record them and evaluation adopts them."""
 
 
+def canonical_action_scale(value: Any) -> float | tuple[float, float, float]:
+    """One positive number, or a (hip, thigh, calf) triple of them (a list or a one-element list is accepted)."""
+    values = [value] if isinstance(value, (int, float)) else list(value) if isinstance(value, (list, tuple)) else None
+    _check(values is not None and len(values) in (1, 3) and all(isinstance(v, (int, float)) and v > 0 for v in values),
+           f"action_scale = {value!r}; expected a number > 0 [rad] or three of them (hip, thigh, calf)")
+    return float(values[0]) if len(values) == 1 else tuple(float(v) for v in values)
+
+
+def canonical_actuation(actuation: Mapping[str, Any]) -> dict[str, Any]:
+    """Actuation settings in one comparable, JSON-friendly form: a scale triple as a list, the clip a float,
+    the delay an int (a checkpoint's tuple and an exported policy's JSON list then compare equal)."""
+    out = dict(actuation)
+    if "action_scale" in out:
+        scale = canonical_action_scale(out["action_scale"])
+        out["action_scale"] = list(scale) if isinstance(scale, tuple) else scale
+    if "action_clip" in out:
+        out["action_clip"] = float(out["action_clip"])
+    if "action_delay" in out:
+        out["action_delay"] = int(out["action_delay"])
+    return out
+
+
 def actuation_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, Any]:
     """``{action_scale, action_clip, action_delay}`` of an env config node (defaults where absent)."""
     if isinstance(env_node, EnvConfig):
         return env_node.actuation()
     node, defaults = to_container(env_node) or {}, EnvConfig()
-    return {k: type(getattr(defaults, k))(node.get(k, getattr(defaults, k))) for k in ACTUATION_KEYS}
+    return canonical_actuation({k: node.get(k, getattr(defaults, k)) for k in ACTUATION_KEYS})

@@ -98,6 +98,7 @@ class LocomotionEnv(EnvBase):
         # Device-side copies of per-world values that change rarely; always updated in place.
         self._world_ids = torch.arange(n, device=dev)
         self._cause_shift = torch.arange(len(keys.TERMINATION_CAUSES), device=dev)
+        self._action_scale = torch.tensor(cfg.joint_action_scale(J), device=dev)
         self._domain_in_force = torch.zeros(n, 4, device=dev)
         self._kind = torch.zeros(n, dtype=torch.long, device=dev)
         self._on_stairs = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -511,7 +512,7 @@ class LocomotionEnv(EnvBase):
         queue[-1] = action
         applied = queue[0]  # the action from `action_delay` steps ago
         st["prev_joint_q"].copy_(sim.joint_q)
-        sim.step(sim.default_joint_q + cfg.action_scale * applied)
+        sim.step(sim.default_joint_q + self._action_scale * applied)
         st["step"] += 1
         st["prev_action"].copy_(action)
         self._sync_cached()

@@ -239,7 +239,7 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
 def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
     """``env_node`` with the action settings the policy was trained under (a note on stderr when they
     replace the config's); policies that record none are warned about and run under the config's."""
-    from torchloco.envs.config import actuation_of
+    from torchloco.envs.config import actuation_of, canonical_actuation
     from torchloco.trainers.checkpoint import warn_unrecorded_actuation
 
     node = dict(env_node or {})
@@ -247,7 +247,7 @@ def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
     if policy.actuation is None:
         warn_unrecorded_actuation("the policy", current)
         return node
-    changed = {k: v for k, v in policy.actuation.items() if k in current and current[k] != v}
+    changed = {k: v for k, v in canonical_actuation(policy.actuation).items() if k in current and current[k] != v}
     if changed:
         print("evaluate: using the policy's " + ", ".join(f"env.{k}={v} (config: {current[k]})" for k, v in changed.items()),
               file=sys.stderr)

@@ -196,6 +196,7 @@ class Simulator:
         self._foot_sensor = SensorContact(self.model, sensing_bodies=feet, request_contact_attributes=False)
         self._body_sensor = SensorContact(self.model, sensing_bodies=others, request_contact_attributes=False)
         self._num_other_bodies = len(others_local)
+        self.contact_link_names = tuple(idx.body_names[b] for b in others_local)
         kinds = self._foot_sensor.solver_observable_kinds | self._body_sensor.solver_observable_kinds
         self.contacts = newton.Contacts(self.solver.get_max_contact_count(), 0, device=self.wp_device,
                                         requested_attributes=self.model.get_requested_contact_attributes())
@@ -306,7 +307,14 @@ class Simulator:
         """Some link that is not a foot touches something, ``[N]`` bool."""
         if self._body_sensor is None:
             raise RuntimeError("contact sensors are disabled (SimConfig.contact_sensors = False)")
-        return (self._body_force.norm(dim=-1) > 1.0).any(dim=-1)
+        return self.body_contact_links.any(dim=-1)
+
+    @property
+    def body_contact_links(self) -> torch.Tensor:
+        """Which non-foot links touch something, ``[N, L]`` bool, in the order of ``contact_link_names``."""
+        if self._body_sensor is None:
+            raise RuntimeError("contact sensors are disabled (SimConfig.contact_sensors = False)")
+        return self._body_force.norm(dim=-1) > 1.0
 
     def height(self, world_ids, xy: torch.Tensor) -> torch.Tensor:
         """Terrain height [m] at ``xy`` of the given worlds (see :class:`HeightMap`)."""

@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from torchloco.envs.config import canonical_actuation
+
 FORMAT = "torchloco.ppo"
 VERSION = 1
 REQUIRED = ("format", "version", "stage", "policy", "value", "optimizer", "lr_schedule", "curriculum", "frames", "iteration", "rng")
@@ -140,6 +142,7 @@ def check_actuation(state: dict[str, Any] | None, actuation: dict[str, Any], wha
     if saved is None:
         warn_unrecorded_actuation(f"{what}: the checkpoint", actuation)
         return
+    saved, actuation = canonical_actuation(saved), canonical_actuation(actuation)
     diff = {k: (saved.get(k), v) for k, v in actuation.items() if k in saved and saved[k] != v}
     if diff:
         raise CheckpointError(f"{what}: the checkpoint was trained with "
