@@ -9,6 +9,7 @@
 # on the CPU; docs/blind.md#stairs). Stairs up and down in equal shares (the evaluation's).
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
+# EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
@@ -45,6 +46,10 @@ fi
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
 tar czf "$out/run_logs.tar.gz" -C "$run" logs
+if [ "${EVAL:-1}" = 0 ]; then   # EVAL=0: evaluate elsewhere (the device time is spent on training)
+  echo "done: $out (no evaluations)" >> "$out/train.log"
+  exit 0
+fi
 # The evaluations at once (each is a separate process; on a GPU they overlap well).
 ev=(python recipes/evaluate.py --checkpoint "$policy" --episodes 100 --num-envs 100 --device "$device" ${EVAL_ARGS:-})
 "${ev[@]}" --output "$out/eval_flat_sampled.json" > "$out/eval_flat_sampled.log" 2>&1 &   # commands drawn as in training

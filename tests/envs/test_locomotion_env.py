@@ -205,14 +205,27 @@ def test_bad_config_values_get_clear_errors(kwargs, message):
         EnvConfig(**kwargs)
 
 
-@pytest.mark.parametrize("scale, per_leg", [(0.3, [0.3, 0.3, 0.3]), ((0.45, 0.8, 0.7), [0.45, 0.8, 0.7])])
+@pytest.mark.parametrize("scale, per_leg", [(0.3, [0.3, 0.3, -0.3]), ((0.45, 0.8, 0.7), [0.45, 0.8, -0.7])])
 def test_action_scale_per_joint_sets_the_joint_targets(scale, per_leg):
     env = _env(action_scale=scale, action_delay=0)
     td = env.reset()
-    td.set(keys.ACTION, torch.ones(4, 12))
+    td.set(keys.ACTION, torch.tensor([1.0, 1.0, -1.0] * 4).expand(4, 12))  # calves flexed: within their range
     env.step(td)
     offset = env.sim.joint_targets - env.sim.default_joint_q
     torch.testing.assert_close(offset, torch.tensor(per_leg * 4).expand(4, 12))
+
+
+def test_joint_targets_stop_at_the_joint_limits():
+    # default calf -1.5 rad + 0.8 would pass the A1's calf stop at -0.916 rad
+    env = _env(action_scale=0.8, action_delay=0)
+    td = env.reset()
+    td.set(keys.ACTION, torch.ones(4, 12))
+    env.step(td)
+    lower, upper = env.sim.joint_limits
+    targets = env.sim.joint_targets
+    assert torch.all(targets <= upper) and torch.all(targets >= lower)
+    torch.testing.assert_close(targets[:, 2::3], upper[2::3].expand(4, 4))  # calves at their stop
+    torch.testing.assert_close(targets[:, 1::3], (env.sim.default_joint_q[1::3] + 0.8).expand(4, 4))  # thighs free
 
 
 def test_episode_ids_are_unique_across_workers():

@@ -32,6 +32,21 @@ def test_a1_stands_on_flat_ground_for_3_s(flat_sim):
     assert not sim.exploded().any()
 
 
+def test_body_contact_names_the_links_that_touch(flat_sim):
+    sim = flat_sim
+    sim.reset(sim.all_worlds)
+    names = sim.contact_link_names
+    assert "trunk" in names and not any(n.endswith(("_foot", "_calf")) for n in names)  # calves may touch (a1.py)
+    lying = torch.tensor([[0.0, 2.6, -2.6] * 4])  # legs folded up: the robot sinks onto its trunk and thighs
+    sim.joint_targets[:] = lying
+    _run(sim, 150)
+    links = sim.body_contact_links
+    assert links.shape == (4, len(names))
+    assert torch.equal(sim.body_contact, links.any(-1)) and sim.body_contact.all()
+    touching = {names[i] for i in links.any(0).nonzero().flatten().tolist()}
+    assert touching and touching <= {n for n in names if n.startswith(("trunk", "F", "R"))}, touching
+
+
 def test_partial_reset_leaves_other_worlds_bit_identical(flat_sim):
     sim = flat_sim
     sim.reset(sim.all_worlds)

@@ -512,7 +512,8 @@ class LocomotionEnv(EnvBase):
         queue[-1] = action
         applied = queue[0]  # the action from `action_delay` steps ago
         st["prev_joint_q"].copy_(sim.joint_q)
-        sim.step(sim.default_joint_q + self._action_scale * applied)
+        # Targets past a joint's stop would only press it into the stop (torque, energy, constraint rows).
+        sim.step(torch.clamp(sim.default_joint_q + self._action_scale * applied, *sim.joint_limits))
         st["step"] += 1
         st["prev_action"].copy_(action)
         self._sync_cached()

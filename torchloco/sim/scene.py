@@ -32,6 +32,7 @@ class RobotIndices:
     foot_shapes: list[int]  # shape index (within the robot), any order
     torque_limits: list[float]
     body_names: list[str]
+    position_limits: list[tuple[float, float]]  # [rad] (lower, upper) of each actuated joint, from the URDF
 
 
 @dataclass
@@ -97,6 +98,7 @@ def build_robot(spec: RobotSpec) -> tuple[newton.ModelBuilder, RobotIndices]:
         foot_shapes=foot_shapes,
         torque_limits=limits,
         body_names=body_names,
+        position_limits=[(float(builder.joint_limit_lower[d]), float(builder.joint_limit_upper[d])) for d in qd_idx],
     )
     return builder, indices
 

@@ -126,6 +126,8 @@ class Simulator:
         self._foot_sel = _slice_or_index(idx.foot_bodies, self.device)
         self.default_joint_q = torch.tensor(self.spec.default_joint_q, device=self.device, dtype=torch.float32)
         self.torque_limits = torch.tensor(idx.torque_limits, device=self.device, dtype=torch.float32)
+        self.joint_limits = torch.tensor(idx.position_limits, device=self.device, dtype=torch.float32).T.contiguous()
+        """``[2, J]`` lower and upper position limit of each actuated joint [rad] (the URDF's)."""
 
         # Per-world PD inputs, written by the env and read by the PD kernel inside every substep.
         J = self.num_joints
