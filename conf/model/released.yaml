@@ -13,8 +13,9 @@ actor_hidden: [128, 128]
 lookahead_actor_hidden: [128, 128]
 critic_hidden: [128, 128]
 critic_inputs: [proprio, extrinsics, h_t, h_ahead]   # privileged critic
-init_std: 0.3           # initial action std (action units)
-min_std: 0.2            # std floor
+init_std: 0.3           # initial action std, per unit action at std_reference_scale
+min_std: 0.2            # std floor, same units
+std_reference_scale: 0.45  # [rad] joints with another env.action_scale get std x 0.45 / scale (noise in radians kept)
 tanh_mean: true
 obs_clip: 10.0          # normalised observations clipped to +-10
 normalize_privileged: true

@@ -97,6 +97,26 @@ def test_std_floor_and_initial_std():
         GaussianHead(12, init_std=0.1, min_std=0.2)
 
 
+def test_std_floor_per_joint_keeps_the_noise_in_radians():
+    from torchloco.modules.factory import resolve_action_std
+
+    cfg = resolve_action_std(SMALL, [0.45, 0.8, 0.8] * 4)  # thigh and calf move 0.8 rad per unit action
+    assert cfg["std_reference_scale"] is None  # resolved: resolving again changes nothing
+    assert resolve_action_std(cfg, [0.45, 0.8, 0.8] * 4) == cfg
+    scale = torch.tensor([0.45, 0.8, 0.8] * 4)
+    torch.testing.assert_close(torch.tensor(cfg["init_std"]) * scale, torch.full((12,), 0.3 * 0.45))
+    torch.testing.assert_close(torch.tensor(cfg["min_std"]) * scale, torch.full((12,), 0.2 * 0.45))
+    head = next(m for m in make_models(cfg).policy.modules() if isinstance(m, GaussianHead))
+    with torch.no_grad():
+        head.log_std.fill_(-10.0)
+    torch.testing.assert_close(head.std * scale, torch.full((12,), 0.2 * 0.45))  # each joint at its own floor
+    head.project_()
+    torch.testing.assert_close(head.log_std.exp(), torch.tensor(cfg["min_std"]))
+    assert resolve_action_std({**SMALL, "std_reference_scale": None}, [0.8] * 12)["min_std"] == 0.2  # action units
+    with pytest.raises(ValueError, match="12 joint scales for action_dim 8"):
+        resolve_action_std({**SMALL, "action_dim": 8}, [0.8] * 12)
+
+
 def test_sampled_actions_use_the_std():
     m = make_models(SMALL)
     td = obs(2000)

@@ -130,6 +130,7 @@ def test_resume_under_other_action_settings_is_refused(tmp_path):
     state = a.state_dict()
     a.close()
     assert state["actuation"] == {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay": 2}
+    assert state["model"]["min_std"][:3] == pytest.approx([0.2, 0.1125, 0.1125])  # the floor in radians kept (0.09)
     # the same scale as a tuple (as a checkpoint written from the config object stores it) resumes
     state["actuation"] = dict(state["actuation"], action_scale=(0.45, 0.8, 0.8))
     PPOTrainer(make_cfg(tmp_path / "same", resume=str(save_checkpoint(tmp_path / "same.pt", state))), env_fns=FNS).close()

@@ -206,12 +206,7 @@ class EnvConfig:
         return canonical_actuation({k: getattr(self, k) for k in ACTUATION_KEYS})
 
     def joint_action_scale(self, num_joints: int) -> list[float]:
-        """``action_scale`` per joint: a (hip, thigh, calf) triple repeated over the legs."""
-        if isinstance(self.action_scale, float):
-            return [self.action_scale] * num_joints
-        _check(num_joints % 3 == 0, f"action_scale = {list(self.action_scale)} gives (hip, thigh, calf) per leg, "
-                                    f"but the robot has {num_joints} joints; expected a multiple of 3 (or one number)")
-        return list(self.action_scale) * (num_joints // 3)
+        return joint_action_scale(self.action_scale, num_joints)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | "EnvConfig") -> "EnvConfig":
@@ -232,6 +227,16 @@ def canonical_action_scale(value: Any) -> float | tuple[float, float, float]:
     _check(values is not None and len(values) in (1, 3) and all(isinstance(v, (int, float)) and v > 0 for v in values),
            f"action_scale = {value!r}; expected a number > 0 [rad] or three of them (hip, thigh, calf)")
     return float(values[0]) if len(values) == 1 else tuple(float(v) for v in values)
+
+
+def joint_action_scale(action_scale: Any, num_joints: int) -> list[float]:
+    """``action_scale`` per joint [rad]: one number everywhere, or a (hip, thigh, calf) triple repeated over the legs."""
+    scale = canonical_action_scale(action_scale)
+    if isinstance(scale, float):
+        return [scale] * num_joints
+    _check(num_joints % 3 == 0, f"action_scale = {list(scale)} gives (hip, thigh, calf) per leg, "
+                                f"but the robot has {num_joints} joints; expected a multiple of 3 (or one number)")
+    return list(scale) * (num_joints // 3)
 
 
 def canonical_actuation(actuation: Mapping[str, Any]) -> dict[str, Any]:

@@ -40,10 +40,14 @@ class ModelConfig:
     critic_hidden: list[int] = field(default_factory=lambda: [128, 128])
     critic_inputs: list[str] = field(default_factory=lambda: ["proprio", "extrinsics", "h_t", "h_ahead"])
     """Names from ``torchloco.modules.policy.CRITIC_INPUTS``."""
-    init_std: float = 0.3
-    """Initial action standard deviation (action units)."""
-    min_std: float = 0.2
-    """Floor on the action standard deviation."""
+    init_std: float | list[float] = 0.3
+    """Initial action standard deviation, per unit action at ``std_reference_scale`` (or one value per joint)."""
+    min_std: float | list[float] = 0.2
+    """Floor on the action standard deviation, in the same units."""
+    std_reference_scale: float | None = 0.45
+    """[rad] The action scale ``init_std`` and ``min_std`` were tuned for (released: 0.45 on every joint).
+    The trainer divides them per joint by ``env.action_scale / std_reference_scale`` (:func:`resolve_action_std`),
+    so the exploration noise in radians stays the released one whatever the scale; ``None``: action units as given."""
     tanh_mean: bool = True
     obs_clip: float = 10.0
     """Normalised observations are clipped to +-obs_clip."""
@@ -80,6 +84,27 @@ def model_config(cfg: Any) -> ModelConfig:
     if unknown:
         raise ValueError(f"model config: unknown keys {unknown}; expected some of {sorted(names)}")
     return ModelConfig(**{k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()})
+
+
+def resolve_action_std(cfg: Any, joint_scale: list[float]) -> dict:
+    """The model config (as a dict) with ``init_std`` / ``min_std`` per joint for actions of ``joint_scale`` [rad]
+    per unit: ``value * std_reference_scale / scale``, then ``std_reference_scale`` = None (resolved).
+
+    At (0.45, 0.8, 0.8) rad the thigh and calf get a floor of 0.2 * 0.45 / 0.8 = 0.11 action units, the
+    released 0.09 rad: with a floor of 0.2 units (0.16 rad) a 30-minute CPU policy learned to rely on the
+    noise and sank to the ground under its mean action (0 of 100 flat episodes)."""
+    c = model_config(cfg)
+    out = dataclasses.asdict(c)
+    if c.std_reference_scale is None:
+        return out
+    if len(joint_scale) != c.action_dim:
+        raise ValueError(f"resolve_action_std: {len(joint_scale)} joint scales for action_dim {c.action_dim}")
+    for key in ("init_std", "min_std"):
+        value = getattr(c, key)
+        values = value if isinstance(value, list) else [value] * c.action_dim
+        out[key] = [float(v) * c.std_reference_scale / s for v, s in zip(values, joint_scale)]
+    out["std_reference_scale"] = None
+    return out
 
 
 @dataclass

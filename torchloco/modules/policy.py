@@ -58,24 +58,27 @@ class GaussianHead(nn.Module):
 
     Args:
         action_dim: number of action dimensions (12 joints).
-        init_std: initial standard deviation (released: 0.3), in action units.
-        min_std: floor on the standard deviation (released: 0.2), in action units.
+        init_std: initial standard deviation (released: 0.3), in action units; one value or one per dimension.
+        min_std: floor on the standard deviation (released: 0.2), in action units; one value or one per dimension.
         tanh_mean: squash the mean with ``tanh``.
     """
 
-    def __init__(self, action_dim: int, init_std: float = 0.3, min_std: float = 0.2, tanh_mean: bool = True) -> None:
+    def __init__(self, action_dim: int, init_std: float | Sequence[float] = 0.3, min_std: float | Sequence[float] = 0.2,
+                 tanh_mean: bool = True) -> None:
         super().__init__()
-        if not (0.0 < min_std <= init_std):
+        init, floor = (torch.as_tensor(v, dtype=torch.float32).expand(action_dim).clone() for v in (init_std, min_std))
+        if not bool(((0.0 < floor) & (floor <= init)).all()):
             raise ValueError(f"GaussianHead: need 0 < min_std <= init_std, got min_std={min_std}, init_std={init_std}")
-        self.min_std = float(min_std)
+        # Not saved with the weights: every construction path passes the floor from the model config.
+        self.register_buffer("min_std", floor, persistent=False)
         self.tanh_mean = bool(tanh_mean)
-        self.log_std = nn.Parameter(torch.full((action_dim,), math.log(init_std)))
+        self.log_std = nn.Parameter(init.log())
 
     @property
     def std(self) -> torch.Tensor:
         """Current standard deviation (after the floor), ``[A]``."""
         s = self.log_std.exp()
-        return s + (s.clamp_min(self.min_std) - s).detach()
+        return s + (torch.maximum(s, self.min_std) - s).detach()
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc = torch.tanh(x) if self.tanh_mean else x
@@ -84,7 +87,7 @@ class GaussianHead(nn.Module):
     @torch.no_grad()
     def project_(self) -> None:
         """Clamp the ``log_std`` parameter to ``>= log(min_std)`` in place."""
-        self.log_std.clamp_(min=math.log(self.min_std))
+        self.log_std.copy_(torch.maximum(self.log_std, self.min_std.log()))
 
 
 class ActorNet(nn.Module):
@@ -98,8 +101,8 @@ class ActorNet(nn.Module):
         activation: str = "leaky_relu",
         normalize: Sequence[bool] | bool = True,
         clip: float = 10.0,
-        init_std: float = 0.3,
-        min_std: float = 0.2,
+        init_std: float | Sequence[float] = 0.3,
+        min_std: float | Sequence[float] = 0.2,
         tanh_mean: bool = True,
     ) -> None:
         super().__init__()
@@ -127,8 +130,8 @@ def make_actor_head(
     hidden: Sequence[int] = (128, 128),
     activation: str = "leaky_relu",
     clip: float = 10.0,
-    init_std: float = 0.3,
-    min_std: float = 0.2,
+    init_std: float | Sequence[float] = 0.3,
+    min_std: float | Sequence[float] = 0.2,
     tanh_mean: bool = True,
 ) -> TensorDictModule:
     """Actor head reading :data:`BLIND_HEAD_KEYS` (or :data:`LOOKAHEAD_HEAD_KEYS`) -> ``LOC``, ``SCALE``.

@@ -41,6 +41,7 @@ from torchrl.collectors import Collector
 
 from torchloco import keys
 from torchloco.modules import Models, freeze, make_models, model_config, update_normalizers
+from torchloco.modules.factory import resolve_action_std
 from torchloco.modules.policy import GaussianHead
 from torchloco.objectives.ppo import (
     PPOConfig,
@@ -67,7 +68,7 @@ from torchloco.trainers.checkpoint import (
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
 from torchloco.trainers.schedules import make_lr_schedule
 from torchloco.configutil import cfg_get, to_container
-from torchloco.envs.config import actuation_of
+from torchloco.envs.config import actuation_of, joint_action_scale
 
 STAGES = ("blind", "lookahead")
 
@@ -258,6 +259,9 @@ class PPOTrainer:
 
         # environment (seed offset by the iteration so a resumed run does not replay the same episodes)
         self.actuation = actuation_of(cfg_get(cfg, "env"))
+        # exploration noise in radians, whatever the action scale (ModelConfig.std_reference_scale)
+        joint_scale = joint_action_scale(self.actuation["action_scale"], model_config(self.model_cfg).action_dim)
+        self.model_cfg = resolve_action_std(self.model_cfg, joint_scale)
         for what, st in (("resume_from", self._resume), ("algo.imitation.reference", self._ref_state)):
             check_actuation(st, self.actuation, what)
         self.env = self.env_fns.make_env(cfg_get(cfg, "env"), device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter)
