@@ -7,6 +7,8 @@
 # raised the levels faster, but its robots climbed far less on 5-7.5 cm steps (+0.02 m, in the
 # 13-minute H100 run of December 2026 and in a CPU check, against +0.07 to +0.11 m from a 5 cm start
 # on the CPU; docs/blind.md#stairs). Stairs up and down in equal shares (the evaluation's).
+# Thighs and calves move 0.8 rad per unit action (hips 0.45): at 0.45 a swing foot cannot clear a
+# 10-17 cm riser (docs/blind.md#what-an-action-means).
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
@@ -28,7 +30,7 @@ common=(+stage=blind algo=ppo_gpu device="$device" terrain@env.terrain=stairs en
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps="$flat"
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
-  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=20)
+  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=20 "env.action_scale=[0.45,0.8,0.8]")
 if [ "${IMITATION:-0}" = 1 ]; then
   # The released recipe: a flat-ground policy first (the flat phase, FLAT_FRAMES), then the stairs
   # with the imitation term pulling rough/up-stairs actions towards that flat policy (0.3 RL + 0.7 MSE).

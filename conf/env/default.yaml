@@ -26,7 +26,7 @@ curriculum:
 randomization:
   enabled: true
 randomize_every: 50
-action_scale: [0.45, 0.8, 0.8]  # [rad] per unit action, (hip, thigh, calf) or one number (docs/blind.md#what-an-action-means)
+action_scale: 0.45         # [rad] per unit action, one number or (hip, thigh, calf); stairs: [0.45, 0.8, 0.8] (docs/blind.md#what-an-action-means)
 action_clip: 1.0
 action_delay: 2            # control steps (released)
 push_force: [400.0, 900.0] # [N], slow commands only

@@ -99,9 +99,9 @@ def test_evaluation_adopts_the_policys_action_settings(tmp_path, capsys):
     assert layout["actuation"] == trained
     policy = load_policy(tmp_path / "policy.pt")
     assert policy.actuation == trained
-    node = with_policy_actuation({"num_envs": 4}, policy)  # the config's default is (0.45, 0.8, 0.8)
+    node = with_policy_actuation({"num_envs": 4}, policy)  # the config's default is 0.45
     assert node == {"num_envs": 4, "action_scale": 0.3}
-    assert "env.action_scale=0.3 (config: [0.45, 0.8, 0.8])" in capsys.readouterr().err
+    assert "env.action_scale=0.3 (config: 0.45)" in capsys.readouterr().err
     assert eval_env_config(node, EvalConfig(), 4).action_scale == 0.3
     # a policy that records nothing runs under the config's settings, with a warning
     export_policy(make_models(SMALL).policy, tmp_path / "old.pt")

@@ -83,7 +83,7 @@ def test_evaluate_recipe_on_the_export_with_pictures(blind_run):
     assert s["recording"]["terrain_kind"] == "stairs_up" and s["recording"]["steps"] >= 1
     # evaluated under the action scale it was trained with, not the config's default
     assert s["settings"]["actuation"]["action_scale"] == 0.4
-    assert "using the policy's env.action_scale=0.4 (config: [0.45, 0.8, 0.8])" in res.stderr
+    assert "using the policy's env.action_scale=0.4 (config: 0.45)" in res.stderr
     assert 0 < video.stat().st_size < 2**20 and 0 < strip.stat().st_size < 2**20
     assert cv2.imread(str(strip)) is not None
     assert len(rows.read_text().strip().splitlines()) == 1 + 2

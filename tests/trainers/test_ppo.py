@@ -129,14 +129,14 @@ def test_resume_under_other_action_settings_is_refused(tmp_path):
     a.train()
     state = a.state_dict()
     a.close()
-    assert state["actuation"] == {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay": 2}
-    assert state["model"]["min_std"][:3] == pytest.approx([0.2, 0.1125, 0.1125])  # the floor in radians kept (0.09)
-    # the same scale as a tuple (as a checkpoint written from the config object stores it) resumes
-    state["actuation"] = dict(state["actuation"], action_scale=(0.45, 0.8, 0.8))
+    assert state["actuation"] == {"action_scale": 0.45, "action_clip": 1.0, "action_delay": 2}
+    assert state["model"]["min_std"] == pytest.approx([0.2] * 12)  # the released floor at the released scale
+    # the same scale as a one-element list resumes (one canonical form)
+    state["actuation"] = dict(state["actuation"], action_scale=[0.45])
     PPOTrainer(make_cfg(tmp_path / "same", resume=str(save_checkpoint(tmp_path / "same.pt", state))), env_fns=FNS).close()
     state["actuation"] = dict(state["actuation"], action_scale=0.3)  # as if trained under another scale
     ckpt = save_checkpoint(tmp_path / "old_scale.pt", state)
-    with pytest.raises(CheckpointError, match=r"env.action_scale=0.3 but this run has env.action_scale=\[0.45, 0.8, 0.8\]"):
+    with pytest.raises(CheckpointError, match=r"env.action_scale=0.3 but this run has env.action_scale=0.45"):
         PPOTrainer(make_cfg(tmp_path / "b", resume=str(ckpt)), env_fns=FNS)
     assert not (tmp_path / "b").exists()
 

@@ -138,10 +138,10 @@ class EnvConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     randomize_every: int = 50
     """Randomisation is resampled every ``randomize_every + U(0, 10)`` steps (and at reset)."""
-    action_scale: float | tuple[float, float, float] = (0.45, 0.8, 0.8)
+    action_scale: float | tuple[float, float, float] = 0.45
     """Joint-target offset [rad] per unit action: one number for every joint, or (hip, thigh, calf) for
-    every leg. The hip's 0.45 is the released A1 controller's ``hip_joint_angle``; thigh and calf get 0.8
-    because at 0.45 a swing foot rises at most 10.8 cm, below a 10 cm riser plus the foot's radius
+    every leg. 0.45 is the released A1 controller's ``hip_joint_angle``. At 0.45 a swing foot rises at most
+    11 cm, below a 10-17 cm riser plus the foot's radius: the stairs recipe uses (0.45, 0.8, 0.8)
     (docs/blind.md#what-an-action-means)."""
     action_clip: float = 1.0
     action_delay: int = 2
