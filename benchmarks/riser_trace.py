@@ -6,7 +6,8 @@ Runs ``--robots`` robots on up-stairs with ``--height`` risers (0.4 m treads, ra
 no slow commands) under the policy's mean action (plus Gaussian noise of ``--noise`` per unit
 action, to mimic training), prints every 10th step of the first robots (trunk x/z, yaw, pitch and
 each foot's x, z, ``*`` = in contact; feet FL FR RL RR), per robot, the highest a front foot
-rose and the furthest the trunk got, and which links touched when episodes ended on a body contact. The first riser stands at x = 0.8 m (``terrain.first_step``).
+rose and the furthest the trunk got, and which links touched when episodes ended on a body
+contact. The first riser stands at x = 0.8 m (``terrain.first_step``).
 """
 
 from __future__ import annotations

@@ -90,9 +90,9 @@ def resolve_action_std(cfg: Any, joint_scale: list[float]) -> dict:
     """The model config (as a dict) with ``init_std`` / ``min_std`` per joint for actions of ``joint_scale`` [rad]
     per unit: ``value * std_reference_scale / scale``, then ``std_reference_scale`` = None (resolved).
 
-    At (0.45, 0.8, 0.8) rad the thigh and calf get a floor of 0.2 * 0.45 / 0.8 = 0.11 action units, the
-    released 0.09 rad: with a floor of 0.2 units (0.16 rad) a 30-minute CPU policy learned to rely on the
-    noise and sank to the ground under its mean action (0 of 100 flat episodes)."""
+    At (0.45, 0.8, 0.8) rad the thigh and calf get a floor of 0.2 * 0.45 / 0.8 = 0.11 units (the released
+    0.09 rad); a 0.2-unit floor there (0.16 rad) gave a policy that walked only with the noise on
+    (docs/blind.md#what-an-action-means)."""
     c = model_config(cfg)
     out = dataclasses.asdict(c)
     if c.std_reference_scale is None:

@@ -29,7 +29,6 @@ environment clips actions to its action spec.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import torch

@@ -126,8 +126,8 @@ class Simulator:
         self._foot_sel = _slice_or_index(idx.foot_bodies, self.device)
         self.default_joint_q = torch.tensor(self.spec.default_joint_q, device=self.device, dtype=torch.float32)
         self.torque_limits = torch.tensor(idx.torque_limits, device=self.device, dtype=torch.float32)
+        # [2, J]: lower and upper position limit of each actuated joint [rad] (the URDF's)
         self.joint_limits = torch.tensor(idx.position_limits, device=self.device, dtype=torch.float32).T.contiguous()
-        """``[2, J]`` lower and upper position limit of each actuated joint [rad] (the URDF's)."""
 
         # Per-world PD inputs, written by the env and read by the PD kernel inside every substep.
         J = self.num_joints
@@ -151,6 +151,7 @@ class Simulator:
         # Contacts: foot forces, and any touch of a body that is not a foot (a fall, for the env).
         self.contacts = None
         self._foot_sensor = self._body_sensor = self._observables = None
+        self.contact_link_names: tuple[str, ...] = ()  # the non-foot links the body-contact sensor watches
         if cfg.contact_sensors:
             self._setup_contact_sensors()
 
