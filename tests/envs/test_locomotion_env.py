@@ -63,7 +63,7 @@ def test_forward_term_matches_hand_computed_value():
         joint_q=torch.zeros(n, 12), prev_joint_q=torch.zeros(n, 12), joint_qd=torch.ones(n, 12),
         default_joint_q=torch.zeros(12), torque=torch.full((n, 12), 2.0), foot_vel=torch.zeros(n, 4, 3),
         foot_contact=torch.ones(n, 4, dtype=torch.bool), on_stairs=torch.tensor([False, True, False]),
-        downstairs=torch.zeros(n, dtype=torch.bool))
+        downstairs=torch.zeros(n, dtype=torch.bool), roll_pitch=torch.tensor([[0.1, 0.2], [0.3, 0.4], [0.0, -0.1]]))
     fn = RewardFunction("released", total_scale=1.0)
     total, terms = fn(ctx)
     assert torch.allclose(terms["forward"], 60.0 * torch.tensor([0.3, 0.5, 0.1]))
@@ -82,6 +82,10 @@ def test_forward_term_matches_hand_computed_value():
     assert "survival" not in pterms
     assert torch.allclose(pterms["forward"], 0.5 * 65.0 * torch.tensor([0.3, 0.5, 0.1]))
     assert torch.allclose(pterms["angular_error"], 0.5 * -40.0 * torch.tensor([0.1, 0.0, 0.6]))
+    # flat_tilt: off unless asked for; roll^2 + pitch^2 on flat ground, nothing on stairs (robot 1)
+    assert "flat_tilt" not in terms
+    _, tilt = RewardFunction("released", {"flat_tilt": -100.0}, total_scale=1.0)(ctx)
+    assert torch.allclose(tilt["flat_tilt"], -100.0 * torch.tensor([0.05, 0.0, 0.01]))
 
 
 def test_unknown_reward_term_or_preset_is_rejected():

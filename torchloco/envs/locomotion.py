@@ -653,7 +653,8 @@ class LocomotionEnv(EnvBase):
             ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
                                 prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
                                 torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel),
-                                foot_contact=contact, on_stairs=on_stairs, downstairs=self._downstairs)
+                                foot_contact=contact, on_stairs=on_stairs, downstairs=self._downstairs,
+                                roll_pitch=rpy[:, :2])
             reward, terms = self.reward_fn(ctx)
             cause = self._termination_cause(rpy, base_pos[:, 2] - ground[:, 0], on_stairs, exploded)
             terminated = cause != 0

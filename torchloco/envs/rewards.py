@@ -30,6 +30,7 @@ class RewardContext:
     foot_contact: torch.Tensor  # [N, 4] bool
     on_stairs: torch.Tensor  # [N] bool (stairs or incline)
     downstairs: torch.Tensor  # [N] bool
+    roll_pitch: torch.Tensor  # [N, 2] trunk roll and pitch [rad]
     # Joints 0, 3, 6, 9; a slice, so that no index tensor is copied to the GPU.
     hip_ids: slice = field(default_factory=lambda: slice(0, None, 3))
 
@@ -119,6 +120,15 @@ def hip(ctx: RewardContext) -> torch.Tensor:
 def joint_speed(ctx: RewardContext) -> torch.Tensor:
     """sum qd^2 [rad^2/s^2] (released; scale negative)."""
     return (ctx.joint_qd**2).sum(-1)
+
+
+@reward_term("flat_tilt")
+def flat_tilt(ctx: RewardContext) -> torch.Tensor:
+    """roll^2 + pitch^2 off stairs, 0 on stairs [rad^2] (not released; scale negative).
+
+    Off stairs an episode ends at |pitch| > 0.2 rad; a gait that rocks near that bound (thighs and
+    calves at 0.8 rad per unit action) gets a dense signal before the rule cuts the episode."""
+    return torch.where(ctx.on_stairs, 0.0, (ctx.roll_pitch**2).sum(-1))
 
 
 @reward_term("survival")
