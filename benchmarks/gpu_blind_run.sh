@@ -9,6 +9,10 @@
 # on the CPU; docs/blind.md#stairs). Stairs up and down in equal shares (the evaluation's).
 # Thighs and calves move 0.8 rad per unit action (hips 0.45): at 0.45 a swing foot cannot clear a
 # 10-17 cm riser (docs/blind.md#what-an-action-means).
+# 8192 robots (8 minibatches of 24.6k frames): the step is bound by the host, so twice the robots of
+# 4096 gave ~1.3x the frames/s on an H100 (190-225k); with them the flat phase is 40 M frames (200
+# iterations, as 20 M at 4096). The December 13 2026 night run: `bash benchmarks/gpu_blind_run.sh 14`.
+# Next to try (docs/blind.md#stairs): a larger flat share and +env.reward_scales.flat_tilt=-150.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
@@ -25,8 +29,8 @@ run=${RUN_DIR:-/tmp/blind_gpu_run}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 device=${DEVICE:-cuda:0}          # DEVICE=cpu for a smoke test with small sizes in the overrides
-flat=${FLAT_FRAMES:-20000000}     # the flat phase [frames]
-common=(+stage=blind algo=ppo_gpu device="$device" terrain@env.terrain=stairs env.terrain.chamfer=0
+flat=${FLAT_FRAMES:-40000000}     # the flat phase [frames]
+common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="$device" terrain@env.terrain=stairs env.terrain.chamfer=0
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps="$flat"
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
