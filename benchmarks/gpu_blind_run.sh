@@ -40,14 +40,15 @@ if [ "${IMITATION:-0}" = 1 ]; then
   # with the imitation term pulling rough/up-stairs actions towards that flat policy (0.3 RL + 0.7 MSE).
   # Both phases count against MINUTES.
   python recipes/train.py "${common[@]}" train.max_frames="$flat" train.max_minutes="$minutes" \
-    hydra.run.dir="$run/flat" "$@" > "$out/train_flat.log" 2>&1
+    hydra.run.dir="$run/flat" "$@" > "$out/train_flat.log" 2>&1 || { echo "training failed: see $out/train_flat.log" >&2; exit 1; }
   flat_min=$(tail -1 "$out/train_flat.log" | python -c 'import json,sys; print(json.loads(sys.stdin.read())["minutes"])')
   ref=$(tail -1 "$out/train_flat.log" | python -c 'import json,sys; print(json.loads(sys.stdin.read())["checkpoint"])')
   left=$(python -c "print(max(0.5, $minutes - $flat_min))")
   python recipes/train.py "${common[@]}" train.resume="$ref" algo.imitation.enabled=true algo.imitation.reference="$ref" \
-    train.max_minutes="$left" hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1
+    train.max_minutes="$left" hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1 || { echo "training failed: see $out/train.log" >&2; exit 1; }
 else
-  python recipes/train.py "${common[@]}" train.max_minutes="$minutes" hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1
+  python recipes/train.py "${common[@]}" train.max_minutes="$minutes" hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1 \
+    || { echo "training failed: see $out/train.log" >&2; exit 1; }
 fi
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
