@@ -12,7 +12,7 @@
 # 8192 robots (8 minibatches of 24.6k frames): the step is bound by the host, so twice the robots of
 # 4096 gave ~1.3x the frames/s on an H100 (190-225k); with them the flat phase is 40 M frames (200
 # iterations, as 20 M at 4096). The December 13 2026 night run: `bash benchmarks/gpu_blind_run.sh 14`.
-# Next to try (docs/blind.md#stairs): a larger flat share and +env.reward_scales.flat_tilt=-150.
+# Next to try (docs/blind.md#stairs): a larger flat share (its flat episodes pitch past 0.2 rad).
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
