@@ -35,20 +35,22 @@ common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
   +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=20 "env.action_scale=[0.45,0.8,0.8]")
+train() {  # train LOG OVERRIDES...: one training run; a failure stops the script (nothing exported, no "done")
+  local log=$1; shift
+  python recipes/train.py "${common[@]}" "$@" > "$log" 2>&1 || { echo "training failed: see $log" >&2; exit 1; }
+}
 if [ "${IMITATION:-0}" = 1 ]; then
   # The released recipe: a flat-ground policy first (the flat phase, FLAT_FRAMES), then the stairs
   # with the imitation term pulling rough/up-stairs actions towards that flat policy (0.3 RL + 0.7 MSE).
   # Both phases count against MINUTES.
-  python recipes/train.py "${common[@]}" train.max_frames="$flat" train.max_minutes="$minutes" \
-    hydra.run.dir="$run/flat" "$@" > "$out/train_flat.log" 2>&1 || { echo "training failed: see $out/train_flat.log" >&2; exit 1; }
+  train "$out/train_flat.log" train.max_frames="$flat" train.max_minutes="$minutes" hydra.run.dir="$run/flat" "$@"
   flat_min=$(tail -1 "$out/train_flat.log" | python -c 'import json,sys; print(json.loads(sys.stdin.read())["minutes"])')
   ref=$(tail -1 "$out/train_flat.log" | python -c 'import json,sys; print(json.loads(sys.stdin.read())["checkpoint"])')
   left=$(python -c "print(max(0.5, $minutes - $flat_min))")
-  python recipes/train.py "${common[@]}" train.resume="$ref" algo.imitation.enabled=true algo.imitation.reference="$ref" \
-    train.max_minutes="$left" hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1 || { echo "training failed: see $out/train.log" >&2; exit 1; }
+  train "$out/train.log" train.resume="$ref" algo.imitation.enabled=true algo.imitation.reference="$ref" \
+    train.max_minutes="$left" hydra.run.dir="$run" "$@"
 else
-  python recipes/train.py "${common[@]}" train.max_minutes="$minutes" hydra.run.dir="$run" "$@" > "$out/train.log" 2>&1 \
-    || { echo "training failed: see $out/train.log" >&2; exit 1; }
+  train "$out/train.log" train.max_minutes="$minutes" hydra.run.dir="$run" "$@"
 fi
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
