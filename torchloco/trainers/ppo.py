@@ -29,7 +29,6 @@ import os
 import random
 import time
 import warnings
-from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -40,19 +39,9 @@ from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 
 from torchloco import keys
-from torchloco.modules import Models, freeze, make_models, model_config, update_normalizers
+from torchloco.modules import Models, freeze, make_models, model_config
 from torchloco.modules.factory import resolve_action_std
-from torchloco.modules.policy import GaussianHead
-from torchloco.objectives.ppo import (
-    PPOConfig,
-    annotate_reference,
-    compute_advantages,
-    make_gae,
-    make_ppo_loss,
-    policy_kl,
-    ppo_config,
-    total_loss,
-)
+from torchloco.objectives.ppo import PPOConfig, ppo_config
 from torchloco.trainers.checkpoint import (
     FORMAT,
     VERSION,
@@ -65,8 +54,8 @@ from torchloco.trainers.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
-from torchloco.trainers.schedules import make_lr_schedule
 from torchloco.configutil import cfg_get, to_container
 from torchloco.envs.config import actuation_of, joint_action_scale
 
@@ -278,12 +267,8 @@ class PPOTrainer:
             freeze(self.models.delta)
         self.reference = self._make_reference(self._ref_state) if self._ref_state is not None else None
 
-        self.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
-        self.gae = make_gae(self.models.value, self.algo)
-        self.params = self._trainable_parameters()
-        self.optimizer = torch.optim.Adam(self.params, lr=self.algo.lr)
-        self.lr_schedule = make_lr_schedule(self.optimizer, self.algo)
-        self._std_heads = [m for m in self.models.policy.modules() if isinstance(m, GaussianHead)]
+        self._update = PPOUpdate.build(self.algo, self.models.policy, self.models.value, self.device, self.reference)
+        self.loss, self.optimizer, self.lr_schedule = self._update.loss, self._update.optimizer, self._update.lr_schedule
 
         self.frames = 0
         self.iteration = 0
@@ -323,15 +308,6 @@ class PPOTrainer:
         return text
 
     # --- construction helpers -----------------------------------------------------------------
-    def _trainable_parameters(self) -> list[torch.nn.Parameter]:
-        seen: set[int] = set()
-        params = []
-        for p in [*self.models.policy.parameters(), *self.models.value.parameters()]:
-            if p.requires_grad and id(p) not in seen:
-                seen.add(id(p))
-                params.append(p)
-        return params
-
     def _make_reference(self, state: dict) -> torch.nn.Module:
         ref = make_models(state.get("model", self.model_cfg), lookahead=state["stage"] == "lookahead")
         ref.policy.load_state_dict(state["policy"])
@@ -392,46 +368,9 @@ class PPOTrainer:
 
     # --- one PPO update --------------------------------------------------------------------------
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """GAE + ``epochs x minibatches`` PPO steps on ``batch`` (``[*B, T]``), then the normaliser update."""
-        a = self.algo
-        compute_advantages(self.gae, batch, normalize=a.normalize_advantage == "batch")
-        flat = batch.reshape(-1)
-        if self.reference is not None:
-            annotate_reference(self.reference, flat, a.imitation.reference_key)
-        n = flat.shape[0]
-        mb_size = n // a.minibatches
-        if mb_size < 1:
-            raise ValueError(f"batch of {n} frames cannot be split into {a.minibatches} minibatches")
-        sums: dict[str, float] = defaultdict(float)
-        steps = 0
-        for _ in range(a.epochs):
-            perm = torch.randperm(n, device=flat.device)
-            for i in range(a.minibatches):
-                mb = flat[perm[i * mb_size : (i + 1) * mb_size]]
-                if self.lr_schedule.needs_kl:
-                    kl = policy_kl(self.models.policy, mb).item()
-                    self.lr_schedule.step_minibatch(kl)
-                    sums["kl"] += kl
-                out = self.loss(mb)
-                loss = total_loss(out)
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(self.params, a.max_grad_norm)
-                self.optimizer.step()
-                for head in self._std_heads:
-                    head.project_()
-                steps += 1
-                sums["loss"] += loss.item()
-                sums["grad_norm"] += float(grad_norm)
-                for k, v in out.items():
-                    if isinstance(k, str) and v.numel() == 1:
-                        sums[k] += float(v.detach())
-        update_normalizers(self.models.policy, flat)
-        update_normalizers(self.models.value, flat)
-        stats = {f"train/{k}": v / steps for k, v in sums.items()}
-        stats["train/lr"] = self.lr_schedule.lr
-        stats["train/action_std"] = float(torch.cat([h.std.detach() for h in self._std_heads]).mean()) if self._std_heads else math.nan
-        return stats
+        """GAE + ``epochs x minibatches`` PPO steps on ``batch`` (``[*B, T]``), then the normaliser update
+        (:class:`~torchloco.trainers.ppo_update.PPOUpdate`)."""
+        return self._update(batch)
 
     # --- the loop -------------------------------------------------------------------------------
     def train(self) -> dict[str, Any]:
