@@ -12,9 +12,14 @@
 # 8192 robots (8 minibatches of 24.6k frames): the step is bound by the host, so twice the robots of
 # 4096 gave ~1.3x the frames/s on an H100 (190-225k); with them the flat phase is 40 M frames (200
 # iterations, as 20 M at 4096). The December 13 2026 night run: `bash benchmarks/gpu_blind_run.sh 14`.
-# Next to try (docs/blind.md#stairs): a larger flat share (its flat episodes pitch past 0.2 rad).
+# Next to try (docs/blind.md#stairs): 16 minutes with 20% flat, "env.terrain.mix={flat:0.2,stairs_up:0.4,stairs_down:0.4}"
+# (the 14-minute policy's flat episodes pitch past 0.2 rad), then the same with ANCHOR=1.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
+# ANCHOR=1: one run; when the flat phase ends, the policy of that moment becomes the imitation
+# reference on flat-ground worlds only (0.3 RL + 0.7 MSE there), so that the stairs do not wear away
+# the flat gait (in the December 14 2026 H200 run the policy walked flat ground at 0.35-0.55 m/s in
+# 100% of episodes after 77 M frames, 40 M of them flat; the 152 M-frame policy in 93%/81% at 0.45/0.55).
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
@@ -35,6 +40,9 @@ common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
   +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=20 "env.action_scale=[0.45,0.8,0.8]")
+if [ "${ANCHOR:-0}" = 1 ]; then
+  common+=(algo.imitation.enabled=true algo.imitation.reference=flat_phase "env.imitation_kinds=[flat]")
+fi
 train() {  # train LOG OVERRIDES...: one training run; a failure stops the script (nothing exported, no "done")
   local log=$1; shift
   python recipes/train.py "${common[@]}" "$@" > "$log" 2>&1 || { echo "training failed: see $log" >&2; exit 1; }

@@ -31,6 +31,7 @@ action_clip: 1.0
 action_delay: 2            # control steps (released)
 push_force: [400.0, 900.0] # [N], slow commands only
 push_every: 300
+imitation_kinds: [rough, stairs_up]  # where algo.imitation's term applies (released); [flat] with algo.imitation.reference=flat_phase
 lookahead: 0.15            # [m] for h_{t+dt}
 lookahead_sweep: []
 terrain_dead_band: 0.08    # [m]

@@ -138,6 +138,18 @@ def test_stairs_yaw_command_holds_the_course_heading(gain):
         assert torch.equal(wz[stairs], before[stairs])
 
 
+@pytest.mark.parametrize("kinds", [("rough", "stairs_up"), ("flat",)])
+def test_imitation_mask_marks_the_configured_terrain_kinds(kinds):
+    from torchloco.sim.terrain import KIND_INDEX
+
+    env = _env(terrain={"mix": {"flat": 1, "stairs_up": 1}}, imitation_kinds=kinds)
+    td = env.reset()
+    kind = td[keys.LOG, "terrain_kind"].flatten()
+    wanted = torch.isin(kind, torch.tensor([KIND_INDEX[k] for k in kinds]))
+    assert 0 < int(wanted.sum()) < 4  # both kinds present
+    assert torch.equal(td[keys.IMITATION_MASK].flatten(), wanted)
+
+
 def test_same_seed_gives_same_first_observations():
     a, b, c = _env(seed=3), _env(seed=3), _env(seed=4)
     ta, tb, tc = a.reset(), b.reset(), c.reset()
@@ -203,6 +215,7 @@ def test_env_curriculum_gives_new_terrain_on_reset():
     ({"commands": {"vx": (0.5, 0.1)}}, "commands.vx"),
     ({"curriculum": {"flat_fraction": 2.0}}, "flat_fraction"),
     ({"terrain": {"colour": "red"}}, "unknown TerrainConfig field"),
+    ({"imitation_kinds": ["stairs"]}, "imitation_kinds"),
 ])
 def test_bad_config_values_get_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):

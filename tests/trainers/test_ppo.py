@@ -14,7 +14,7 @@ from helpers import point_env
 from torchloco import keys
 from torchloco.deploy.export import load_exported
 from torchloco.modules import is_frozen
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchloco.trainers.checkpoint import CheckpointError, checkpoint_name, load_checkpoint, save_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer, run
 
 FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
@@ -256,6 +256,34 @@ def test_imitation_term_in_the_trainer(tmp_path):
     assert h["train/loss_imitation"] > 0 and 0 < h["train/imitation_fraction"] < 1
     cfg["algo"]["imitation"] = {"enabled": True, "reference": None}
     with pytest.raises(ValueError, match="algo.imitation.reference"):
+        PPOTrainer(cfg, env_fns=FNS)
+
+
+def test_flat_phase_reference_is_the_policy_when_the_flat_phase_ends(tmp_path):
+    """algo.imitation.reference=flat_phase: no imitation term before the flat phase ends, then a frozen
+    copy of that moment's policy is the reference, and a resume restores the same copy."""
+    per_iteration = 16 * 8
+    cfg = make_cfg(tmp_path / "anchor", iterations=4, export=False, keep_last=10)
+    cfg["env"].update(imitation_fraction=0.5, curriculum={"enabled": True, "flat_steps": 2 * per_iteration})
+    cfg["algo"]["imitation"] = {"enabled": True, "reference": "flat_phase"}
+    lines = []
+    tr = PPOTrainer(cfg, env_fns=FNS, log_fn=lines.append)
+    tr.train()
+    tr.close()
+    assert ["train/loss_imitation" in h for h in tr.history] == [False, False, True, True]
+    assert any("flat phase: the first 256" in line for line in lines)
+    at_end_of_flat = load_checkpoint(tmp_path / "anchor" / "checkpoints" / checkpoint_name(2 * per_iteration))
+    for k, v in tr.reference.state_dict().items():
+        torch.testing.assert_close(v, at_end_of_flat["policy"][k])
+    assert all(not p.requires_grad for p in tr.reference.parameters())
+
+    resumed = PPOTrainer({**cfg, "train": {**cfg["train"], "resume": str(tr.checkpoints[-2])}}, env_fns=FNS, log_fn=lambda s: None)
+    for k, v in resumed.reference.state_dict().items():
+        torch.testing.assert_close(v, at_end_of_flat["policy"][k])
+    resumed.close()
+
+    cfg["env"]["curriculum"] = {"enabled": False}
+    with pytest.raises(ValueError, match="flat_phase.*curriculum.enabled"):
         PPOTrainer(cfg, env_fns=FNS)
 
 

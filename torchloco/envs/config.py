@@ -7,6 +7,7 @@ from typing import Any, Mapping
 
 from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig, from_mapping
 from torchloco.sim.randomization import RandomizationConfig
+from torchloco.sim.terrain import TERRAIN_KINDS
 from torchloco.configutil import to_container
 
 
@@ -170,6 +171,10 @@ class EnvConfig:
     so ids stay unique across workers."""
     njmax: int = 64
     nconmax: int = 24
+    imitation_kinds: tuple[str, ...] = ("rough", "stairs_up")
+    """Terrain kinds whose samples carry the imitation mask (``priv/imitation_mask``). Released: fractal
+    and up-stairs terrain; ``[flat]`` anchors the flat-ground gait to the reference instead (see
+    ``algo.imitation.reference=flat_phase``)."""
 
     def __post_init__(self) -> None:
         # Nested groups may come as mappings (Hydra) or as preset names.
@@ -194,6 +199,9 @@ class EnvConfig:
         _check(0 < self.velocity_filter <= 1, f"velocity_filter = {self.velocity_filter}; expected in (0, 1]")
         _check(self.camera_rate > 0, f"camera_rate = {self.camera_rate}; expected > 0 [Hz]")
         self.push_force = tuple(float(v) for v in self.push_force)
+        self.imitation_kinds = tuple(str(k) for k in self.imitation_kinds)
+        _check(all(k in TERRAIN_KINDS for k in self.imitation_kinds),
+               f"imitation_kinds = {list(self.imitation_kinds)}; expected terrain kinds out of {list(TERRAIN_KINDS)}")
 
     def sim_config(self) -> SimConfig:
         return SimConfig(num_worlds=self.num_envs, device=self.device, robot=self.robot, physics_dt=self.physics_dt,

@@ -104,6 +104,7 @@ class LocomotionEnv(EnvBase):
         self._on_stairs = torch.zeros(n, dtype=torch.bool, device=dev)
         self._downstairs = torch.zeros(n, dtype=torch.bool, device=dev)
         self._imitation = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._imitation_kinds = torch.tensor([KIND_INDEX[k] for k in cfg.imitation_kinds], dtype=torch.long, device=dev)
         self._exploded_seen = torch.zeros(n, dtype=torch.bool, device=dev)
         self._seen_versions = [-1, -1]  # simulator domain / terrain versions the copies reflect
         self._refresh_domain()
@@ -496,8 +497,8 @@ class LocomotionEnv(EnvBase):
         self._kind.copy_(kind)
         self._on_stairs.copy_(torch.isin(kind, STAIR_KINDS.to(self.device)))
         self._downstairs.copy_(kind == KIND_INDEX["stairs_down"])
-        # The released imitation term applies on fractal and up-stairs terrain.
-        self._imitation.copy_((kind == KIND_INDEX["rough"]) | (kind == KIND_INDEX["stairs_up"]))
+        # released: the imitation term applies on fractal and up-stairs terrain (cfg.imitation_kinds)
+        self._imitation.copy_(torch.isin(kind, self._imitation_kinds))
 
     # ------------------------------------------------------------------------------------------
     # step

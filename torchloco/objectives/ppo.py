@@ -47,7 +47,8 @@ class ImitationConfig:
     reference_key: Any = keys.IMITATION_LOC
     """Reference action means ``[.., A]`` (written by :func:`annotate_reference`)."""
     reference: str | None = None
-    """Checkpoint of the reference policy (used by the trainer)."""
+    """Checkpoint of the reference policy (used by the trainer), or ``flat_phase``: the trained policy
+    itself, copied when the curriculum's flat phase ends (one run instead of a flat run first)."""
 
 
 @dataclass

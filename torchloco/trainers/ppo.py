@@ -41,7 +41,7 @@ from torchrl.collectors import Collector
 from torchloco import keys
 from torchloco.modules import Models, freeze, make_models, model_config
 from torchloco.modules.factory import resolve_action_std
-from torchloco.objectives.ppo import PPOConfig, ppo_config
+from torchloco.objectives.ppo import PPOConfig, make_ppo_loss, ppo_config
 from torchloco.trainers.checkpoint import (
     FORMAT,
     VERSION,
@@ -90,6 +90,24 @@ class TrainConfig:
     """Module providing the env contract (make_env, curriculum_*)."""
     log_every: int = 1
     """Iterations between progress lines / log writes."""
+
+
+FLAT_PHASE = "flat_phase"
+"""``algo.imitation.reference`` value: the run's own policy at the end of the curriculum's flat phase."""
+
+
+def flat_phase_end(cfg: Any) -> int:
+    """Frames of the curriculum's flat phase (``env.curriculum.flat_steps``), checked for a flat-phase reference."""
+    cur = cfg_get(cfg_get(cfg, "env"), "curriculum")
+    flat = int(cfg_get(cur, "flat_steps", 0) or 0)
+    if not cfg_get(cur, "enabled", False) or flat <= 0:
+        raise ValueError(f"algo.imitation.reference={FLAT_PHASE!r} needs env.curriculum.enabled=true and "
+                         f"env.curriculum.flat_steps > 0 (got enabled={cfg_get(cur, 'enabled', False)}, flat_steps={flat})")
+    return flat
+
+
+def without_imitation(algo: PPOConfig) -> PPOConfig:
+    return dataclasses.replace(algo, imitation=dataclasses.replace(algo.imitation, enabled=False))
 
 
 def train_config(cfg: Any) -> TrainConfig:
@@ -235,8 +253,11 @@ class PPOTrainer:
                 raise CheckpointError(f"checkpoint {tc.init_from!r} has no 'encoders' entry (mu and delta)")
         ref_path = self.algo.imitation.reference if self.algo.imitation.enabled else None
         if self.algo.imitation.enabled and not ref_path:
-            raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)")
-        self._ref_state = load_checkpoint(ref_path) if ref_path else None
+            raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
+                             f" or {FLAT_PHASE!r}")
+        self._flat_anchor_at = flat_phase_end(cfg) if ref_path == FLAT_PHASE else None
+        self._ref_state = load_checkpoint(ref_path) if ref_path and self._flat_anchor_at is None else None
+        self._flat_anchor: dict[str, Any] | None = None  # the flat-phase policy's weights, once copied
 
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         self.num_workers = resolve_num_workers(tc.num_workers, self.device)
@@ -267,7 +288,9 @@ class PPOTrainer:
             freeze(self.models.delta)
         self.reference = self._make_reference(self._ref_state) if self._ref_state is not None else None
 
-        self._update = PPOUpdate.build(self.algo, self.models.policy, self.models.value, self.device, self.reference)
+        # with a flat-phase reference the imitation term starts when the flat phase ends (_anchor_flat_phase)
+        algo_now = self.algo if self._flat_anchor_at is None else without_imitation(self.algo)
+        self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
         self.loss, self.optimizer, self.lr_schedule = self._update.loss, self._update.optimizer, self._update.lr_schedule
 
         self.frames = 0
@@ -314,6 +337,17 @@ class PPOTrainer:
         ref.policy.to(self.device)
         return freeze(ref.policy)
 
+    def _anchor_flat_phase(self, policy_state: dict[str, torch.Tensor], frames: int) -> None:
+        """Make a frozen copy of the policy (``policy_state``) the imitation reference from now on."""
+        ref = make_models(self.model_cfg, lookahead=self.stage == "lookahead").policy
+        ref.load_state_dict(policy_state)
+        self.reference = freeze(ref.to(self.device))
+        self._flat_anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
+        self._update.loss = self.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
+        self._update.reference = self.reference
+        self.log_fn(f"[{self.stage}] imitation: the policy at {frames:,} frames (flat phase: the first {self._flat_anchor_at:,}) "
+                    f"is the reference from now on, on the terrain kinds of env.imitation_kinds")
+
     def _make_loggers(self) -> list:
         from torchrl.record.loggers import get_logger
 
@@ -340,6 +374,7 @@ class PPOTrainer:
             "frames": int(self.frames),
             "iteration": int(self.iteration),
             "rng": rng_state(),
+            **({"flat_anchor": self._flat_anchor} if self._flat_anchor is not None else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -355,6 +390,8 @@ class PPOTrainer:
         self.env_fns.load_curriculum_state(self.env, state["curriculum"])
         self.frames = int(state["frames"])
         self.iteration = int(state["iteration"])
+        if self._flat_anchor_at is not None and "flat_anchor" in state:
+            self._anchor_flat_phase(state["flat_anchor"]["policy"], state["flat_anchor"]["frames"])
 
     def save(self, path: str | os.PathLike | None = None) -> Path:
         """Write a checkpoint (default ``<run_dir>/checkpoints/ckpt_<frames>.pt``) and prune old ones."""
@@ -400,6 +437,8 @@ class PPOTrainer:
                 stats = self.update(batch)
                 self.collector.update_policy_weights_()
                 self.lr_schedule.step_iteration(self.frames / tc.max_frames)
+                if self._flat_anchor_at is not None and self._flat_anchor is None and self.frames >= self._flat_anchor_at:
+                    self._anchor_flat_phase(self.models.policy.state_dict(), self.frames)
                 if self.env_fns.curriculum_update(self.env, self.frames):
                     self.log_fn(f"[{self.stage}] curriculum: {self._curriculum_summary(verbose=True)}")
                 metrics.update(self._curriculum_metrics())
