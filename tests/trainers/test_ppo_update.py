@@ -71,3 +71,16 @@ def test_too_many_minibatches_is_a_clear_error():
     _, batch, u = setup({"minibatches": 10_000})
     with pytest.raises(ValueError, match="cannot be split into 10000 minibatches"):
         u(batch)
+
+
+def test_the_kl_from_the_loss_forward_equals_a_separate_forward():
+    from torchloco.objectives import policy_kl
+
+    m, batch, u = setup({"lr_schedule": "adaptive"})
+    u(batch.clone())  # move the policy away from the behaviour policy: a KL > 0
+    compute_advantages(u.gae, batch)
+    mb = batch.reshape(-1)[:64].select(*u.batch_keys(), strict=False)
+    out, kl = u.loss_and_kl(mb)
+    assert float(kl) > 0
+    torch.testing.assert_close(kl, policy_kl(u.policy, mb))
+    assert not u.std_heads[0]._forward_hooks  # the hook is gone afterwards

@@ -7,7 +7,8 @@ Two things keep a GPU busy here (the update is bound by the host, not by the sma
 * the minibatches are cut from the keys the loss and the KL read, not from the whole batch
   (which also holds ``next``, sensors, reward terms: indexing those is wasted kernel launches);
 * the per-minibatch diagnostics stay on the device and are read once at the end; only the
-  adaptive learning rate reads a number per minibatch (its KL), as rsl_rl does.
+  adaptive learning rate reads a number per minibatch (its KL), as rsl_rl does, and that KL comes
+  from the loss's own forward of the actor, not from a second one.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from torchloco.objectives.ppo import (
     PPOConfig,
     annotate_reference,
     compute_advantages,
+    gaussian_kl,
     make_gae,
     make_ppo_loss,
     policy_kl,
@@ -82,6 +84,23 @@ class PPOUpdate:
             wanted += [self.algo.imitation.mask_key, self.algo.imitation.reference_key]
         return list(dict.fromkeys(wanted))
 
+    def loss_and_kl(self, mb: TensorDictBase) -> tuple[TensorDictBase, torch.Tensor | None]:
+        """The loss module's output on ``mb`` and, for the adaptive schedule, the mean KL(behaviour ||
+        current) on it, taken from the loss's own forward of the actor (the Gaussian head's output)
+        instead of a second forward; ``None`` when the schedule needs no KL."""
+        if not self.lr_schedule.needs_kl:
+            return self.loss(mb), None
+        if len(self.std_heads) != 1:  # not a single Gaussian head: a separate forward
+            return self.loss(mb), policy_kl(self.policy, mb)
+        seen: list[tuple[torch.Tensor, torch.Tensor]] = []
+        hook = self.std_heads[0].register_forward_hook(lambda module, args, output: seen.append(output))
+        try:
+            out = self.loss(mb)
+        finally:
+            hook.remove()
+        loc, scale = seen[0]  # the surrogate's forward (the imitation term runs the actor again)
+        return out, gaussian_kl(mb.get(keys.LOC), mb.get(keys.SCALE), loc.detach(), scale.detach()).mean()
+
     def __call__(self, batch: TensorDictBase) -> dict[str, float]:
         """GAE + ``epochs x minibatches`` PPO steps on ``batch`` (``[*B, T]``), then the normaliser update."""
         a = self.algo
@@ -101,14 +120,14 @@ class PPOUpdate:
             perm = torch.randperm(n, device=flat.device)
             for i in range(a.minibatches):
                 mb = flat[perm[i * mb_size : (i + 1) * mb_size]]
-                if self.lr_schedule.needs_kl:
-                    kl = policy_kl(self.policy, mb).item()  # the schedule decides on the host
-                    self.lr_schedule.step_minibatch(kl)
-                    kl_sum += kl
-                out = self.loss(mb)
+                out, kl_t = self.loss_and_kl(mb)
                 loss = total_loss(out)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
+                if kl_t is not None:  # the learning rate of this step follows this minibatch's KL
+                    kl = kl_t.item()  # the schedule decides on the host
+                    self.lr_schedule.step_minibatch(kl)
+                    kl_sum += kl
                 grad_norm = torch.nn.utils.clip_grad_norm_(self.params, a.max_grad_norm)
                 self.optimizer.step()
                 for head in self.std_heads:
