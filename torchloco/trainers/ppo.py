@@ -339,9 +339,7 @@ class PPOTrainer:
 
     def _anchor_flat_phase(self, policy_state: dict[str, torch.Tensor], frames: int) -> None:
         """Make a frozen copy of the policy (``policy_state``) the imitation reference from now on."""
-        ref = make_models(self.model_cfg, lookahead=self.stage == "lookahead").policy
-        ref.load_state_dict(policy_state)
-        self.reference = freeze(ref.to(self.device))
+        self.reference = self._make_reference({"model": self.model_cfg, "stage": self.stage, "policy": policy_state})
         self._flat_anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
         self._update.loss = self.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
         self._update.reference = self.reference
