@@ -291,7 +291,6 @@ class PPOTrainer:
         # with a flat-phase reference the imitation term starts when the flat phase ends (_anchor_flat_phase)
         algo_now = self.algo if self._flat_anchor_at is None else without_imitation(self.algo)
         self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
-        self.loss, self.optimizer, self.lr_schedule = self._update.loss, self._update.optimizer, self._update.lr_schedule
 
         self.frames = 0
         self.iteration = 0
@@ -337,11 +336,24 @@ class PPOTrainer:
         ref.policy.to(self.device)
         return freeze(ref.policy)
 
+    # the update owns the loss, the optimiser and the schedule; the trainer saves and steps them
+    @property
+    def loss(self) -> torch.nn.Module:
+        return self._update.loss
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        return self._update.optimizer
+
+    @property
+    def lr_schedule(self):
+        return self._update.lr_schedule
+
     def _anchor_flat_phase(self, policy_state: dict[str, torch.Tensor], frames: int) -> None:
         """Make a frozen copy of the policy (``policy_state``) the imitation reference from now on."""
         self.reference = self._make_reference({"model": self.model_cfg, "stage": self.stage, "policy": policy_state})
         self._flat_anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
-        self._update.loss = self.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
+        self._update.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
         self._update.reference = self.reference
         self.log_fn(f"[{self.stage}] imitation: the policy at {frames:,} frames (flat phase: the first {self._flat_anchor_at:,}) "
                     f"is the reference from now on, on the terrain kinds of env.imitation_kinds")
