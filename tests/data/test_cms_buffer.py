@@ -50,3 +50,21 @@ def test_buffer_refuses_duplicates_overflow_and_other_settings(tmp_path):
         buf.indices(["nope"])
     with pytest.raises(ValueError, match="height"):
         buf.check_config(SampleConfig(height=32, width=16, history=20))
+
+
+def test_default_scratch_is_removed_with_the_buffer(tmp_path, monkeypatch):
+    # A buffer without a scratch_dir (and the re-homing copy in loads) used to leave its memmaps
+    # in the temp dir for good.
+    import gc
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    buf = CMSBuffer(2000, CFG)
+    buf.add_run(_log(0))
+    buf.dumps(tmp_path / "dump")
+    again = CMSBuffer.loads(tmp_path / "dump", capacity=3000)  # re-homes through a smaller buffer
+    assert len(again) == len(buf)
+    del buf, again
+    gc.collect()
+    assert list((tmp_path / "tmp").iterdir()) == []

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 
 import torch
@@ -40,7 +41,9 @@ class CMSBuffer:
         capacity: the most samples it will hold.
         sample_cfg: how samples are cut (resolution, spacing, history, targets, label rule); every
             run of a buffer uses the same one.
-        scratch_dir: where the memmap files live (a temp dir by default).
+        scratch_dir: where the memmap files live. By default a temp dir that the buffer owns and
+            removes when it is garbage-collected or the interpreter exits (persist with :meth:`dumps`);
+            a given ``scratch_dir`` is left in place.
         batch_size: default batch of :meth:`sample`.
     """
 
@@ -49,7 +52,12 @@ class CMSBuffer:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = int(capacity)
         self.sample_cfg = sample_cfg or SampleConfig()
-        self._scratch = scratch_dir or tempfile.mkdtemp(prefix="cms_buffer_")
+        if scratch_dir is None:
+            scratch_dir = tempfile.mkdtemp(prefix="cms_buffer_")
+            # Without this every default buffer (and every re-homing in ``loads``) left a copy of
+            # its samples, frames included, in /tmp for good.
+            self._cleanup = weakref.finalize(self, shutil.rmtree, scratch_dir, ignore_errors=True)
+        self._scratch = scratch_dir
         self.rb = TensorDictReplayBuffer(
             storage=LazyMemmapStorage(self.capacity, scratch_dir=self._scratch), batch_size=batch_size
         )
@@ -162,6 +170,7 @@ class CMSBuffer:
                 small = cls(int(meta["capacity"]), buf.sample_cfg, batch_size=batch_size)
                 small.rb.loads(path / "rb")
                 buf.rb.extend(small.rb.storage[torch.arange(meta["size"])])
+                del small  # its temp scratch goes with it
         if len(buf) != meta["size"]:
             raise ValueError(f"{path}: holds {len(buf)} samples, its run table says {meta['size']}")
         buf.runs = meta["runs"]
