@@ -193,6 +193,31 @@ def test_curriculum_advances_and_resumes_from_saved_state():
     assert resumed.level == 2 and resumed.height_range((0.1, 0.23)) == (0.10, 0.16)
 
 
+def test_curriculum_keeps_the_flat_share_of_the_mix():
+    # The flat weight of terrain.mix was silently replaced by flat_fraction's 0.1 once stairs began.
+    cfg = CurriculumConfig(enabled=True, flat_steps=10, level_steps=10)
+    cur = Curriculum(cfg, {"flat": 0.2, "stairs_up": 0.4, "stairs_down": 0.4})
+    cur.update(15)
+    assert cur.mix() == pytest.approx({"flat": 0.2, "stairs_up": 0.4, "stairs_down": 0.4})
+    cur = Curriculum(cfg, {"flat": 1.0, "stairs_up": 3.0})  # weights need not sum to 1
+    cur.update(15)
+    assert cur.mix() == pytest.approx({"flat": 0.25, "stairs_up": 0.75})
+    cur = Curriculum(cfg, {"stairs_up": 1.0})  # no flat kind: no flat worlds
+    cur.update(15)
+    assert cur.mix() == {"stairs_up": 1.0, "flat": 0.0}
+    set_share = Curriculum(CurriculumConfig(enabled=True, flat_steps=10, flat_fraction=0.3), {"stairs_up": 1.0})
+    set_share.update(15)
+    assert set_share.mix() == pytest.approx({"stairs_up": 0.7, "flat": 0.3})
+
+
+def test_flat_fraction_that_contradicts_the_mix_is_an_error():
+    mix = {"mix": {"flat": 0.2, "stairs_up": 0.4, "stairs_down": 0.4}}
+    with pytest.raises(ValueError, match=r"curriculum.flat_fraction = 0.1 but terrain.mix = .* gives flat ground 0.2"):
+        EnvConfig(terrain=mix, curriculum={"enabled": True, "flat_fraction": 0.1})
+    EnvConfig(terrain=mix, curriculum={"enabled": True, "flat_fraction": 0.2})  # agreeing is fine
+    EnvConfig(terrain=mix, curriculum={"enabled": False, "flat_fraction": 0.1})  # unused without the curriculum
+
+
 def test_env_curriculum_gives_new_terrain_on_reset():
     env = _env(num_envs=4, terrain={"mix": {"flat": 0.25, "stairs_up": 0.75}},
                curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10, "flat_fraction": 0.25})

@@ -16,6 +16,12 @@ def _check(cond: bool, msg: str) -> None:
         raise ValueError(msg)
 
 
+def flat_share(mix: Mapping[str, float]) -> float:
+    """Share of the worlds that a terrain mix puts on flat ground (weights need not sum to 1)."""
+    total = sum(float(w) for w in mix.values())
+    return float(mix.get("flat", 0.0)) / total if total > 0 else 0.0
+
+
 @dataclass
 class CommandConfig:
     """Velocity commands (released ranges by default; ``CommandConfig.paper()`` for the paper's)."""
@@ -78,8 +84,11 @@ class CurriculumConfig:
     levels: tuple[float, ...] = (0.10, 0.13, 0.16, 0.19, 0.21, 0.23)
     """Highest riser [m] at each level (released: 0.10, 0.13, ..., 0.23)."""
     min_height: float = 0.10
-    flat_fraction: float = 0.1
-    """Flat worlds kept once stairs begin (against forgetting)."""
+    flat_fraction: float | None = None
+    """Share of the worlds kept flat once stairs begin (against forgetting). ``None``: the flat share
+    of ``terrain.mix`` (its ``flat`` weight over the sum of its weights; 0 when it lists no flat),
+    so the stairs and mixed presets keep the released 10%. Set, it must agree with a mix that lists
+    ``flat`` (checked by :class:`EnvConfig`)."""
     mode: str = "frames"
     """``frames``: every world's level follows the collected steps (the paper's schedule).
     ``performance``: after the flat phase each world has its own level, raised when its robot walked
@@ -107,7 +116,8 @@ class CurriculumConfig:
         self.levels = tuple(float(v) for v in self.levels)
         _check(len(self.levels) >= 1 and all(v >= self.min_height for v in self.levels),
                f"curriculum.levels = {self.levels}; expected heights >= min_height = {self.min_height}")
-        _check(0 <= self.flat_fraction <= 1, f"curriculum.flat_fraction = {self.flat_fraction}; expected in [0, 1]")
+        _check(self.flat_fraction is None or 0 <= self.flat_fraction <= 1,
+               f"curriculum.flat_fraction = {self.flat_fraction}; expected in [0, 1] or None (the flat share of terrain.mix)")
 
 
 _NESTED = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
@@ -199,9 +209,22 @@ class EnvConfig:
         _check(0 < self.velocity_filter <= 1, f"velocity_filter = {self.velocity_filter}; expected in (0, 1]")
         _check(self.camera_rate > 0, f"camera_rate = {self.camera_rate}; expected > 0 [Hz]")
         self.push_force = tuple(float(v) for v in self.push_force)
+        self._check_flat_share()
         self.imitation_kinds = tuple(str(k) for k in self.imitation_kinds)
         _check(all(k in TERRAIN_KINDS for k in self.imitation_kinds),
                f"imitation_kinds = {list(self.imitation_kinds)}; expected terrain kinds out of {list(TERRAIN_KINDS)}")
+
+    def _check_flat_share(self) -> None:
+        # The curriculum used to take its flat share from flat_fraction alone and silently drop the
+        # mix's flat weight: "terrain.mix={flat:0.2,...}" trained with 10% flat ground.
+        cur, mix = self.curriculum, self.terrain.mix
+        if not cur.enabled or cur.flat_fraction is None or "flat" not in mix:
+            return
+        share = flat_share(mix)
+        _check(abs(share - cur.flat_fraction) < 1e-6,
+               f"curriculum.flat_fraction = {cur.flat_fraction} but terrain.mix = {dict(mix)} gives flat ground "
+               f"{share:.3g} of the worlds; expected them to agree (set the share in one place: drop "
+               "curriculum.flat_fraction to use the mix's)")
 
     def sim_config(self) -> SimConfig:
         return SimConfig(num_worlds=self.num_envs, device=self.device, robot=self.robot, physics_dt=self.physics_dt,

@@ -2,7 +2,7 @@
 
 Flat ground only for ``flat_steps``; then the configured non-flat kinds (stairs, inclines, rough) with
 riser heights from ``min_height`` to ``levels[k]``, the level rising every ``level_steps``, and
-``flat_fraction`` of the worlds kept flat against forgetting.
+``flat_fraction`` of the worlds (by default the flat share of the terrain mix) kept flat against forgetting.
 
 With ``mode="performance"`` the flat phase is the same, but then every world has its own level:
 raised when its robot walked far enough in an episode, lowered when it fell well short of its
@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import torch
 
-from torchloco.envs.config import CurriculumConfig
+from torchloco.envs.config import CurriculumConfig, flat_share
 
 
 class Curriculum:
     def __init__(self, cfg: CurriculumConfig, final_mix: dict[str, float]):
         self.cfg = cfg
         self.final_mix = dict(final_mix)
+        self.flat_fraction = flat_share(self.final_mix) if cfg.flat_fraction is None else float(cfg.flat_fraction)
+        """Share of flat worlds once stairs begin (``cfg.flat_fraction``, else the mix's flat share)."""
         self.frames = 0
         self.level = self._level_for(0)
         self._generator: torch.Generator | None = None
@@ -105,8 +107,8 @@ class Curriculum:
         if self.level < 0 or not others:
             return {"flat": 1.0}
         total = sum(others.values())
-        mix = {k: (1 - self.cfg.flat_fraction) * w / total for k, w in others.items()}
-        mix["flat"] = self.cfg.flat_fraction
+        mix = {k: (1 - self.flat_fraction) * w / total for k, w in others.items()}
+        mix["flat"] = self.flat_fraction
         return mix
 
     def height_range(self, default: tuple[float, float]) -> tuple[float, float]:
