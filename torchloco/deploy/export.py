@@ -158,3 +158,33 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
 def load_exported(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> torch.jit.ScriptModule:
     """Load a policy written by :func:`export_policy`."""
     return torch.jit.load(str(path), map_location=map_location)
+
+
+def export_checkpoint(checkpoint: str | os.PathLike, path: str | os.PathLike, overwrite: bool = False) -> dict[str, Any]:
+    """Export the policy of a PPO checkpoint (any ``ckpt_*.pt``, not only a run's last) to ``path``.
+
+    The layout gets the actuation the checkpoint was trained under and, for the record, the
+    checkpoint's path, stage and frames. Returns the layout.
+
+    Raises:
+        CheckpointError: the checkpoint is missing, corrupted or already an exported policy.
+        FileExistsError: ``path`` exists and ``overwrite`` is off (nothing is written).
+    """
+    from torchloco.eval.run import load_policy
+    from torchloco.trainers.checkpoint import CheckpointError
+
+    src, path = Path(checkpoint), Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{str(path)!r} exists; pass overwrite=True (--force) to replace it")
+    if path.exists() and path.resolve() == src.resolve():
+        raise CheckpointError(f"the export {str(path)!r} would replace its own checkpoint")
+    loaded = load_policy(src)
+    if loaded.kind != "checkpoint":
+        raise CheckpointError(f"{str(src)!r} is already an exported policy; export a PPO checkpoint (ckpt_*.pt)")
+    layout = export_policy(loaded.module, path, actuation=loaded.actuation)
+    layout["source"] = {"checkpoint": str(src), "stage": loaded.stage, "frames": loaded.frames}
+    json_path = path.with_suffix(".json")
+    tmp_json = json_path.with_name(f".{json_path.name}.tmp{os.getpid()}")
+    tmp_json.write_text(json.dumps(layout, indent=2))
+    os.replace(tmp_json, json_path)
+    return layout

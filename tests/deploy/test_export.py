@@ -1,0 +1,65 @@
+"""Exporting a chosen checkpoint: same actions as the checkpoint, its actuation and origin recorded,
+nothing overwritten by a bad call."""
+
+import json
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchloco import keys
+from torchloco.deploy.export import export_checkpoint
+from torchloco.eval.run import load_policy
+from torchloco.modules import make_models
+from torchloco.trainers.checkpoint import FORMAT, VERSION, CheckpointError, rng_state, save_checkpoint
+
+SMALL = {"mu_hidden": [16], "actor_hidden": [32], "critic_hidden": [32]}
+TRAINED = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay": 2}
+
+
+def _checkpoint(tmp_path):
+    torch.manual_seed(0)
+    models = make_models(SMALL)
+    state = {"format": FORMAT, "version": VERSION, "stage": "blind", "model": SMALL, "actuation": TRAINED,
+             "policy": models.policy.state_dict(), "value": models.value.state_dict(),
+             "encoders": models.encoders_state_dict(), "optimizer": {}, "lr_schedule": {}, "curriculum": {},
+             "frames": 4096, "iteration": 2, "rng": rng_state()}
+    return save_checkpoint(tmp_path / "ckpt_000000004096.pt", state)
+
+
+def _obs(n=4):
+    g = torch.Generator().manual_seed(1)
+    return TensorDict({keys.PROPRIO: torch.randn(n, 42, generator=g), keys.EXTRINSICS: torch.randn(n, 23, generator=g),
+                       keys.TERRAIN_NOW: torch.randn(n, 2, generator=g)}, batch_size=[n])
+
+
+def test_exported_checkpoint_acts_as_the_checkpoint(tmp_path):
+    ckpt = _checkpoint(tmp_path)
+    layout = export_checkpoint(ckpt, tmp_path / "out" / "policy.pt")
+    written = json.loads((tmp_path / "out" / "policy.json").read_text())
+    assert written == layout
+    assert layout["actuation"] == TRAINED and layout["obs_dim"] == 67
+    assert layout["source"] == {"checkpoint": str(ckpt), "stage": "blind", "frames": 4096}
+    a, b = load_policy(ckpt), load_policy(tmp_path / "out" / "policy.pt")
+    assert b.kind == "exported" and b.actuation == TRAINED
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        torch.testing.assert_close(a.module(_obs())[keys.ACTION], b.module(_obs())[keys.ACTION])
+
+
+def test_export_keeps_what_exists_and_refuses_an_export(tmp_path):
+    ckpt = _checkpoint(tmp_path)
+    out = tmp_path / "policy.pt"
+    out.write_bytes(b"an earlier export")
+    with pytest.raises(FileExistsError, match="policy.pt' exists; pass overwrite=True"):
+        export_checkpoint(ckpt, out)
+    assert out.read_bytes() == b"an earlier export"
+    export_checkpoint(ckpt, out, overwrite=True)
+    with pytest.raises(CheckpointError, match="is already an exported policy"):
+        export_checkpoint(out, tmp_path / "again.pt")
+    with pytest.raises(CheckpointError, match="would replace its own checkpoint"):
+        export_checkpoint(ckpt, ckpt, overwrite=True)
+    assert load_policy(ckpt).kind == "checkpoint"
+    with pytest.raises(CheckpointError, match="does not exist"):
+        export_checkpoint(tmp_path / "nope.pt", tmp_path / "x.pt")
+    assert not (tmp_path / "x.pt").exists()
