@@ -17,7 +17,9 @@ from helpers.point_env import PointEnv
 from torchloco import keys
 from torchloco.deploy.export import export_policy
 from torchloco.eval.render import Trace, side_view, top_view, write_strip, write_video
-from torchloco.eval.run import EvalConfig, eval_config, eval_env_config, evaluate, load_policy, with_policy_actuation
+from torchloco.eval.run import (CLIMB_MIN, EvalConfig, _by_kind, climbing_success, eval_config, eval_env_config, evaluate,
+                                load_policy, with_policy_actuation)
+from torchloco.sim.config import TERRAIN_KINDS
 from torchloco.modules import make_models
 from torchloco.trainers.checkpoint import FORMAT, VERSION, CheckpointError, rng_state, save_checkpoint
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -74,6 +76,23 @@ def _obs(n=5):
     return TensorDict({keys.PROPRIO: torch.randn(n, 42, generator=g), keys.EXTRINSICS: torch.randn(n, 23, generator=g),
                        keys.TERRAIN_NOW: torch.randn(n, 2, generator=g), keys.TERRAIN_AHEAD: torch.randn(n, 2, generator=g)},
                       batch_size=[n])
+
+
+def test_standing_at_the_first_riser_is_no_climbing_success():
+    # A blind policy that walks up to the first riser and stands there survives: success says 1.
+    kind = {k: TERRAIN_KINDS.index(k) for k in ("flat", "stairs_up", "stairs_down")}
+    per = {"terrain_kind": torch.tensor([kind["stairs_up"]] * 3 + [kind["stairs_down"], kind["flat"]]),
+           "success": torch.tensor([1.0, 1.0, 0.0, 1.0, 1.0]),
+           "height_change": torch.tensor([0.0, 0.4, 0.3, -0.8, 0.0]),
+           "time_to_fall": torch.ones(5), "distance": torch.ones(5)}
+    assert climbing_success(per).tolist() == [0.0, 1.0, 0.0, 1.0, 1.0]  # down-stairs and flat as before
+    up = _by_kind(per)["stairs_up"]
+    assert up["success_rate"] == pytest.approx(2 / 3)
+    assert up["climbed"] == pytest.approx(2 / 3) and up["climbing_success_rate"] == pytest.approx(1 / 3)
+    assert "climbed" not in _by_kind(per)["stairs_down"]
+    per["height_change"][0] = CLIMB_MIN  # on the first tread of a 5 cm riser
+    assert climbing_success(per)[0] == 1.0
+    assert climbing_success({k: v for k, v in per.items() if k != "height_change"}) is None
 
 
 def test_checkpoint_and_export_give_the_same_actions(tmp_path):

@@ -55,6 +55,11 @@ from torchloco.configutil import cfg_get, to_container
 
 VIEW_AHEAD = 3.0  # [m] shortest stretch of terrain the recording's views show
 METRICS = ("success_rate", "time_to_fall", "distance", "vx_error", "smoothness", "energy", "episode_length", "fall_rate")
+UP_KINDS = ("stairs_up", "incline_up")
+CLIMB_MIN = 0.05
+"""[m] terrain height an up-hill episode must gain to count as climbing (the first tread of a riser of
+5 cm or more). A blind robot that walks to the first riser and stands there survives its episode, and
+``success`` alone scores that as a success."""
 
 
 @dataclass
@@ -328,6 +333,18 @@ def episode_metrics(episodes: TensorDictBase, max_steps: int, dt: float, fractio
     }
 
 
+def climbing_success(per: dict[str, torch.Tensor]) -> torch.Tensor | None:
+    """``success``, but an up-hill episode (``UP_KINDS``) must also have gained ``CLIMB_MIN`` of height
+    ``[E]``; None without ``height_change`` (an env without terrain heights)."""
+    if "height_change" not in per:
+        return None
+    return per["success"] * (~_up_hill(per) | (per["height_change"] >= CLIMB_MIN)).float()
+
+
+def _up_hill(per: dict[str, torch.Tensor]) -> torch.Tensor:
+    return torch.isin(per["terrain_kind"], torch.tensor([TERRAIN_KINDS.index(k) for k in UP_KINDS]))
+
+
 def _summary(per: dict[str, torch.Tensor]) -> dict[str, float]:
     names = {"success_rate": "success", "fall_rate": "fell"}
     return {m: float(per[names.get(m, m)].mean()) for m in METRICS}
@@ -465,6 +482,10 @@ def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
                      "time_to_fall": float(per["time_to_fall"][sel].mean()), "distance": float(per["distance"][sel].mean())}
         if "height_change" in per:
             out[name]["height_change"] = float(per["height_change"][sel].mean())
+            if name in UP_KINDS:
+                climbed = per["height_change"][sel] >= CLIMB_MIN
+                out[name]["climbed"] = float(climbed.float().mean())
+                out[name]["climbing_success_rate"] = float((per["success"][sel] * climbed.float()).mean())
         if "cause" in per:
             out[name]["fall_causes"] = metrics.cause_shares(per["cause"][sel])
     return out
@@ -521,6 +542,8 @@ def run(cfg: Any) -> dict[str, Any]:
         "trained_frames": policy.frames,
         "episodes": int(len(per["success"])),
         **_summary(per),
+        **({"success_rate_climbing": float(climbing_success(per).mean())}
+           if "height_change" in per and bool(_up_hill(per).any()) else {}),
         **({"fall_causes": metrics.cause_shares(per["cause"])} if "cause" in per else {}),
         "by_kind": _by_kind(per),
         "terrain": {"name": ev.terrain_name or _terrain_choice(), "mix": env_cfg.terrain.mix,
