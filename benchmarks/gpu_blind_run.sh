@@ -12,8 +12,11 @@
 # 8192 robots (8 minibatches of 24.6k frames): the step is bound by the host, so twice the robots of
 # 4096 gave ~1.3x the frames/s on an H100 (190-225k); with them the flat phase is 40 M frames (200
 # iterations, as 20 M at 4096). The December 13 2026 night run: `bash benchmarks/gpu_blind_run.sh 14`.
-# Next to try (docs/blind.md#stairs): 16 minutes with 20% flat, "env.terrain.mix={flat:0.2,stairs_up:0.4,stairs_down:0.4}"
-# (the 14-minute policy's flat episodes pitch past 0.2 rad), then the same with ANCHOR=1.
+# The December 14 2026 H100 run (the same command, 14 minutes): its last policy flat 100/100/100%,
+# stairs 10-17 cm 56%; its 145 M-frame checkpoint (13.8 minutes in) flat 100/100/99-100%, stairs
+# 62-69% over three evaluation seeds (docs/blind.md#stairs). Hence POLICIES below.
+# Until then "env.terrain.mix={flat:0.2,...}" trained with 10% flat all the same (the curriculum
+# took its flat share from curriculum.flat_fraction alone); it now keeps the mix's share.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
 # ANCHOR=1: one run; when the flat phase ends, the policy of that moment becomes the imitation
@@ -21,6 +24,11 @@
 # the flat gait (in the December 14 2026 H200 run the policy walked flat ground at 0.35-0.55 m/s in
 # 100% of episodes after 77 M frames, 40 M of them flat; the 152 M-frame policy in 93%/81% at 0.45/0.55).
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
+# POLICIES (default 8): the run keeps that many checkpoints, 40 iterations (~8 M frames) apart, and
+# policies.tar.gz holds each one's exported policy (0.3 MB each), to choose from by evaluation:
+# the last policy need not be the best (choose on one evaluation seed, report others).
+# WARP_CACHE=FILE.tgz: a ~/.cache/warp packed on an earlier machine of the same GPU architecture
+# (tar czf warp_cache.tgz -C ~/.cache warp); unpacked first, so Warp need not compile its kernels again.
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
@@ -33,13 +41,17 @@ out=${OUT:-/tmp/blind_gpu}
 run=${RUN_DIR:-/tmp/blind_gpu_run}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
+if [ -n "${WARP_CACHE:-}" ]; then
+  mkdir -p ~/.cache && tar xzf "$WARP_CACHE" -C ~/.cache || { echo "cannot unpack WARP_CACHE=$WARP_CACHE" >&2; exit 1; }
+fi
 device=${DEVICE:-cuda:0}          # DEVICE=cpu for a smoke test with small sizes in the overrides
 flat=${FLAT_FRAMES:-40000000}     # the flat phase [frames]
 common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="$device" terrain@env.terrain=stairs env.terrain.chamfer=0
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps="$flat"
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
-  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=20 "env.action_scale=[0.45,0.8,0.8]")
+  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=40 train.keep_last="${POLICIES:-8}"
+  "env.action_scale=[0.45,0.8,0.8]")
 if [ "${ANCHOR:-0}" = 1 ]; then
   common+=(algo.imitation.enabled=true algo.imitation.reference=flat_phase "env.imitation_kinds=[flat]")
 fi
@@ -63,6 +75,12 @@ fi
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
 tar czf "$out/run_logs.tar.gz" -C "$run" logs
+mkdir -p "$run/policies"
+for c in "$run"/checkpoints/ckpt_*.pt; do   # the kept checkpoints' policies, to choose from
+  n=$(basename "$c" .pt)
+  python recipes/export.py --checkpoint "$c" --output "$run/policies/policy_${n#ckpt_}.pt" --force > /dev/null
+done
+tar czf "$out/policies.tar.gz" -C "$run" policies
 if [ "${EVAL:-1}" = 0 ]; then   # EVAL=0: evaluate elsewhere (the device time is spent on training)
   echo "done: $out (no evaluations)" >> "$out/train.log"
   exit 0
