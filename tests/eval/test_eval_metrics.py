@@ -74,6 +74,18 @@ def test_distance_tracking_smoothness_energy():
     torch.testing.assert_close(metrics.energy(td, dt=0.01), torch.tensor([2 * 24 * 0.01, 5 * 24 * 0.01]))
 
 
+def test_yaw_rate_error_sees_a_robot_walking_a_circle():
+    td = rollout([(4, True), None])
+    wz = torch.zeros(2, 10, 3)
+    wz[..., 2] = 0.1  # turning left at 0.1 rad/s under a straight-ahead command
+    wz[0, 4:, 2] = 5.0  # after the first episode: ignored
+    td.set(("next", *keys.BASE_ANG_VEL), wz)
+    torch.testing.assert_close(metrics.velocity_tracking_error(td), torch.tensor([0.1, 0.1]))
+    torch.testing.assert_close(metrics.yaw_rate_error(td), torch.tensor([0.1, 0.1]))
+    td[keys.COMMAND][..., 2] = 0.1
+    torch.testing.assert_close(metrics.yaw_rate_error(td), torch.tensor([0.0, 0.0]))
+
+
 def test_height_change_counts_only_the_first_episode():
     td = rollout([(4, True), None])
     h = torch.arange(10, dtype=torch.float32).mul(0.05).expand(2, 10).unsqueeze(-1).clone()  # 5 cm a step up

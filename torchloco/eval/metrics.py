@@ -139,6 +139,15 @@ def velocity_tracking_error(td: TensorDictBase, component: int = 0) -> torch.Ten
     return _masked_mean((v - cmd).abs(), episode_mask(td))
 
 
+def yaw_rate_error(td: TensorDictBase) -> torch.Tensor:
+    """Mean ``|wz - wz_cmd|`` over each first episode [rad/s] ``[B]`` (body-frame yaw rate after each
+    step, ``("next", BASE_ANG_VEL)``, against the command's yaw rate). ``vx_error`` alone cannot tell
+    a robot walking straight from one walking a circle at the commanded speed."""
+    wz = td.get((keys.NEXT, keys.BASE_ANG_VEL))[..., 2]
+    cmd = td.get(keys.COMMAND)[..., 2]
+    return _masked_mean((wz - cmd).abs(), episode_mask(td))
+
+
 def smoothness(td: TensorDictBase, joint_reduction: str = "sum") -> torch.Tensor:
     """Mean change of torque between consecutive steps [N m] ``[B]``: ``mean_t red_j |tau_t,j - tau_{t-1},j|``.
 

@@ -308,7 +308,7 @@ def _slim(td: TensorDictBase) -> TensorDict:
     out.set(keys.COMMAND, td.get(keys.COMMAND))
     for k in (keys.DONE, keys.TERMINATED, keys.ODOMETRY, keys.BASE_LIN_VEL, keys.JOINT_TORQUE, keys.PROPRIO):
         out.set((keys.NEXT, *((k,) if isinstance(k, str) else k)), nxt.get(k))
-    for key in (keys.TERRAIN_HEIGHT, keys.TERMINATION_CAUSE):  # optional: not every env has them
+    for key in (keys.TERRAIN_HEIGHT, keys.TERMINATION_CAUSE, keys.BASE_ANG_VEL):  # optional: not every env has them
         value = nxt.get(key, None)
         if value is not None:
             out.set((keys.NEXT, *key), value)
@@ -326,6 +326,8 @@ def episode_metrics(episodes: TensorDictBase, max_steps: int, dt: float, fractio
         "energy": metrics.energy(episodes, dt).float(),
         "episode_length": metrics.episode_length(episodes).float(),
         "fell": metrics.fell(episodes).float(),
+        **({"yaw_rate_error": metrics.yaw_rate_error(episodes).float()}
+           if episodes.get((keys.NEXT, *keys.BASE_ANG_VEL), None) is not None else {}),
         **({"height_change": metrics.height_change(episodes).float()}
            if episodes.get((keys.NEXT, *keys.TERRAIN_HEIGHT), None) is not None else {}),
         **({"cause": metrics.termination_cause(episodes)}
@@ -347,7 +349,10 @@ def _up_hill(per: dict[str, torch.Tensor]) -> torch.Tensor:
 
 def _summary(per: dict[str, torch.Tensor]) -> dict[str, float]:
     names = {"success_rate": "success", "fall_rate": "fell"}
-    return {m: float(per[names.get(m, m)].mean()) for m in METRICS}
+    out = {m: float(per[names.get(m, m)].mean()) for m in METRICS}
+    if "yaw_rate_error" in per:
+        out["yaw_rate_error"] = float(per["yaw_rate_error"].mean())
+    return out
 
 
 @torch.no_grad()
@@ -494,8 +499,8 @@ def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
 def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    numeric = ["time_to_fall", "distance", "vx_error", "smoothness", "energy"] + (
-        ["height_change"] if "height_change" in per else [])
+    numeric = ["time_to_fall", "distance", "vx_error", "smoothness", "energy"] + [
+        k for k in ("yaw_rate_error", "height_change") if k in per]
     cols = ["episode", "env", "terrain_kind", "success", "fell", "episode_length", *numeric] + (
         ["fall_cause"] if "cause" in per else [])
     with open(p, "w", newline="") as f:
