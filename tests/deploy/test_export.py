@@ -5,6 +5,7 @@ import json
 
 import pytest
 import torch
+from helpers.checkpoints import save_small_checkpoint
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -12,7 +13,7 @@ from torchloco import keys
 from torchloco.deploy.export import export_checkpoint
 from torchloco.eval.run import load_policy
 from torchloco.modules import make_models
-from torchloco.trainers.checkpoint import FORMAT, VERSION, CheckpointError, rng_state, save_checkpoint
+from torchloco.trainers.checkpoint import CheckpointError
 
 SMALL = {"mu_hidden": [16], "actor_hidden": [32], "critic_hidden": [32]}
 TRAINED = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay": 2}
@@ -20,12 +21,8 @@ TRAINED = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay":
 
 def _checkpoint(tmp_path):
     torch.manual_seed(0)
-    models = make_models(SMALL)
-    state = {"format": FORMAT, "version": VERSION, "stage": "blind", "model": SMALL, "actuation": TRAINED,
-             "policy": models.policy.state_dict(), "value": models.value.state_dict(),
-             "encoders": models.encoders_state_dict(), "optimizer": {}, "lr_schedule": {}, "curriculum": {},
-             "frames": 4096, "iteration": 2, "rng": rng_state()}
-    return save_checkpoint(tmp_path / "ckpt_000000004096.pt", state)
+    return save_small_checkpoint(tmp_path / "ckpt_000000004096.pt", make_models(SMALL), SMALL, frames=4096,
+                                 iteration=2, actuation=TRAINED)
 
 
 def _obs(n=4):

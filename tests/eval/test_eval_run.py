@@ -13,6 +13,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
+from helpers.checkpoints import save_small_checkpoint
 from helpers.point_env import PointEnv
 from torchloco import keys
 from torchloco.deploy.export import export_policy
@@ -21,7 +22,7 @@ from torchloco.eval.run import (CLIMB_MIN, EvalConfig, _by_kind, climbing_succes
                                 load_policy, with_policy_actuation)
 from torchloco.sim.config import TERRAIN_KINDS
 from torchloco.modules import make_models
-from torchloco.trainers.checkpoint import FORMAT, VERSION, CheckpointError, rng_state, save_checkpoint
+from torchloco.trainers.checkpoint import CheckpointError
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 SMALL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "critic_hidden": [32]}
@@ -64,11 +65,7 @@ def test_evaluate_rejects_an_env_that_never_ends():
 
 
 def _checkpoint(tmp_path, models):
-    state = {"format": FORMAT, "version": VERSION, "stage": "blind", "model": SMALL,
-             "policy": models.policy.state_dict(), "value": models.value.state_dict(),
-             "encoders": models.encoders_state_dict(), "optimizer": {}, "lr_schedule": {}, "curriculum": {},
-             "frames": 123, "iteration": 1, "rng": rng_state()}
-    return save_checkpoint(tmp_path / "ckpt.pt", state)
+    return save_small_checkpoint(tmp_path / "ckpt.pt", models, SMALL)
 
 
 def _obs(n=5):
