@@ -22,7 +22,8 @@ TRAINED = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay":
 def _checkpoint(tmp_path):
     torch.manual_seed(0)
     return save_small_checkpoint(tmp_path / "ckpt_000000004096.pt", make_models(SMALL), SMALL, frames=4096,
-                                 iteration=2, actuation=TRAINED)
+                                 iteration=2, actuation=TRAINED,
+                                 commands={"stairs_wz": [-0.4, 0.4]})
 
 
 def _obs(n=4):
@@ -37,9 +38,10 @@ def test_exported_checkpoint_acts_as_the_checkpoint(tmp_path):
     written = json.loads((tmp_path / "out" / "policy.json").read_text())
     assert written == layout
     assert layout["actuation"] == TRAINED and layout["obs_dim"] == 67
+    assert layout["commands"] == {"stairs_wz": [-0.4, 0.4]}  # the command rule, for evaluations to compare
     assert layout["source"] == {"checkpoint": str(ckpt), "stage": "blind", "frames": 4096}
     a, b = load_policy(ckpt), load_policy(tmp_path / "out" / "policy.pt")
-    assert b.kind == "exported" and b.actuation == TRAINED
+    assert b.kind == "exported" and b.actuation == TRAINED and b.commands == {"stairs_wz": [-0.4, 0.4]}
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         torch.testing.assert_close(a.module(_obs())[keys.ACTION], b.module(_obs())[keys.ACTION])
 

@@ -18,8 +18,8 @@ from helpers.point_env import PointEnv
 from torchloco import keys
 from torchloco.deploy.export import export_policy
 from torchloco.eval.render import Trace, side_view, top_view, write_strip, write_video
-from torchloco.eval.run import (CLIMB_MIN, EvalConfig, _by_kind, climbing_success, eval_config, eval_env_config, evaluate,
-                                load_policy, with_policy_actuation)
+from torchloco.eval.run import (CLIMB_MIN, EvalConfig, LoadedPolicy, _by_kind, climbing_success, command_differences,
+                                eval_config, eval_env_config, evaluate, load_policy, with_policy_actuation)
 from torchloco.sim.config import TERRAIN_KINDS
 from torchloco.modules import make_models
 from torchloco.trainers.checkpoint import CheckpointError
@@ -90,6 +90,18 @@ def test_standing_at_the_first_riser_is_no_climbing_success():
     per["height_change"][0] = CLIMB_MIN  # on the first tread of a 5 cm riser
     assert climbing_success(per)[0] == 1.0
     assert climbing_success({k: v for k, v in per.items() if k != "height_change"}) is None
+
+
+def test_command_differences_name_what_the_policy_was_trained_under():
+    from torchloco.envs.config import EnvConfig, commands_of
+
+    trained = commands_of({"commands": {"stairs_wz": [-0.4, 0.4]}})
+    policy = LoadedPolicy(torch.nn.Identity(), [], "checkpoint", "blind", 1, None, trained)
+    assert command_differences(policy, EnvConfig(commands={"stairs_wz": (-0.4, 0.4)})) == {}
+    assert command_differences(policy, EnvConfig()) == {"stairs_wz": ([-0.4, 0.4], [-0.2, 0.2])}
+    assert command_differences(policy, EnvConfig(), fixed_command=True) == {}  # --command replaces it on purpose
+    old = LoadedPolicy(torch.nn.Identity(), [], "checkpoint", "blind", 1, None, None)  # records none
+    assert command_differences(old, EnvConfig()) == {}
 
 
 def test_checkpoint_and_export_give_the_same_actions(tmp_path):

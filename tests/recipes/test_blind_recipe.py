@@ -50,15 +50,20 @@ def test_blind_recipe_trains_checkpoints_and_exports(blind_run):
     assert export == out / "export" / "policy.pt" and export.is_file() and export.with_suffix(".json").is_file()
     assert (out / "logs" / "csv").is_dir()
     trained = {"action_scale": 0.4, "action_clip": 1.0, "action_delay": 2}  # the run's env.action_scale=0.4
-    assert json.loads(export.with_suffix(".json").read_text())["actuation"] == trained
+    layout = json.loads(export.with_suffix(".json").read_text())
+    assert layout["actuation"] == trained
+    assert layout["commands"]["stairs_wz"] == [-0.2, 0.2]  # the command rule it was trained under
 
 
 def test_eval_stage_on_the_checkpoint(blind_run):
     out, proc = blind_run
     ckpt = last_json(proc.stdout)["checkpoint"]
     res = run(["recipes/train.py", "+stage=eval", "device=cpu", f"eval.checkpoint={ckpt}", "eval.episodes=2",
-               "env.episode_length=50", f"hydra.run.dir={out / 'eval'}"])
+               "env.episode_length=50", "+env.commands.stairs_wz=[-0.4,0.4]", f"hydra.run.dir={out / 'eval'}"])
     s = last_json(res.stdout)
+    # another command rule than in training: evaluated as asked, with a note and a record of it
+    assert "env.commands.stairs_wz=[-0.2, 0.2] (here: [-0.4, 0.4])" in res.stderr
+    assert s["settings"]["trained_commands_differ"] == {"stairs_wz": [[-0.2, 0.2], [-0.4, 0.4]]}
     assert s["stage"] == "eval" and s["policy"] == "checkpoint" and s["trained_stage"] == "blind"
     assert s["episodes"] == 2 and s["settings"]["episode_length"] == 50 and s["settings"]["curriculum"] is False
     assert s["terrain"]["name"] == "flat" and s["by_kind"]["flat"]["episodes"] == 2

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
 from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig, from_mapping
@@ -290,3 +290,10 @@ def actuation_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, An
         return env_node.actuation()
     node, defaults = to_container(env_node) or {}, EnvConfig()
     return canonical_actuation({k: node.get(k, getattr(defaults, k)) for k in ACTUATION_KEYS})
+
+
+def commands_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, Any]:
+    """The velocity-command rule (``CommandConfig``) of an env config node as a plain dict, ranges as
+    lists: what a checkpoint records so that an evaluation can tell when it asks for another task."""
+    cfg = EnvConfig.from_mapping(env_node if env_node is not None else {})
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg.commands).items()}

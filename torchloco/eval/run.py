@@ -197,6 +197,8 @@ class LoadedPolicy:
     """Training frames (checkpoints only)."""
     actuation: dict[str, Any] | None = None
     """``action_scale``, ``action_clip``, ``action_delay`` it was trained under (None: not recorded)."""
+    commands: dict[str, Any] | None = None
+    """The command rule (``CommandConfig`` fields) it was trained under (None: not recorded)."""
 
 
 def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None) -> LoadedPolicy:
@@ -224,7 +226,8 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
                 module = torch.jit.load(str(p), map_location=device).eval()
         except Exception as err:  # torch raises several types for corrupt archives
             raise CheckpointError(f"exported policy {str(p)!r} is corrupted ({type(err).__name__}: {err})") from err
-        return LoadedPolicy(ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"))
+        return LoadedPolicy(ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"),
+                            layout.get("commands"))
 
     state = load_checkpoint(p, map_location=device)
     from torchloco.deploy.export import FlatPolicy
@@ -238,7 +241,8 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
         raise CheckpointError(f"the networks in {str(p)!r} do not match its model config: {err}") from err
     policy = models.policy.to(device).eval()
     ins = [(_key(s.key), s.stop - s.start) for s in FlatPolicy(policy).layout]
-    return LoadedPolicy(policy, ins, "checkpoint", str(state["stage"]), int(state["frames"]), state.get("actuation"))
+    return LoadedPolicy(policy, ins, "checkpoint", str(state["stage"]), int(state["frames"]), state.get("actuation"),
+                        state.get("commands"))
 
 
 def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
@@ -258,6 +262,27 @@ def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
               file=sys.stderr)
         node.update(changed)
     return node
+
+
+FIXED_BY_COMMAND = ("slow_prob", "vx", "wz", "stairs_vx", "stairs_wz")
+"""Command fields that ``eval.command`` (``--command VX WZ``) replaces on purpose."""
+
+
+def command_differences(policy: LoadedPolicy, env_cfg: Any, fixed_command: bool = False) -> dict[str, tuple[Any, Any]]:
+    """``{field: (trained, evaluated)}`` where the evaluation's command rule differs from the policy's
+    (empty when the policy records none). With ``fixed_command`` the fields it replaces are left out."""
+    from torchloco.envs.config import commands_of
+
+    if policy.commands is None:
+        return {}
+    now = commands_of(env_cfg)
+
+    def norm(v: Any) -> Any:
+        return [round(float(x), 9) for x in v] if isinstance(v, (list, tuple)) else v
+
+    skip = FIXED_BY_COMMAND if fixed_command else ()
+    return {k: (v, now[k]) for k, v in policy.commands.items()
+            if k in now and k not in skip and norm(v) != norm(now[k])}
 
 
 def check_inputs(env: Any, inputs: list[tuple[Any, int]]) -> None:
@@ -517,6 +542,7 @@ def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
 def run(cfg: Any) -> dict[str, Any]:
     """Evaluate ``cfg.eval.checkpoint`` on ``cfg.env`` and return the summary (the recipe prints it as JSON)."""
     from torchloco.envs import make_env
+    from torchloco.envs.config import commands_of
     from torchloco.envs.make import resolve_device
 
     t0 = time.time()
@@ -530,6 +556,11 @@ def run(cfg: Any) -> dict[str, Any]:
     env_node = with_policy_actuation(to_container(cfg_get(cfg, "env")), policy)
     num_envs = min(ev.episodes, ev.num_envs or 128)
     env_cfg = eval_env_config(env_node, ev, num_envs)
+    diff = command_differences(policy, env_cfg, fixed_command=ev.command is not None)
+    if diff:  # e.g. trained with another heading-hold limit on stairs: a different task, not an error
+        print("evaluate: note: the policy was trained with other commands: "
+              + ", ".join(f"env.commands.{k}={tr} (here: {now})" for k, (tr, now) in diff.items())
+              + "; pass +env.commands.FIELD=VALUE to evaluate it as trained", file=sys.stderr)
     env = make_env(env_cfg, device=device, num_workers=ev.num_workers, seed=seed)
     try:
         check_inputs(env, policy.inputs)
@@ -556,7 +587,8 @@ def run(cfg: Any) -> dict[str, Any]:
         "settings": {"num_envs": num_envs, "episode_length": env_cfg.episode_length, "success_fraction": ev.success_fraction,
                      "deterministic": ev.deterministic, "command": ev.command, "curriculum": False,
                      "randomization": env_cfg.randomization.enabled, "seed": seed, "device": str(device),
-                     "control_dt": dt, "actuation": env_cfg.actuation()},
+                     "control_dt": dt, "actuation": env_cfg.actuation(), "commands": commands_of(env_cfg),
+                     **({"trained_commands_differ": {k: list(v) for k, v in diff.items()}} if diff else {})},
         "steps": steps,
         "steps_per_s": steps * num_envs / max(sim_s, 1e-9),
     }

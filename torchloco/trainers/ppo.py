@@ -57,7 +57,7 @@ from torchloco.trainers.checkpoint import (
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
 from torchloco.configutil import cfg_get, to_container
-from torchloco.envs.config import actuation_of, joint_action_scale
+from torchloco.envs.config import actuation_of, commands_of, joint_action_scale
 
 STAGES = ("blind", "lookahead")
 
@@ -269,6 +269,7 @@ class PPOTrainer:
 
         # environment (seed offset by the iteration so a resumed run does not replay the same episodes)
         self.actuation = actuation_of(cfg_get(cfg, "env"))
+        self.commands = commands_of(cfg_get(cfg, "env"))  # recorded so that an evaluation can compare its own
         # exploration noise in radians, whatever the action scale (ModelConfig.std_reference_scale)
         joint_scale = joint_action_scale(self.actuation["action_scale"], model_config(self.model_cfg).action_dim)
         self.model_cfg = resolve_action_std(self.model_cfg, joint_scale)
@@ -375,6 +376,7 @@ class PPOTrainer:
             "stage": self.stage,
             "model": self.model_cfg,
             "actuation": self.actuation,
+            "commands": self.commands,
             "policy": self.models.policy.state_dict(),
             "value": self.models.value.state_dict(),
             "encoders": self.models.encoders_state_dict(),
@@ -492,7 +494,7 @@ class PPOTrainer:
             from torchloco.deploy.export import export_policy
 
             export_path = self.run_dir / "export" / "policy.pt"
-            export_policy(self.models.policy, export_path, actuation=self.actuation)
+            export_policy(self.models.policy, export_path, actuation=self.actuation, commands=self.commands)
         minutes = (time.time() - t0) / 60.0
         return {
             "stage": self.stage,
