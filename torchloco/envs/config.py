@@ -295,5 +295,9 @@ def actuation_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, An
 def commands_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, Any]:
     """The velocity-command rule (``CommandConfig``) of an env config node as a plain dict, ranges as
     lists: what a checkpoint records so that an evaluation can tell when it asks for another task."""
-    cfg = EnvConfig.from_mapping(env_node if env_node is not None else {})
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg.commands).items()}
+    if isinstance(env_node, EnvConfig):
+        commands = env_node.commands
+    else:  # only the commands node: the trainer also runs envs of other kinds, with other fields
+        node = to_container(env_node) or {}
+        commands = EnvConfig(commands=node.get("commands") or CommandConfig()).commands
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(commands).items()}
