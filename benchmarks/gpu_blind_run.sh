@@ -78,11 +78,8 @@ fi
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
 tar czf "$out/run_logs.tar.gz" -C "$run" logs
-mkdir -p "$run/policies"
-for c in "$run"/checkpoints/ckpt_*.pt; do   # the kept checkpoints' policies, to choose from
-  n=$(basename "$c" .pt)
-  python recipes/export.py --checkpoint "$c" --output "$run/policies/policy_${n#ckpt_}.pt" --force > /dev/null
-done
+# the kept checkpoints' policies, to choose from (one process: Python's start-up costs device time)
+python recipes/export.py --checkpoint "$run"/checkpoints/ckpt_*.pt --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies
 if [ "${EVAL:-1}" = 0 ]; then   # EVAL=0: evaluate elsewhere (the device time is spent on training)
   echo "done: $out (no evaluations)" >> "$out/train.log"
