@@ -84,3 +84,27 @@ def test_the_kl_from_the_loss_forward_equals_a_separate_forward():
     assert float(kl) > 0
     torch.testing.assert_close(kl, policy_kl(u.policy, mb))
     assert not u.std_heads[0]._forward_hooks  # the hook is gone afterwards
+
+
+def test_start_imitation_adds_the_term_and_keeps_the_optimiser():
+    # The flat-phase anchor switches the imitation term on mid-run; the trainer used to patch the
+    # update's loss and reference by hand and left its algo without the imitation settings.
+    import dataclasses
+
+    from torchloco.modules import freeze
+    from torchloco.objectives import PPOImitationLoss
+
+    m, batch, u = setup()
+    optimizer = u.optimizer
+    with pytest.raises(ValueError, match="imitation.enabled is false"):
+        u.start_imitation(m.policy, u.algo)
+    algo = dataclasses.replace(u.algo, imitation=dataclasses.replace(u.algo.imitation, enabled=True))
+    reference = freeze(make_models(SMALL).policy)
+    u.start_imitation(reference, algo)
+    assert isinstance(u.loss, PPOImitationLoss) and u.reference is reference and u.algo.imitation.enabled
+    assert u.optimizer is optimizer
+    assert algo.imitation.reference_key in u.batch_keys()
+    before = [p.detach().clone() for p in m.policy.parameters()]
+    stats = u(batch.clone())
+    assert "train/loss_imitation" in stats
+    assert any(not torch.equal(a, b) for a, b in zip(before, m.policy.parameters()))

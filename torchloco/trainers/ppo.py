@@ -41,7 +41,7 @@ from torchrl.collectors import Collector
 from torchloco import keys
 from torchloco.modules import Models, freeze, make_models, model_config
 from torchloco.modules.factory import resolve_action_std
-from torchloco.objectives.ppo import PPOConfig, make_ppo_loss, ppo_config
+from torchloco.objectives.ppo import PPOConfig, ppo_config
 from torchloco.trainers.checkpoint import (
     FORMAT,
     VERSION,
@@ -354,8 +354,7 @@ class PPOTrainer:
         """Make a frozen copy of the policy (``policy_state``) the imitation reference from now on."""
         self.reference = self._make_reference({"model": self.model_cfg, "stage": self.stage, "policy": policy_state})
         self._flat_anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
-        self._update.loss = make_ppo_loss(self.models.policy, self.models.value, self.algo).to(self.device)
-        self._update.reference = self.reference
+        self._update.start_imitation(self.reference, self.algo)
         self.log_fn(f"[{self.stage}] imitation: the policy at {frames:,} frames (flat phase: the first {self._flat_anchor_at:,}) "
                     f"is the reference from now on, on the terrain kinds of env.imitation_kinds")
 

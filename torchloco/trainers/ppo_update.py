@@ -77,6 +77,15 @@ class PPOUpdate:
         return cls(algo, policy, value, make_gae(value, algo), loss, optimizer, params,
                    make_lr_schedule(optimizer, algo), reference, heads)
 
+    def start_imitation(self, reference: torch.nn.Module, algo: PPOConfig) -> None:
+        """From now on add ``algo``'s imitation term towards ``reference`` (e.g. when a curriculum's
+        flat phase ends): the loss is rebuilt, the optimiser (over the same parameters) is kept."""
+        if not algo.imitation.enabled:
+            raise ValueError("start_imitation: algo.imitation.enabled is false; expected the imitation settings to apply")
+        device = next(self.policy.parameters()).device
+        self.algo, self.reference = algo, reference
+        self.loss = make_ppo_loss(self.policy, self.value, algo).to(device)
+
     def batch_keys(self) -> list:
         """The keys a minibatch needs: network inputs, PPO targets, imitation keys."""
         wanted = [*self.policy.in_keys, *self.value.in_keys, *_BATCH_KEYS]
