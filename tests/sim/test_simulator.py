@@ -200,3 +200,15 @@ def test_cuda_device_without_cuda_is_refused(monkeypatch):
 
     with pytest.raises(ValueError, match="CUDA is not available"):
         Simulator(SimConfig(num_worlds=1, device="cuda:0"))
+
+
+def test_a_down_stairs_world_keeps_the_configured_solver_capacity():
+    """Bug: every robot was built at (0, 0, start_height), inside a down-stairs flight, and MuJoCo Warp
+    sized its buffers for that start (njmax 64 -> 2896, nconmax 24 -> 740 per world: 3-4x slower)."""
+    from torchloco.sim.simulator import Simulator
+
+    sim = Simulator(SimConfig(num_worlds=2, terrain=TerrainConfig(mix={"stairs_down": 1.0})))
+    assert sim.solver.mjw_data.njmax == sim.cfg.njmax
+    ground = sim.height(sim.all_worlds, torch.zeros(2, 2))
+    assert torch.all(ground > 0.2)  # the origin is on the top step
+    assert torch.allclose(sim.base_pos[:, 2], ground + sim.spec.start_height)

@@ -103,6 +103,7 @@ class Simulator:
         self.num_joints = len(idx.q_idx)
         self.heights = HeightMap(cfg.terrain, self.hfield, self.device)
         self.heights.set_layout(layout, origin)
+        self._start_above_terrain()
 
         self.solver = newton.solvers.SolverMuJoCo(
             self.model, njmax=cfg.njmax, nconmax=cfg.nconmax, iterations=cfg.solver_iterations)
@@ -184,6 +185,17 @@ class Simulator:
         rough = params.kind == KIND_INDEX["rough"]
         z = torch.where(rough, torch.zeros(len(params)), torch.full((len(params),), PARK_Z))
         return torch.cat([params.rough_offset, z[:, None]], dim=-1)
+
+    def _start_above_terrain(self) -> None:
+        """Lift each world's robot in the model's initial state to its start pose over its own terrain.
+        The builder puts every robot at ``(0, 0, start_height)``, inside the flight of a down-stairs world
+        (its top step is at the origin): the solver then sizes ``njmax``/``nconmax`` for the hundreds of
+        contacts of that start (measured: 64 -> 2896 rows, 24 -> 740 contacts per world; 3-4x slower)."""
+        n = self.num_worlds
+        ids = torch.arange(n, device=self.device)
+        z = self.height(ids, torch.zeros(n, 2, device=self.device)) + self.spec.start_height
+        q0 = wp.to_torch(self.model.joint_q).view(n, self.idx.coords_per_world)
+        q0[:, 2] = z.to(q0.dtype)
 
     def _setup_contact_sensors(self) -> None:
         n, idx = self.num_worlds, self.idx
