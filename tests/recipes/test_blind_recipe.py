@@ -44,6 +44,7 @@ def test_blind_recipe_trains_checkpoints_and_exports(blind_run):
     summary = last_json(proc.stdout)
     assert summary["stage"] == "blind" and summary["frames"] == 128 and summary["iterations"] == 2
     assert summary["stopped_by"] == "max_frames"
+    assert summary["physics_overflow"] == 0.0  # no contact dropped for want of solver capacity
     assert "[blind] it 1 |" in proc.stdout + proc.stderr  # the progress line
     ckpt, export = Path(summary["checkpoint"]), Path(summary["export"])
     assert ckpt.is_file() and ckpt.parent == out / "checkpoints"
@@ -72,6 +73,7 @@ def test_eval_stage_on_the_checkpoint(blind_run):
     for k in ("distance", "vx_error", "smoothness", "energy"):
         assert isinstance(s[k], float) and abs(s[k]) < 1e6
     assert 1 <= s["episode_length"] <= 50 and s["steps"] <= 50
+    assert 0.0 <= s["physics_overflow"] <= 1.0
 
 
 def test_evaluate_recipe_on_the_export_with_pictures(blind_run):

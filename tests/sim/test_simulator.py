@@ -202,6 +202,30 @@ def test_cuda_device_without_cuda_is_refused(monkeypatch):
         Simulator(SimConfig(num_worlds=1, device="cuda:0"))
 
 
+def test_dropped_constraints_are_counted_not_printed(flat_sim, capfd):
+    """Too few constraint rows (njmax) drop contacts: the simulator counts the substeps where that
+    happened per world, instead of MuJoCo Warp printing a line per world and substep."""
+    from torchloco.sim.simulator import Simulator, overflow_names
+
+    tight = Simulator(SimConfig(num_worlds=2, terrain=TerrainConfig(mix={"flat": 1.0}), njmax=8, nconmax=4))
+    tight.reset(tight.all_worlds)  # Newton raises njmax to what the start needs (16 rows: four feet)
+    lying = torch.tensor([[0.0, 2.6, -2.6] * 4]).repeat(2, 1)  # legs folded: trunk and thighs touch down too
+    for _ in range(100):
+        tight.step(lying)
+    assert tight.overflow_share() > 0.1
+    bits = int(tight.overflow_bits[0]) | int(tight.overflow_bits[1])
+    assert "nefc" in overflow_names(bits)
+    assert tight.substeps_counted == 100 * tight.cfg.substeps
+    tight.clear_overflow()
+    assert tight.overflow_share() == 0.0 and not tight.overflow_substeps.any()
+
+    flat_sim.reset(flat_sim.all_worlds)
+    flat_sim.clear_overflow()
+    _run(flat_sim, 50)
+    assert flat_sim.overflow_share() == 0.0  # the default capacity holds a standing robot
+    assert "overflow" not in capfd.readouterr().out
+
+
 def test_a_down_stairs_world_keeps_the_configured_solver_capacity():
     """Bug: every robot was built at (0, 0, start_height), inside a down-stairs flight, and MuJoCo Warp
     sized its buffers for that start (njmax 64 -> 2896, nconmax 24 -> 740 per world: 3-4x slower)."""

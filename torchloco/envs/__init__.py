@@ -1,7 +1,7 @@
 """TorchRL environments: :class:`LocomotionEnv` and :func:`make_env`."""
 
 from torchloco.envs.config import CommandConfig, CurriculumConfig, EnvConfig, TerminationConfig
-from torchloco.envs.make import curriculum_state, curriculum_update, load_curriculum_state, make_env
+from torchloco.envs.make import curriculum_state, curriculum_update, load_curriculum_state, make_env, physics_overflow
 
 
 def __getattr__(name):
@@ -13,4 +13,4 @@ def __getattr__(name):
 
 
 __all__ = ["CommandConfig", "CurriculumConfig", "EnvConfig", "LocomotionEnv", "TerminationConfig",
-           "curriculum_state", "curriculum_update", "load_curriculum_state", "make_env"]
+           "curriculum_state", "curriculum_update", "load_curriculum_state", "make_env", "physics_overflow"]

@@ -221,6 +221,14 @@ class LocomotionEnv(EnvBase):
             state["world_kinds"] = [None if stale else k for k, stale in zip(self.terrain_kinds(), self._terrain_stale.tolist())]
         return state
 
+    def take_physics_overflow(self) -> float:
+        """Share of robot-substeps since the last call in which the solver dropped contacts or
+        constraint rows (``env.njmax`` / ``env.nconmax`` too small for what the robots touch); restarts
+        the count. One host sync."""
+        share = self.sim.overflow_share()
+        self.sim.clear_overflow()
+        return share
+
     def load_curriculum_state(self, state: dict) -> None:
         """Restore the curriculum; per-world levels saved from several workers are sliced by this worker's rank."""
         n = self.cfg.num_envs

@@ -133,5 +133,13 @@ def curriculum_state(env: EnvBase) -> dict:
     return state
 
 
+def physics_overflow(env: EnvBase) -> float:
+    """Share of robot-substeps since the last call in which the solver dropped contacts or constraint
+    rows, over all workers (equal sizes); restarts the count. Above zero: raise ``env.njmax`` /
+    ``env.nconmax``."""
+    shares = _call(env, "take_physics_overflow")
+    return float(sum(shares) / len(shares))
+
+
 def load_curriculum_state(env: EnvBase, state: dict) -> None:
     _call(env, "load_curriculum_state", state)

@@ -541,7 +541,7 @@ def _write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
 
 def run(cfg: Any) -> dict[str, Any]:
     """Evaluate ``cfg.eval.checkpoint`` on ``cfg.env`` and return the summary (the recipe prints it as JSON)."""
-    from torchloco.envs import make_env
+    from torchloco.envs import make_env, physics_overflow
     from torchloco.envs.config import commands_of
     from torchloco.envs.make import resolve_device
 
@@ -568,6 +568,7 @@ def run(cfg: Any) -> dict[str, Any]:
         t_sim = time.time()
         per, steps = evaluate(env, policy.module, ev.episodes, env_cfg.episode_length, dt, ev.success_fraction, ev.deterministic)
         sim_s = time.time() - t_sim
+        overflow = physics_overflow(env)
     finally:
         env.close()
     summary: dict[str, Any] = {
@@ -591,6 +592,7 @@ def run(cfg: Any) -> dict[str, Any]:
                      **({"trained_commands_differ": {k: list(v) for k, v in diff.items()}} if diff else {})},
         "steps": steps,
         "steps_per_s": steps * num_envs / max(sim_s, 1e-9),
+        "physics_overflow": overflow,
     }
     if ev.episodes_csv:
         _write_csv(ev.episodes_csv, per)

@@ -55,6 +55,30 @@ def _pd_kernel(
     torque[w, j] = tau
 
 
+# Bits of the solver's per-world overflow mask that mean something was dropped (contacts or constraint
+# rows): MuJoCo Warp's NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD, NVMAX, EPA_HORIZON and
+# Newton's CONTACT_PIPELINE, SOLVER_NCONMAX. The iteration-limit bits (ITERATIONS, LS_ITERATIONS) drop nothing.
+CAPACITY_OVERFLOW_BITS = (1 << 0) | (1 << 1) | (1 << 2) | (1 << 3) | (1 << 4) | (1 << 5) | (1 << 7) | (1 << 8) \
+    | (1 << 16) | (1 << 17)
+OVERFLOW_BIT_NAMES = {0: "nefc", 1: "njmax_nnz", 2: "broadphase", 3: "narrowphase", 4: "ccd", 5: "hfield",
+                      7: "nvmax", 8: "epa_horizon", 16: "contact_pipeline", 17: "nconmax"}
+
+
+@wp.kernel
+def _count_overflow_kernel(flags: wp.array(dtype=wp.int32), mask: int, bits: wp.array(dtype=wp.int32),
+                           substeps: wp.array(dtype=wp.int32)):
+    w = wp.tid()
+    f = flags[w] & mask
+    if f != 0:
+        bits[w] = bits[w] | f
+        substeps[w] = substeps[w] + 1
+
+
+def overflow_names(bits: int) -> list[str]:
+    """The capacities named by an overflow bitmask (:data:`OVERFLOW_BIT_NAMES`)."""
+    return [name for b, name in OVERFLOW_BIT_NAMES.items() if bits & (1 << b)]
+
+
 def _as_ids(ids, n: int) -> torch.Tensor:
     """World ids from an index tensor/list or a boolean mask, validated."""
     t = torch.as_tensor(ids)
@@ -155,6 +179,7 @@ class Simulator:
         self.contact_link_names: tuple[str, ...] = ()  # the non-foot links the body-contact sensor watches
         if cfg.contact_sensors:
             self._setup_contact_sensors()
+        self._setup_overflow_count()
 
         self._world_mask = wp.zeros(n + 1, dtype=wp.bool, device=self.wp_device)
         self._articulation_mask = wp.zeros(n, dtype=wp.bool, device=self.wp_device)
@@ -197,6 +222,39 @@ class Simulator:
         q0 = wp.to_torch(self.model.joint_q).view(n, self.idx.coords_per_world)
         q0[:, 2] = z.to(q0.dtype)
 
+    def _setup_overflow_count(self) -> None:
+        """Count, per world, the physics substeps in which the solver dropped contacts or constraint rows
+        (``njmax``/``nconmax`` too small), instead of MuJoCo Warp printing a line per world and substep."""
+        kind = newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW
+        if self._observables is None:  # no contact sensors: the last substep needs no contact export either
+            self._observables = self.solver.observables(kinds={kind})
+        self._overflow_only = self.solver.observables(kinds={kind})  # the other substeps: no contact export
+        n = self.num_worlds
+        self._overflow_bits = wp.zeros(n, dtype=wp.int32, device=self.wp_device)
+        self._overflow_substeps = wp.zeros(n, dtype=wp.int32, device=self.wp_device)
+        self.overflow_bits = wp.to_torch(self._overflow_bits)
+        """Per world, the OR of the capacity-overflow bits since :meth:`clear_overflow` (``overflow_names``)."""
+        self.overflow_substeps = wp.to_torch(self._overflow_substeps)
+        """Per world, the physics substeps since :meth:`clear_overflow` in which something was dropped."""
+        self.substeps_counted = 0
+        """Physics substeps since :meth:`clear_overflow` (the same for every world)."""
+        opt = getattr(getattr(self.solver, "mjw_model", None), "opt", None)
+        if opt is not None and hasattr(opt, "warn_overflow"):
+            opt.warn_overflow = 0  # counted here; the kernel printf would flood the logs
+
+    def clear_overflow(self) -> None:
+        """Restart the overflow count (:attr:`overflow_substeps`, :attr:`overflow_bits`)."""
+        self.overflow_bits.zero_()
+        self.overflow_substeps.zero_()
+        self.substeps_counted = 0
+
+    def overflow_share(self) -> float:
+        """Share of world-substeps since :meth:`clear_overflow` in which the solver dropped something
+        (one host sync). Above zero, raise ``njmax`` / ``nconmax`` (:class:`SimConfig`)."""
+        if self.substeps_counted == 0:
+            return 0.0
+        return float(self.overflow_substeps.sum()) / (self.substeps_counted * self.num_worlds)
+
     def _setup_contact_sensors(self) -> None:
         n, idx = self.num_worlds, self.idx
         B = idx.bodies_per_world
@@ -212,7 +270,8 @@ class Simulator:
         self._body_sensor = SensorContact(self.model, sensing_bodies=others, request_contact_attributes=False)
         self._num_other_bodies = len(others_local)
         self.contact_link_names = tuple(idx.body_names[b] for b in others_local)
-        kinds = self._foot_sensor.solver_observable_kinds | self._body_sensor.solver_observable_kinds
+        kinds = (self._foot_sensor.solver_observable_kinds | self._body_sensor.solver_observable_kinds
+                 | {newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW})
         self.contacts = newton.Contacts(self.solver.get_max_contact_count(), 0, device=self.wp_device,
                                         requested_attributes=self.model.get_requested_contact_attributes())
         self._observables = self.solver.observables(contacts=self.contacts, kinds=kinds)
@@ -231,9 +290,11 @@ class Simulator:
         for s in range(self.cfg.substeps):
             wp.launch(_pd_kernel, dim=(n, J), inputs=self._wp_pd_inputs, outputs=self._wp_pd_outputs,
                       device=self.wp_device)
-            last = s == self.cfg.substeps - 1
+            obs = self._observables if s == self.cfg.substeps - 1 else self._overflow_only
             self.solver.step(self.state, self.state, self.control, self.contacts, self.cfg.physics_dt,
-                             observables=self._observables if last else None)
+                             observables=obs)
+            wp.launch(_count_overflow_kernel, dim=n, inputs=[obs.overflow, CAPACITY_OVERFLOW_BITS],
+                      outputs=[self._overflow_bits, self._overflow_substeps], device=self.wp_device)
         if self._foot_sensor is not None:
             self._foot_sensor.update(self.state, self.contacts, observables=self._observables)
             self._body_sensor.update(self.state, self.contacts, observables=self._observables)
@@ -247,6 +308,7 @@ class Simulator:
             t.copy_(v)
         self.solver.reset(self.state, flags=0)
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
+        self.clear_overflow()
         with wp.ScopedCapture(device=self.wp_device) as capture:
             self._substeps()
         self._graph = capture.graph
@@ -272,6 +334,7 @@ class Simulator:
             wp.capture_launch(self._graph)
         else:
             self._substeps()
+        self.substeps_counted += self.cfg.substeps
 
     # ------------------------------------------------------------------------------------------
     # state views

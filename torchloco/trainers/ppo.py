@@ -157,6 +157,8 @@ class EnvFns:
     curriculum_update: Callable[[Any, int], None]
     curriculum_state: Callable[[Any], dict]
     load_curriculum_state: Callable[[Any, dict], None]
+    physics_overflow: Callable[[Any], float] | None = None
+    """Optional: share of robot-substeps since the last call in which the simulator dropped contacts."""
 
     @classmethod
     def from_module(cls, name: str) -> "EnvFns":
@@ -164,10 +166,11 @@ class EnvFns:
             mod = importlib.import_module(name)
         except ModuleNotFoundError as err:
             raise RuntimeError(f"cannot import the environment module {name!r} (train.env_module): {err}") from err
-        missing = [f.name for f in dataclasses.fields(cls) if not hasattr(mod, f.name)]
+        required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
+        missing = [n for n in required if not hasattr(mod, n)]
         if missing:
             raise RuntimeError(f"environment module {name!r} lacks {missing} (the PPO trainer's env contract)")
-        return cls(**{f.name: getattr(mod, f.name) for f in dataclasses.fields(cls)})
+        return cls(**{f.name: getattr(mod, f.name) for f in dataclasses.fields(cls) if hasattr(mod, f.name)})
 
 
 def _obs_dims(c) -> dict:
@@ -318,6 +321,7 @@ class PPOTrainer:
             # last, so that the first sampled action uses the checkpoint's RNG stream
             set_rng_state(self._resume["rng"])
         self._loggers = None
+        self._overflow_warned = False
 
     # --- curriculum reporting (the env's own log lines stay inside worker processes) ----------
     def _curriculum_metrics(self) -> dict[str, float]:
@@ -477,6 +481,7 @@ class PPOTrainer:
                 }
                 self.history.append(last)
                 if self.iteration % max(tc.log_every, 1) == 0:
+                    self._note_physics_overflow(last)
                     self.log_fn(format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta))
                     self._log_scalars(last)
                 if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
@@ -495,6 +500,7 @@ class PPOTrainer:
             export_path = self.run_dir / "export" / "policy.pt"
             export_policy(self.models.policy, export_path, actuation=self.actuation, commands=self.commands)
         minutes = (time.time() - t0) / 60.0
+        overflow = [h["physics_overflow"] for h in self.history if "physics_overflow" in h]
         return {
             "stage": self.stage,
             "stopped_by": stopped_by,
@@ -510,10 +516,23 @@ class PPOTrainer:
             "steps_per_s": last.get("steps_per_s", math.nan),
             "vx": last.get("vx", math.nan),
             "vx_cmd": last.get("vx_cmd", math.nan),
+            **({"physics_overflow": sum(overflow) / len(overflow)} if overflow else {}),
             "checkpoint": str(ckpt),
             "export": str(export_path) if export_path else None,
             "run_dir": str(self.run_dir),
         }
+
+    def _note_physics_overflow(self, last: dict[str, Any]) -> None:
+        """Add the simulator's dropped-contact share since the last log line to ``last`` (a host sync
+        per log line); say so once per run when it is above 0.1% (the physics is then not as configured)."""
+        if self.env_fns.physics_overflow is None:
+            return
+        share = self.env_fns.physics_overflow(self.env)
+        last["physics_overflow"] = share
+        if share > 1e-3 and not self._overflow_warned:
+            self._overflow_warned = True
+            self.log_fn(f"[{self.stage}] warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
+                        "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (defaults 64 / 24)")
 
     def _log_scalars(self, values: dict[str, Any]) -> None:
         for lg in self._loggers or []:
