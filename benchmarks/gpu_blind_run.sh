@@ -17,9 +17,10 @@
 # 62-69% over three evaluation seeds (docs/blind.md#stairs). Hence POLICIES below.
 # Until then "env.terrain.mix={flat:0.2,...}" trained with 10% flat all the same (the curriculum
 # took its flat share from curriculum.flat_fraction alone); it now keeps the mix's share.
-# Next to try (docs/blind.md#stairs): the heading hold's limit at 0.4 rad/s, in training and in the
-# evaluation alike (the up-stairs robots walk the flight turned off the course and the yaw rule ends
-# a third of their episodes): EVAL_ARGS="+env.commands.stairs_wz=[-0.4,0.4]" bash benchmarks/gpu_blind_run.sh 16 "+env.commands.stairs_wz=[-0.4,0.4]"
+# The heading hold's limit at 0.4 rad/s in training and evaluation (the December 14 2026 morning run,
+# 11 minutes, "+env.commands.stairs_wz=[-0.4,0.4]"): flat 100%, stairs 10-17 cm at most 56%; the yaw
+# rule still ended 18-50% of the up-stairs episodes (docs/blind.md#stairs).
+# With WARP_CACHE the first iteration took 2 s (115 s without): 18 minutes of training fit the 20.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
 # ANCHOR=1: one run; when the flat phase ends, the policy of that moment becomes the imitation
