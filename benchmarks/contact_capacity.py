@@ -17,11 +17,9 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import torch
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 WARMUP = 20  # control steps before counting and timing (the drop onto the terrain, graph capture)
 
 
@@ -65,16 +63,10 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("overrides", nargs="*")
     a = p.parse_intermixed_args()
-    from hydra import compose, initialize_config_dir
-
-    from torchloco.configutil import to_container
-    from torchloco.eval.run import load_policy, with_policy_actuation
+    from _policy_env import policy_and_env_node
 
     torch.set_num_threads(1)
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=["+stage=eval", "terrain@env.terrain=stairs", *a.overrides])
-    policy = load_policy(a.policy)
-    env_node = with_policy_actuation(to_container(cfg.env), policy)
+    policy, env_node = policy_and_env_node(a.policy, a.overrides)
     for njmax in a.njmax:
         print(json.dumps(measure(policy, env_node, a.kind, a.robots, a.steps, a.stair_height, njmax, a.nconmax, a.seed)),
               flush=True)

@@ -14,13 +14,10 @@ arguments are Hydra overrides of the env (e.g. ``env.commands.stairs_wz=[-0.5,0.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import torch
 
 from torchloco import keys
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 def main() -> None:
@@ -32,18 +29,13 @@ def main() -> None:
     p.add_argument("--kind", default="stairs_up", help="terrain kind of the stairs preset (stairs_up, stairs_down)")
     p.add_argument("overrides", nargs="*")
     a = p.parse_intermixed_args()
-    from hydra import compose, initialize_config_dir
-
-    from torchloco.configutil import to_container
+    from _policy_env import policy_and_env_node
     from torchloco.envs.locomotion import LocomotionEnv
-    from torchloco.eval.run import EvalConfig, eval_env_config, load_policy, with_policy_actuation
+    from torchloco.eval.run import EvalConfig, eval_env_config
     from torchloco.sim.config import TERRAIN_KINDS
 
     torch.set_num_threads(1)
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=["+stage=eval", "terrain@env.terrain=stairs", *a.overrides])
-    policy = load_policy(a.policy)
-    env_node = with_policy_actuation(to_container(cfg.env), policy)
+    policy, env_node = policy_and_env_node(a.policy, a.overrides)
     ev = EvalConfig(checkpoint=a.policy, kinds=[a.kind], stair_height=list(a.stair_height))
     env_cfg = eval_env_config(env_node, ev, a.robots)
     env_cfg.seed = a.seed
