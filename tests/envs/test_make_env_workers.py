@@ -1,6 +1,9 @@
-"""``make_env`` with worker processes: the curriculum helpers work before the first reset."""
+"""``make_env`` with worker processes: the curriculum helpers work before the first reset; the
+dropped-contact share is read from every worker."""
 
-from torchloco.envs import EnvConfig, curriculum_state, load_curriculum_state, make_env
+import torch
+
+from torchloco.envs import EnvConfig, curriculum_state, load_curriculum_state, make_env, physics_overflow
 
 
 def test_curriculum_state_round_trips_through_workers_before_any_reset():
@@ -19,5 +22,21 @@ def test_curriculum_state_round_trips_through_workers_before_any_reset():
         load_curriculum_state(env, {"frames": 20, "level": 0, "world_levels": [2, 1, 0, 1], "world_kinds": kinds})
         env.reset()
         assert curriculum_state(env)["world_kinds"] == kinds
+    finally:
+        env.close()
+
+
+def test_physics_overflow_is_read_from_every_worker_and_restarts():
+    # njmax 8 cannot hold a standing robot's four foot contacts (16 rows) once it has landed.
+    cfg = EnvConfig(num_envs=4, episode_length=200, push_force=(0.0, 0.0), njmax=8, nconmax=4)
+    env = make_env(cfg, num_workers=2)
+    try:
+        td = env.reset()
+        for _ in range(60):
+            td["action"] = torch.zeros(2, 2, 12)
+            _, td = env.step_and_maybe_reset(td)
+        share = physics_overflow(env)
+        assert 0.1 < share <= 1.0
+        assert physics_overflow(env) == 0.0  # read and restarted in both workers, no step since
     finally:
         env.close()
