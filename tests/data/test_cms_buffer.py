@@ -68,3 +68,16 @@ def test_default_scratch_is_removed_with_the_buffer(tmp_path, monkeypatch):
     del buf, again
     gc.collect()
     assert list((tmp_path / "tmp").iterdir()) == []
+
+
+def test_a_given_scratch_is_kept_unless_the_buffer_is_told_to_remove_it(tmp_path):
+    import gc
+
+    kept, owned = tmp_path / "kept", tmp_path / "owned"
+    kept.mkdir(), owned.mkdir()
+    a = CMSBuffer(2000, CFG, scratch_dir=kept)
+    b = CMSBuffer(2000, CFG, scratch_dir=owned, remove_scratch=True)
+    a.add_run(_log(0)), b.add_run(_log(0))
+    del a, b
+    gc.collect()
+    assert list(kept.iterdir()) and not owned.exists()

@@ -36,6 +36,7 @@ def test_cms_stage_trains_and_finetunes(tmp_path):
     assert "epoch 2/2" in stdout and Path(summary["checkpoint"]).is_file()
     assert list((tmp_path / "train").rglob("*.csv"))  # TorchRL CSV logger
     assert (tmp_path / "buffer" / "cms_runs.json").is_file()
+    assert not list((tmp_path / "train").glob("buffer_scratch*"))  # the working copy went with the run
 
     ft, stdout = _train(
         tmp_path, "finetune", f"data.logs=[{logs / 'native_0'}]", "data.val_fraction=0",

@@ -43,17 +43,23 @@ class CMSBuffer:
             run of a buffer uses the same one.
         scratch_dir: where the memmap files live. By default a temp dir that the buffer owns and
             removes when it is garbage-collected or the interpreter exits (persist with :meth:`dumps`);
-            a given ``scratch_dir`` is left in place.
+            a given ``scratch_dir`` is left in place unless ``remove_scratch``.
         batch_size: default batch of :meth:`sample`.
+        remove_scratch: remove the scratch dir with the buffer (default: only the temp dir it made
+            itself). For a working copy next to other outputs, e.g. a dir the caller just created.
     """
 
-    def __init__(self, capacity: int, sample_cfg: SampleConfig | None = None, scratch_dir=None, batch_size: int = 32):
+    def __init__(self, capacity: int, sample_cfg: SampleConfig | None = None, scratch_dir=None, batch_size: int = 32,
+                 remove_scratch: bool | None = None):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = int(capacity)
         self.sample_cfg = sample_cfg or SampleConfig()
+        if remove_scratch is None:
+            remove_scratch = scratch_dir is None
         if scratch_dir is None:
             scratch_dir = tempfile.mkdtemp(prefix="cms_buffer_")
+        if remove_scratch:
             # Without this every default buffer (and every re-homing in ``loads``) left a copy of
             # its samples, frames included, in /tmp for good.
             self._cleanup = weakref.finalize(self, shutil.rmtree, scratch_dir, ignore_errors=True)
@@ -154,15 +160,18 @@ class CMSBuffer:
         return path
 
     @classmethod
-    def loads(cls, path, scratch_dir=None, capacity: int | None = None, batch_size: int = 32) -> "CMSBuffer":
-        """Load a buffer written by :meth:`dumps` (optionally with a larger capacity)."""
+    def loads(cls, path, scratch_dir=None, capacity: int | None = None, batch_size: int = 32,
+              remove_scratch: bool | None = None) -> "CMSBuffer":
+        """Load a buffer written by :meth:`dumps` (optionally with a larger capacity); ``scratch_dir`` and
+        ``remove_scratch`` as in the constructor."""
         path = Path(path)
         meta_path = path / RUNS_JSON
         if not meta_path.is_file():
             raise FileNotFoundError(f"{path} is not a CMS buffer dump (no {RUNS_JSON})")
         meta = json.loads(meta_path.read_text())
         cap = max(int(capacity or 0), int(meta["capacity"]))
-        buf = cls(cap, SampleConfig(**meta["sample_cfg"]), scratch_dir=scratch_dir, batch_size=batch_size)
+        buf = cls(cap, SampleConfig(**meta["sample_cfg"]), scratch_dir=scratch_dir, batch_size=batch_size,
+                  remove_scratch=remove_scratch)
         if meta["size"]:
             if cap == int(meta["capacity"]):
                 buf.rb.loads(path / "rb")

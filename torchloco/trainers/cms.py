@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -129,13 +130,16 @@ def build_buffer(cfg: DictConfig, sample_cfg: SampleConfig, out_dir: Path) -> tu
         raise ValueError("no logs given: set data.logs=[DIR, ...] (run folders or folders of runs)")
     runs = find_runs(list(logs))
     buffer_dir = cfg.data.get("buffer_dir")
-    scratch = out_dir / "buffer_scratch"
+    # The working copy (frames included) lives beside the run's outputs, not in /tmp, and goes with
+    # the buffer: data.buffer_dir is the copy that stays (it was left behind as buffer_scratch/).
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scratch = tempfile.mkdtemp(dir=out_dir, prefix="buffer_scratch_")
     if buffer_dir and (Path(buffer_dir) / "cms_runs.json").is_file():
-        buf = CMSBuffer.loads(buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity))
+        buf = CMSBuffer.loads(buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity), remove_scratch=True)
         buf.check_config(sample_cfg)
         log.info("CMS buffer %s: %d samples of %d runs", buffer_dir, len(buf), len(buf.runs))
     else:
-        buf = CMSBuffer(int(cfg.data.buffer_capacity), sample_cfg, scratch_dir=scratch)
+        buf = CMSBuffer(int(cfg.data.buffer_capacity), sample_cfg, scratch_dir=scratch, remove_scratch=True)
     added = []
     for r in runs:
         if r.name in buf.run_names:
