@@ -179,7 +179,7 @@ class EnvConfig:
     episode_id_stride: int = 1
     """Episode ids are ``offset + stride * k``: ``make_env`` gives worker ``r`` of ``W`` offset r, stride W,
     so ids stay unique across workers."""
-    njmax: int = 64
+    njmax: int = 96  # SimConfig.njmax: rows for nconmax contacts
     nconmax: int = 24
     imitation_kinds: tuple[str, ...] = ("rough", "stairs_up")
     """Terrain kinds whose samples carry the imitation mask (``priv/imitation_mask``). Released: fractal
