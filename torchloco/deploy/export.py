@@ -111,13 +111,15 @@ class FlatPolicy(nn.Module):
 
 
 def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
-                  actuation: dict[str, Any] | None = None, commands: dict[str, Any] | None = None) -> dict[str, Any]:
+                  actuation: dict[str, Any] | None = None, commands: dict[str, Any] | None = None,
+                  source: dict[str, Any] | None = None) -> dict[str, Any]:
     """Trace ``policy`` into TorchScript at ``path`` (atomically) and write ``path``'s ``.json`` layout.
 
     Returns the layout dict: ``{"format", "obs_dim", "inputs": [{key, start, stop}], "output"}``, plus
     ``"actuation"`` when given (``action_scale``, ``action_clip``, ``action_delay`` of the env that
     trained it: a deployment maps the output to joint targets as ``q_default + action_scale * action``),
-    and ``"commands"`` when given (the command rule it was trained under, for evaluations to compare).
+    ``"commands"`` when given (the command rule it was trained under, for evaluations to compare),
+    and ``"source"`` when given (where the weights came from, for the record).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -149,6 +151,8 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
         layout["actuation"] = dict(actuation)
     if commands is not None:
         layout["commands"] = dict(commands)
+    if source is not None:
+        layout["source"] = dict(source)
     with torch.no_grad():
         layout["output"]["dim"] = int(traced(example).shape[-1])
     json_path = path.with_suffix(".json")
@@ -184,10 +188,5 @@ def export_checkpoint(checkpoint: str | os.PathLike, path: str | os.PathLike, ov
     loaded = load_policy(src)
     if loaded.kind != "checkpoint":
         raise CheckpointError(f"{str(src)!r} is already an exported policy; export a PPO checkpoint (ckpt_*.pt)")
-    layout = export_policy(loaded.module, path, actuation=loaded.actuation, commands=loaded.commands)
-    layout["source"] = {"checkpoint": str(src), "stage": loaded.stage, "frames": loaded.frames}
-    json_path = path.with_suffix(".json")
-    tmp_json = json_path.with_name(f".{json_path.name}.tmp{os.getpid()}")
-    tmp_json.write_text(json.dumps(layout, indent=2))
-    os.replace(tmp_json, json_path)
-    return layout
+    return export_policy(loaded.module, path, actuation=loaded.actuation, commands=loaded.commands,
+                         source={"checkpoint": str(src), "stage": loaded.stage, "frames": loaded.frames})

@@ -513,9 +513,8 @@ def _by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
         if "height_change" in per:
             out[name]["height_change"] = float(per["height_change"][sel].mean())
             if name in UP_KINDS:
-                climbed = per["height_change"][sel] >= CLIMB_MIN
-                out[name]["climbed"] = float(climbed.float().mean())
-                out[name]["climbing_success_rate"] = float((per["success"][sel] * climbed.float()).mean())
+                out[name]["climbed"] = float((per["height_change"][sel] >= CLIMB_MIN).float().mean())
+                out[name]["climbing_success_rate"] = float(climbing_success(per)[sel].mean())
         if "cause" in per:
             out[name]["fall_causes"] = metrics.cause_shares(per["cause"][sel])
     return out

@@ -226,9 +226,9 @@ class Simulator:
         """Count, per world, the physics substeps in which the solver dropped contacts or constraint rows
         (``njmax``/``nconmax`` too small), instead of MuJoCo Warp printing a line per world and substep."""
         kind = newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW
-        if self._observables is None:  # no contact sensors: the last substep needs no contact export either
-            self._observables = self.solver.observables(kinds={kind})
         self._overflow_only = self.solver.observables(kinds={kind})  # the other substeps: no contact export
+        if self._observables is None:  # no contact sensors: the last substep needs no contact export either
+            self._observables = self._overflow_only
         n = self.num_worlds
         self._overflow_bits = wp.zeros(n, dtype=wp.int32, device=self.wp_device)
         self._overflow_substeps = wp.zeros(n, dtype=wp.int32, device=self.wp_device)

@@ -532,7 +532,7 @@ class PPOTrainer:
         if share > 1e-3 and not self._overflow_warned:
             self._overflow_warned = True
             self.log_fn(f"[{self.stage}] warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
-                        "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (defaults 96 / 24)")
+                        "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (docs/simulation.md)")
 
     def _log_scalars(self, values: dict[str, Any]) -> None:
         for lg in self._loggers or []:
