@@ -18,7 +18,6 @@ launches with their own block size) are not covered; the GPU compiles those on f
 from __future__ import annotations
 
 import argparse
-import atexit
 import re
 import runpy
 import shutil
@@ -84,19 +83,20 @@ def main(argv: list[str] | None = None) -> None:
     if args.arch < 50:
         p.error(f"--arch {args.arch}: expected a compute capability x10, e.g. 90 for an H100")
 
-    def finish() -> None:
-        shutil.rmtree(run_dir, ignore_errors=True)  # the tiny run's checkpoints and logs are not wanted
-        t = time.time()
-        n = compile_loaded_modules(args.arch)
-        files = pack_cuda_cache(args.output)
-        print(f"warp_cuda_cache: {n} modules for sm_{args.arch} in {time.time() - t:.0f} s; "
-              f"{files} files in {args.output}", flush=True)
-
     run_dir = tempfile.mkdtemp(prefix="warp_cuda_cache_")
     sys.argv = [str(ROOT / "recipes" / "train.py"), "+stage=blind", *overrides, *TINY, f"hydra.run.dir={run_dir}"]
-    atexit.register(finish)  # Hydra's main may exit the interpreter; the modules stay loaded until then
-    runpy.run_path(sys.argv[0], run_name="__main__")
-
+    try:
+        runpy.run_path(sys.argv[0], run_name="__main__")
+    except SystemExit as stop:  # Hydra exits with 1 after printing what failed
+        if stop.code not in (None, 0):
+            shutil.rmtree(run_dir, ignore_errors=True)
+            sys.exit(f"warp_cuda_cache: the tiny training run failed (above); {args.output} not written")
+    shutil.rmtree(run_dir, ignore_errors=True)  # its checkpoints and logs are not wanted
+    t = time.time()
+    n = compile_loaded_modules(args.arch)  # the modules stay loaded after the run
+    files = pack_cuda_cache(args.output)
+    print(f"warp_cuda_cache: {n} modules for sm_{args.arch} in {time.time() - t:.0f} s; "
+          f"{files} files in {args.output}", flush=True)
 
 if __name__ == "__main__":
     main()
