@@ -11,9 +11,11 @@ the CUDA part of the kernel cache:
     python benchmarks/warp_cuda_cache.py --arch 90 --output .gpu4/warp_cache.tgz -- \\
         terrain@env.terrain=stairs env.curriculum.enabled=true env.curriculum.mode=performance
 
-Modules whose code differs between the CPU and the GPU (kernels specialised per device, tiled
-launches with their own block size) are not covered; the GPU compiles those on first use. About
-3 minutes on one core for the blind stage's ~57 modules.
+The tiny sizes (``TINY``) come after the given overrides and select ``algo=ppo_gpu``: pass the
+env, terrain and curriculum settings of the run to prepare, not its algo or sizes. Modules whose
+code differs between the CPU and the GPU (kernels specialised per device, tiled launches with their
+own block size) are not covered; the GPU compiles those on first use. About 3 minutes on one core
+for the blind stage's ~57 modules.
 """
 from __future__ import annotations
 
@@ -60,13 +62,17 @@ def pack_cuda_cache(output: Path) -> int:
     output.parent.mkdir(parents=True, exist_ok=True)
     tmp = output.with_name(output.name + ".tmp")
     count = 0
-    with tarfile.open(tmp, "w:gz") as tar:
-        for f in sorted(cache.rglob("*")):
-            if not f.is_file() or f.suffix == ".o" or BUILD_DIR.search(f.parent.name):
-                continue
-            tar.add(f, arcname=str(Path("warp") / f.relative_to(cache.parent)))
-            count += 1
-    tmp.replace(output)  # the archive appears whole or not at all
+    try:
+        with tarfile.open(tmp, "w:gz") as tar:
+            for f in sorted(cache.rglob("*")):
+                if not f.is_file() or f.suffix == ".o" or BUILD_DIR.search(f.parent.name):
+                    continue
+                tar.add(f, arcname=str(Path("warp") / f.relative_to(cache.parent)))
+                count += 1
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a half-written archive must not be mistaken for one
+        raise
+    tmp.replace(output)  # the archive appears whole or not at all; an existing one is kept until then
     return count
 
 
@@ -97,6 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     files = pack_cuda_cache(args.output)
     print(f"warp_cuda_cache: {n} modules for sm_{args.arch} in {time.time() - t:.0f} s; "
           f"{files} files in {args.output}", flush=True)
+
 
 if __name__ == "__main__":
     main()
