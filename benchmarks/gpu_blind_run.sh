@@ -27,6 +27,8 @@
 # reference on flat-ground worlds only (0.3 RL + 0.7 MSE there), so that the stairs do not wear away
 # the flat gait (in the December 14 2026 H200 run the policy walked flat ground at 0.35-0.55 m/s in
 # 100% of episodes after 77 M frames, 40 M of them flat; the 152 M-frame policy in 93%/81% at 0.45/0.55).
+# Resume on a later machine: the same overrides plus train.resume=last_ckpt.pt, MINUTES the budget's rest
+# (the final JSON line's minutes count that segment only: the run's training time is the sum).
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
 # POLICIES (default 8): the run keeps that many checkpoints, 40 iterations (~8 M frames) apart, and
 # policies.tar.gz holds each one's exported policy (0.3 MB each), to choose from by evaluation:
@@ -38,7 +40,7 @@
 # Without one, benchmarks/warp_cuda_cache.py builds an sm_90 cache on a CPU-only machine (docs/blind.md).
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
-# (the CSV/TensorBoard logs, packed so that they travel as one file). Run it in the background
+# (the CSV/TensorBoard logs, packed so that they travel as one file), last_ckpt.pt (to resume from). Run it in the background
 # on a lent machine (setsid nohup ... &) and poll train.log, copying what is there to the call's
 # $OUT at every poll (a lent machine can be taken back at any time): see docs/blind.md.
 set -u
@@ -82,6 +84,9 @@ fi
 policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
 tar czf "$out/run_logs.tar.gz" -C "$run" logs
+# The last full checkpoint (optimiser, normalisation, per-world curriculum levels; ~1-2 MB), so that a
+# later machine can resume the run (train.resume=...) for the rest of the 20-minute budget.
+last_ckpt=$(ls "$run"/checkpoints/ckpt_*.pt | tail -1) && cp "$last_ckpt" "$out/last_ckpt.pt"
 # the kept checkpoints' policies, to choose from (one process: Python's start-up costs device time)
 python recipes/export.py --checkpoint "$run"/checkpoints/ckpt_*.pt --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies
