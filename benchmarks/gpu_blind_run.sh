@@ -37,7 +37,8 @@
 # (tar czf warp_cache.tgz -C ~/.cache warp); unpacked first, so Warp need not compile its kernels again
 # (the December 14 2026 morning run: first iteration 2 s instead of 115 s). Each run packs its own
 # cache as $OUT/warp_cache.tgz for the next one.
-# Without one, benchmarks/warp_cuda_cache.py builds an sm_90 cache on a CPU-only machine (docs/blind.md).
+# Without one, benchmarks/warp_cuda_cache.py builds an sm_90 cache on a CPU-only machine (docs/blind.md):
+# on an H100, December 14 2026, its first iteration took 19 s instead of 115 s.
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
 # 0.35/0.45/0.55 m/s, stairs 10-17 cm and 5-7.5 cm), policy.pt/json and run_logs.tar.gz
 # (the CSV/TensorBoard logs, packed so that they travel as one file), last_ckpt.pt (to resume from). Run it in the background

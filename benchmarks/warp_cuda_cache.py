@@ -15,7 +15,8 @@ The tiny sizes (``TINY``) come after the given overrides and select ``algo=ppo_g
 env, terrain and curriculum settings of the run to prepare, not its algo or sizes. Modules whose
 code differs between the CPU and the GPU (kernels specialised per device, tiled launches with their
 own block size) are not covered; the GPU compiles those on first use. About 3 minutes on one core
-for the blind stage's ~57 modules.
+for the blind stage's ~57 modules. Measured on an H100 (December 14 2026): the first training
+iteration took 19 s with this cache, 115 s without (2 s with a cache the GPU wrote itself).
 """
 from __future__ import annotations
 
