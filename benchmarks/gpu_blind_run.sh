@@ -65,6 +65,9 @@ common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="
 if [ "${ANCHOR:-0}" = 1 ]; then
   common+=(algo.imitation.enabled=true algo.imitation.reference=flat_phase "env.imitation_kinds=[flat]")
 fi
+summary() {  # summary LOG KEY: a field of the training's final JSON line
+  tail -1 "$1" | python -c "import json,sys; print(json.loads(sys.stdin.read())['$2'])"
+}
 train() {  # train LOG OVERRIDES...: one training run; a failure stops the script (nothing exported, no "done")
   local log=$1; shift
   python recipes/train.py "${common[@]}" "$@" > "$log" 2>&1 || { echo "training failed: see $log" >&2; exit 1; }
@@ -74,8 +77,8 @@ if [ "${IMITATION:-0}" = 1 ]; then
   # with the imitation term pulling rough/up-stairs actions towards that flat policy (0.3 RL + 0.7 MSE).
   # Both phases count against MINUTES.
   train "$out/train_flat.log" train.max_frames="$flat" train.max_minutes="$minutes" hydra.run.dir="$run/flat" "$@"
-  flat_min=$(tail -1 "$out/train_flat.log" | python -c 'import json,sys; print(json.loads(sys.stdin.read())["minutes"])')
-  ref=$(tail -1 "$out/train_flat.log" | python -c 'import json,sys; print(json.loads(sys.stdin.read())["checkpoint"])')
+  flat_min=$(summary "$out/train_flat.log" minutes)
+  ref=$(summary "$out/train_flat.log" checkpoint)
   left=$(python -c "print(max(0.5, $minutes - $flat_min))")
   train "$out/train.log" train.resume="$ref" algo.imitation.enabled=true algo.imitation.reference="$ref" \
     train.max_minutes="$left" hydra.run.dir="$run" "$@"
@@ -86,8 +89,9 @@ policy=$run/export/policy.pt
 cp "$policy" "$run/export/policy.json" "$out/"
 tar czf "$out/run_logs.tar.gz" -C "$run" logs
 # The last full checkpoint (optimiser, normalisation, per-world curriculum levels; ~1-2 MB), so that a
-# later machine can resume the run (train.resume=...) for the rest of the 20-minute budget.
-last_ckpt=$(ls "$run"/checkpoints/ckpt_*.pt | tail -1) && cp "$last_ckpt" "$out/last_ckpt.pt"
+# later machine can resume the run (train.resume=...) for the rest of the 20-minute budget. Named by the
+# run's own summary: a reused RUN_DIR may hold an earlier run's checkpoints with more frames.
+cp "$(summary "$out/train.log" checkpoint)" "$out/last_ckpt.pt"
 # the kept checkpoints' policies, to choose from (one process: Python's start-up costs device time)
 python recipes/export.py --checkpoint "$run"/checkpoints/ckpt_*.pt --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies
