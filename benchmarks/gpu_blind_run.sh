@@ -72,6 +72,7 @@ train() {  # train LOG OVERRIDES...: one training run; a failure stops the scrip
   local log=$1; shift
   python recipes/train.py "${common[@]}" "$@" > "$log" 2>&1 || { echo "training failed: see $log" >&2; exit 1; }
 }
+mkdir -p "$run" && marker=$(mktemp "$run/.started.XXXXXX")  # this run's checkpoints are the newer files
 if [ "${IMITATION:-0}" = 1 ]; then
   # The released recipe: a flat-ground policy first (the flat phase, FLAT_FRAMES), then the stairs
   # with the imitation term pulling rough/up-stairs actions towards that flat policy (0.3 RL + 0.7 MSE).
@@ -92,8 +93,11 @@ tar czf "$out/run_logs.tar.gz" -C "$run" logs
 # later machine can resume the run (train.resume=...) for the rest of the 20-minute budget. Named by the
 # run's own summary: a reused RUN_DIR may hold an earlier run's checkpoints with more frames.
 cp "$(summary "$out/train.log" checkpoint)" "$out/last_ckpt.pt"
-# the kept checkpoints' policies, to choose from (one process: Python's start-up costs device time)
-python recipes/export.py --checkpoint "$run"/checkpoints/ckpt_*.pt --output "$run/policies/" --force > /dev/null
+# the kept checkpoints' policies, to choose from (one process: Python's start-up costs device time);
+# only this run's: a reused RUN_DIR keeps an earlier run's checkpoints beside them
+mapfile -t kept < <(find "$run/checkpoints" -maxdepth 1 -name 'ckpt_*.pt' -newer "$marker" | sort)
+rm -rf "$run/policies"
+python recipes/export.py --checkpoint "${kept[@]}" --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies
 # Warp's kernel cache as this run left it (~10 MB), for the next machine's WARP_CACHE: code changes
 # that touch kernels (a new njmax, say) compile a few modules again, and this keeps them.
