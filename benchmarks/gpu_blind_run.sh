@@ -65,14 +65,13 @@ common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="
 if [ "${ANCHOR:-0}" = 1 ]; then
   common+=(algo.imitation.enabled=true algo.imitation.reference=flat_phase "env.imitation_kinds=[flat]")
 fi
-summary() {  # summary LOG KEY: a field of the training's final JSON line
-  tail -1 "$1" | python -c "import json,sys; print(json.loads(sys.stdin.read())['$2'])"
+summary() {  # summary LOG KEY: a field of the training's final JSON line (a list: one item per line)
+  tail -1 "$1" | python -c "import json,sys; v=json.loads(sys.stdin.read())['$2']; print(*v if isinstance(v, list) else [v], sep='\\n')"
 }
 train() {  # train LOG OVERRIDES...: one training run; a failure stops the script (nothing exported, no "done")
   local log=$1; shift
   python recipes/train.py "${common[@]}" "$@" > "$log" 2>&1 || { echo "training failed: see $log" >&2; exit 1; }
 }
-mkdir -p "$run" && marker=$(mktemp "$run/.started.XXXXXX")  # this run's checkpoints are the newer files
 if [ "${IMITATION:-0}" = 1 ]; then
   # The released recipe: a flat-ground policy first (the flat phase, FLAT_FRAMES), then the stairs
   # with the imitation term pulling rough/up-stairs actions towards that flat policy (0.3 RL + 0.7 MSE).
@@ -94,8 +93,8 @@ tar czf "$out/run_logs.tar.gz" -C "$run" logs
 # run's own summary: a reused RUN_DIR may hold an earlier run's checkpoints with more frames.
 cp "$(summary "$out/train.log" checkpoint)" "$out/last_ckpt.pt"
 # the kept checkpoints' policies, to choose from (one process: Python's start-up costs device time);
-# only this run's: a reused RUN_DIR keeps an earlier run's checkpoints beside them
-mapfile -t kept < <(find "$run/checkpoints" -maxdepth 1 -name 'ckpt_*.pt' -newer "$marker" | sort)
+# only this run's, as its summary lists them: a reused RUN_DIR keeps an earlier run's beside them
+mapfile -t kept < <(summary "$out/train.log" checkpoints)
 rm -rf "$run/policies"
 python recipes/export.py --checkpoint "${kept[@]}" --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies

@@ -156,6 +156,18 @@ def test_checkpoints_keep_last_and_logs(tmp_path):
     assert len(rows) == 4
 
 
+def test_result_lists_this_runs_checkpoints_only(tmp_path):
+    # A run in a reused run_dir must name its own kept checkpoints, not an earlier run's beside them
+    # (the GPU script exports what the result lists; a glob shipped an earlier, longer run's too).
+    for iterations in (4, 2):
+        tr = PPOTrainer(make_cfg(tmp_path, iterations=iterations, keep_last=2, export=False), env_fns=FNS, log_fn=lambda s: None)
+        result = tr.train()
+        tr.close()
+    assert [Path(p).name for p in result["checkpoints"]] == ["ckpt_000000000128.pt", "ckpt_000000000256.pt"]
+    assert result["checkpoints"][-1] == result["checkpoint"]
+    assert len(list((tmp_path / "checkpoints").glob("ckpt_*.pt"))) == 4  # the earlier run's are still there
+
+
 def test_time_budget_starts_after_the_first_iteration(tmp_path):
     # The first iteration holds Warp's compile and the graph recording on a fresh GPU machine: not
     # training time. With a budget of a microsecond the run still trains a second iteration.

@@ -518,6 +518,7 @@ class PPOTrainer:
             "vx_cmd": last.get("vx_cmd", math.nan),
             **({"physics_overflow": sum(overflow) / len(overflow)} if overflow else {}),
             "checkpoint": str(ckpt),
+            "checkpoints": [str(p) for p in self.checkpoints],  # this run's kept ones, oldest first
             "export": str(export_path) if export_path else None,
             "run_dir": str(self.run_dir),
         }
