@@ -27,8 +27,10 @@
 # reference on flat-ground worlds only (0.3 RL + 0.7 MSE there), so that the stairs do not wear away
 # the flat gait (in the December 14 2026 H200 run the policy walked flat ground at 0.35-0.55 m/s in
 # 100% of episodes after 77 M frames, 40 M of them flat; the 152 M-frame policy in 93%/81% at 0.45/0.55).
-# Resume on a later machine: the same overrides plus train.resume=last_ckpt.pt, MINUTES the budget's rest
-# (the final JSON line's minutes count that segment only: the run's training time is the sum).
+# Resume on a later machine: the same overrides plus train.resume=last_ckpt.pt (or a checkpoint that
+# a poll saved: benchmarks/gpu_poll.sh) and train.max_total_minutes=20, MINUTES at least the budget's
+# rest: the checkpoints carry the run's training time so far (train_seconds), so the segment stops when
+# the segments' sum reaches 20 minutes; the final JSON line has this segment's minutes and total_minutes.
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
 # POLICIES (default 8): the run keeps that many checkpoints, 40 iterations (~8 M frames) apart, and
 # policies.tar.gz holds each one's exported policy (0.3 MB each), to choose from by evaluation:

@@ -13,7 +13,8 @@ env:
 
 train:
   max_frames: 1500000000       # 1.5 B frames (curriculum: 500 M flat, then stairs)
-  max_minutes: null            # wall-clock budget [min]; null = none
+  max_minutes: null            # wall-clock budget of this run [min]; null = none
+  max_total_minutes: null      # budget over resumed segments [min], first iterations included (checkpoints keep the sum)
   checkpoint_every: 50         # iterations
   keep_last: 5
   resume: null                 # PATH to a checkpoint of this stage

@@ -14,6 +14,7 @@ env:
 train:
   max_frames: 1500000000
   max_minutes: null
+  max_total_minutes: null
   checkpoint_every: 50
   keep_last: 5
   resume: null
