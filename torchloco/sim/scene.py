@@ -110,40 +110,82 @@ def box_xform(center: torch.Tensor, pitch: float) -> wp.transform:
 
 def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: BoxLayout,
                 hfield: np.ndarray | None, hfield_origin: torch.Tensor | None) -> Scene:
+    """N copies of one world (the robot, ``K`` terrain boxes, the shared heightfield), merged by
+    ``ModelBuilder.replicate`` in one pass; then each world's boxes and heightfield are placed in the
+    builder's shape lists before ``finalize``, so that what Newton derives from them (bounds, radii)
+    is theirs. World by world (``add_builder`` and ``add_shape_box`` per world) the builder's Python
+    took most of the 44 s that 8192 stairs worlds took to build on one CPU core (December 2026); the
+    model is the same (``tests/sim/test_scene.py``)."""
     robot_builder, indices = build_robot(spec)
-    scene = newton.ModelBuilder()
-    newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
-    scene.rigid_gap = RIGID_GAP
     terrain_cfg = newton.ModelBuilder.ShapeConfig(mu=cfg.terrain.friction)
     terrain_cfg.gap = RIGID_GAP
     k = num_boxes(cfg.terrain)
     n = cfg.num_worlds
-    box_shapes = torch.zeros(n, k, dtype=torch.long)
-    hfield_shapes = torch.zeros(n, dtype=torch.long) if hfield is not None else None
-    hf = None
+    world = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(world)
+    world.rigid_gap = RIGID_GAP
+    world.add_builder(robot_builder)
+    robot_shapes = world.shape_count
+    for _ in range(k):  # placeholders: every world's own boxes are written after finalize
+        world.add_shape_box(-1, xform=wp.transform_identity(), hx=0.5, hy=0.5, hz=0.5, cfg=terrain_cfg)
     if hfield is not None:
         half = cfg.terrain.rough_size / 2
         hf = newton.Heightfield(data=hfield, nrow=hfield.shape[0], ncol=hfield.shape[1], hx=half, hy=half,
                                 min_z=0.0, max_z=float(max(hfield.max(), 1e-3)))
-    robot_shape_start = []
-    for w in range(n):
-        scene.begin_world()
-        robot_shape_start.append(scene.shape_count)
-        scene.add_builder(robot_builder)
-        for j in range(k):
-            box_shapes[w, j] = scene.add_shape_box(
-                -1, xform=box_xform(layout.center[w, j], float(layout.pitch[w, j])),
-                hx=float(layout.half[w, j, 0]), hy=float(layout.half[w, j, 1]), hz=float(layout.half[w, j, 2]),
-                cfg=terrain_cfg)
-        if hf is not None:
-            o = hfield_origin[w]
-            hfield_shapes[w] = scene.add_shape_heightfield(
-                xform=wp.transform((float(o[0]), float(o[1]), float(o[2])), wp.quat_identity()),
-                heightfield=hf, cfg=terrain_cfg,
-                # MuJoCo's tiny default base lets feet tunnel through thin heightfield prisms.
-                custom_attributes={"mujoco:hfield_base": 0.5})
-        scene.end_world()
+        world.add_shape_heightfield(xform=wp.transform_identity(), heightfield=hf, cfg=terrain_cfg,
+                                    # MuJoCo's tiny default base lets feet tunnel through thin heightfield prisms.
+                                    custom_attributes={"mujoco:hfield_base": 0.5})
+    shapes_per_world = world.shape_count
+    scene = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
+    scene.rigid_gap = RIGID_GAP
+    scene.replicate(world, n)
+    first = torch.arange(n, dtype=torch.long) * shapes_per_world  # each world's first shape
+    box_shapes = first[:, None] + robot_shapes + torch.arange(k, dtype=torch.long)[None, :]
+    hfield_shapes = first + robot_shapes + k if hfield is not None else None
+    if k > 0:
+        pose, half = box_poses(layout)
+        _assign(scene.shape_transform, box_shapes.flatten(), pose.tolist())
+        _assign(scene.shape_scale, box_shapes.flatten(), [tuple(h) for h in half.tolist()])
+        _assign(scene.shape_collision_radius, box_shapes.flatten(), half.norm(dim=-1).tolist())  # Newton's box radius
+    if hfield_shapes is not None:
+        _assign(scene.shape_transform, hfield_shapes,
+                [[*o, 0.0, 0.0, 0.0, 1.0] for o in hfield_origin.to(torch.float32).tolist()])
     scene.add_ground_plane(cfg=terrain_cfg)
     model = scene.finalize(device=cfg.device)
     return Scene(model=model, robot=indices, box_shapes=box_shapes, hfield_shapes=hfield_shapes, hfield=hfield,
-                 robot_shape_start=robot_shape_start)
+                 robot_shape_start=first.tolist())
+
+
+def box_poses(layout: BoxLayout) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every box of ``layout`` as a pose ``[M, 7]`` (centre; pitch about y as a quaternion xyzw) and
+    half extents ``[M, 3]``, float32, in the layout's world-major order."""
+    half_angle = 0.5 * layout.pitch.flatten().to(torch.float32)
+    zero = torch.zeros_like(half_angle)
+    quat = torch.stack([zero, torch.sin(half_angle), zero, torch.cos(half_angle)], dim=-1)
+    pose = torch.cat([layout.center.reshape(-1, 3).to(torch.float32), quat], dim=-1)
+    return pose, layout.half.reshape(-1, 3).to(torch.float32)
+
+
+def _assign(values: list, index: torch.Tensor, items: list) -> None:
+    for i, item in zip(index.tolist(), items):
+        values[i] = item
+
+
+def place_terrain_shapes(model: newton.Model, box_shapes: torch.Tensor, layout: BoxLayout,
+                         hfield_shapes: torch.Tensor | None, hfield_origin: torch.Tensor | None,
+                         world_ids: torch.Tensor) -> None:
+    """Write the boxes and heightfield origins of some worlds (``layout`` and ``hfield_origin`` in the
+    order of ``world_ids``) into a built model's shape arrays; the solver then needs
+    ``notify_model_changed(SHAPE_PROPERTIES)`` (:meth:`Simulator.set_terrain`)."""
+    xf = wp.to_torch(model.shape_transform)
+    if box_shapes.shape[1] > 0:
+        sc = wp.to_torch(model.shape_scale)
+        radius = wp.to_torch(model.shape_collision_radius)
+        shapes = box_shapes[world_ids].flatten().to(xf.device)
+        pose, half = box_poses(layout)
+        xf[shapes] = pose.to(xf.device, xf.dtype)
+        sc[shapes] = half.to(sc.device, sc.dtype)
+        radius[shapes] = half.norm(dim=-1).to(radius.device, radius.dtype)
+    if hfield_shapes is not None and hfield_origin is not None:
+        xf[hfield_shapes[world_ids].to(xf.device), 0:3] = hfield_origin.to(xf.device, xf.dtype)

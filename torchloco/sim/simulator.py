@@ -19,7 +19,7 @@ from torchloco.robots import get_robot
 from torchloco.sim.config import SimConfig
 from torchloco.sim.math import quat_rotate_inverse, quat_to_rpy, yaw_to_quat
 from torchloco.sim.randomization import DomainParams, nominal_domain
-from torchloco.sim.scene import build_scene
+from torchloco.sim.scene import build_scene, place_terrain_shapes
 from torchloco.sim.terrain import (KIND_INDEX, PARK_Z, HeightMap, TerrainParams, box_layout, fractal_heightfield,
                                    sample_terrain)
 
@@ -517,19 +517,8 @@ class Simulator:
                              "include that kind in terrain.mix at construction")
         self.terrain.assign(ids, params)
         layout = box_layout(params, self.cfg.terrain)
-        xf = wp.to_torch(self.model.shape_transform)
-        sc = wp.to_torch(self.model.shape_scale)
-        if self.scene.box_shapes.shape[1] > 0:
-            shapes = self.scene.box_shapes[ids].flatten().to(xf.device)
-            half_angle = 0.5 * layout.pitch.flatten()
-            quat = torch.stack([torch.zeros_like(half_angle), torch.sin(half_angle), torch.zeros_like(half_angle),
-                                torch.cos(half_angle)], dim=-1)
-            xf[shapes] = torch.cat([layout.center.reshape(-1, 3), quat], dim=-1).to(xf.device, xf.dtype)
-            sc[shapes] = layout.half.reshape(-1, 3).to(sc.device, sc.dtype)
-        origin = None
-        if self.hfield is not None:
-            origin = self._hfield_origin(params)
-            xf[self.scene.hfield_shapes[ids].to(xf.device), 0:3] = origin.to(xf.device, xf.dtype)
+        origin = self._hfield_origin(params) if self.hfield is not None else None
+        place_terrain_shapes(self.model, self.scene.box_shapes, layout, self.scene.hfield_shapes, origin, world_ids=ids)
         self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
         self.heights.update_worlds(ids, layout, origin)
         self.terrain_version += 1
