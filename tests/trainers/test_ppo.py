@@ -3,6 +3,7 @@ the stage configs, the lookahead stage and the imitation term."""
 
 import math
 import shutil
+import time
 from pathlib import Path
 
 import pytest
@@ -185,9 +186,11 @@ def test_training_time_adds_up_over_resumed_segments(tmp_path):
     # as in "minutes"), and train.max_total_minutes stops a resumed segment when the sum reaches it.
     tr = PPOTrainer(make_cfg(tmp_path / "a", iterations=3, export=False), env_fns=FNS, log_fn=lambda s: None)
     first = tr.train()
-    tr.close()
     ckpt = load_checkpoint(first["checkpoint"])
     assert 0 < ckpt["train_seconds"] <= first["minutes"] * 60
+    time.sleep(0.3)  # a checkpoint written after training does not count the idle time since
+    assert load_checkpoint(tr.save(tmp_path / "later.pt"))["train_seconds"] == pytest.approx(first["total_minutes"] * 60)
+    tr.close()
     assert first["total_minutes"] == pytest.approx(first["minutes"])
     ckpt["train_seconds"] = 600.0  # as if the first segment had trained for 10 minutes
     save_checkpoint(tmp_path / "ten_minutes.pt", ckpt)

@@ -126,7 +126,7 @@ def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: 
     world.rigid_gap = RIGID_GAP
     world.add_builder(robot_builder)
     robot_shapes = world.shape_count
-    for _ in range(k):  # placeholders: every world's own boxes are written after finalize
+    for _ in range(k):  # placeholders: each world's own boxes are written into the lists below
         world.add_shape_box(-1, xform=wp.transform_identity(), hx=0.5, hy=0.5, hz=0.5, cfg=terrain_cfg)
     if hfield is not None:
         half = cfg.terrain.rough_size / 2

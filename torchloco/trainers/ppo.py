@@ -540,6 +540,8 @@ class PPOTrainer:
         segment_s = time.time() - t0
         minutes = segment_s / 60.0
         total_s = self._prior_seconds + segment_s if self._prior_seconds is not None else None
+        # the segment is over: a checkpoint written later (or another train()) starts from here
+        self._prior_seconds, self._segment_t0 = total_s, None
         overflow = [h["physics_overflow"] for h in self.history if "physics_overflow" in h]
         return {
             "stage": self.stage,
