@@ -2,24 +2,28 @@
 # One poll of a background benchmarks/gpu_blind_run.sh on a lent machine: wait, then copy to this
 # call's $OUT what a machine taken back before the next poll would otherwise lose.
 #   usage: bash benchmarks/gpu_poll.sh SECONDS
-# - train.log (the progress lines so far);
-# - checkpoints.tar: every checkpoint the run has kept so far (~1.2 MB each, train.keep_last of them),
-#   in one archive because a call brings back at most 8 files. Each one resumes the run
-#   (train.resume=ckpt_*.pt) and evaluates as it is (recipes/evaluate.py --checkpoint ckpt_*.pt).
+# - the training logs so far (train.log; with IMITATION=1 also train_flat.log, the flat phase's);
+# - checkpoints.tar: every checkpoint the run has kept so far (~1.2 MB each, train.keep_last of them;
+#   with IMITATION=1 the flat phase's under flat/), in one archive because a call brings back at
+#   most 8 files. Each one resumes the run (train.resume=ckpt_*.pt train.max_total_minutes=20) and
+#   evaluates as it is (recipes/evaluate.py --checkpoint ckpt_*.pt).
 # On December 14 2026 an H100 was taken back 4.7 minutes before the end of a 15-minute run whose
 # polls had copied train.log only: its 150 M frames of training were lost with it.
-# Exits 3 when the run's log is not there (a fresh machine: the lent one was given back).
+# Exits 3 when the run's output folder is not there (a fresh machine: the lent one was given back).
 set -u
 wait_s=${1:?usage: gpu_poll.sh SECONDS}
 out=${OUT:?gpu_poll.sh writes to \$OUT (the output folder of the run call)}
-log=${BLIND_OUT:-/tmp/blind_out}/train.log
-ckpts=${RUN_DIR:-/tmp/blind_gpu_run}/checkpoints
-[ -f "$log" ] || { echo "no $log: not the machine the run started on" >&2; exit 3; }
+logs=${BLIND_OUT:-/tmp/blind_out}
+run=${RUN_DIR:-/tmp/blind_gpu_run}
+[ -d "$logs" ] || { echo "no $logs: not the machine the run started on" >&2; exit 3; }
 sleep "$wait_s"
-cp "$log" "$out/"
-# a checkpoint is written to a temporary name and renamed, so the *.pt present are whole files
-if compgen -G "$ckpts/*.pt" > /dev/null; then
-  tar cf "$out/checkpoints.tar" -C "$ckpts" $(cd "$ckpts" && ls ckpt_*.pt)
-  echo "kept: $(cd "$ckpts" && ls ckpt_*.pt | tr '\n' ' ')"
+for log in train_flat.log train.log; do [ -f "$logs/$log" ] && cp "$logs/$log" "$out/"; done
+# a checkpoint is written to a temporary (dot) name and renamed, so the ckpt_*.pt present are whole
+kept=$(cd "$run" 2>/dev/null && ls checkpoints/ckpt_*.pt flat/checkpoints/ckpt_*.pt 2>/dev/null)
+if [ -n "$kept" ]; then
+  tar cf "$out/checkpoints.tar" -C "$run" $kept
+  echo "kept: $(echo $kept)"
 fi
-grep '^done' "$log" || tail -n 1 "$log"
+last=$(ls -t "$logs"/train.log "$logs"/train_flat.log 2>/dev/null | head -1)
+[ -n "$last" ] && { grep '^done' "$last" || tail -n 1 "$last"; }
+true
