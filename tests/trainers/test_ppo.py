@@ -16,7 +16,7 @@ from torchloco import keys
 from torchloco.deploy.export import load_exported
 from torchloco.modules import is_frozen
 from torchloco.trainers.checkpoint import CheckpointError, checkpoint_name, load_checkpoint, save_checkpoint
-from torchloco.trainers.ppo import EnvFns, PPOTrainer, run
+from torchloco.trainers.ppo import EnvFns, PPOTrainer, run, train_config
 
 FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
 SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "lookahead_actor_hidden": [32], "critic_hidden": [32]}
@@ -220,6 +220,13 @@ def test_total_budget_needs_a_known_and_unspent_training_time(tmp_path):
     result = tr.train()
     tr.close()
     assert result["total_minutes"] is None and "train_seconds" not in load_checkpoint(result["checkpoint"])
+
+
+@pytest.mark.parametrize("key", ["max_minutes", "max_total_minutes"])
+def test_a_negative_time_budget_is_a_clear_error(key):
+    # a negative budget would stop every run after its first iteration without a word
+    with pytest.raises(ValueError, match=rf"train.{key} = -5.*expected"):
+        train_config({key: -5})
 
 
 def test_export_matches_the_module(tmp_path):

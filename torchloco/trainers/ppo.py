@@ -124,6 +124,10 @@ def train_config(cfg: Any) -> TrainConfig:
     out = TrainConfig(**values)
     if int(out.max_frames) <= 0:
         raise ValueError(f"train.max_frames must be positive, got {out.max_frames}")
+    for key in ("max_minutes", "max_total_minutes"):
+        value = getattr(out, key)
+        if value is not None and float(value) < 0:
+            raise ValueError(f"train.{key} = {value}; expected minutes >= 0 (null or 0: no limit)")
     return out
 
 
