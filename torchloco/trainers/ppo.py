@@ -422,12 +422,14 @@ class PPOTrainer:
             **({"train_seconds": self.train_seconds()} if self._prior_seconds is not None else {}),
         }
 
-    def train_seconds(self) -> float | None:
-        """Training time of the whole run so far [s]: the earlier segments' plus this one's (``None``:
-        resumed from a checkpoint that does not say)."""
+    def train_seconds(self, now: float | None = None) -> float | None:
+        """Training time of the whole run until ``now`` (default: this moment) [s]: the earlier segments'
+        plus this one's (``None``: resumed from a checkpoint that does not say)."""
         if self._prior_seconds is None:
             return None
-        return self._prior_seconds + (time.time() - self._segment_t0 if self._segment_t0 is not None else 0.0)
+        if self._segment_t0 is None:
+            return self._prior_seconds
+        return self._prior_seconds + ((now if now is not None else time.time()) - self._segment_t0)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore networks (with normaliser statistics), optimiser, LR schedule, curriculum and counters.
@@ -541,9 +543,9 @@ class PPOTrainer:
 
             export_path = self.run_dir / "export" / "policy.pt"
             export_policy(self.models.policy, export_path, actuation=self.actuation, commands=self.commands)
-        segment_s = time.time() - t0
-        minutes = segment_s / 60.0
-        total_s = self._prior_seconds + segment_s if self._prior_seconds is not None else None
+        end = time.time()
+        minutes = (end - t0) / 60.0
+        total_s = self.train_seconds(end)
         # the segment is over: a checkpoint written later (or another train()) starts from here
         self._prior_seconds, self._segment_t0 = total_s, None
         overflow = [h["physics_overflow"] for h in self.history if "physics_overflow" in h]
