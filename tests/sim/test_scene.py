@@ -8,7 +8,7 @@ import warp as wp
 import newton
 from torchloco.robots import get_robot
 from torchloco.sim.config import SimConfig, TerrainConfig
-from torchloco.sim.scene import RIGID_GAP, box_xform, build_robot, build_scene
+from torchloco.sim.scene import RIGID_GAP, box_xform, build_robot, build_scene, place_terrain_shapes
 from torchloco.sim.terrain import box_layout, fractal_heightfield, num_boxes, sample_terrain
 
 
@@ -77,3 +77,26 @@ def test_replicated_worlds_are_the_worlds_built_one_by_one(mix):
     assert (types[scene.box_shapes.flatten().numpy()] == int(newton.GeoType.BOX)).all()
     if scene.hfield_shapes is not None:
         assert (types[scene.hfield_shapes.numpy()] == int(newton.GeoType.HFIELD)).all()
+
+
+def test_placing_new_terrain_rewrites_those_worlds_boxes_only():
+    """A curriculum step (``place_terrain_shapes``) gives the chosen worlds the boxes a fresh build of
+    their new terrain would have (pose, size and Newton's collision radius) and leaves the rest."""
+    cfg = SimConfig(num_worlds=5, terrain=TerrainConfig(mix={"stairs_up": 0.5, "stairs_down": 0.5}, num_steps=4))
+    spec = get_robot("a1")
+    old = sample_terrain(cfg.terrain, cfg.num_worlds, torch.Generator().manual_seed(1))
+    new = sample_terrain(cfg.terrain, cfg.num_worlds, torch.Generator().manual_seed(2))
+    scene = build_scene(cfg, spec, old, box_layout(old, cfg.terrain), None, None)
+    fresh = build_scene(cfg, spec, new, box_layout(new, cfg.terrain), None, None)
+    names = ("shape_transform", "shape_scale", "shape_collision_radius")
+    before = {n: getattr(scene.model, n).numpy().copy() for n in names}
+    ids = torch.tensor([1, 3])
+    place_terrain_shapes(scene.model, scene.box_shapes, box_layout(new.select(ids), cfg.terrain), None, None, ids)
+    after = {n: getattr(scene.model, n).numpy() for n in names}
+    want = {n: getattr(fresh.model, n).numpy() for n in names}
+    moved = scene.box_shapes[ids].flatten().numpy()
+    kept = scene.box_shapes[torch.tensor([0, 2, 4])].flatten().numpy()
+    for name in names:
+        np.testing.assert_allclose(after[name][moved], want[name][moved], atol=1e-6, err_msg=name)
+        np.testing.assert_array_equal(after[name][kept], before[name][kept], err_msg=name)
+    assert not np.allclose(before["shape_collision_radius"][moved], after["shape_collision_radius"][moved])
