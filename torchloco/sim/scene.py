@@ -144,10 +144,10 @@ def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: 
     box_shapes = first[:, None] + robot_shapes + torch.arange(k, dtype=torch.long)[None, :]
     hfield_shapes = first + robot_shapes + k if hfield is not None else None
     if k > 0:
-        pose, half = box_poses(layout)
+        pose, half, radius = box_poses(layout)
         _assign(scene.shape_transform, box_shapes.flatten(), pose.tolist())
         _assign(scene.shape_scale, box_shapes.flatten(), [tuple(h) for h in half.tolist()])
-        _assign(scene.shape_collision_radius, box_shapes.flatten(), half.norm(dim=-1).tolist())  # Newton's box radius
+        _assign(scene.shape_collision_radius, box_shapes.flatten(), radius.tolist())
     if hfield_shapes is not None:
         _assign(scene.shape_transform, hfield_shapes,
                 [[*o, 0.0, 0.0, 0.0, 1.0] for o in hfield_origin.to(torch.float32).tolist()])
@@ -157,14 +157,16 @@ def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: 
                  robot_shape_start=first.tolist())
 
 
-def box_poses(layout: BoxLayout) -> tuple[torch.Tensor, torch.Tensor]:
-    """Every box of ``layout`` as a pose ``[M, 7]`` (centre; pitch about y as a quaternion xyzw) and
-    half extents ``[M, 3]``, float32, in the layout's world-major order."""
+def box_poses(layout: BoxLayout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every box of ``layout`` as a pose ``[M, 7]`` (centre; pitch about y as a quaternion xyzw), half
+    extents ``[M, 3]`` and collision radius ``[M]`` (Newton's for a box: the half-diagonal), float32,
+    in the layout's world-major order: what both the scene build and ``place_terrain_shapes`` write."""
     half_angle = 0.5 * layout.pitch.flatten().to(torch.float32)
     zero = torch.zeros_like(half_angle)
     quat = torch.stack([zero, torch.sin(half_angle), zero, torch.cos(half_angle)], dim=-1)
     pose = torch.cat([layout.center.reshape(-1, 3).to(torch.float32), quat], dim=-1)
-    return pose, layout.half.reshape(-1, 3).to(torch.float32)
+    half = layout.half.reshape(-1, 3).to(torch.float32)
+    return pose, half, half.norm(dim=-1)
 
 
 def _assign(values: list, index: torch.Tensor, items: list) -> None:
@@ -183,9 +185,9 @@ def place_terrain_shapes(model: newton.Model, box_shapes: torch.Tensor, layout: 
         sc = wp.to_torch(model.shape_scale)
         radius = wp.to_torch(model.shape_collision_radius)
         shapes = box_shapes[world_ids].flatten().to(xf.device)
-        pose, half = box_poses(layout)
+        pose, half, box_radius = box_poses(layout)
         xf[shapes] = pose.to(xf.device, xf.dtype)
         sc[shapes] = half.to(sc.device, sc.dtype)
-        radius[shapes] = half.norm(dim=-1).to(radius.device, radius.dtype)
+        radius[shapes] = box_radius.to(radius.device, radius.dtype)
     if hfield_shapes is not None and hfield_origin is not None:
         xf[hfield_shapes[world_ids].to(xf.device), 0:3] = hfield_origin.to(xf.device, xf.dtype)
