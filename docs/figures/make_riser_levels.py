@@ -46,7 +46,7 @@ def main() -> None:
     p.add_argument("output", type=Path)
     p.add_argument("logs", nargs="+", help="LOG or LOG=LABEL")
     a = p.parse_args()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(9.5, 4.2))
     for i, spec in enumerate(a.logs):
         path, _, label = spec.partition("=")
         frames, up, down = read(Path(path))
@@ -58,7 +58,7 @@ def main() -> None:
     ax.set_ylabel("mean top riser of the worlds [cm]")
     ax.set_title("Stairs curriculum: where the robots' levels got to")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: the lines fill the axes
     fig.tight_layout()
     a.output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(a.output, dpi=110)
