@@ -101,11 +101,11 @@ rm -rf "$run/policies"
 python recipes/export.py --checkpoint "${kept[@]}" --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies
 # Warp's kernel cache as this run left it, for the next machine's WARP_CACHE: code changes that touch
-# kernels (a new njmax, say) compile a few modules again, and this keeps them. Binaries and their
-# .meta only: Warp loads a cached module from those, and the generated sources (.cu, .cpp) and CPU
-# objects (.o) made the pack about 19 MB on December 14 2026 (a CPU-built cache unpacked first; the
-# results archive holding it was 23.7 MB), over the 16 MiB a lent machine's call brings back.
-tar czf "$out/warp_cache.tgz" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' --exclude='*.o' warp 2>/dev/null \
+# kernels (a new njmax, say) compile a few modules again, and this keeps them. Binaries (.cubin, .ptx,
+# and .o for modules run on the host) and their .meta: Warp loads a cached module from those, and
+# with the generated sources (.cu, .cpp) the pack was about 19 MB on December 14 2026 (a CPU-built
+# cache unpacked first; the results archive holding it was 23.7 MB), over the 16 MiB a call brings back.
+tar czf "$out/warp_cache.tgz" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' warp 2>/dev/null \
   || echo "no Warp kernel cache to pack" >&2
 if [ "${EVAL:-1}" = 0 ]; then   # EVAL=0: evaluate elsewhere (the device time is spent on training)
   echo "done: $out (no evaluations)" >> "$out/train.log"
