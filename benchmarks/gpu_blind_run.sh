@@ -35,10 +35,9 @@
 # POLICIES (default 8): the run keeps that many checkpoints, 40 iterations (~8 M frames) apart, and
 # policies.tar.gz holds each one's exported policy (0.3 MB each), to choose from by evaluation:
 # the last policy need not be the best (choose on one evaluation seed, report others).
-# WARP_CACHE=FILE.tgz: a ~/.cache/warp packed on an earlier machine of the same GPU architecture
-# (tar czf warp_cache.tgz -C ~/.cache warp); unpacked first, so Warp need not compile its kernels again
-# (the December 14 2026 morning run: first iteration 2 s instead of 115 s). Each run packs its own
-# cache as $OUT/warp_cache.tgz for the next one.
+# WARP_CACHE=FILE.tgz: a ~/.cache/warp packed on an earlier machine of the same GPU architecture (the
+# $OUT/warp_cache.tgz that each run of this script packs at its end, below); unpacked first, so Warp
+# need not compile its kernels again (the December 14 2026 morning run: first iteration 2 s instead of 115 s).
 # Without one, benchmarks/warp_cuda_cache.py builds an sm_90 cache on a CPU-only machine (docs/blind.md):
 # on an H100, December 14 2026, its first iteration took 19 s instead of 115 s.
 # Writes to ${OUT:-/tmp/blind_gpu}: train.log (train_flat.log with IMITATION=1), eval_*.json (flat with training commands, flat at
