@@ -49,6 +49,26 @@ def test_world_levels_checkpoint_and_resume():
         back.load_state_dict({**state, "world_levels": [0, 1]})
 
 
+def test_resume_under_another_flat_phase_warns_and_names_both_levels(caplog):
+    # December 14 2026: a checkpoint saved on stairs (a 4 M-frame flat phase) resumed under the
+    # 40 M-frame one went back to flat ground without a word
+    cur = _cur()
+    cur.update(150)
+    state = cur.state_dict()
+    with caplog.at_level("WARNING"):
+        _cur().load_state_dict(state)
+    assert not caplog.text
+    longer = Curriculum(CurriculumConfig(enabled=True, mode="performance", flat_steps=1000, levels=LEVELS),
+                        {"flat": 0.1, "stairs_up": 0.9})
+    longer.init_worlds(4)
+    with caplog.at_level("WARNING"):
+        longer.load_state_dict(state)
+    assert "level 0 after 150 frames" in caplog.text and "flat_steps=1000" in caplog.text
+    assert "at level -1" in caplog.text
+    longer.update(150)
+    assert longer.level == -1 and longer.mix() == {"flat": 1.0}
+
+
 def test_worlds_can_start_the_stairs_spread_over_levels():
     cfg = CurriculumConfig(enabled=True, mode="performance", flat_steps=100, levels=LEVELS, init_max_level=1)
     cur = Curriculum(cfg, {"stairs_up": 1.0})

@@ -12,9 +12,13 @@ longer waits for a frame count that may come too early or too late for the polic
 
 from __future__ import annotations
 
+import logging
+
 import torch
 
 from torchloco.envs.config import CurriculumConfig, flat_share
+
+log = logging.getLogger(__name__)
 
 
 class Curriculum:
@@ -129,6 +133,15 @@ class Curriculum:
             raise ValueError(f"curriculum state {state!r}; expected keys 'frames' and 'level'")
         self.frames = int(state["frames"])
         self.level = int(state["level"])
+        expected = self._level_for(self.frames)
+        if expected != self.level:
+            # A resume with another flat_steps / level_steps rewrites the run's curriculum history
+            # without failing: a checkpoint saved on stairs goes back to flat ground (and its worlds'
+            # levels start again when the stairs come back), or the reverse.
+            log.warning("resumed curriculum was at level %d after %d frames, but this config "
+                        "(flat_steps=%d, level_steps=%d) puts those frames at level %d: the run "
+                        "continues from level %d (-1 is the flat phase)", self.level, self.frames,
+                        self.cfg.flat_steps, self.cfg.level_steps, expected, expected)
         if self.world_levels is not None and "world_levels" in state:
             levels = torch.as_tensor(state["world_levels"], dtype=torch.long)
             if levels.shape != self.world_levels.shape:
