@@ -138,10 +138,10 @@ class Curriculum:
             # A resume with another flat_steps / level_steps rewrites the run's curriculum history
             # without failing: a checkpoint saved on stairs goes back to flat ground (and its worlds'
             # levels start again when the stairs come back), or the reverse.
-            log.warning("resumed curriculum was at level %d after %d frames, but this config "
-                        "(flat_steps=%d, level_steps=%d) puts those frames at level %d: the run "
-                        "continues from level %d (-1 is the flat phase)", self.level, self.frames,
-                        self.cfg.flat_steps, self.cfg.level_steps, expected, expected)
+            log.warning("resumed curriculum was at level %d after %d frames; this config (flat_steps=%d, "
+                        "level_steps=%d) puts those frames at level %d, where the run continues "
+                        "(-1: the flat phase)", self.level, self.frames, self.cfg.flat_steps,
+                        self.cfg.level_steps, expected)
         if self.world_levels is not None and "world_levels" in state:
             levels = torch.as_tensor(state["world_levels"], dtype=torch.long)
             if levels.shape != self.world_levels.shape:
