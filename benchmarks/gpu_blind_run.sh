@@ -36,7 +36,7 @@
 # policies.tar.gz holds each one's exported policy (0.3 MB each), to choose from by evaluation:
 # the last policy need not be the best (choose on one evaluation seed, report others).
 # WARP_CACHE=FILE.tgz: a ~/.cache/warp packed on an earlier machine of the same GPU architecture (the
-# $OUT/warp_cache.tgz that each run of this script packs at its end, below); unpacked first, so Warp
+# $OUT/warp_cache.tgz, or its .part_NN files, that each run of this script packs at its end, below); unpacked first, so Warp
 # need not compile its kernels again (the December 14 2026 morning run: first iteration 2 s instead of 115 s).
 # Without one, benchmarks/warp_cuda_cache.py builds an sm_90 cache on a CPU-only machine (docs/blind.md):
 # on an H100, December 14 2026, its first iteration took 19 s instead of 115 s.
@@ -53,7 +53,10 @@ run=${RUN_DIR:-/tmp/blind_gpu_run}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 if [ -n "${WARP_CACHE:-}" ]; then
-  mkdir -p ~/.cache && tar xzf "$WARP_CACHE" -C ~/.cache || { echo "cannot unpack WARP_CACHE=$WARP_CACHE" >&2; exit 1; }
+  # one file, or the parts a pack over 15 MiB was split into at the end of an earlier run (below)
+  if [ -f "$WARP_CACHE" ]; then parts=("$WARP_CACHE"); else parts=("$WARP_CACHE".part_*); fi
+  mkdir -p ~/.cache && cat "${parts[@]}" | tar xz -C ~/.cache \
+    || { echo "cannot unpack WARP_CACHE=$WARP_CACHE (nor $WARP_CACHE.part_*)" >&2; exit 1; }
 fi
 device=${DEVICE:-cuda:0}          # DEVICE=cpu for a smoke test with small sizes in the overrides
 flat=${FLAT_FRAMES:-40000000}     # the flat phase [frames]
@@ -104,8 +107,16 @@ tar czf "$out/policies.tar.gz" -C "$run" policies
 # and .o for modules run on the host) and their .meta: Warp loads a cached module from those, and
 # with the generated sources (.cu, .cpp) the pack was about 19 MB on December 14 2026 (a CPU-built
 # cache unpacked first; the results archive holding it was 23.7 MB), over the 16 MiB a call brings back.
-tar czf "$out/warp_cache.tgz" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' warp 2>/dev/null \
-  || echo "no Warp kernel cache to pack" >&2
+# Without them it was 17.0 MB on December 15 2026 (the same start), still over: a pack over 15 MiB is
+# split into warp_cache.tgz.part_00, _01, ... (bring them all back; WARP_CACHE=warp_cache.tgz reads the parts).
+if tar czf "$out/warp_cache.tgz" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' warp 2>/dev/null; then
+  if [ "$(stat -c %s "$out/warp_cache.tgz")" -gt $((15 * 1024 * 1024)) ]; then
+    rm -f "$out"/warp_cache.tgz.part_*
+    split -b 15M -d "$out/warp_cache.tgz" "$out/warp_cache.tgz.part_" && rm "$out/warp_cache.tgz"
+  fi
+else
+  echo "no Warp kernel cache to pack" >&2
+fi
 if [ "${EVAL:-1}" = 0 ]; then   # EVAL=0: evaluate elsewhere (the device time is spent on training)
   echo "done: $out (no evaluations)" >> "$out/train.log"
   exit 0
