@@ -111,7 +111,7 @@ def test_bad_mode_is_rejected():
         CurriculumConfig(mode="vibes")
 
 
-def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs():
+def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs(caplog):
     from torchloco.envs.locomotion import LocomotionEnv
 
     env = LocomotionEnv(EnvConfig(num_envs=4, episode_length=60, push_force=(0.0, 0.0),
@@ -134,6 +134,16 @@ def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs():
     env.cfg.episode_id_offset = 1
     env.load_curriculum_state({"frames": 20, "level": 0, "world_levels": [0, 0, 0, 0, 2, 2, 1, 0]})
     assert env.curriculum.world_levels.tolist() == [2, 2, 1, 0]
+    # Every worker restores the same state; only the first warns of a level this config puts elsewhere
+    # (each of a multi-worker run's workers used to repeat the warning).
+    moved = {"frames": 20, "level": -1, "world_levels": [0] * 8}
+    with caplog.at_level("WARNING"):
+        env.load_curriculum_state(moved)
+    assert not caplog.text
+    env.cfg.episode_id_offset = 0
+    with caplog.at_level("WARNING"):
+        env.load_curriculum_state(moved)
+    assert "resumed curriculum was at level -1 after 20 frames" in caplog.text
 
 
 def test_level_summary_splits_the_kinds():

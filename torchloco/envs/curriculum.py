@@ -128,13 +128,15 @@ class Curriculum:
             state["world_levels"] = self.world_levels.tolist()
         return state
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict, warn: bool = True) -> None:
+        """Restore a saved state. ``warn=False`` keeps quiet about a level that this config would put
+        elsewhere (every worker process of one run restores the same state; one of them warns)."""
         if not {"frames", "level"} <= set(state):
             raise ValueError(f"curriculum state {state!r}; expected keys 'frames' and 'level'")
         self.frames = int(state["frames"])
         self.level = int(state["level"])
         expected = self._level_for(self.frames)
-        if expected != self.level:
+        if expected != self.level and warn:
             # A resume with another flat_steps / level_steps rewrites the run's curriculum history
             # without failing: a checkpoint saved on stairs goes back to flat ground (and its worlds'
             # levels start again when the stairs come back), or the reverse.

@@ -243,7 +243,7 @@ class LocomotionEnv(EnvBase):
                 raise ValueError(f"curriculum state has {len(kinds)} terrain kinds for this env's {n} worlds"
                                  + (f", unknown {unknown}" if unknown else "") + f"; expected some of {TERRAIN_KINDS}")
         old = self.curriculum.level
-        self.curriculum.load_state_dict(state)
+        self.curriculum.load_state_dict(state, warn=rank == 0)  # one warning per run, not per worker
         if self.curriculum.level != old or (levels is not None and self.curriculum.per_world):
             self._renew_all_terrain(kinds if self.curriculum.per_world else None)
 
