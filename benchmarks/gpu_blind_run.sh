@@ -103,20 +103,9 @@ rm -rf "$run/policies"
 python recipes/export.py --checkpoint "${kept[@]}" --output "$run/policies/" --force > /dev/null
 tar czf "$out/policies.tar.gz" -C "$run" policies
 # Warp's kernel cache as this run left it, for the next machine's WARP_CACHE: code changes that touch
-# kernels (a new njmax, say) compile a few modules again, and this keeps them. Binaries (.cubin, .ptx,
-# and .o for modules run on the host) and their .meta: Warp loads a cached module from those, and
-# with the generated sources (.cu, .cpp) the pack was about 19 MB on December 14 2026 (a CPU-built
-# cache unpacked first; the results archive holding it was 23.7 MB), over the 16 MiB a call brings back.
-# Without them it was 17.0 MB on December 15 2026 (the same start), still over: a pack over 15 MiB is
-# split into warp_cache.tgz.part_00, _01, ... (bring them all back; WARP_CACHE=warp_cache.tgz reads the parts).
-if tar czf "$out/warp_cache.tgz" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' warp 2>/dev/null; then
-  if [ "$(stat -c %s "$out/warp_cache.tgz")" -gt $((15 * 1024 * 1024)) ]; then
-    rm -f "$out"/warp_cache.tgz.part_*
-    split -b 15M -d "$out/warp_cache.tgz" "$out/warp_cache.tgz.part_" && rm "$out/warp_cache.tgz"
-  fi
-else
-  echo "no Warp kernel cache to pack" >&2
-fi
+# kernels (a new njmax, say) compile a few modules again, and this keeps them (split into parts when
+# over 15 MiB: benchmarks/warp_cache_pack.sh). gpu_poll.sh sends one early, as the run goes.
+bash "$(dirname "$0")/warp_cache_pack.sh" "$out" || true
 if [ "${EVAL:-1}" = 0 ]; then   # EVAL=0: evaluate elsewhere (the device time is spent on training)
   echo "done: $out (no evaluations)" >> "$out/train.log"
   exit 0

@@ -7,8 +7,13 @@
 #   with IMITATION=1 the flat phase's under flat/), in one archive because a call brings back at
 #   most 8 files. Each one resumes the run (train.resume=ckpt_*.pt train.max_total_minutes=20) and
 #   evaluates as it is (recipes/evaluate.py --checkpoint ckpt_*.pt).
+# - warp_cache.tgz (or its .part_NN files): Warp's kernel cache, for the next machine's WARP_CACHE,
+#   whenever it has changed since the last poll sent it (new kernels compiled), so a machine taken back
+#   mid-run still leaves the cache its GPU built (benchmarks/warp_cache_pack.sh).
 # On December 14 2026 an H100 was taken back 4.7 minutes before the end of a 15-minute run whose
-# polls had copied train.log only: its 150 M frames of training were lost with it.
+# polls had copied train.log only: its 150 M frames of training were lost with it. On December 15 an
+# H100 was taken back 6.4 minutes before the end of a 19.5-minute run: its polls had kept the
+# checkpoints (to 251.7 M frames) but not the kernel cache, which the run packs only at its end.
 # Exits 3 when the run's output folder is not there (a fresh machine: the lent one was given back).
 set -u
 wait_s=${1:?usage: gpu_poll.sh SECONDS}
@@ -23,6 +28,12 @@ kept=$(cd "$run" 2>/dev/null && ls checkpoints/ckpt_*.pt flat/checkpoints/ckpt_*
 if [ -n "$kept" ]; then
   tar cf "$out/checkpoints.tar" -C "$run" $kept
   echo "kept: $(echo $kept)"
+fi
+# the cache's file list as its signature: a new compiled module adds files
+sig=$(find ~/.cache/warp -type f ! -name '*.cu' ! -name '*.cpp' 2>/dev/null | sort | md5sum)
+if [ -d ~/.cache/warp ] && [ "$sig" != "$(cat "$logs/.warp_cache_sent" 2>/dev/null)" ]; then
+  bash "$(dirname "$0")/warp_cache_pack.sh" "$out" && echo "$sig" > "$logs/.warp_cache_sent" \
+    && echo "kernel cache: $(cd "$out" && ls warp_cache.tgz* | tr '\n' ' ')"
 fi
 last=$(ls -t "$logs"/train.log "$logs"/train_flat.log 2>/dev/null | head -1)
 [ -n "$last" ] && { grep '^done' "$last" || tail -n 1 "$last"; }
