@@ -9,7 +9,9 @@ and the height rule to 0.10 m so that (nearly) every robot runs the whole time, 
 per-robot peak |pitch| (quantiles), the standard deviation of the pitch and how many robots would
 have been stopped by the 0.2 rad rule; then the same for the trunk height: per-robot lowest height
 (quantiles), the mean height and how many robots would have been stopped by the 0.24 m rule.
-The first 100 steps (the start from standing) are left out.
+The first 100 steps (the start from standing) are left out, and so is everything after a robot's
+episode ends on a rule that is not relaxed (body contact, roll): the statistics are of first
+episodes only, and the count of robots that ended early is printed.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import argparse
 
 import torch
 
+from torchloco import keys
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.locomotion import LocomotionEnv
 from torchloco.eval.run import load_policy
@@ -41,25 +44,37 @@ def main() -> None:
         num_envs=a.robots, episode_length=a.steps + 1, **(policy.actuation or {}), terminations={"max_pitch_flat": 0.8, "min_height_flat": 0.10},
         commands={"slow_prob": 0.0, "vx": [a.vx, a.vx], "wz": [0.0, 0.0]}))
     env = LocomotionEnv(cfg)
-    td, pitch, height = env.reset(), [], []
+    td, pitch, height, live = env.reset(), [], [], []
+    ended = torch.zeros(a.robots, dtype=torch.bool)
     with torch.no_grad():
         for _ in range(a.steps):
             td = env.step(policy.module(td))
-            pitch.append(env.sim.rpy[:, 1].clone())
-            height.append(env.sim.base_pos[:, 2].clone())  # flat ground at z = 0
+            # a robot counts until its first episode ends: what follows is no longer the gait
+            # (clone: the sim updates its state tensors in place, and .cpu() of a CPU tensor is no copy)
+            ended |= td["next", keys.DONE].reshape(-1).cpu()
+            live.append(~ended)
+            pitch.append(env.sim.rpy[:, 1].clone().cpu())
+            height.append(env.sim.base_pos[:, 2].clone().cpu())  # flat ground at z = 0
             td = td["next"]
-    pitch, height = torch.stack(pitch)[SKIP:], torch.stack(height)[SKIP:]
-    peak = pitch.abs().max(0).values
+    live, pitch, height = (torch.stack(x)[SKIP:] for x in (live, pitch, height))
+    kept = live.any(0)  # robots still in their first episode after the start
+    if not kept.any():
+        raise SystemExit(f"every robot's episode ended within the first {SKIP} steps: nothing to trace")
+    live, pitch, height = live[:, kept], pitch[:, kept], height[:, kept]
+    early = int((~live[-1]).sum()) + a.robots - int(kept.sum())
+    print(f"{early} of {a.robots} robots ended their episode early (body contact or roll: rules not relaxed); "
+          f"their steps after that are left out")
+    peak = torch.where(live, pitch.abs(), 0.0).max(0).values
     q = peak.quantile(torch.tensor([0.1, 0.5, 0.9, 1.0]))
     print(f"vx {a.vx} m/s, {a.robots} robots, steps {SKIP}-{a.steps}: per-robot peak |pitch| "
-          f"p10 {q[0]:.3f} / median {q[1]:.3f} / p90 {q[2]:.3f} / max {q[3]:.3f} rad; pitch mean {pitch.mean():+.3f}, "
-          f"std {pitch.std():.3f} rad; {int((peak > a.limit).sum())} robots past {a.limit} rad "
-          f"({float((pitch.abs() > a.limit).float().mean()):.2%} of robot-steps)")
-    low = height.min(0).values
+          f"p10 {q[0]:.3f} / median {q[1]:.3f} / p90 {q[2]:.3f} / max {q[3]:.3f} rad; pitch mean {pitch[live].mean():+.3f}, "
+          f"std {pitch[live].std():.3f} rad; {int((peak > a.limit).sum())} robots past {a.limit} rad "
+          f"({float((pitch[live].abs() > a.limit).float().mean()):.2%} of robot-steps)")
+    low = torch.where(live, height, float("inf")).min(0).values
     q = low.quantile(torch.tensor([0.0, 0.1, 0.5, 0.9]))
     print(f"trunk height: per-robot lowest min {q[0]:.3f} / p10 {q[1]:.3f} / median {q[2]:.3f} / p90 {q[3]:.3f} m; "
-          f"mean {height.mean():.3f}, std {height.std():.3f} m; {int((low < a.min_height).sum())} robots below "
-          f"{a.min_height} m ({float((height < a.min_height).float().mean()):.2%} of robot-steps)")
+          f"mean {height[live].mean():.3f}, std {height[live].std():.3f} m; {int((low < a.min_height).sum())} robots below "
+          f"{a.min_height} m ({float((height[live] < a.min_height).float().mean()):.2%} of robot-steps)")
 
 
 if __name__ == "__main__":
