@@ -32,9 +32,12 @@
 # rest: the checkpoints carry the run's training time so far (train_seconds), so the segment stops when
 # the segments' sum reaches 20 minutes; the final JSON line has this segment's minutes and total_minutes.
 # EVAL=0: train and export only (evaluate the policy elsewhere, e.g. on the CPU).
-# POLICIES (default 8): the run keeps that many checkpoints, 40 iterations (~8 M frames) apart, and
+# POLICIES (default 12): the run keeps that many checkpoints, 40 iterations (~8 M frames) apart, and
 # policies.tar.gz holds each one's exported policy (0.3 MB each), to choose from by evaluation:
-# the last policy need not be the best (choose on one evaluation seed, report others).
+# the last policy need not be the best (choose on one evaluation seed, report others). gpu_poll.sh
+# brings the kept checkpoints back (1.2 MB each: 12 fit the 16 MiB of one file). At 321k frames/s (an
+# H100, December 15 2026) a four-minute poll interval is ~77 M frames: 8 kept (63 M) let two
+# checkpoints rotate out between polls unseen; 12 span 94 M.
 # WARP_CACHE=FILE.tgz: a ~/.cache/warp packed on an earlier machine of the same GPU architecture (the
 # $OUT/warp_cache.tgz, or its .part_NN files, that each run of this script packs at its end, below); unpacked first, so Warp
 # need not compile its kernels again (the December 14 2026 morning run: first iteration 2 s instead of 115 s).
@@ -64,7 +67,7 @@ common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps="$flat"
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
-  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=40 train.keep_last="${POLICIES:-8}"
+  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=40 train.keep_last="${POLICIES:-12}"
   "env.action_scale=[0.45,0.8,0.8]")
 if [ "${ANCHOR:-0}" = 1 ]; then
   common+=(algo.imitation.enabled=true algo.imitation.reference=flat_phase "env.imitation_kinds=[flat]")
