@@ -6,17 +6,17 @@
 # cached module from those. With the generated sources (.cu, .cpp) the pack was about 19 MB on
 # December 14 2026, over the 16 MiB a call brings back; without them it was 17.0 MB on December 15,
 # still over: so a pack over 15 MiB is split into warp_cache.tgz.part_00, _01, ... (bring them all
-# back; WARP_CACHE=warp_cache.tgz reads the parts). Written under a temporary name and renamed, so a
-# pack taken while a call copies DIR is either the old one or the new one.
+# back; WARP_CACHE=warp_cache.tgz reads the parts). Packed under temporary names first, so a pack
+# that fails (no cache, a full disk) leaves the earlier one as it was.
 set -u
 dir=${1:?usage: warp_cache_pack.sh DIR}
 tmp=$dir/.warp_cache.tgz.tmp
-tar czf "$tmp" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' warp 2>/dev/null \
-  || { rm -f "$tmp"; echo "no Warp kernel cache to pack" >&2; exit 1; }
-rm -f "$dir"/warp_cache.tgz "$dir"/warp_cache.tgz.part_*
-if [ "$(stat -c %s "$tmp")" -gt $((15 * 1024 * 1024)) ]; then
-  split -b 15M -d "$tmp" "$dir/.warp_cache.tgz.part_" && rm "$tmp" \
-    && for p in "$dir"/.warp_cache.tgz.part_*; do mv "$p" "$dir/${p##*/.}"; done
-else
-  mv "$tmp" "$dir/warp_cache.tgz"
+fail() { rm -f "$tmp" "$dir"/.warp_cache.tgz.part_*; echo "$1" >&2; exit 1; }
+tar czf "$tmp" -C ~/.cache --exclude='*.cu' --exclude='*.cpp' warp 2>/dev/null || fail "no Warp kernel cache to pack"
+if [ "$(stat -c %s "$tmp")" -le $((15 * 1024 * 1024)) ]; then
+  mv "$tmp" "$dir/warp_cache.tgz" && rm -f "$dir"/warp_cache.tgz.part_*   # the file wins over parts
+  exit
 fi
+split -b 15M -d "$tmp" "$dir/.warp_cache.tgz.part_" || fail "cannot split the kernel-cache pack in $dir"
+rm -f "$tmp" "$dir"/warp_cache.tgz "$dir"/warp_cache.tgz.part_*
+for p in "$dir"/.warp_cache.tgz.part_*; do mv "$p" "$dir/${p##*/.}"; done
