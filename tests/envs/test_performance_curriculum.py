@@ -208,6 +208,27 @@ def test_resume_gives_each_level_back_its_kind():
         other.load_curriculum_state({**state, "world_kinds": ["flat"] * 3})
 
 
+def test_resume_under_another_flat_share_warns_that_the_saved_kinds_stay(caplog):
+    # The saved kinds win at a resume (above), so a changed mix would have gone on unapplied, unsaid.
+    env = _up_down_env(n=64)
+    env.reset()
+    state = env.curriculum_state()  # no flat worlds
+    with caplog.at_level("WARNING"):
+        _up_down_env(n=64).load_curriculum_state(state)
+    assert "saved terrain kinds" not in caplog.text
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    other = LocomotionEnv(EnvConfig(num_envs=64, episode_length=60, push_force=(0.0, 0.0),
+                                    terrain={"mix": {"flat": 0.5, "stairs_up": 0.25, "stairs_down": 0.25}},
+                                    curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
+                                                "levels": list(LEVELS)}))
+    with caplog.at_level("WARNING"):
+        other.load_curriculum_state(state)
+    assert "keep their saved terrain kinds: 0% flat, not the 50%" in caplog.text
+    other.reset()
+    assert other.terrain_kinds() == state["world_kinds"]  # the warning changes nothing
+
+
 def test_worlds_waiting_for_a_fresh_draw_draw_even_when_their_level_moves():
     # Regression: after a resume without kinds, worlds whose level moved (mostly those walking down)
     # kept their kinds while the rest drew new ones, so the mix drifted towards stairs down.

@@ -246,6 +246,23 @@ class LocomotionEnv(EnvBase):
         self.curriculum.load_state_dict(state, warn=rank == 0)  # one warning per run, not per worker
         if self.curriculum.level != old or (levels is not None and self.curriculum.per_world):
             self._renew_all_terrain(kinds if self.curriculum.per_world else None)
+            if kinds and rank == 0 and self.curriculum.per_world and self.curriculum.level >= 0:
+                self._warn_if_mix_differs(kinds)
+
+    def _warn_if_mix_differs(self, kinds: list[str | None]) -> None:
+        """A resumed world keeps the kind that earned its level, and kinds are drawn again only when a
+        phase changes: a resume under another flat share would otherwise go on with the old one unsaid."""
+        known = [k for k in kinds if k is not None]
+        if not known:
+            return
+        saved = sum(k == "flat" for k in known) / len(known)
+        wanted = self.curriculum.mix().get("flat", 0.0)
+        # the kinds were drawn from the mix a few worlds at a time: allow four standard deviations
+        tolerance = 0.02 + 4 * (wanted * (1 - wanted) / len(known)) ** 0.5
+        if abs(saved - wanted) > tolerance:
+            log.warning("resumed worlds keep their saved terrain kinds: %.0f%% flat, not the %.0f%% that this "
+                        "config's mix / curriculum.flat_fraction gives (kinds are drawn again only at a new "
+                        "curriculum phase); start a fresh run for another flat share", 100 * saved, 100 * wanted)
 
     def _renew_all_terrain(self, kinds: list[str | None] | None = None) -> None:
         """Every world gets new terrain at its next reset: of ``kinds[i]`` (a resumed level keeps the
