@@ -6,7 +6,7 @@
 # Every robot starts the stairs at 5 cm: a start spread up to 16 cm (env.curriculum.init_max_level=4)
 # raised the levels faster, but its robots climbed far less on 5-7.5 cm steps (+0.02 m, in the
 # 13-minute H100 run of December 2026 and in a CPU check, against +0.07 to +0.11 m from a 5 cm start
-# on the CPU; docs/blind.md#stairs). Stairs up and down in equal shares (the evaluation's).
+# on the CPU; docs/blind_runs.md). Stairs up and down in equal shares (the evaluation's).
 # Thighs and calves move 0.8 rad per unit action (hips 0.45): at 0.45 a swing foot cannot clear a
 # 10-17 cm riser (docs/blind.md#what-an-action-means).
 # 8192 robots (8 minibatches of 24.6k frames): the step is bound by the host, so twice the robots of
@@ -14,12 +14,12 @@
 # iterations, as 20 M at 4096). The December 13 2026 night run: `bash benchmarks/gpu_blind_run.sh 14`.
 # The December 14 2026 H100 run (the same command, 14 minutes): its last policy flat 100/100/100%,
 # stairs 10-17 cm 56%; its 145 M-frame checkpoint (13.8 minutes in) flat 100/100/99-100%, stairs
-# 62-69% over three evaluation seeds (docs/blind.md#stairs). Hence POLICIES below.
+# 62-69% over three evaluation seeds (docs/blind_runs.md). Hence POLICIES below.
 # Until then "env.terrain.mix={flat:0.2,...}" trained with 10% flat all the same (the curriculum
 # took its flat share from curriculum.flat_fraction alone); it now keeps the mix's share.
 # The heading hold's limit at 0.4 rad/s in training and evaluation (the December 14 2026 morning run,
 # 11 minutes, "+env.commands.stairs_wz=[-0.4,0.4]"): flat 100%, stairs 10-17 cm at most 56%; the yaw
-# rule still ended 18-50% of the up-stairs episodes (docs/blind.md#stairs).
+# rule still ended 18-50% of the up-stairs episodes (docs/blind_runs.md).
 # With WARP_CACHE the first iteration took 2 s (115 s without): 18 minutes of training fit the 20.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
