@@ -4,6 +4,7 @@ to hyphens, punctuation dropped, a repeated heading gets -1, -2, ...). Sections 
 as the docs grow; a link left pointing at the old page fails here rather than on a reader."""
 
 import re
+from functools import cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,7 +20,8 @@ def slug(heading: str) -> str:
     return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
 
 
-def anchors(page: Path) -> set[str]:
+@cache  # many links point into the same few pages: read each once
+def anchors(page: Path) -> frozenset[str]:
     found, seen, in_code = set(), {}, False
     for line in page.read_text().splitlines():
         if line.startswith("```"):
@@ -30,7 +32,7 @@ def anchors(page: Path) -> set[str]:
             n = seen.get(base, 0)
             seen[base] = n + 1
             found.add(base if n == 0 else f"{base}-{n}")
-    return found
+    return frozenset(found)
 
 
 def broken_links(page: Path, root: Path = ROOT) -> list[str]:
