@@ -63,7 +63,8 @@ def test_forward_term_matches_hand_computed_value():
         joint_q=torch.zeros(n, 12), prev_joint_q=torch.zeros(n, 12), joint_qd=torch.ones(n, 12),
         default_joint_q=torch.zeros(12), torque=torch.full((n, 12), 2.0), foot_vel=torch.zeros(n, 4, 3),
         foot_contact=torch.ones(n, 4, dtype=torch.bool), on_stairs=torch.tensor([False, True, False]),
-        downstairs=torch.zeros(n, dtype=torch.bool), roll_pitch=torch.tensor([[0.1, 0.2], [0.3, 0.4], [0.0, -0.1]]))
+        downstairs=torch.zeros(n, dtype=torch.bool), roll_pitch=torch.tensor([[0.1, 0.2], [0.3, 0.4], [0.0, -0.1]]),
+        trunk_height=torch.tensor([0.25, 0.20, 0.30]))
     fn = RewardFunction("released", total_scale=1.0)
     total, terms = fn(ctx)
     assert torch.allclose(terms["forward"], 60.0 * torch.tensor([0.3, 0.5, 0.1]))
@@ -86,6 +87,11 @@ def test_forward_term_matches_hand_computed_value():
     assert "flat_tilt" not in terms
     _, tilt = RewardFunction("released", {"flat_tilt": -100.0}, total_scale=1.0)(ctx)
     assert torch.allclose(tilt["flat_tilt"], -100.0 * torch.tensor([0.05, 0.0, 0.01]))
+    # flat_low_trunk: off unless asked for; the trunk's shortfall below 0.27 m on flat ground only:
+    # 2 cm for robot 0, nothing for robot 1 (stairs, however low) nor robot 2 (above the target)
+    assert "flat_low_trunk" not in terms
+    _, low = RewardFunction("released", {"flat_low_trunk": -200.0}, total_scale=1.0)(ctx)
+    assert torch.allclose(low["flat_low_trunk"], -200.0 * torch.tensor([0.02, 0.0, 0.0]))
 
 
 def test_unknown_reward_term_or_preset_is_rejected():

@@ -680,9 +680,9 @@ class LocomotionEnv(EnvBase):
                                 prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
                                 torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel),
                                 foot_contact=contact, on_stairs=on_stairs, downstairs=self._downstairs,
-                                roll_pitch=rpy[:, :2])
+                                roll_pitch=rpy[:, :2], trunk_height=base_pos[:, 2] - ground[:, 0])
             reward, terms = self.reward_fn(ctx)
-            cause = self._termination_cause(rpy, base_pos[:, 2] - ground[:, 0], on_stairs, exploded)
+            cause = self._termination_cause(rpy, ctx.trunk_height, on_stairs, exploded)
             terminated = cause != 0
             reward = torch.where(exploded, torch.zeros_like(reward), reward)
         truncated = (st["step"] >= cfg.episode_length) & ~terminated

@@ -31,6 +31,7 @@ class RewardContext:
     on_stairs: torch.Tensor  # [N] bool (stairs or incline)
     downstairs: torch.Tensor  # [N] bool
     roll_pitch: torch.Tensor  # [N, 2] trunk roll and pitch [rad]
+    trunk_height: torch.Tensor  # [N] trunk above the terrain under it [m]
     # Joints 0, 3, 6, 9; a slice, so that no index tensor is copied to the GPU.
     hip_ids: slice = field(default_factory=lambda: slice(0, None, 3))
 
@@ -129,6 +130,22 @@ def flat_tilt(ctx: RewardContext) -> torch.Tensor:
     Off stairs an episode ends at |pitch| > 0.2 rad; a gait that rocks near that bound (thighs and
     calves at 0.8 rad per unit action) gets a dense signal before the rule cuts the episode."""
     return torch.where(ctx.on_stairs, 0.0, (ctx.roll_pitch**2).sum(-1))
+
+
+# The flat-ground height rule ends an episode below 0.24 m; a trunk that stays above 0.27 m has
+# 3 cm of margin (the 20%-flat GPU policy of December 15 2026 walked at 0.293 m on average, its
+# lowest at 0.25-0.26 m, with randomised dynamics: docs/blind_runs.md).
+FLAT_TRUNK_TARGET = 0.27  # [m]
+
+
+@reward_term("flat_low_trunk")
+def flat_low_trunk(ctx: RewardContext) -> torch.Tensor:
+    """max(0, 0.27 m - trunk height) off stairs, 0 on stairs [m] (not released; scale negative).
+
+    With 10% flat ground a stairs policy's trunk sags on flat ground into the 0.24 m height rule,
+    most in robots with weak motors; this gives the gait a gradient before the rule cuts the
+    episode. On stairs the height rule is 0.10 m and a climbing trunk dips by design."""
+    return torch.where(ctx.on_stairs, 0.0, (FLAT_TRUNK_TARGET - ctx.trunk_height).clamp(min=0.0))
 
 
 @reward_term("survival")
