@@ -1,0 +1,48 @@
+"""Average the network weights of several checkpoints of one run into one checkpoint.
+
+    python recipes/average.py --checkpoint run/checkpoints/ckpt_0002{12,20,28}*.pt --output soup.pt
+    python recipes/evaluate.py --checkpoint soup.pt ...      # or recipes/export.py --checkpoint soup.pt
+
+No training: the policy, value network, observation normalisers and encoders are the element-wise
+mean of the inputs'; the optimiser, curriculum, frames and training time are the newest input's,
+and ``averaged_from`` lists the inputs. Written atomically; an existing output is kept unless
+``--force``. Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True, nargs="+", help="two or more PPO checkpoints of one run")
+    p.add_argument("--output", required=True, help="checkpoint file to write")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    args = p.parse_args(argv)
+
+    from torchloco.trainers.averaging import average_checkpoints
+    from torchloco.trainers.checkpoint import CheckpointError, save_checkpoint
+
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        print(f"error: {str(out)!r} exists; pass --force to replace it", file=sys.stderr)
+        return 2
+    if out.resolve() in {Path(c).resolve() for c in args.checkpoint}:
+        print(f"error: --output {str(out)!r} is one of the inputs", file=sys.stderr)
+        return 2
+    try:
+        state = average_checkpoints(args.checkpoint)
+    except CheckpointError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    save_checkpoint(out, state)
+    print(json.dumps({"checkpoint": str(out), "frames": state["frames"], "averaged_from": state["averaged_from"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

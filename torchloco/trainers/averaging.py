@@ -1,0 +1,74 @@
+"""Weight averaging of one run's checkpoints (a "checkpoint soup"), with no further training.
+
+Neighbouring checkpoints of a stairs run, 8 M frames apart, swing by up to 20 points in stairs or
+flat success (docs/blind_runs.md): the policy wanders around a region where each checkpoint is good
+at one thing. The element-wise mean of a few of them (the networks, their observation normalisers
+and the encoders) is a policy of the same shape; what it is worth is for an evaluation to say.
+
+The result is a checkpoint like the others: the newest input's optimiser, curriculum, frame count,
+training time and RNG state, and ``averaged_from`` naming what was averaged. Only checkpoints of one
+run can be averaged: the same stage, network shapes, model settings and actuation.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+
+AVERAGED = ("policy", "value", "encoders")  # entries holding network state
+SAME = ("stage", "model", "actuation", "commands")  # entries that must agree
+
+
+def _mean_state(states: list[Any], where: str) -> Any:
+    """Element-wise mean of nested dicts of tensors with the same keys and shapes."""
+    first = states[0]
+    if isinstance(first, dict):
+        keys = set(first)
+        for s in states[1:]:
+            if not isinstance(s, dict) or set(s) != keys:
+                raise CheckpointError(f"cannot average {where}: the checkpoints hold different entries")
+        return {k: _mean_state([s[k] for s in states], f"{where}.{k}") for k in first}
+    if isinstance(first, torch.Tensor):
+        if any(not isinstance(s, torch.Tensor) or s.shape != first.shape for s in states):
+            shapes = [tuple(s.shape) if isinstance(s, torch.Tensor) else type(s).__name__ for s in states]
+            raise CheckpointError(f"cannot average {where}: shapes {shapes} differ (not one run's checkpoints?)")
+        mean = torch.stack([s.double() for s in states]).mean(0)
+        return mean.to(first.dtype) if first.is_floating_point() else mean.round().to(first.dtype)
+    if any(s != first for s in states):
+        raise CheckpointError(f"cannot average {where}: values {states} differ")
+    return first
+
+
+def average_checkpoints(paths: list[str | os.PathLike]) -> dict[str, Any]:
+    """The checkpoint whose network state is the mean of ``paths``' (at least two, one run's).
+
+    Raises:
+        CheckpointError: fewer than two paths, the same file twice, a missing or corrupt file
+            (from ``load_checkpoint``), or checkpoints that differ in stage, model settings,
+            actuation, commands or network shapes; the message names what differs.
+    """
+    paths = [Path(p) for p in paths]
+    if len(paths) < 2:
+        raise CheckpointError(f"averaging needs at least two checkpoints, got {len(paths)}")
+    if len({p.resolve() for p in paths}) != len(paths):
+        raise CheckpointError(f"the same checkpoint is named twice in {[str(p) for p in paths]}")
+    states = [load_checkpoint(p) for p in paths]
+    for key in SAME:
+        values = [s.get(key) for s in states]
+        if any(v != values[0] for v in values[1:]):
+            differs = {str(p): v for p, v in zip(paths, values)}
+            raise CheckpointError(f"cannot average checkpoints whose {key!r} differ: {differs}")
+    newest = max(range(len(states)), key=lambda i: states[i]["frames"])
+    out = dict(states[newest])
+    for key in AVERAGED:
+        if key in out:
+            if any(key not in s for s in states):
+                raise CheckpointError(f"cannot average {key!r}: some checkpoints lack it")
+            out[key] = _mean_state([s[key] for s in states], key)
+    out["averaged_from"] = [{"checkpoint": str(p), "frames": int(s["frames"])} for p, s in zip(paths, states)]
+    return out
