@@ -78,5 +78,10 @@ def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, c
     assert average_recipe.main(["--checkpoint", str(paths[0]), "--output", str(out), "--force"]) == 2
     assert "at least two" in capsys.readouterr().err
     assert out.read_bytes() == before
+    # the average loads as a policy and exports with its inputs on record
+    from torchloco.deploy.export import export_checkpoint
     from torchloco.eval.run import load_policy
-    assert load_policy(str(out)) is not None
+    assert [a["frames"] for a in load_policy(str(out)).averaged_from] == [4096, 8192, 12288]
+    layout = export_checkpoint(out, tmp_path / "policy.pt")
+    assert layout["source"]["averaged_from"][2] == {"checkpoint": str(paths[2]), "frames": 12288}
+    assert "averaged_from" not in export_checkpoint(paths[0], tmp_path / "plain.pt")["source"]

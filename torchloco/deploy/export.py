@@ -171,7 +171,8 @@ def export_checkpoint(checkpoint: str | os.PathLike, path: str | os.PathLike, ov
     """Export the policy of a PPO checkpoint (any ``ckpt_*.pt``, not only a run's last) to ``path``.
 
     The layout gets the actuation the checkpoint was trained under and, for the record, the
-    checkpoint's path, stage and frames. Returns the layout.
+    checkpoint's path, stage and frames (and, for an average of checkpoints, ``averaged_from``).
+    Returns the layout.
 
     Raises:
         CheckpointError: the checkpoint is missing, corrupted or already an exported policy.
@@ -188,5 +189,7 @@ def export_checkpoint(checkpoint: str | os.PathLike, path: str | os.PathLike, ov
     loaded = load_policy(src)
     if loaded.kind != "checkpoint":
         raise CheckpointError(f"{str(src)!r} is already an exported policy; export a PPO checkpoint (ckpt_*.pt)")
-    return export_policy(loaded.module, path, actuation=loaded.actuation, commands=loaded.commands,
-                         source={"checkpoint": str(src), "stage": loaded.stage, "frames": loaded.frames})
+    source = {"checkpoint": str(src), "stage": loaded.stage, "frames": loaded.frames}
+    if loaded.averaged_from:
+        source["averaged_from"] = loaded.averaged_from
+    return export_policy(loaded.module, path, actuation=loaded.actuation, commands=loaded.commands, source=source)

@@ -199,6 +199,8 @@ class LoadedPolicy:
     """``action_scale``, ``action_clip``, ``action_delay`` it was trained under (None: not recorded)."""
     commands: dict[str, Any] | None = None
     """The command rule (``CommandConfig`` fields) it was trained under (None: not recorded)."""
+    averaged_from: list[dict[str, Any]] | None = None
+    """The checkpoints whose weights it averages (``recipes/average.py``; None: not an average)."""
 
 
 def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None) -> LoadedPolicy:
@@ -242,7 +244,7 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
     policy = models.policy.to(device).eval()
     ins = [(_key(s.key), s.stop - s.start) for s in FlatPolicy(policy).layout]
     return LoadedPolicy(policy, ins, "checkpoint", str(state["stage"]), int(state["frames"]), state.get("actuation"),
-                        state.get("commands"))
+                        state.get("commands"), state.get("averaged_from"))
 
 
 def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
@@ -576,6 +578,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "policy": policy.kind,
         "trained_stage": policy.stage,
         "trained_frames": policy.frames,
+        **({"averaged_from": policy.averaged_from} if policy.averaged_from else {}),
         "episodes": int(len(per["success"])),
         **_summary(per),
         **({"success_rate_climbing": float(climbing_success(per).mean())}
