@@ -4,7 +4,7 @@
     python recipes/evaluate.py --checkpoint soup.pt ...      # or recipes/export.py --checkpoint soup.pt
 
 No training: the policy, value network, observation normalisers and encoders are the element-wise
-mean of the inputs'; the optimiser, curriculum, frames and training time are the newest input's,
+mean of the inputs' (weighted with ``--weights``); the optimiser, curriculum, frames and training time are the newest input's,
 and ``averaged_from`` lists the inputs. Written atomically; an existing output is kept unless
 ``--force``. Prints one JSON line.
 """
@@ -20,6 +20,8 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True, nargs="+", help="two or more PPO checkpoints of one run")
+    p.add_argument("--weights", nargs="+", type=float, default=None,
+                   help="one positive weight per checkpoint (normalised to sum 1; default equal)")
     p.add_argument("--output", required=True, help="checkpoint file to write")
     p.add_argument("--force", action="store_true", help="replace an existing output")
     args = p.parse_args(argv)
@@ -35,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --output {str(out)!r} is one of the inputs", file=sys.stderr)
         return 2
     try:
-        state = average_checkpoints(args.checkpoint)
+        state = average_checkpoints(args.checkpoint, args.weights)
     except CheckpointError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -44,6 +44,12 @@ def test_average_is_the_mean_of_the_networks_with_the_newest_training_state(tmp_
     # the training state is the newest checkpoint's, and the inputs are named
     assert avg["frames"] == 3 * 4096 and avg["train_seconds"] == 30.0 and avg["curriculum"] == {"level": 2}
     assert [a["frames"] for a in avg["averaged_from"]] == [3 * 4096, 2 * 4096, 4096]
+    # weights: normalised; weight 3 on the first of two is 3/4 of it and 1/4 of the second
+    weighted = average_checkpoints(paths[:2], [3.0, 1.0])
+    name = next(iter(weighted["policy"]))
+    expected = 0.75 * states[0]["policy"][name] + 0.25 * states[1]["policy"][name]
+    assert torch.allclose(weighted["policy"][name], expected, atol=1e-6)
+    assert [a["weight"] for a in weighted["averaged_from"]] == [0.75, 0.25]
     # the average of one network with itself is that network
     (tmp_path / "copy.pt").write_bytes(paths[0].read_bytes())
     same = average_checkpoints([paths[0], tmp_path / "copy.pt"])
@@ -55,6 +61,10 @@ def test_checkpoints_of_different_runs_or_too_few_are_refused(tmp_path):
     paths = _checkpoints(tmp_path / "a", n=2)
     with pytest.raises(CheckpointError, match="at least two checkpoints, got 1"):
         average_checkpoints(paths[:1])
+    with pytest.raises(CheckpointError, match=r"weights \[1.0\]: expected 2 positive numbers"):
+        average_checkpoints(paths, [1.0])
+    with pytest.raises(CheckpointError, match="expected 2 positive numbers"):
+        average_checkpoints(paths, [1.0, 0.0])
     with pytest.raises(CheckpointError, match="named twice"):
         average_checkpoints([paths[0], paths[0]])
     wider = _checkpoints(tmp_path / "b", n=1, model_cfg={**SMALL, "actor_hidden": [48]})
@@ -83,5 +93,5 @@ def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, c
     from torchloco.eval.run import load_policy
     assert [a["frames"] for a in load_policy(str(out)).averaged_from] == [4096, 8192, 12288]
     layout = export_checkpoint(out, tmp_path / "policy.pt")
-    assert layout["source"]["averaged_from"][2] == {"checkpoint": str(paths[2]), "frames": 12288}
+    assert layout["source"]["averaged_from"][2] == {"checkpoint": str(paths[2]), "frames": 12288, "weight": 1 / 3}
     assert "averaged_from" not in export_checkpoint(paths[0], tmp_path / "plain.pt")["source"]

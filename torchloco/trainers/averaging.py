@@ -24,37 +24,44 @@ AVERAGED = ("policy", "value", "encoders")  # entries holding network state
 SAME = ("stage", "model", "actuation", "commands")  # entries that must agree
 
 
-def _mean_state(states: list[Any], where: str) -> Any:
-    """Element-wise mean of nested dicts of tensors with the same keys and shapes."""
+def _mean_state(states: list[Any], weights: torch.Tensor, where: str) -> Any:
+    """Element-wise weighted mean of nested dicts of tensors with the same keys and shapes."""
     first = states[0]
     if isinstance(first, dict):
         keys = set(first)
         for s in states[1:]:
             if not isinstance(s, dict) or set(s) != keys:
                 raise CheckpointError(f"cannot average {where}: the checkpoints hold different entries")
-        return {k: _mean_state([s[k] for s in states], f"{where}.{k}") for k in first}
+        return {k: _mean_state([s[k] for s in states], weights, f"{where}.{k}") for k in first}
     if isinstance(first, torch.Tensor):
         if any(not isinstance(s, torch.Tensor) or s.shape != first.shape for s in states):
             shapes = [tuple(s.shape) if isinstance(s, torch.Tensor) else type(s).__name__ for s in states]
             raise CheckpointError(f"cannot average {where}: shapes {shapes} differ (not one run's checkpoints?)")
-        mean = torch.stack([s.double() for s in states]).mean(0)
+        stacked = torch.stack([s.double() for s in states])
+        mean = (stacked * weights.reshape(-1, *([1] * first.dim()))).sum(0)
         return mean.to(first.dtype) if first.is_floating_point() else mean.round().to(first.dtype)
     if any(s != first for s in states):
         raise CheckpointError(f"cannot average {where}: values {states} differ")
     return first
 
 
-def average_checkpoints(paths: list[str | os.PathLike]) -> dict[str, Any]:
-    """The checkpoint whose network state is the mean of ``paths``' (at least two, one run's).
+def average_checkpoints(paths: list[str | os.PathLike], weights: list[float] | None = None) -> dict[str, Any]:
+    """The checkpoint whose network state is the mean of ``paths``' (at least two, one run's),
+    weighted by ``weights`` (one positive number per path, normalised to sum 1; default equal).
 
     Raises:
-        CheckpointError: fewer than two paths, the same file twice, a missing or corrupt file
-            (from ``load_checkpoint``), or checkpoints that differ in stage, model settings,
-            actuation, commands or network shapes; the message names what differs.
+        CheckpointError: fewer than two paths, the same file twice, weights that do not match
+            the paths or are not positive, a missing or corrupt file (from ``load_checkpoint``),
+            or checkpoints that differ in stage, model settings, actuation, commands or network
+            shapes; the message names what differs.
     """
     paths = [Path(p) for p in paths]
     if len(paths) < 2:
         raise CheckpointError(f"averaging needs at least two checkpoints, got {len(paths)}")
+    weights = [1.0] * len(paths) if weights is None else [float(w) for w in weights]
+    if len(weights) != len(paths) or not all(w > 0 for w in weights):
+        raise CheckpointError(f"weights {weights}: expected {len(paths)} positive numbers, one per checkpoint")
+    w = torch.tensor(weights, dtype=torch.float64) / sum(weights)
     if len({p.resolve() for p in paths}) != len(paths):
         raise CheckpointError(f"the same checkpoint is named twice in {[str(p) for p in paths]}")
     states = [load_checkpoint(p) for p in paths]
@@ -69,6 +76,7 @@ def average_checkpoints(paths: list[str | os.PathLike]) -> dict[str, Any]:
         if key in out:
             if any(key not in s for s in states):
                 raise CheckpointError(f"cannot average {key!r}: some checkpoints lack it")
-            out[key] = _mean_state([s[key] for s in states], key)
-    out["averaged_from"] = [{"checkpoint": str(p), "frames": int(s["frames"])} for p, s in zip(paths, states)]
+            out[key] = _mean_state([s[key] for s in states], w, key)
+    out["averaged_from"] = [{"checkpoint": str(p), "frames": int(s["frames"]), "weight": float(wi)}
+                            for p, s, wi in zip(paths, states, w)]
     return out
