@@ -20,6 +20,12 @@
 # The heading hold's limit at 0.4 rad/s in training and evaluation (the December 14 2026 morning run,
 # 11 minutes, "+env.commands.stairs_wz=[-0.4,0.4]"): flat 100%, stairs 10-17 cm at most 56%; the yaw
 # rule still ended 18-50% of the up-stairs episodes (docs/blind_runs.md).
+# flat_low_trunk=-200 (the trunk's shortfall below 0.27 m on flat-ground worlds): with 10% flat
+# ground the stairs policies sagged into the flat 0.24 m height rule (flat 66-81%); the December 15
+# 2026 run with it (19.5 minutes, one H100): its 228.1 M checkpoint flat 98/100/99% (stairs 49-67%),
+# the mean of three kept checkpoints (recipes/average.py) stairs 10-17 cm 67-77% over five seeds
+# (flat 98/93/89%): docs/blind_runs.md. Screen the kept checkpoints before giving the machine back:
+# benchmarks/gpu_screen.sh.
 # With WARP_CACHE the first iteration took 2 s (115 s without): 18 minutes of training fit the 20.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.
@@ -67,7 +73,7 @@ common=(+stage=blind algo=ppo_gpu algo.num_envs=8192 algo.minibatches=8 device="
   env.curriculum.enabled=true env.curriculum.mode=performance env.curriculum.flat_steps="$flat"
   "+env.curriculum.levels=[0.05,0.075,0.10,0.13,0.16,0.19,0.21,0.23]" +env.curriculum.min_height=0.05
   env.curriculum.init_max_level=0 "env.terrain.mix={flat:0.1,stairs_up:0.45,stairs_down:0.45}"
-  +env.reward_scales.forward_overshoot=-60 train.checkpoint_every=40 train.keep_last="${POLICIES:-12}"
+  +env.reward_scales.forward_overshoot=-60 +env.reward_scales.flat_low_trunk=-200 train.checkpoint_every=40 train.keep_last="${POLICIES:-12}"
   "env.action_scale=[0.45,0.8,0.8]")
 if [ "${ANCHOR:-0}" = 1 ]; then
   common+=(algo.imitation.enabled=true algo.imitation.reference=flat_phase "env.imitation_kinds=[flat]")

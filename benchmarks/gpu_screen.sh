@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Screen a finished benchmarks/gpu_blind_run.sh on the same lent machine: every kept checkpoint on
+# stairs 10-17 cm and on flat ground at 0.35 m/s (100 episodes each, one seed), all at once on the
+# GPU, packed into one archive ($OUT/screen.tgz: a call brings back only a few files).
+#   usage: bash benchmarks/gpu_screen.sh [SEED]
+# On December 15 2026 (one H100, warm kernel cache) the 24 evaluations of 12 checkpoints took 125 s,
+# and they agreed with the same evaluations on the CPU within the 100 episodes' noise (stairs 72/72,
+# 74/76, 61/60% on the CPU/GPU for three checkpoints; docs/blind_runs.md). Use it to choose which
+# checkpoints to average (recipes/average.py) and evaluate further on the CPU.
+set -u
+seed=${1:-0}
+out=${OUT:?gpu_screen.sh writes to \$OUT (the output folder of the call)}
+run=${RUN_DIR:-/tmp/blind_gpu_run}
+ckpts=("$run"/checkpoints/ckpt_*.pt)
+[ -f "${ckpts[0]}" ] || { echo "no checkpoints in $run/checkpoints: not the machine the run trained on" >&2; exit 3; }
+dir=$(mktemp -d)/screen
+mkdir -p "$dir"
+ev=(python recipes/evaluate.py --episodes 100 --num-envs 100 --device "${DEVICE:-cuda:0}" --seed "$seed")
+for c in "${ckpts[@]}"; do
+  f=$(basename "$c" .pt); f=${f#ckpt_}
+  "${ev[@]}" --checkpoint "$c" --terrain stairs --kinds stairs_up stairs_down --stair-height 0.10 0.17 \
+    --output "$dir/stairs_$f.json" > "$dir/stairs_$f.log" 2>&1 &
+  "${ev[@]}" --checkpoint "$c" --command 0.35 0 --output "$dir/flat0.35_$f.json" > "$dir/flat0.35_$f.log" 2>&1 &
+done
+wait
+tar czf "$out/screen.tgz" -C "$(dirname "$dir")" screen
+echo "screened ${#ckpts[@]} checkpoints (seed $seed): $out/screen.tgz"

@@ -1,0 +1,85 @@
+"""Plot policies against the GPU goal's two lines, from a JSON-lines file of evaluations (needs
+matplotlib):
+
+    python docs/figures/make_goal_scatter.py OUT.png EVALS.jsonl [--title TEXT]
+
+Each line of EVALS.jsonl is one ``recipes/evaluate.py`` JSON line with a ``policy_label`` added
+(as in ``docs/results/gpu_h100_blind_19min_trunk_dec15_cpu_evals.jsonl``). Every policy evaluated on
+flat ground at all of 0.35, 0.45 and 0.55 m/s (seed 0) is one point: x = its lowest flat success of
+the three, y = its stairs climbing success on seed 0, with a bar over the other stairs seeds where
+there are any. Labels that start with ``avg`` (weight averages, ``recipes/average.py``) are squares.
+The shaded corner is the goal: flat >= 95% at every speed, stairs >= 60% on every seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+SPEEDS = (0.35, 0.45, 0.55)
+
+
+def collect(path: str) -> dict[str, dict]:
+    """{label: {"flat": {speed: success %}, "stairs": {seed: climbing success %}}}, seed-0 flat only."""
+    out: dict[str, dict] = defaultdict(lambda: {"flat": {}, "stairs": {}})
+    for n, line in enumerate(open(path), 1):
+        if not line.strip():
+            continue
+        row = json.loads(line)
+        if "policy_label" not in row:
+            raise SystemExit(f"{path}:{n}: no 'policy_label' (add one to each evaluation line)")
+        s, entry = row["settings"], out[row["policy_label"]]
+        if s.get("command") is None:
+            entry["stairs"][s["seed"]] = 100.0 * row.get("success_rate_climbing", row["success_rate"])
+        elif s["seed"] == 0:
+            entry["flat"][round(s["command"][0], 2)] = 100.0 * row["success_rate"]
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("out")
+    p.add_argument("evals")
+    p.add_argument("--title", default="One policy for both goals")
+    a = p.parse_args()
+    fig, ax = plt.subplots(figsize=(7.2, 5.0))
+    ax.fill_between([95, 101], 60, 82, color="tab:green", alpha=0.12, zorder=0,
+                    label="goal: flat ≥ 95% at every speed, stairs ≥ 60% on every seed")
+    ax.axvline(95, color="0.5", lw=0.8, ls="--")
+    ax.axhline(60, color="0.5", lw=0.8, ls="--")
+    drawn, xs = 0, []
+    for label, e in collect(a.evals).items():
+        if not all(v in e["flat"] for v in SPEEDS) or 0 not in e["stairs"]:
+            continue
+        x, y = min(e["flat"][v] for v in SPEEDS), e["stairs"][0]
+        x += 0.25 * sum(abs(x - other) < 0.2 for other in xs)  # side by side where two share a success rate
+        xs.append(x)
+        color = "tab:orange" if label.startswith("avg") else "tab:blue"
+        seeds = list(e["stairs"].values())
+        if len(seeds) > 1:
+            ax.vlines(x, min(seeds), max(seeds), color=color, lw=1.2, alpha=0.6)
+        ax.scatter(x, y, marker="s" if label.startswith("avg") else "o", s=46, color=color, zorder=3)
+        ax.annotate(label, (x, y), textcoords="offset points", xytext=(5, 3 if drawn % 2 == 0 else -9), fontsize=7)
+        drawn += 1
+    if not drawn:
+        raise SystemExit(f"{a.evals}: no policy with flat evaluations at {SPEEDS} m/s and a stairs one on seed 0")
+    ax.set_xlabel("flat ground, lowest success of 0.35 / 0.45 / 0.55 m/s, seed 0 [%]")
+    ax.set_ylabel("stairs 10-17 cm, climbing success, seed 0 (bar: seeds 0-4) [%]")
+    ax.set_xlim(86, 101)
+    ax.set_ylim(45, 82)
+    ax.set_title(a.title, fontsize=10)
+    ax.legend(loc="lower left", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(a.out, dpi=120)
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
