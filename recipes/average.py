@@ -4,9 +4,9 @@
     python recipes/evaluate.py --checkpoint soup.pt ...      # or recipes/export.py --checkpoint soup.pt
 
 No training: the policy, value network, observation normalisers and encoders are the element-wise
-mean of the inputs' (weighted with ``--weights``); the optimiser, curriculum, frames and training time are the newest input's,
-and ``averaged_from`` lists the inputs. Written atomically; an existing output is kept unless
-``--force``. Prints one JSON line.
+mean of the inputs' (weighted with ``--weights``); the optimiser, curriculum, frames and training
+time are the newest input's, and ``averaged_from`` lists the inputs and weights. Written
+atomically; an existing output is kept unless ``--force``. Prints one JSON line.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """Weight averaging of one run's checkpoints (a "checkpoint soup"), with no further training.
 
-Neighbouring checkpoints of a stairs run, 8 M frames apart, swing by up to 20 points in stairs or
-flat success (docs/blind_runs.md): the policy wanders around a region where each checkpoint is good
+Neighbouring checkpoints of a stairs run, 8 M frames apart, swing by up to 30 points in flat and
+16 in stairs success (docs/blind_runs.md): the policy wanders around a region where each checkpoint is good
 at one thing. The element-wise mean of a few of them (the networks, their observation normalisers
 and the encoders) is a policy of the same shape; what it is worth is for an evaluation to say.
 
 The result is a checkpoint like the others: the newest input's optimiser, curriculum, frame count,
 training time and RNG state, and ``averaged_from`` naming what was averaged. Only checkpoints of one
-run can be averaged: the same stage, network shapes, model settings and actuation.
+run can be averaged: the same stage, network shapes, model settings, actuation and command rule.
 """
 
 from __future__ import annotations
