@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,23 +25,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true", help="replace an existing output")
     args = p.parse_args(argv)
 
-    from torchloco.trainers.averaging import average_checkpoints
-    from torchloco.trainers.checkpoint import CheckpointError, save_checkpoint
+    from torchloco.trainers.averaging import save_average
+    from torchloco.trainers.checkpoint import CheckpointError
 
-    out = Path(args.output)
-    if out.exists() and not args.force:
-        print(f"error: {str(out)!r} exists; pass --force to replace it", file=sys.stderr)
-        return 2
-    if out.resolve() in {Path(c).resolve() for c in args.checkpoint}:
-        print(f"error: --output {str(out)!r} is one of the inputs", file=sys.stderr)
-        return 2
     try:
-        state = average_checkpoints(args.checkpoint, args.weights)
-    except CheckpointError as err:
+        state = save_average(args.checkpoint, args.output, args.weights, overwrite=args.force)
+    except (CheckpointError, FileExistsError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    save_checkpoint(out, state)
-    print(json.dumps({"checkpoint": str(out), "frames": state["frames"], "averaged_from": state["averaged_from"]}))
+    print(json.dumps({"checkpoint": args.output, "frames": state["frames"], "averaged_from": state["averaged_from"]}))
     return 0
 
 

@@ -9,7 +9,7 @@ import torch
 from helpers.checkpoints import save_small_checkpoint
 
 from torchloco.modules import make_models
-from torchloco.trainers.averaging import average_checkpoints
+from torchloco.trainers.averaging import average_checkpoints, save_average
 from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
 
 SMALL = {"mu_hidden": [16], "actor_hidden": [32], "critic_hidden": [32]}
@@ -72,6 +72,14 @@ def test_checkpoints_of_different_runs_or_too_few_are_refused(tmp_path):
         average_checkpoints([paths[0], wider[0]])
     with pytest.raises(CheckpointError, match="does not exist"):
         average_checkpoints([paths[0], tmp_path / "missing.pt"])
+    # the library call refuses what the recipe refuses, before reading anything
+    kept = tmp_path / "kept.pt"
+    kept.write_bytes(b"x")
+    with pytest.raises(FileExistsError, match="exists"):
+        save_average(paths, kept)
+    with pytest.raises(CheckpointError, match="would replace one of its inputs"):
+        save_average(paths, paths[1], overwrite=True)
+    assert kept.read_bytes() == b"x"
 
 
 def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, capsys):
@@ -82,9 +90,9 @@ def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, c
     before = out.read_bytes()
     # an existing output is kept without --force; an input is never the output; a bad set writes nothing
     assert average_recipe.main(["--checkpoint", *map(str, paths[:2]), "--output", str(out)]) == 2
-    assert "exists; pass --force" in capsys.readouterr().err
+    assert "exists; pass overwrite=True (--force)" in capsys.readouterr().err
     assert average_recipe.main(["--checkpoint", *map(str, paths[:2]), "--output", str(paths[0]), "--force"]) == 2
-    assert "is one of the inputs" in capsys.readouterr().err
+    assert "would replace one of its inputs" in capsys.readouterr().err
     assert average_recipe.main(["--checkpoint", str(paths[0]), "--output", str(out), "--force"]) == 2
     assert "at least two" in capsys.readouterr().err
     assert out.read_bytes() == before

@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
 AVERAGED = ("policy", "value", "encoders")  # entries holding network state
 SAME = ("stage", "model", "actuation", "commands")  # entries that must agree
@@ -80,3 +80,21 @@ def average_checkpoints(paths: list[str | os.PathLike], weights: list[float] | N
     out["averaged_from"] = [{"checkpoint": str(p), "frames": int(s["frames"]), "weight": float(wi)}
                             for p, s, wi in zip(paths, states, w)]
     return out
+
+
+def save_average(paths: list[str | os.PathLike], output: str | os.PathLike, weights: list[float] | None = None,
+                 overwrite: bool = False) -> dict[str, Any]:
+    """Write :func:`average_checkpoints` of ``paths`` to ``output`` atomically; return its state.
+
+    Raises:
+        FileExistsError: ``output`` exists and ``overwrite`` is off (nothing is read or written).
+        CheckpointError: ``output`` is one of the inputs, or :func:`average_checkpoints` refuses them.
+    """
+    output = Path(output)
+    if output.exists() and not overwrite:
+        raise FileExistsError(f"{str(output)!r} exists; pass overwrite=True (--force) to replace it")
+    if output.resolve() in {Path(p).resolve() for p in paths}:
+        raise CheckpointError(f"the average {str(output)!r} would replace one of its inputs")
+    state = average_checkpoints(paths, weights)
+    save_checkpoint(output, state)
+    return state
