@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Screen a finished benchmarks/gpu_blind_run.sh on the same lent machine: every kept checkpoint on
-# stairs 10-17 cm and on flat ground at 0.35 m/s (100 episodes each, one seed), all at once on the
-# GPU, packed into one archive ($OUT/screen.tgz: a call brings back only a few files).
-#   usage: bash benchmarks/gpu_screen.sh [SEED]
+# stairs 10-17 cm and on flat ground at 0.35 and 0.55 m/s (100 episodes each, one seed), all at once
+# on the GPU, packed into one archive ($OUT/screen.tgz: a call brings back only a few files).
+#   usage: [FLAT="0.35 0.55"] bash benchmarks/gpu_screen.sh [SEED]
+# 0.55 m/s is where averaged checkpoints lost flat ground on December 15 2026 (docs/blind_runs.md).
 # On December 15 2026 (one H100, warm kernel cache) the 24 evaluations of 12 checkpoints took 125 s,
 # and they agreed with the same evaluations on the CPU within the 100 episodes' noise (stairs 72/72,
 # 74/76, 61/60% on the CPU/GPU for three checkpoints; docs/blind_runs.md). Use it to choose which
@@ -20,7 +21,9 @@ for c in "${ckpts[@]}"; do
   f=$(basename "$c" .pt); f=${f#ckpt_}
   "${ev[@]}" --checkpoint "$c" --terrain stairs --kinds stairs_up stairs_down --stair-height 0.10 0.17 \
     --output "$dir/stairs_$f.json" > "$dir/stairs_$f.log" 2>&1 &
-  "${ev[@]}" --checkpoint "$c" --command 0.35 0 --output "$dir/flat0.35_$f.json" > "$dir/flat0.35_$f.log" 2>&1 &
+  for v in ${FLAT:-0.35 0.55}; do
+    "${ev[@]}" --checkpoint "$c" --command "$v" 0 --output "$dir/flat${v}_$f.json" > "$dir/flat${v}_$f.log" 2>&1 &
+  done
 done
 wait
 tar czf "$out/screen.tgz" -C "$(dirname "$dir")" screen
