@@ -1,0 +1,63 @@
+"""The GPU goal's verdict over evaluation summaries (torchloco.eval.goal)."""
+
+import pytest
+
+from torchloco.eval.goal import goal_verdict
+
+
+def flat(v, seed, success, error=0.07):
+    return {"checkpoint": "p.pt", "success_rate": success, "vx_error": error,
+            "settings": {"seed": seed, "command": [v, 0.0]}, "terrain": {"name": None, "mix": {"flat": 1.0}}}
+
+
+def stairs(seed, climbing, success=0.9, risers=(0.10, 0.17)):
+    return {"checkpoint": "p.pt", "success_rate": success, "success_rate_climbing": climbing, "vx_error": 0.2,
+            "settings": {"seed": seed, "command": None},
+            "terrain": {"name": "stairs", "mix": {"stairs_up": 1.0, "stairs_down": 1.0}, "step_height": list(risers)}}
+
+
+def passing():
+    return [flat(v, 0, 0.97) for v in (0.35, 0.45, 0.55)] + [stairs(s, 0.65) for s in range(5)]
+
+
+def test_met_when_every_evaluation_is_over_its_line():
+    verdict = goal_verdict(passing())
+    assert verdict.met and verdict.misses() == []
+    assert verdict.to_dict()["met"] is True
+
+
+def test_one_seed_below_the_stairs_line_fails_the_goal():
+    verdict = goal_verdict(passing()[:-1] + [stairs(4, 0.59)])
+    assert verdict.flat_met and not verdict.stairs_met and not verdict.met
+    assert verdict.misses() == ["stairs seed 4: 59%"]
+
+
+def test_stairs_are_judged_by_climbing_success_not_success():
+    verdict = goal_verdict(passing()[:-1] + [stairs(4, 0.40, success=0.90)])
+    assert not verdict.stairs_met
+
+
+def test_flat_needs_both_success_and_tracking():
+    slow = goal_verdict(passing()[1:] + [flat(0.35, 0, 0.99, error=0.12)])
+    assert not slow.flat_met and slow.misses() == ["flat 0.35 m/s seed 0: 99% (error 0.120 m/s)"]
+    falls = goal_verdict(passing()[1:] + [flat(0.35, 0, 0.94)])
+    assert not falls.flat_met
+
+
+def test_a_missing_line_is_not_met():
+    verdict = goal_verdict([stairs(s, 0.9) for s in range(5)])
+    assert not verdict.met and "no flat-ground evaluation" in verdict.misses()
+
+
+def test_flat_ground_needs_every_goal_speed_on_every_flat_seed():
+    verdict = goal_verdict(passing() + [flat(0.55, 1, 0.99)])
+    assert not verdict.flat_met
+    assert verdict.misses() == ["flat seed 1: 0.35, 0.45 m/s not evaluated"]
+
+
+def test_other_evaluations_are_refused():
+    with pytest.raises(ValueError, match="risers"):
+        goal_verdict([stairs(0, 0.9, risers=(0.05, 0.075))])
+    with pytest.raises(ValueError, match="neither"):
+        goal_verdict([{"checkpoint": "p.pt", "settings": {"seed": 0, "command": None},
+                       "terrain": {"name": None, "mix": {"flat": 1.0}}, "success_rate": 1.0}])

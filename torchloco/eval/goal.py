@@ -1,0 +1,90 @@
+"""The blind stage's GPU goal as a check over evaluation summaries (``recipes/evaluate.py`` JSON).
+
+The goal (issue 4): one policy that succeeds in at least 95% of flat-ground episodes, with a
+forward-velocity tracking error under 0.1 m/s, and in at least 60% of episodes on stairs 10-17 cm
+high. The flat line is checked at every commanded speed evaluated (0.35, 0.45 and 0.55 m/s: the
+command range), the stairs line by climbing success (an up-stairs episode counts only if the robot
+climbed: ``success_rate_climbing``), and both on every evaluation seed given: with 100 episodes a
+success rate carries about +-5 points of noise, and a policy chosen on one seed must hold on the
+others. ``benchmarks/blind_goal.py`` runs the evaluations and prints this verdict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Iterable
+
+FLAT_SUCCESS = 0.95
+FLAT_VX_ERROR = 0.1  # [m/s]
+STAIRS_SUCCESS = 0.60
+FLAT_SPEEDS = (0.35, 0.45, 0.55)  # [m/s]
+STAIRS_HEIGHT = (0.10, 0.17)  # [m]
+
+
+@dataclass
+class GoalVerdict:
+    """Per evaluation: ``flat[(speed, seed)] = (success, vx_error)``, ``stairs[seed] = climbing success``."""
+
+    flat: dict[tuple[float, int], tuple[float, float]] = field(default_factory=dict)
+    stairs: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def flat_met(self) -> bool:
+        """Every flat evaluation over the line, and every seed evaluated at each of FLAT_SPEEDS."""
+        return (bool(self.flat) and not self.speeds_missing()
+                and all(s >= FLAT_SUCCESS and e < FLAT_VX_ERROR for s, e in self.flat.values()))
+
+    def speeds_missing(self) -> dict[int, list[float]]:
+        """{seed: goal speeds not evaluated on that seed} for the flat seeds that lack some."""
+        seeds = sorted({seed for _, seed in self.flat})
+        missing = {seed: [v for v in FLAT_SPEEDS if (v, seed) not in self.flat] for seed in seeds}
+        return {seed: vs for seed, vs in missing.items() if vs}
+
+    @property
+    def stairs_met(self) -> bool:
+        return bool(self.stairs) and all(s >= STAIRS_SUCCESS for s in self.stairs.values())
+
+    @property
+    def met(self) -> bool:
+        return self.flat_met and self.stairs_met
+
+    def misses(self) -> list[str]:
+        """Each evaluation below its line, in words (empty when the goal is met)."""
+        out = [f"flat {v:.2f} m/s seed {seed}: {100 * s:.0f}% (error {e:.3f} m/s)"
+               for (v, seed), (s, e) in sorted(self.flat.items()) if s < FLAT_SUCCESS or e >= FLAT_VX_ERROR]
+        out += [f"stairs seed {seed}: {100 * s:.0f}%" for seed, s in sorted(self.stairs.items()) if s < STAIRS_SUCCESS]
+        out += [f"flat seed {seed}: {', '.join(f'{v:.2f}' for v in vs)} m/s not evaluated"
+                for seed, vs in self.speeds_missing().items()]
+        if not self.flat:
+            out.append("no flat-ground evaluation")
+        if not self.stairs:
+            out.append("no stairs evaluation")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"met": self.met, "flat_met": self.flat_met, "stairs_met": self.stairs_met,
+                "flat": [{"command": v, "seed": seed, "success_rate": s, "vx_error": e}
+                         for (v, seed), (s, e) in sorted(self.flat.items())],
+                "stairs": [{"seed": seed, "success_rate_climbing": s} for seed, s in sorted(self.stairs.items())],
+                "misses": self.misses()}
+
+
+def goal_verdict(summaries: Iterable[dict[str, Any]]) -> GoalVerdict:
+    """The verdict over evaluation summaries: those with a fixed command count as flat ground, those
+    on the stairs preset as stairs; any other summary is a ``ValueError`` (it belongs to neither line)."""
+    verdict = GoalVerdict()
+    for row in summaries:
+        settings, terrain = row.get("settings", {}), row.get("terrain", {})
+        seed = settings.get("seed")
+        if terrain.get("name") == "stairs":
+            low, high = terrain.get("step_height", (None, None))
+            if (round(low, 3), round(high, 3)) != STAIRS_HEIGHT:
+                raise ValueError(f"stairs evaluation with risers {low}-{high} m; the goal's are {STAIRS_HEIGHT} m")
+            verdict.stairs[seed] = float(row.get("success_rate_climbing", row["success_rate"]))
+        elif settings.get("command") is not None and set(terrain.get("mix", {})) == {"flat"}:
+            verdict.flat[(round(float(settings["command"][0]), 2), seed)] = (float(row["success_rate"]),
+                                                                              float(row["vx_error"]))
+        else:
+            raise ValueError(f"evaluation of {row.get('checkpoint')!r} (terrain {terrain}, command "
+                             f"{settings.get('command')}) is neither fixed-command flat ground nor the stairs preset")
+    return verdict
