@@ -9,7 +9,7 @@ kernels on one thread). Prints a table and, last, one JSON line with the verdict
 
 Each evaluation's JSON is kept in ``--dir`` and reused when the command is run again with the same
 policy (so an interrupted check resumes and a wider one, more seeds, adds only what is new). On the
-2-core CPU VM an evaluation takes 45-70 s: the default 20 take about 10 minutes with two jobs.
+2-core CPU VM an evaluation takes 26-45 s: the default 20 took 6 minutes with two jobs.
 """
 
 from __future__ import annotations

@@ -44,6 +44,13 @@ def test_flat_needs_both_success_and_tracking():
     assert not falls.flat_met
 
 
+def test_rates_exactly_on_the_line_pass_as_float32_reads_them():
+    # 95 of 100 and 60 of 100 episodes, as evaluate.py writes them (float32 -> JSON)
+    verdict = goal_verdict([flat(v, 0, 0.949999988079071) for v in (0.35, 0.45, 0.55)]
+                           + [stairs(s, 0.6000000238418579 if s else 0.5999999940395355) for s in range(5)])
+    assert verdict.met, verdict.misses()
+
+
 def test_a_missing_line_is_not_met():
     verdict = goal_verdict([stairs(s, 0.9) for s in range(5)])
     assert not verdict.met and "no flat-ground evaluation" in verdict.misses()

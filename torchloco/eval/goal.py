@@ -19,6 +19,12 @@ FLAT_VX_ERROR = 0.1  # [m/s]
 STAIRS_SUCCESS = 0.60
 FLAT_SPEEDS = (0.35, 0.45, 0.55)  # [m/s]
 STAIRS_HEIGHT = (0.10, 0.17)  # [m]
+# Success rates arrive as float32 fractions (95 of 100 episodes reads 0.949999988): compare with slack.
+_SLACK = 1e-6
+
+
+def _over(rate: float, line: float) -> bool:
+    return rate >= line - _SLACK
 
 
 @dataclass
@@ -32,7 +38,7 @@ class GoalVerdict:
     def flat_met(self) -> bool:
         """Every flat evaluation over the line, and every seed evaluated at each of FLAT_SPEEDS."""
         return (bool(self.flat) and not self.speeds_missing()
-                and all(s >= FLAT_SUCCESS and e < FLAT_VX_ERROR for s, e in self.flat.values()))
+                and all(_over(s, FLAT_SUCCESS) and e < FLAT_VX_ERROR for s, e in self.flat.values()))
 
     def speeds_missing(self) -> dict[int, list[float]]:
         """{seed: goal speeds not evaluated on that seed} for the flat seeds that lack some."""
@@ -42,7 +48,7 @@ class GoalVerdict:
 
     @property
     def stairs_met(self) -> bool:
-        return bool(self.stairs) and all(s >= STAIRS_SUCCESS for s in self.stairs.values())
+        return bool(self.stairs) and all(_over(s, STAIRS_SUCCESS) for s in self.stairs.values())
 
     @property
     def met(self) -> bool:
@@ -51,8 +57,8 @@ class GoalVerdict:
     def misses(self) -> list[str]:
         """Each evaluation below its line, in words (empty when the goal is met)."""
         out = [f"flat {v:.2f} m/s seed {seed}: {100 * s:.0f}% (error {e:.3f} m/s)"
-               for (v, seed), (s, e) in sorted(self.flat.items()) if s < FLAT_SUCCESS or e >= FLAT_VX_ERROR]
-        out += [f"stairs seed {seed}: {100 * s:.0f}%" for seed, s in sorted(self.stairs.items()) if s < STAIRS_SUCCESS]
+               for (v, seed), (s, e) in sorted(self.flat.items()) if not _over(s, FLAT_SUCCESS) or e >= FLAT_VX_ERROR]
+        out += [f"stairs seed {seed}: {100 * s:.0f}%" for seed, s in sorted(self.stairs.items()) if not _over(s, STAIRS_SUCCESS)]
         out += [f"flat seed {seed}: {', '.join(f'{v:.2f}' for v in vs)} m/s not evaluated"
                 for seed, vs in self.speeds_missing().items()]
         if not self.flat:
