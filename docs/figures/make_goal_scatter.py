@@ -15,31 +15,30 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections import defaultdict
+from pathlib import Path
 
 import matplotlib
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from torchloco.eval.goal import FLAT_SPEEDS as SPEEDS, GoalVerdict, goal_verdict  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-SPEEDS = (0.35, 0.45, 0.55)
 
-
-def collect(path: str) -> dict[str, dict]:
-    """{label: {"flat": {speed: success %}, "stairs": {seed: climbing success %}}}, seed-0 flat only."""
-    out: dict[str, dict] = defaultdict(lambda: {"flat": {}, "stairs": {}})
+def collect(path: str) -> dict[str, GoalVerdict]:
+    """{label: the goal's verdict over that policy's evaluations} (torchloco.eval.goal reads the JSON)."""
+    rows: dict[str, list[dict]] = defaultdict(list)
     for n, line in enumerate(open(path), 1):
         if not line.strip():
             continue
         row = json.loads(line)
         if "policy_label" not in row:
             raise SystemExit(f"{path}:{n}: no 'policy_label' (add one to each evaluation line)")
-        s, entry = row["settings"], out[row["policy_label"]]
-        if s.get("command") is None:
-            entry["stairs"][s["seed"]] = 100.0 * row.get("success_rate_climbing", row["success_rate"])
-        elif s["seed"] == 0:
-            entry["flat"][round(s["command"][0], 2)] = 100.0 * row["success_rate"]
-    return out
+        rows[row["policy_label"]].append(row)
+    return {label: goal_verdict(r) for label, r in rows.items()}
 
 
 def main() -> None:
@@ -55,13 +54,13 @@ def main() -> None:
     ax.axhline(60, color="0.5", lw=0.8, ls="--")
     drawn, xs = 0, []
     for label, e in collect(a.evals).items():
-        if not all(v in e["flat"] for v in SPEEDS) or 0 not in e["stairs"]:
+        if not all((v, 0) in e.flat for v in SPEEDS) or 0 not in e.stairs:
             continue
-        x, y = min(e["flat"][v] for v in SPEEDS), e["stairs"][0]
+        x, y = min(100.0 * e.flat[(v, 0)][0] for v in SPEEDS), 100.0 * e.stairs[0]
         x += 0.25 * sum(abs(x - other) < 0.2 for other in xs)  # side by side where two share a success rate
         xs.append(x)
         color = "tab:orange" if label.startswith("avg") else "tab:blue"
-        seeds = list(e["stairs"].values())
+        seeds = [100.0 * s for s in e.stairs.values()]
         if len(seeds) > 1:
             ax.vlines(x, min(seeds), max(seeds), color=color, lw=1.2, alpha=0.6)
         ax.scatter(x, y, marker="s" if label.startswith("avg") else "o", s=46, color=color, zorder=3)
