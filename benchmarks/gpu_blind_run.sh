@@ -26,6 +26,12 @@
 # the mean of three kept checkpoints (recipes/average.py) stairs 10-17 cm 67-77% over five seeds
 # (flat 98/93/89%): docs/blind_runs.md. Screen the kept checkpoints before giving the machine back:
 # benchmarks/gpu_screen.sh.
+# The GPU goal was met (December 15 2026) by that run's 204.5 M checkpoint (15.7 minutes) resumed on
+# an H200 with the term three times as strong, for the 4.2 minutes left:
+#   bash benchmarks/gpu_blind_run.sh 6 train.resume=ckpt_000204472320.pt train.max_total_minutes=19.9 \
+#     ++env.reward_scales.flat_low_trunk=-600
+# its 220.2 M checkpoint (16.8 minutes in all): flat 97-100% at 0.35/0.45/0.55 m/s and stairs 10-17 cm
+# 72-77% over five seeds (benchmarks/blind_goal.py); its later checkpoints sagged on flat ground again.
 # With WARP_CACHE the first iteration took 2 s (115 s without): 18 minutes of training fit the 20.
 # Run it alone on the GPU (two runs split its throughput: benchmarks/gpu_blind_pair.sh, docs/blind.md).
 # IMITATION=1: the released recipe, a flat policy first, then the stairs with the imitation term.

@@ -7,7 +7,8 @@ Each line of EVALS.jsonl is one ``recipes/evaluate.py`` JSON line with a ``polic
 (as in ``docs/results/gpu_h100_blind_19min_trunk_dec15_cpu_evals.jsonl``). Every policy evaluated on
 flat ground at all of 0.35, 0.45 and 0.55 m/s (seed 0) is one point: x = its lowest flat success of
 the three, y = its stairs climbing success on seed 0, with a bar over the other stairs seeds where
-there are any. Labels that start with ``avg`` (weight averages, ``recipes/average.py``) are squares.
+there are any. Labels that start with ``avg`` (weight averages, ``recipes/average.py``) are squares;
+policies that meet the goal on every evaluation given (``torchloco.eval.goal``) are green.
 The shaded corner is the goal: flat >= 95% at every speed, stairs >= 60% on every seed.
 """
 
@@ -59,12 +60,14 @@ def main() -> None:
         x, y = min(100.0 * e.flat[(v, 0)][0] for v in SPEEDS), 100.0 * e.stairs[0]
         x += 0.25 * sum(abs(x - other) < 0.2 for other in xs)  # side by side where two share a success rate
         xs.append(x)
-        color = "tab:orange" if label.startswith("avg") else "tab:blue"
+        color = "tab:green" if e.met else "tab:orange" if label.startswith("avg") else "tab:blue"
         seeds = [100.0 * s for s in e.stairs.values()]
         if len(seeds) > 1:
             ax.vlines(x, min(seeds), max(seeds), color=color, lw=1.2, alpha=0.6)
         ax.scatter(x, y, marker="s" if label.startswith("avg") else "o", s=46, color=color, zorder=3)
-        ax.annotate(label, (x, y), textcoords="offset points", xytext=(5, 3 if drawn % 2 == 0 else -9), fontsize=7)
+        left = x > 97.5  # labels near the right edge go to the left of their point, below it
+        ax.annotate(label + (" (goal met)" if e.met else ""), (x, y), textcoords="offset points",
+                    xytext=(-6, -10) if left else (5, 3), ha="right" if left else "left", fontsize=7)
         drawn += 1
     if not drawn:
         raise SystemExit(f"{a.evals}: no policy with flat evaluations at {SPEEDS} m/s and a stairs one on seed 0")
