@@ -10,10 +10,10 @@ def flat(v, seed, success, error=0.07):
             "settings": {"seed": seed, "command": [v, 0.0]}, "terrain": {"name": None, "mix": {"flat": 1.0}}}
 
 
-def stairs(seed, climbing, success=0.9, risers=(0.10, 0.17)):
+def stairs(seed, climbing, success=0.9, risers=(0.10, 0.17), kinds=("stairs_up", "stairs_down")):
     return {"checkpoint": "p.pt", "success_rate": success, "success_rate_climbing": climbing, "vx_error": 0.2,
             "settings": {"seed": seed, "command": None},
-            "terrain": {"name": "stairs", "mix": {"stairs_up": 1.0, "stairs_down": 1.0}, "step_height": list(risers)}}
+            "terrain": {"name": "stairs", "mix": {k: 1.0 for k in kinds}, "step_height": list(risers)}}
 
 
 def passing():
@@ -65,6 +65,16 @@ def test_flat_ground_needs_every_goal_speed_on_every_flat_seed():
 def test_other_evaluations_are_refused():
     with pytest.raises(ValueError, match="risers"):
         goal_verdict([stairs(0, 0.9, risers=(0.05, 0.075))])
+    with pytest.raises(ValueError, match="both stairs_up and stairs_down"):
+        goal_verdict([stairs(0, 0.9, kinds=("stairs_down",))])
     with pytest.raises(ValueError, match="neither"):
         goal_verdict([{"checkpoint": "p.pt", "settings": {"seed": 0, "command": None},
                        "terrain": {"name": None, "mix": {"flat": 1.0}}, "success_rate": 1.0}])
+
+
+def test_a_second_evaluation_of_the_same_speed_and_seed_is_refused():
+    # otherwise the later line would silently replace a failing one
+    with pytest.raises(ValueError, match="second flat-ground evaluation at 0.35 m/s on seed 0"):
+        goal_verdict(passing() + [flat(0.35, 0, 0.50)])
+    with pytest.raises(ValueError, match="second stairs evaluation on seed 4"):
+        goal_verdict(passing() + [stairs(4, 0.10)])

@@ -76,21 +76,30 @@ class GoalVerdict:
 
 
 def goal_verdict(summaries: Iterable[dict[str, Any]]) -> GoalVerdict:
-    """The verdict over evaluation summaries: those with a fixed command count as flat ground, those
-    on the stairs preset as stairs; any other summary is a ``ValueError`` (it belongs to neither line)."""
+    """The verdict over one policy's evaluation summaries: those with a fixed command on flat ground
+    count as flat ground, those on the stairs preset (up and down, 10-17 cm) as stairs. Any other
+    summary, or two for the same speed and seed, is a ``ValueError``: it belongs to neither line, or
+    one of the two would be dropped unseen."""
     verdict = GoalVerdict()
     for row in summaries:
         settings, terrain = row.get("settings", {}), row.get("terrain", {})
-        seed = settings.get("seed")
+        seed, where = settings.get("seed"), f"evaluation of {row.get('checkpoint')!r}"
         if terrain.get("name") == "stairs":
-            low, high = terrain.get("step_height", (None, None))
-            if (round(low, 3), round(high, 3)) != STAIRS_HEIGHT:
-                raise ValueError(f"stairs evaluation with risers {low}-{high} m; the goal's are {STAIRS_HEIGHT} m")
+            risers = tuple(round(float(h), 3) for h in terrain.get("step_height", ()))
+            if risers != STAIRS_HEIGHT:
+                raise ValueError(f"{where}: stairs with risers {risers} m; the goal's are {STAIRS_HEIGHT} m")
+            if set(terrain.get("mix", {})) != {"stairs_up", "stairs_down"}:
+                raise ValueError(f"{where}: stairs kinds {sorted(terrain.get('mix', {}))}; the goal's evaluation "
+                                 "has both stairs_up and stairs_down")
+            if seed in verdict.stairs:
+                raise ValueError(f"{where}: a second stairs evaluation on seed {seed}")
             verdict.stairs[seed] = float(row.get("success_rate_climbing", row["success_rate"]))
         elif settings.get("command") is not None and set(terrain.get("mix", {})) == {"flat"}:
-            verdict.flat[(round(float(settings["command"][0]), 2), seed)] = (float(row["success_rate"]),
-                                                                              float(row["vx_error"]))
+            key = (round(float(settings["command"][0]), 2), seed)
+            if key in verdict.flat:
+                raise ValueError(f"{where}: a second flat-ground evaluation at {key[0]} m/s on seed {seed}")
+            verdict.flat[key] = (float(row["success_rate"]), float(row["vx_error"]))
         else:
-            raise ValueError(f"evaluation of {row.get('checkpoint')!r} (terrain {terrain}, command "
-                             f"{settings.get('command')}) is neither fixed-command flat ground nor the stairs preset")
+            raise ValueError(f"{where} (terrain {terrain}, command {settings.get('command')}) is neither "
+                             "fixed-command flat ground nor the stairs preset")
     return verdict
