@@ -18,14 +18,12 @@ ckpts=("$run"/checkpoints/ckpt_*.pt)
 [ -f "${ckpts[0]}" ] || { echo "no checkpoints in $run/checkpoints: not the machine the run trained on" >&2; exit 3; }
 dir=$(mktemp -d)/screen
 mkdir -p "$dir"
-ev=(python recipes/evaluate.py --episodes 100 --num-envs 100 --device "${DEVICE:-cuda:0}" --seed "$seed")
+# One benchmarks/blind_goal.py per checkpoint (the goal's evaluation settings live there), all at once:
+# screen/<frames>/{stairs_seedS,flatV_seedS}.json and goal.json (its verdict over this seed alone).
 for c in "${ckpts[@]}"; do
   f=$(basename "$c" .pt); f=${f#ckpt_}
-  "${ev[@]}" --checkpoint "$c" --terrain stairs --kinds stairs_up stairs_down --stair-height 0.10 0.17 \
-    --output "$dir/stairs_$f.json" > "$dir/stairs_$f.log" 2>&1 &
-  for v in ${FLAT:-0.35 0.55}; do
-    "${ev[@]}" --checkpoint "$c" --command "$v" 0 --output "$dir/flat${v}_$f.json" > "$dir/flat${v}_$f.log" 2>&1 &
-  done
+  python benchmarks/blind_goal.py --checkpoint "$c" --dir "$dir/$f" --seeds "$seed" --speeds ${FLAT:-0.35 0.55} \
+    --device "${DEVICE:-cuda:0}" --jobs 3 > "$dir/$f.log" 2>&1 && tail -1 "$dir/$f.log" > "$dir/$f/goal.json" &
 done
 wait
 tar czf "$out/screen.tgz" -C "$(dirname "$dir")" screen
