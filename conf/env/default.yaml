@@ -34,6 +34,7 @@ push_every: 300
 imitation_kinds: [rough, stairs_up]  # where algo.imitation's term applies (released); [flat] with algo.imitation.reference=flat_phase
 lookahead: 0.15            # [m] for h_{t+dt}
 lookahead_sweep: []
+proprio_history: 0         # [steps] keys.PROPRIO_HISTORY for g_0 (the adaptation stage sets 50); 0: off
 terrain_dead_band: 0.08    # [m]
 camera: null               # e.g. {width: 64, height: 48} (CameraConfig)
 camera_rate: 15.0          # [Hz]

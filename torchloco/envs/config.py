@@ -169,6 +169,9 @@ class EnvConfig:
     """Height differences below this [m] are zeroed in ``h_t`` / ``h_{t+dt}``."""
     velocity_filter: float = 0.1
     """Smoothing factor of the filtered base velocity in ``e_t``."""
+    proprio_history: int = 0
+    """Base observations kept in ``keys.PROPRIO_HISTORY`` (``[L, 42]``, oldest first; the adaptation module
+    ``g_0`` reads 50); 0: not produced (it costs a copy of ``L x 42`` values per robot and step)."""
     camera: CameraConfig | None = None
     camera_rate: float = 15.0
     """Frames per second [Hz]."""
@@ -207,6 +210,9 @@ class EnvConfig:
         _check(all(v >= 0.05 for v in self.lookahead_sweep), f"lookahead_sweep = {self.lookahead_sweep}; expected >= 0.05 [m]")
         _check(self.randomize_every >= 1, f"randomize_every = {self.randomize_every}; expected >= 1")
         _check(0 < self.velocity_filter <= 1, f"velocity_filter = {self.velocity_filter}; expected in (0, 1]")
+        _check(isinstance(self.proprio_history, int) and not isinstance(self.proprio_history, bool)
+               and 0 <= self.proprio_history <= 1000,
+               f"proprio_history = {self.proprio_history!r}; expected an integer in [0, 1000] (0: no history)")
         _check(self.camera_rate > 0, f"camera_rate = {self.camera_rate}; expected > 0 [Hz]")
         self.push_force = tuple(float(v) for v in self.push_force)
         self._check_flat_share()

@@ -19,6 +19,7 @@ from torchloco.envs.commands import hold_heading, next_resample, sample_commands
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.curriculum import Curriculum
 from torchloco.envs.graphed import GraphedPass
+from torchloco.envs.history import ProprioHistory
 from torchloco.envs.observations import (EXTRINSICS_DIM, PROPRIO_DIM, extrinsics, lookahead_points, proprioception,
                                          terrain_ahead, terrain_now)
 from torchloco.envs.reset_draws import ResetDraws, randomisation_period
@@ -113,13 +114,16 @@ class LocomotionEnv(EnvBase):
         self._draws.draw(torch.arange(n), self._on_stairs_cpu(torch.arange(n)), self._generator)
         self._reset_since = torch.zeros(n, dtype=torch.bool, device=dev)  # reset, draws not yet renewed
         self._episode_counter = torch.full((1,), n, dtype=torch.long, device=dev)  # next episode number
+        self._history = ProprioHistory(n, cfg.proprio_history, PROPRIO_DIM, dev) if cfg.proprio_history else None
+        history_state = self._history.state if self._history is not None else []
         # The per-step passes read and write the tensors above in place: on a GPU each is one CUDA graph.
         use_graph = cfg.cuda_graph and self.device.type == "cuda"
         self._step_pass_graph = GraphedPass(
             self._step_pass, [st["filtered_vel"], st["odometry"], st["cmd_odometry"], st["episode_return"],
-                              self._exploded_seen, st["command"]],
+                              self._exploded_seen, st["command"], *history_state],
             use_graph, name="env step pass")
-        self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"]], use_graph, name="env reset pass")
+        self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"], *history_state], use_graph,
+                                             name="env reset pass")
         self._handed_out: dict = {}  # the step pass's outputs, as last handed out
         self._layouts_match: bool | None = None
         self._terrain_stale = torch.zeros(n, dtype=torch.bool)
@@ -146,6 +150,7 @@ class LocomotionEnv(EnvBase):
 
         obs = {
             keys.PROPRIO: unb(PROPRIO_DIM),
+            **({keys.PROPRIO_HISTORY: unb(self.cfg.proprio_history, PROPRIO_DIM)} if self.cfg.proprio_history else {}),
             keys.COMMAND: unb(4),
             keys.PRIV: Composite(
                 extrinsics=unb(EXTRINSICS_DIM), h_t=unb(2), h_ahead=unb(2),
@@ -437,6 +442,8 @@ class LocomotionEnv(EnvBase):
         st["episode_id"].copy_(torch.where(mask, cfg.episode_id_offset + cfg.episode_id_stride * k, st["episode_id"]))
         self._episode_counter += mask.sum()
         self._reset_since |= mask
+        if self._history is not None:
+            self._history.mark_reset(mask)
 
     def _renew_draws(self, ids: torch.Tensor) -> None:
         """Host side of the resets of worlds ``ids`` (CPU; every world reset since the last call): record
@@ -690,6 +697,8 @@ class LocomotionEnv(EnvBase):
 
         out = {
             keys.PROPRIO: proprio,
+            **({keys.PROPRIO_HISTORY: self._history.observe_reset(proprio) if reset else self._history.push(proprio)}
+               if self._history is not None else {}),
             keys.COMMAND: st["command"].clone(),
             keys.EXTRINSICS: ext,
             keys.TERRAIN_NOW: terrain_now(foot_ground, cfg.terrain_dead_band),
