@@ -8,8 +8,11 @@ privileged policies trained in simulation that is
 * blind:     ``[proprio (42), extrinsics (23), h_t (2)]``                 -> D = 67
 * lookahead: ``[proprio (42), extrinsics (23), h_t (2), h_ahead (2)]``    -> D = 69
 
-and for a head put behind another latent producer (e.g. ``with_latent_producer(policy, None)``, the
-head alone) ``[proprio (42), z (8), gamma_t (1)(, gamma_ahead (1))]``. The layout is also written
+for a head put behind another latent producer (e.g. ``with_latent_producer(policy, None)``, the
+head alone) ``[proprio (42), z (8), gamma_t (1)(, gamma_ahead (1))]``, and for the deployable blind
+policy behind the adaptation module ``g_0`` ``[proprio (42), proprio_history (50 x 42, flattened)]``:
+an input with more than one dimension per sample is flattened into the vector (row-major) and its
+``shape`` is recorded in the layout. The layout is also written
 next to the file as JSON (``<name>.json``: key, start, stop of each slice) and returned.
 Normaliser statistics are baked into the traced graph.
 """
@@ -37,6 +40,8 @@ class Slice:
     key: str
     start: int
     stop: int
+    shape: list[int] | None = None
+    """Per-sample shape of an input that is not a vector (flattened into ``start:stop``, row-major)."""
 
 
 def _key_name(key: Any) -> str:
@@ -57,6 +62,11 @@ def deterministic_steps(module: nn.Module) -> list[TensorDictModule]:
     raise TypeError(f"cannot export a {type(module).__name__}: expected TensorDictModule / TensorDictSequential parts")
 
 
+def _input_shape(step: TensorDictModule, i: int) -> list[int] | None:
+    shapes = getattr(step.module, "in_shapes", None)
+    return None if shapes is None or shapes[i] is None else [int(v) for v in shapes[i]]
+
+
 def _input_dim(step: TensorDictModule, i: int) -> int:
     dims = getattr(step.module, "in_dims", None)
     if dims is None and hasattr(step.module, "body"):
@@ -75,11 +85,13 @@ class FlatPolicy(nn.Module):
         produced: set = set()
         external: list = []
         dims: dict = {}
+        shapes: dict = {}
         for step in steps:
             for i, k in enumerate(step.in_keys):
                 if k not in produced and k not in external:
                     external.append(k)
                     dims[k] = _input_dim(step, i)
+                    shapes[k] = _input_shape(step, i)
             produced.update(step.out_keys)
         if output_key not in produced:
             raise ValueError(f"FlatPolicy: no step writes {output_key!r}")
@@ -92,7 +104,7 @@ class FlatPolicy(nn.Module):
         self.layout: list[Slice] = []
         start = 0
         for k in external:
-            self.layout.append(Slice(_key_name(k), start, start + dims[k]))
+            self.layout.append(Slice(_key_name(k), start, start + dims[k], shapes[k]))
             start += dims[k]
         self._external = external
         self.obs_dim = start
@@ -100,7 +112,8 @@ class FlatPolicy(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         values: dict = {}
         for k, s in zip(self._external, self.layout):
-            values[k] = obs[..., s.start : s.stop]
+            x = obs[..., s.start : s.stop]
+            values[k] = x if s.shape is None else x.reshape(*obs.shape[:-1], *s.shape)
         for net, (ins, outs) in zip(self.nets, self._io):
             res = net(*[values[k] for k in ins])
             if not isinstance(res, tuple):
@@ -144,7 +157,8 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
     layout = {
         "format": "torchscript",
         "obs_dim": flat.obs_dim,
-        "inputs": [asdict(s) for s in flat.layout],
+        "inputs": [{k: v for k, v in asdict(s).items() if v is not None} for s in flat.layout],
+        "privileged_inputs": any(s.key.split("/")[0] == keys.PRIV for s in flat.layout),
         "output": {"key": _key_name(keys.ACTION), "meaning": "deterministic action: tanh mean of the Gaussian policy"},
     }
     if actuation is not None:

@@ -169,8 +169,9 @@ class ExportedPolicy(TensorDictModuleBase):
         self.out_keys = [keys.ACTION]
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
-        obs = torch.cat([td.get(k).float() for k, _, _ in self.inputs], -1)
-        td.set(keys.ACTION, self.module(obs.reshape(-1, obs.shape[-1])).reshape(*obs.shape[:-1], -1))
+        nb = td.batch_dims  # inputs with more than one dimension per sample (the history) travel flattened
+        obs = torch.cat([td.get(k).float().reshape(*td.batch_size, -1) for k, _, _ in self.inputs], -1)
+        td.set(keys.ACTION, self.module(obs.reshape(-1, obs.shape[-1])).reshape(*obs.shape[:nb], -1))
         return td
 
 
@@ -202,6 +203,18 @@ class LoadedPolicy:
     averaged_from: list[dict[str, Any]] | None = None
     """The checkpoints whose weights it averages (``recipes/average.py``; None: not an average)."""
 
+    @property
+    def privileged_inputs(self) -> bool:
+        """Whether it reads a simulator-only input (``keys.PRIV``): False for a policy that runs on a robot."""
+        return any(isinstance(k, tuple) and k[0] == keys.PRIV for k, _ in self.inputs)
+
+    @property
+    def history_length(self) -> int:
+        """Observations of ``keys.PROPRIO_HISTORY`` it reads (0: none)."""
+        from torchloco.envs.observations import PROPRIO_DIM
+
+        return next((size // PROPRIO_DIM for k, size in self.inputs if k == keys.PROPRIO_HISTORY), 0)
+
 
 def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None) -> LoadedPolicy:
     """Load a PPO checkpoint or an exported TorchScript policy as a TensorDict module.
@@ -210,7 +223,9 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
         CheckpointError: the file is missing, corrupted, or neither kind of policy; the message names
             the path and the problem.
     """
-    p = Path(path)
+    from torchloco.pretrained import resolve
+
+    p = Path(resolve(path))
     if not p.is_file():
         raise CheckpointError(f"policy {str(p)!r} does not exist (or is not a file)")
     layout_path = p.with_suffix(".json")
@@ -235,16 +250,28 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
     from torchloco.deploy.export import FlatPolicy
     from torchloco.modules import make_models
 
-    lookahead = state["stage"] == "lookahead"
-    models = make_models(state.get("model", model_cfg), lookahead=lookahead)
+    if state["stage"] == "adaptation":  # the teacher's head behind g_0
+        from torchloco.modules.adaptation import deployable_policy, make_adaptation_module
+
+        lookahead = state["teacher"]["stage"] == "lookahead"
+        models = make_models(state["model"], lookahead=lookahead)
+        policy = deployable_policy(models.policy, make_adaptation_module(state["adaptation"]),
+                                   models.delta if lookahead else None)
+    else:
+        models = make_models(state.get("model", model_cfg), lookahead=state["stage"] == "lookahead")
+        policy = models.policy
     try:
-        models.policy.load_state_dict(state["policy"])
+        policy.load_state_dict(state["policy"])
     except RuntimeError as err:
         raise CheckpointError(f"the networks in {str(p)!r} do not match its model config: {err}") from err
-    policy = models.policy.to(device).eval()
+    policy = policy.to(device).eval()
     ins = [(_key(s.key), s.stop - s.start) for s in FlatPolicy(policy).layout]
     return LoadedPolicy(policy, ins, "checkpoint", str(state["stage"]), int(state["frames"]), state.get("actuation"),
                         state.get("commands"), state.get("averaged_from"))
+
+
+def _key_text(key: Any) -> str:
+    return key if isinstance(key, str) else "/".join(key)
 
 
 def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
@@ -291,11 +318,15 @@ def check_inputs(env: Any, inputs: list[tuple[Any, int]]) -> None:
     """Raise a ValueError naming the key if the env lacks an observation the policy reads, or its size differs."""
     spec = env.observation_spec
     present = set(spec.keys(include_nested=True, leaves_only=True))
+    nb = len(env.batch_size)
     for k, d in inputs:
         if k not in present:
-            raise ValueError(f"the env has no observation {k!r}, which the policy reads")
-        if spec[k].shape[-1] != d:
-            raise ValueError(f"env observation {k!r} has size {spec[k].shape[-1]}, the policy reads {d}")
+            hint = " (set env.proprio_history)" if k == keys.PROPRIO_HISTORY else ""
+            raise ValueError(f"the env has no observation {k!r}, which the policy reads{hint}")
+        size = spec[k].shape[nb:].numel()  # per robot, flattened (the history is [L, 42])
+        if size != d:
+            raise ValueError(f"env observation {k!r} has {size} values per robot ({tuple(spec[k].shape[nb:])}), "
+                             f"the policy reads {d}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -555,6 +586,8 @@ def run(cfg: Any) -> dict[str, Any]:
     device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
     policy = load_policy(ev.checkpoint, device, cfg_get(cfg, "model"))
     env_node = with_policy_actuation(to_container(cfg_get(cfg, "env")), policy)
+    if policy.history_length:  # a policy behind g_0 reads the proprio history: the env must produce it
+        env_node["proprio_history"] = policy.history_length
     num_envs = min(ev.episodes, ev.num_envs or 128)
     env_cfg = eval_env_config(env_node, ev, num_envs)
     diff = command_differences(policy, env_cfg, fixed_command=ev.command is not None)
@@ -578,6 +611,8 @@ def run(cfg: Any) -> dict[str, Any]:
         "policy": policy.kind,
         "trained_stage": policy.stage,
         "trained_frames": policy.frames,
+        "privileged_inputs": policy.privileged_inputs,
+        "inputs": [_key_text(k) for k, _ in policy.inputs],
         **({"averaged_from": policy.averaged_from} if policy.averaged_from else {}),
         "episodes": int(len(per["success"])),
         **_summary(per),

@@ -1,0 +1,79 @@
+"""Rebuild ``mu``, ``delta`` and the actor head from an exported privileged policy.
+
+An export (:func:`torchloco.deploy.export.export_policy`) keeps every network's weights and normaliser
+statistics under ``nets.<i>.``: for the blind policy ``mu``, ``delta`` and the :class:`ActorNet`, in
+that order. That is all a later stage needs of its teacher (the adaptation stage's labels come from
+``mu`` and ``delta``; its actions from the head), so a shipped export serves as a teacher without
+its training checkpoint. The critic is not exported: the rebuilt one is untrained.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+
+import torch
+
+from torchloco.modules.factory import Models, ModelConfig, make_models
+
+
+def _groups(state: Mapping[str, torch.Tensor]) -> dict[int, dict[str, torch.Tensor]]:
+    out: dict[int, dict[str, torch.Tensor]] = {}
+    for key, value in state.items():
+        m = re.match(r"nets\.(\d+)\.(.+)", key)
+        if m:
+            out.setdefault(int(m.group(1)), {})[m.group(2)] = value
+    return out
+
+
+def _mlp_sizes(net: Mapping[str, torch.Tensor], prefix: str = "mlp.") -> tuple[int, list[int], int]:
+    """(input size, hidden sizes, output size) of a ``build_mlp`` stack from its weights."""
+    weights = sorted(((int(k[len(prefix):].split(".")[0]), v) for k, v in net.items()
+                      if k.startswith(prefix) and k.endswith(".weight")), key=lambda kv: kv[0])
+    if not weights:
+        raise ValueError("no MLP weights found")
+    shapes = [tuple(w.shape) for _, w in weights]
+    return shapes[0][1], [s[0] for s in shapes[:-1]], shapes[-1][0]
+
+
+def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = False) -> tuple[Models, dict]:
+    """``(models, model_config_dict)`` whose ``mu``, ``delta`` and head carry the export's weights.
+
+    Args:
+        state: ``state_dict()`` of the loaded TorchScript export.
+        lookahead: the export is a lookahead policy (its head reads ``gamma_{t+dt}`` too).
+
+    Raises:
+        ValueError: the export does not hold the three networks of a privileged policy.
+    """
+    groups = _groups(state)
+    heads = [i for i, g in groups.items() if "head.log_std" in g]
+    encoders = [i for i in groups if i not in heads]
+    if len(heads) != 1 or len(encoders) < 2:
+        raise ValueError(f"the export holds {len(groups)} networks; expected mu, delta and one actor head "
+                         "(a blind or lookahead policy exported with its privileged encoders)")
+    head = groups[heads[0]]
+    sizes = {i: _mlp_sizes(groups[i]) for i in encoders}
+    mu_i = max(encoders, key=lambda i: sizes[i][0])  # e_t (23) is wider than h (2)
+    delta_i = min(encoders, key=lambda i: sizes[i][0])
+    ext_dim, mu_hidden, z_dim = sizes[mu_i]
+    terrain_dim, delta_hidden, gamma_dim = sizes[delta_i]
+    actor_in, actor_hidden, action_dim = _mlp_sizes(head, "body.mlp.")
+    proprio_dim = int(head["body.norm.mean"].shape[0])
+    expected_in = proprio_dim + z_dim + gamma_dim * (2 if lookahead else 1)
+    if actor_in != expected_in:
+        raise ValueError(f"the export's actor reads {actor_in} values; a {'lookahead' if lookahead else 'blind'} head "
+                         f"reads proprio {proprio_dim} + z {z_dim} + gamma {gamma_dim}{' x 2' if lookahead else ''}")
+    min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
+    init_std = torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
+    cfg = ModelConfig(proprio_dim=proprio_dim, extrinsics_dim=ext_dim, terrain_dim=terrain_dim, action_dim=action_dim,
+                      z_dim=z_dim, gamma_dim=gamma_dim, mu_hidden=mu_hidden, delta_hidden=delta_hidden,
+                      actor_hidden=actor_hidden, lookahead_actor_hidden=actor_hidden, init_std=init_std,
+                      min_std=min_std, std_reference_scale=None)
+    models = make_models(cfg, lookahead=lookahead)
+    models.mu.module.load_state_dict(groups[mu_i])
+    models.delta.load_state_dict(groups[delta_i])
+    models.head.module.load_state_dict({k: v for k, v in head.items() if k != "head.min_std"})
+    from dataclasses import asdict
+
+    return models, asdict(cfg)

@@ -1,0 +1,437 @@
+"""The adaptation stage: train ``g_0`` on-policy with DAgger so that a privileged policy runs without privilege.
+
+    python recipes/train.py +stage=adaptation train.init_from=pretrained:blind_stairs
+    python recipes/train.py +experiment=adaptation_blind_stairs          # the published result
+
+The teacher (a blind or lookahead checkpoint, or its export) is frozen. Each iteration, TorchRL's
+``Collector`` rolls the frozen policy out with ``num_envs x steps_per_env`` steps: on each robot
+the head acts either on the teacher's latents (``z = mu(e_t)``, ``gamma_t = delta(h_t)``) or on
+``g_0``'s estimates from the proprio history, drawn per robot and iteration with the teacher's
+share of :func:`teacher_share` (default: from 1 to 0 over the first 20% of ``train.max_frames``,
+then the student alone). Labels are always the teacher's latents on the visited states;
+``g_0`` is fitted to them with ``MSE(z) + MSE(gamma_t)`` (released: Adam 5e-3, StepLR(200, 0.1), one
+epoch of four minibatches per iteration). The batch's error *before* the update is the on-policy
+error on states ``g_0`` has not been trained on; at the end a separate, held-out rollout (other
+seeds) measures it with the student in control.
+
+Writes, like the PPO stages: progress lines with ETA, CSV / TensorBoard logs, atomic checkpoints
+(resume with ``train.resume``), and at the end the deployable policy ``export/policy.pt``: one
+TorchScript file reading ``[proprio, proprio_history]`` (plus ``priv/h_ahead`` for a lookahead teacher,
+whose ``gamma_{t+dt}`` comes from vision on a robot).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType
+
+from torchloco import keys
+from torchloco.configutil import cfg_get, to_container
+from torchloco.envs.config import canonical_actuation
+from torchloco.modules import make_policy
+from torchloco.modules.adaptation import (AdaptationConfig, AdaptationNet, copy_proprio_stats, deployable_policy,
+                                          make_adaptation_module)
+from torchloco.trainers.checkpoint import (FORMAT, VERSION, CheckpointError, checkpoint_name, load_checkpoint, prune,
+                                           rng_state, save_checkpoint, set_rng_state)
+from torchloco.trainers.ppo import EnvFns, resolve_device, resolve_num_workers, seed_everything, train_config
+from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state, teacher_state
+
+STAGE = "adaptation"
+
+
+@dataclass
+class AdaptationTrainConfig:
+    """``adaptation:`` in ``conf/stage/adaptation.yaml``."""
+
+    model: AdaptationConfig = field(default_factory=AdaptationConfig)
+    steps_per_env: int = 24
+    """Control steps per robot per iteration."""
+    epochs: int = 1
+    minibatches: int = 4
+    lr: float = 5e-3
+    lr_step: int = 200
+    """Iterations between learning-rate decays (released StepLR step size)."""
+    lr_gamma: float = 0.1
+    teacher_share: tuple[float, float] = (1.0, 0.0)
+    """Share of robots acting on the teacher's latents at the start and at the end of the schedule."""
+    teacher_share_frames: float = 0.2
+    """Fraction of ``train.max_frames`` over which the share moves linearly from start to end (0: the end share at once)."""
+    heldout_steps: int = 600
+    """Control steps of the held-out rollout at the end (student in control, other seeds); 0: none."""
+
+    def __post_init__(self) -> None:
+        self.model = AdaptationConfig.from_mapping(self.model)
+        for name in ("steps_per_env", "epochs", "minibatches", "lr_step"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"adaptation.{name} = {value!r}; expected an integer >= 1")
+        if not (self.lr > 0 and 0 < self.lr_gamma <= 1):
+            raise ValueError(f"adaptation.lr = {self.lr}, lr_gamma = {self.lr_gamma}; expected lr > 0 and 0 < lr_gamma <= 1")
+        share = tuple(float(v) for v in self.teacher_share)
+        if len(share) != 2 or not all(0 <= v <= 1 for v in share):
+            raise ValueError(f"adaptation.teacher_share = {list(self.teacher_share)}; expected [start, end] in [0, 1]")
+        self.teacher_share = share
+        if not 0 <= self.teacher_share_frames <= 1:
+            raise ValueError(f"adaptation.teacher_share_frames = {self.teacher_share_frames}; expected a fraction in [0, 1]")
+        if not isinstance(self.heldout_steps, int) or self.heldout_steps < 0:
+            raise ValueError(f"adaptation.heldout_steps = {self.heldout_steps!r}; expected an integer >= 0")
+
+
+def adaptation_train_config(node: Any) -> AdaptationTrainConfig:
+    values = dict(to_container(node) or {})
+    names = {f.name for f in dataclasses.fields(AdaptationTrainConfig)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"adaptation config: unknown keys {unknown}; expected some of {sorted(names)}")
+    return AdaptationTrainConfig(**values)
+
+
+def teacher_share(ac: AdaptationTrainConfig, frames: int, max_frames: int) -> float:
+    """The teacher's share of the robots after ``frames`` frames: linear from ``teacher_share[0]`` to
+    ``[1]`` over the first ``teacher_share_frames`` of ``max_frames``, then constant."""
+    start, end = ac.teacher_share
+    span = ac.teacher_share_frames * max_frames
+    if span <= 0:
+        return end
+    return start + (end - start) * min(1.0, frames / span)
+
+
+class TeacherStudentMix(TensorDictModuleBase):
+    """Overwrites the teacher's ``LATENT_Z`` / ``LATENT_GAMMA_NOW`` with ``g_0``'s on the robots that the
+    student drives (``use_teacher`` False; shape of the env's batch, set by the trainer)."""
+
+    def __init__(self, g0: TensorDictModule) -> None:
+        super().__init__()
+        self.g0 = g0
+        self.in_keys = [keys.PROPRIO_HISTORY, keys.LATENT_Z, keys.LATENT_GAMMA_NOW]
+        self.out_keys = [keys.LATENT_Z, keys.LATENT_GAMMA_NOW]
+        self.use_teacher: torch.Tensor | None = None
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        z_s, g_s = self.g0.module(td.get(keys.PROPRIO_HISTORY))
+        teacher = self.use_teacher
+        if teacher is None:
+            teacher = torch.zeros(td.batch_size, dtype=torch.bool, device=z_s.device)
+        m = teacher.reshape(*td.batch_size, 1).to(z_s.device)
+        td.set(keys.LATENT_Z, torch.where(m, td.get(keys.LATENT_Z), z_s))
+        td.set(keys.LATENT_GAMMA_NOW, torch.where(m, td.get(keys.LATENT_GAMMA_NOW), g_s))
+        return td
+
+
+def _deployable(teacher: Teacher, g0: TensorDictModule):
+    return deployable_policy(teacher.models.policy, g0, teacher.models.delta if teacher.lookahead else None)
+
+
+class AdaptationTrainer:
+    """DAgger for ``g_0``; ``train()`` runs to the frame or time budget and returns the summary."""
+
+    def __init__(self, cfg: Any, env_fns: EnvFns | None = None, log_fn: Callable[[str], None] = print) -> None:
+        self.cfg, self.log_fn = cfg, log_fn
+        stage = str(cfg_get(cfg, "stage", STAGE))
+        if stage != STAGE:
+            raise ValueError(f"AdaptationTrainer: stage {stage!r}; expected {STAGE!r}")
+        self.train_cfg = tc = train_config(cfg_get(cfg, "train"))
+        self.ac = adaptation_train_config(cfg_get(cfg, "adaptation"))
+        self.device = resolve_device(cfg_get(cfg, "device", "auto"))
+        # every file the config names is read before anything is built or written
+        self._resume = load_checkpoint(tc.resume) if tc.resume else None
+        if self._resume is not None:
+            if self._resume["stage"] != STAGE:
+                raise CheckpointError(f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}; "
+                                      f"train.resume needs an {STAGE} checkpoint")
+            saved = AdaptationConfig.from_mapping(self._resume["adaptation"])
+            if saved != self.ac.model:
+                raise CheckpointError(f"checkpoint {tc.resume!r} holds g_0 of {saved.to_dict()}; this run's "
+                                      f"adaptation.model is {self.ac.model.to_dict()}")
+            self.teacher = teacher_from_state(self._resume["teacher"], self.device)
+        else:
+            if not tc.init_from:
+                raise ValueError("the adaptation stage needs a teacher: set train.init_from=PATH (a blind or lookahead "
+                                 "checkpoint or export) or pretrained:NAME (e.g. pretrained:blind_stairs)")
+            self.teacher = load_teacher(tc.init_from, self.device)
+        t = self.teacher
+        proprio_dim = int(t.model_cfg["proprio_dim"])
+        if (self.ac.model.obs_dim, self.ac.model.z_dim, self.ac.model.gamma_dim) != (
+                proprio_dim, int(t.model_cfg["z_dim"]), int(t.model_cfg["gamma_dim"])):
+            raise ValueError(f"adaptation.model has obs_dim={self.ac.model.obs_dim}, z_dim={self.ac.model.z_dim}, "
+                             f"gamma_dim={self.ac.model.gamma_dim}; the teacher {t.source!r} reads proprio "
+                             f"{proprio_dim} and latents z {t.model_cfg['z_dim']}, gamma {t.model_cfg['gamma_dim']}")
+
+        self.num_workers = resolve_num_workers(tc.num_workers, self.device)
+        self.seed = int(cfg_get(cfg, "seed", 0) or 0)
+        self.run_dir = Path(str(cfg_get(cfg, "run_dir", None) or f"runs/{STAGE}/{time.strftime('%Y-%m-%d_%H-%M-%S')}"))
+        self.env_fns = env_fns or EnvFns.from_module(tc.env_module)
+        self.env_node = self._env_node()
+        start_iter = int(self._resume["iteration"]) if self._resume else 0
+        seed_everything(self.seed + start_iter)
+        self.env = self.env_fns.make_env(self.env_node, device=self.device, num_workers=self.num_workers,
+                                         seed=self.seed + start_iter)
+        spec = self.env.observation_spec
+        if keys.PROPRIO_HISTORY not in spec.keys(True, True):
+            raise ValueError("the env produces no proprio_history; set env.proprio_history="
+                             f"{self.ac.model.history} (conf/stage/adaptation.yaml does)")
+        hist_shape = tuple(spec[keys.PROPRIO_HISTORY].shape[-2:])
+        if hist_shape != (self.ac.model.history, proprio_dim):
+            raise ValueError(f"env.proprio_history gives histories of shape {hist_shape}; g_0 is built for "
+                             f"({self.ac.model.history}, {proprio_dim}) (adaptation.model.history)")
+
+        self.g0 = make_adaptation_module(self.ac.model).to(self.device)
+        copy_proprio_stats(self.g0, t.models.head)
+        self.net: AdaptationNet = self.g0.module
+        self.mix = TeacherStudentMix(self.g0)
+        self.acting = make_policy(t.models.head, TensorDictSequential(t.models.encoder, self.mix))
+        self.labels = t.models.encoder
+        self.optimizer = torch.optim.Adam([p for p in self.net.parameters() if p.requires_grad], lr=self.ac.lr)
+        self.lr_schedule = torch.optim.lr_scheduler.StepLR(self.optimizer, step_size=self.ac.lr_step, gamma=self.ac.lr_gamma)
+        self.frames = self.iteration = 0
+        self.checkpoints: list[Path] = []
+        self.batch_envs = int(self.env.batch_size.numel())
+        self.frames_per_batch = self.batch_envs * self.ac.steps_per_env
+        if self._resume is not None:
+            self._load(self._resume)
+        self.collector = Collector(self.env, self.acting, frames_per_batch=self.frames_per_batch, total_frames=-1,
+                                   device=self.device, storing_device=self.device,
+                                   exploration_type=ExplorationType.DETERMINISTIC, auto_register_policy_transforms=False)
+        if self._resume is not None:
+            set_rng_state(self._resume["rng"])
+        self.history: list[dict[str, Any]] = []
+        self._set_share()
+
+    # --- set-up ---------------------------------------------------------------------------------
+    def _env_node(self) -> dict:
+        """``cfg.env`` with the history ``g_0`` reads and the teacher's action settings."""
+        node = dict(to_container(cfg_get(self.cfg, "env")) or {})
+        node["proprio_history"] = self.ac.model.history
+        if self.teacher.actuation is not None:
+            actuation = canonical_actuation(self.teacher.actuation)
+            changed = {k: v for k, v in actuation.items() if canonical_actuation({k: node.get(k, v)})[k] != v}
+            if changed:
+                self.log_fn(f"[{STAGE}] using the teacher's " + ", ".join(f"env.{k}={v}" for k, v in changed.items()))
+            node.update(actuation)
+        return node
+
+    def _set_share(self) -> float:
+        share = teacher_share(self.ac, self.frames, self.train_cfg.max_frames)
+        gen = torch.Generator().manual_seed(self.seed * 1_000_003 + self.iteration)
+        self.mix.use_teacher = (torch.rand(tuple(self.env.batch_size), generator=gen) < share).to(self.device)
+        self.share = share
+        return share
+
+    # --- state ------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        t = self.teacher
+        return {
+            "format": FORMAT, "version": VERSION, "stage": STAGE,
+            "model": t.model_cfg, "actuation": t.actuation, "commands": t.commands,
+            "policy": _deployable(t, self.g0).state_dict(),
+            "value": t.models.value.state_dict(),
+            "adaptation": self.ac.model.to_dict(),
+            "g0": self.g0.state_dict(),
+            "teacher": teacher_state(t),
+            "optimizer": self.optimizer.state_dict(), "lr_schedule": self.lr_schedule.state_dict(),
+            "curriculum": {}, "frames": int(self.frames), "iteration": int(self.iteration), "rng": rng_state(),
+        }
+
+    def _load(self, state: dict[str, Any]) -> None:
+        self.g0.load_state_dict(state["g0"])
+        self.net.norm.frozen = True
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.lr_schedule.load_state_dict(state["lr_schedule"])
+        self.frames, self.iteration = int(state["frames"]), int(state["iteration"])
+
+    def save(self) -> Path:
+        path = save_checkpoint(self.run_dir / "checkpoints" / checkpoint_name(self.frames), self.state_dict())
+        if path not in self.checkpoints:
+            self.checkpoints.append(path)
+        self.checkpoints = prune(self.checkpoints, self.train_cfg.keep_last)
+        return path
+
+    # --- one iteration ------------------------------------------------------------------------------
+    @torch.no_grad()
+    def _targets(self, flat: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """The teacher's latents on the visited states (never the mixed ones the head acted on)."""
+        td = TensorDict({k: flat.get(k) for k in self.labels.in_keys}, batch_size=flat.batch_size, device=flat.device)
+        self.labels(td)
+        return td.get(keys.LATENT_Z), td.get(keys.LATENT_GAMMA_NOW)
+
+    @torch.no_grad()
+    def _errors(self, hist: torch.Tensor, z: torch.Tensor, g: torch.Tensor, chunk: int = 65536) -> tuple[float, float]:
+        se_z = se_g = 0.0
+        for i in range(0, hist.shape[0], chunk):
+            pz, pg = self.net(hist[i:i + chunk])
+            se_z += float(((pz - z[i:i + chunk]) ** 2).mean(-1).sum())
+            se_g += float(((pg - g[i:i + chunk]) ** 2).mean(-1).sum())
+        n = max(hist.shape[0], 1)
+        return se_z / n, se_g / n
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """Fit ``g_0`` to the teacher's latents on ``batch``; returns the errors before and after."""
+        flat = batch.reshape(-1)
+        hist = flat.get(keys.PROPRIO_HISTORY)
+        z, g = self._targets(flat)
+        fresh_z, fresh_g = self._errors(hist, z, g)
+        n = hist.shape[0]
+        mb = max(1, n // self.ac.minibatches)
+        loss_z = loss_g = torch.zeros((), device=hist.device)
+        self.net.train()
+        for _ in range(self.ac.epochs):
+            perm = torch.randperm(n, device=hist.device)
+            for i in range(self.ac.minibatches):
+                idx = perm[i * mb:(i + 1) * mb]
+                pz, pg = self.net(hist[idx])
+                loss_z = torch.nn.functional.mse_loss(pz, z[idx])
+                loss_g = torch.nn.functional.mse_loss(pg, g[idx])
+                self.optimizer.zero_grad(set_to_none=True)
+                (loss_z + loss_g).backward()
+                self.optimizer.step()
+                loss_z, loss_g = loss_z.detach(), loss_g.detach()
+        self.lr_schedule.step()
+        self.net.eval()
+        return {"mse_z": fresh_z, "mse_gamma": fresh_g, "train_mse_z": loss_z.item(), "train_mse_gamma": loss_g.item(),
+                "lr": float(self.optimizer.param_groups[0]["lr"])}
+
+    def _student_episodes(self, batch: TensorDictBase) -> dict[str, float]:
+        """Episodes that ended in ``batch`` on the robots the student drove: count and share that fell."""
+        student = ~self.mix.use_teacher.reshape(*batch.shape[:-1], 1).expand(*batch.shape).to(batch.device)
+        done = batch.get((keys.NEXT, keys.DONE)).reshape(batch.shape) & student
+        fell = batch.get((keys.NEXT, keys.TERMINATED)).reshape(batch.shape) & done
+        ended = int(done.sum())
+        return {"student_episodes": ended, "student_fall_rate": float(fell.sum()) / ended if ended else math.nan}
+
+    # --- the loop -----------------------------------------------------------------------------------
+    def train(self) -> dict[str, Any]:
+        tc = self.train_cfg
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        loggers = self._make_loggers()
+        t0 = time.time()
+        t_train = None
+        budget_s = float(tc.max_minutes) * 60.0 if tc.max_minutes else math.inf
+        stopped_by = "max_frames"
+        last: dict[str, Any] = {}
+        frames0 = self.frames
+        if self.frames < tc.max_frames:
+            t_iter = time.time()
+            for batch in self.collector:
+                self.frames += batch.numel()
+                self.iteration += 1
+                students = self._student_episodes(batch)
+                t_collect = time.time() - t_iter
+                stats = self.update(batch)
+                self.collector.update_policy_weights_()
+                now = time.time()
+                if t_train is None:
+                    t_train, frames0 = now, self.frames
+                elapsed = now - t_train
+                rate = (self.frames - frames0) / elapsed if elapsed > 0 else batch.numel() / max(now - t_iter, 1e-9)
+                eta = max(0.0, min((tc.max_frames - self.frames) / max(rate, 1e-9), budget_s - elapsed))
+                last = {"frames": self.frames, "iteration": self.iteration, "teacher_share": self.share,
+                        "steps_per_s": batch.numel() / max(now - t_iter, 1e-9), "collect_s": t_collect,
+                        "update_s": now - t_iter - t_collect, **students, **stats}
+                self.history.append(last)
+                t_iter = now
+                if self.iteration % max(tc.log_every, 1) == 0:
+                    self.log_fn(self._progress(last, eta))
+                    for lg in loggers:
+                        for k, v in last.items():
+                            if isinstance(v, (int, float)) and math.isfinite(float(v)):
+                                lg.log_scalar(k, float(v), step=self.frames)
+                if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
+                    self.save()
+                if self.frames >= tc.max_frames:
+                    break
+                if elapsed >= budget_s:
+                    stopped_by = "max_minutes"
+                    break
+                self._set_share()
+        ckpt = self.save()
+        export_path = self._export() if tc.export else None
+        heldout = self.heldout_errors() if self.ac.heldout_steps else {}
+        return {
+            "stage": STAGE, "stopped_by": stopped_by, "frames": self.frames, "iterations": self.iteration,
+            "minutes": (time.time() - t0) / 60.0, "device": str(self.device), "num_envs": self.batch_envs,
+            "teacher": self.teacher.source, "mse_z": last.get("mse_z", math.nan), "mse_gamma": last.get("mse_gamma", math.nan),
+            "student_fall_rate": last.get("student_fall_rate", math.nan), **heldout,
+            "checkpoint": str(ckpt), "export": str(export_path) if export_path else None, "run_dir": str(self.run_dir),
+        }
+
+    def _progress(self, s: dict[str, Any], eta: float) -> str:
+        eta_txt = "--" if not math.isfinite(eta) else f"{int(eta // 3600)}h{int(eta % 3600 // 60):02d}m" if eta >= 3600 \
+            else f"{int(eta // 60)}m{int(eta % 60):02d}s"
+        fall = s["student_fall_rate"]
+        return (f"[{STAGE}] it {s['iteration']:5d}  frames {s['frames']:>12,}  {s['steps_per_s']:>9,.0f} steps/s  "
+                f"mse z {s['mse_z']:.4f} gamma {s['mse_gamma']:.4f}  teacher share {s['teacher_share']:.2f}  "
+                f"student falls {'--' if not math.isfinite(fall) else f'{100 * fall:.0f}%'} "
+                f"of {s['student_episodes']}  lr {s['lr']:.1e}  ETA {eta_txt}")
+
+    def _make_loggers(self) -> list:
+        from torchrl.record.loggers import get_logger
+
+        out = [get_logger(kind, logger_name=str(self.run_dir / "logs"), experiment_name=kind) for kind in self.train_cfg.loggers]
+        return [lg for lg in out if lg is not None]
+
+    def _export(self) -> Path:
+        from torchloco.deploy.export import export_policy
+
+        path = self.run_dir / "export" / "policy.pt"
+        source = {"stage": STAGE, "teacher": self.teacher.source, "frames": int(self.frames)}
+        export_policy(_deployable(self.teacher, self.g0), path, actuation=self.teacher.actuation,
+                      commands=self.teacher.commands, source=source)
+        return path
+
+    @torch.no_grad()
+    def heldout_errors(self) -> dict[str, float]:
+        """Latent errors of ``g_0`` with the student in control, on an env of other seeds than training's
+        (``heldout_steps`` control steps of every robot; errors accumulated step by step, nothing stored)."""
+        from torchrl.envs.utils import set_exploration_type
+
+        env = self.env_fns.make_env(self.env_node, device=self.device, num_workers=self.num_workers,
+                                    seed=self.seed + 1_000_000)
+        se_z = se_g = 0.0
+        ended = fell = 0
+        try:
+            self.mix.use_teacher = torch.zeros(tuple(env.batch_size), dtype=torch.bool, device=self.device)
+            td = env.reset()
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                for _ in range(self.ac.heldout_steps):
+                    flat = td.reshape(-1)
+                    z, g = self._targets(flat)
+                    ez, eg = self._errors(flat.get(keys.PROPRIO_HISTORY), z, g)
+                    se_z, se_g = se_z + ez, se_g + eg
+                    td = self.acting(td)
+                    td, nxt = env.step_and_maybe_reset(td)
+                    ended += int(td.get((keys.NEXT, keys.DONE)).sum())
+                    fell += int(td.get((keys.NEXT, keys.TERMINATED)).sum())
+                    td = nxt
+        finally:
+            env.close()
+            self._set_share()
+        n = self.ac.heldout_steps
+        return {"heldout_mse_z": se_z / n, "heldout_mse_gamma": se_g / n,
+                "heldout_steps": n * int(env.batch_size.numel()), "heldout_episodes_ended": ended,
+                "heldout_falls": fell}
+
+    def close(self) -> None:
+        try:
+            self.collector.shutdown()
+        finally:
+            if not self.env.is_closed:
+                self.env.close()
+
+
+def run(cfg: Any, env_fns: EnvFns | None = None) -> dict[str, Any]:
+    """Train ``g_0`` for ``cfg.train.init_from`` (or resume ``cfg.train.resume``) and return the summary."""
+    trainer = AdaptationTrainer(cfg, env_fns=env_fns)
+    try:
+        return trainer.train()
+    finally:
+        trainer.close()

@@ -1,0 +1,138 @@
+"""The teacher of a distillation stage: a blind or lookahead policy with its privileged encoders.
+
+:func:`load_teacher` reads a PPO checkpoint of the blind or lookahead stage, or an export of one
+(``recipes/export.py``, the shipped ``pretrained:blind_stairs``), and returns its networks frozen.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchloco.modules import Models, freeze, make_models
+from torchloco.pretrained import resolve
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+
+TEACHER_STAGES = ("blind", "lookahead")
+
+
+@dataclass
+class Teacher:
+    """A frozen privileged policy and what it was trained under."""
+
+    models: Models
+    """``mu``, ``delta``, head, policy (and the critic, untrained when read from an export)."""
+    model_cfg: dict
+    """Its ``ModelConfig`` as a dict (std resolved)."""
+    stage: str
+    """``blind`` or ``lookahead``."""
+    source: str
+    """Where it was read from (the path or ``pretrained:NAME`` as given)."""
+    actuation: dict[str, Any] | None
+    commands: dict[str, Any] | None
+
+    @property
+    def lookahead(self) -> bool:
+        return self.stage == "lookahead"
+
+
+def _is_torchscript(path: Path) -> bool:
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return False
+    with zipfile.ZipFile(path) as z:
+        return any("/code/" in n for n in z.namelist())
+
+
+def load_teacher(source: str | os.PathLike, device: str | torch.device = "cpu") -> Teacher:
+    """Read the teacher ``source`` (checkpoint, export or ``pretrained:NAME``) and freeze it.
+
+    Raises:
+        CheckpointError: the file is missing or unreadable, of another stage than blind / lookahead, or
+            an export that lacks the privileged encoders (e.g. an already deployable policy).
+    """
+    path = Path(resolve(source))
+    if not path.is_file():
+        raise CheckpointError(f"teacher {str(source)!r} does not exist (or is not a file); expected a blind or lookahead "
+                              "checkpoint (runs/<stage>/<date>/checkpoints/ckpt_*.pt), its export, or pretrained:NAME")
+    if _is_torchscript(path):
+        teacher = _from_export(path, str(source))
+    else:
+        state = load_checkpoint(path)
+        if state["stage"] not in TEACHER_STAGES:
+            raise CheckpointError(f"teacher {str(source)!r} is a checkpoint of stage {state['stage']!r}; expected a "
+                                  f"policy of stage {' or '.join(TEACHER_STAGES)} (with privileged encoders mu, delta)")
+        models = make_models(state["model"], lookahead=state["stage"] == "lookahead")
+        try:
+            models.policy.load_state_dict(state["policy"])
+            models.value.load_state_dict(state["value"])
+        except RuntimeError as err:
+            raise CheckpointError(f"the networks in {str(source)!r} do not match its model config: {err}") from err
+        teacher = Teacher(models, dict(state["model"]), str(state["stage"]), str(source), state.get("actuation"),
+                          state.get("commands"))
+    for net in (teacher.models.policy, teacher.models.value):
+        freeze(net.to(device))
+    return teacher
+
+
+def _from_export(path: Path, source: str) -> Teacher:
+    from torchloco.modules.exported import models_from_exported
+
+    layout_path = path.with_suffix(".json")
+    if not layout_path.is_file():
+        raise CheckpointError(f"{str(path)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing")
+    layout = json.loads(layout_path.read_text())
+    names = [s["key"] for s in layout.get("inputs", [])]
+    blind = ["proprio", "priv/extrinsics", "priv/h_t"]
+    if names not in (blind, blind + ["priv/h_ahead"]):
+        raise CheckpointError(f"teacher {source!r} reads {names}; expected a privileged blind policy ({blind}) or a "
+                              "lookahead one (+ priv/h_ahead): a policy that already runs behind g_0 cannot teach it")
+    lookahead = "priv/h_ahead" in names
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        scripted = torch.jit.load(str(path), map_location="cpu")
+    try:
+        models, cfg = models_from_exported(scripted.state_dict(), lookahead=lookahead)
+    except (ValueError, RuntimeError) as err:
+        raise CheckpointError(f"cannot rebuild the networks of {source!r}: {err}") from err
+    _check_same_actions(models, scripted, int(layout["obs_dim"]), source)
+    return Teacher(models, cfg, "lookahead" if lookahead else "blind", source, layout.get("actuation"),
+                   layout.get("commands"))
+
+
+@torch.no_grad()
+def _check_same_actions(models: Models, scripted: torch.nn.Module, obs_dim: int, source: str) -> None:
+    """The rebuilt policy must act as the export does (a different activation, say, would not)."""
+    from torchloco.deploy.export import FlatPolicy
+
+    flat = FlatPolicy(models.policy.eval())
+    obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
+    diff = float((flat(obs) - scripted(obs)).abs().max())
+    if diff > 1e-4:
+        raise CheckpointError(f"the networks rebuilt from {source!r} act differently from the export (max difference "
+                              f"{diff:.2e}); it was not trained with the released model layout")
+
+
+def teacher_state(teacher: Teacher) -> dict[str, Any]:
+    """What a later stage's checkpoint keeps of its teacher, so that it resumes without the original file."""
+    return {"model": teacher.model_cfg, "stage": teacher.stage, "source": teacher.source, "actuation": teacher.actuation,
+            "commands": teacher.commands, "policy": teacher.models.policy.state_dict(),
+            "value": teacher.models.value.state_dict()}
+
+
+def teacher_from_state(state: dict[str, Any], device: str | torch.device = "cpu") -> Teacher:
+    """The :class:`Teacher` that :func:`teacher_state` saved."""
+    models = make_models(state["model"], lookahead=state["stage"] == "lookahead")
+    models.policy.load_state_dict(state["policy"])
+    models.value.load_state_dict(state["value"])
+    for net in (models.policy, models.value):
+        freeze(net.to(device))
+    return Teacher(models, dict(state["model"]), str(state["stage"]), str(state["source"]), state.get("actuation"),
+                   state.get("commands"))
