@@ -10,8 +10,8 @@ the head acts either on the teacher's latents (``z = mu(e_t)``, ``gamma_t = delt
 share of :func:`teacher_share` (default: from 1 to 0 over the first 20% of ``train.max_frames``,
 then the student alone). Labels are always the teacher's latents on the visited states;
 ``g_0`` is fitted to them with ``MSE(z) + MSE(gamma_t)`` (released: Adam 5e-3, StepLR(200, 0.1), one
-epoch of four minibatches per iteration). The batch's error *before* the update is the on-policy
-error on states ``g_0`` has not been trained on; at the end a separate, held-out rollout (other
+epoch of four minibatches per iteration). The error on a batch's first minibatch, before any step on it, is the
+on-policy error on states ``g_0`` has not been trained on; at the end a separate, held-out rollout (other
 seeds) measures it with the student in control.
 
 Writes, like the PPO stages: progress lines with ETA, CSV / TensorBoard logs, atomic checkpoints
@@ -275,13 +275,14 @@ class AdaptationTrainer:
         return se_z / n, se_g / n
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """Fit ``g_0`` to the teacher's latents on ``batch``; returns the errors before and after."""
+        """Fit ``g_0`` to the teacher's latents on ``batch``. ``mse_*``: the error on the first minibatch
+        before any step on this batch (states ``g_0`` was not trained on); ``train_mse_*``: the last minibatch's."""
         flat = batch.reshape(-1)
         hist = flat.get(keys.PROPRIO_HISTORY)
         z, g = self._targets(flat)
-        fresh_z, fresh_g = self._errors(hist, z, g)
         n = hist.shape[0]
         mb = max(1, n // self.ac.minibatches)
+        fresh: tuple[float, float] | None = None
         loss_z = loss_g = torch.zeros((), device=hist.device)
         self.net.train()
         for _ in range(self.ac.epochs):
@@ -291,13 +292,15 @@ class AdaptationTrainer:
                 pz, pg = self.net(hist[idx])
                 loss_z = torch.nn.functional.mse_loss(pz, z[idx])
                 loss_g = torch.nn.functional.mse_loss(pg, g[idx])
+                if fresh is None:
+                    fresh = (loss_z.item(), loss_g.item())
                 self.optimizer.zero_grad(set_to_none=True)
                 (loss_z + loss_g).backward()
                 self.optimizer.step()
                 loss_z, loss_g = loss_z.detach(), loss_g.detach()
         self.lr_schedule.step()
         self.net.eval()
-        return {"mse_z": fresh_z, "mse_gamma": fresh_g, "train_mse_z": loss_z.item(), "train_mse_gamma": loss_g.item(),
+        return {"mse_z": fresh[0], "mse_gamma": fresh[1], "train_mse_z": loss_z.item(), "train_mse_gamma": loss_g.item(),
                 "lr": float(self.optimizer.param_groups[0]["lr"])}
 
     def _student_episodes(self, batch: TensorDictBase) -> dict[str, float]:

@@ -1,0 +1,30 @@
+"""Shipped models resolve by name wherever a checkpoint is read; a bad name lists the available ones."""
+
+import pytest
+
+from torchloco import pretrained
+
+
+def test_names_resolve_to_small_shipped_files():
+    names = pretrained.names()
+    assert {"blind_stairs", "blind_flat_cpu"} <= set(names)
+    for name in names:
+        path = pretrained.path(name)
+        assert path.is_file() and path.with_suffix(".json").is_file()
+        assert path.stat().st_size < 2 * 1024 * 1024, f"{name} is over 2 MB"
+        assert name in pretrained.MODELS
+    assert pretrained.resolve("pretrained:blind_stairs") == str(pretrained.path("blind_stairs"))
+    assert pretrained.resolve("runs/x/ckpt.pt") == "runs/x/ckpt.pt"
+
+
+def test_a_bad_name_lists_the_available_ones():
+    with pytest.raises(KeyError, match="no pretrained model 'nope'; available: .*blind_stairs"):
+        pretrained.resolve("pretrained:nope")
+
+
+def test_evaluation_loads_pretrained_names():
+    from torchloco.eval.run import load_policy
+
+    teacher = load_policy("pretrained:blind_stairs")
+    assert teacher.kind == "exported" and teacher.privileged_inputs and teacher.history_length == 0
+    assert teacher.actuation["action_scale"] == [0.45, 0.8, 0.8]

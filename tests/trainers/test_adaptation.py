@@ -1,0 +1,143 @@
+"""The adaptation stage on the real env (small sizes): DAgger lowers g_0's error, checkpoints resume,
+the deployable export has no privileged input and matches the modules, bad input is named."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from helpers.checkpoints import save_small_checkpoint
+from torchloco import keys
+from torchloco.deploy.export import load_exported
+from torchloco.modules import make_models
+from torchloco.modules.adaptation import AdaptationConfig, make_adaptation_module
+from torchloco.trainers.adaptation import AdaptationTrainer, adaptation_train_config, teacher_share
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+
+ENV = {"num_envs": 16, "episode_length": 200, "terrain": {"mix": {"flat": 1.0}}, "action_scale": [0.45, 0.8, 0.8]}
+
+
+def make_cfg(run_dir, frames=16 * 8 * 3, **adaptation):
+    return {
+        "stage": "adaptation", "seed": 0, "device": "cpu", "run_dir": str(run_dir),
+        "env": dict(ENV),
+        "adaptation": {"steps_per_env": 8, "minibatches": 2, "heldout_steps": 0, **adaptation},
+        "train": {"init_from": "pretrained:blind_stairs", "max_frames": frames, "checkpoint_every": 1, "keep_last": 2,
+                  "num_workers": 1, "loggers": ["csv"]},
+    }
+
+
+def quiet(_):
+    pass
+
+
+@torch.no_grad()
+def _teacher_batch(trainer):
+    """One batch with the teacher driving every robot: the held-out states the error is measured on."""
+    trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
+    batch = next(iter(trainer.collector)).reshape(-1)
+    z, g = trainer._targets(batch)
+    return batch.get(keys.PROPRIO_HISTORY), z, g
+
+
+def test_dagger_lowers_the_latent_error(tmp_path):
+    cfg = make_cfg(tmp_path, frames=16 * 8 * 40, teacher_share=[1.0, 1.0], lr_step=1000, epochs=4)
+    cfg["train"]["checkpoint_every"] = 0
+    trainer = AdaptationTrainer(cfg, log_fn=quiet)
+    try:
+        hist, z, g = _teacher_batch(trainer)
+        before = trainer._errors(hist, z, g)
+        summary = trainer.train()
+        after = trainer._errors(hist, z, g)
+    finally:
+        trainer.close()
+    assert summary["iterations"] == 40
+    assert after[0] < 0.7 * before[0], f"mse z {before[0]:.4f} -> {after[0]:.4f}"
+    assert after[1] < 0.7 * before[1], f"mse gamma {before[1]:.4f} -> {after[1]:.4f}"
+
+
+def test_checkpoint_resume_and_deployable_export(tmp_path):
+    trainer = AdaptationTrainer(make_cfg(tmp_path / "a"), log_fn=quiet)
+    try:
+        summary = trainer.train()
+        g0_state = {k: v.clone() for k, v in trainer.g0.state_dict().items()}
+    finally:
+        trainer.close()
+    ckpt = load_checkpoint(summary["checkpoint"])
+    assert ckpt["stage"] == "adaptation" and ckpt["frames"] == 16 * 8 * 3
+    # the export reads no privileged key and acts as the modules do
+    layout = json.loads(Path(summary["export"]).with_suffix(".json").read_text())
+    assert layout["privileged_inputs"] is False
+    assert [s["key"] for s in layout["inputs"]] == ["proprio", "proprio_history"]
+    assert layout["inputs"][1]["shape"] == [50, 42]
+    exported = load_exported(summary["export"])
+    from torchloco.eval.run import load_policy
+
+    loaded = load_policy(summary["checkpoint"])
+    assert not loaded.privileged_inputs and loaded.history_length == 50
+    from tensordict import TensorDict
+
+    gen = torch.Generator().manual_seed(0)
+    td = TensorDict({keys.PROPRIO: torch.randn(5, 42, generator=gen),
+                     keys.PROPRIO_HISTORY: torch.randn(5, 50, 42, generator=gen)}, [5])
+    want = loaded.module(td.clone()).get(keys.ACTION)
+    obs = torch.cat([td[keys.PROPRIO], td[keys.PROPRIO_HISTORY].reshape(5, -1)], -1)
+    assert torch.allclose(exported(obs), want, atol=1e-5)
+    # resume: continues from the checkpoint's frames with its g_0, without the teacher's file
+    cfg = make_cfg(tmp_path / "b", frames=16 * 8 * 4)
+    cfg["train"].update(resume=summary["checkpoint"], init_from=None)
+    trainer = AdaptationTrainer(cfg, log_fn=quiet)
+    try:
+        assert trainer.frames == 16 * 8 * 3
+        assert all(torch.equal(v, trainer.g0.state_dict()[k]) for k, v in g0_state.items())
+        assert trainer.train()["iterations"] == 4
+    finally:
+        trainer.close()
+
+
+def test_teacher_share_schedule():
+    ac = adaptation_train_config({"teacher_share": [1.0, 0.0], "teacher_share_frames": 0.5})
+    assert [teacher_share(ac, f, 100) for f in (0, 25, 50, 90)] == [1.0, 0.5, 0.0, 0.0]
+    with pytest.raises(ValueError, match="teacher_share"):
+        adaptation_train_config({"teacher_share": [1.5, 0]})
+    with pytest.raises(ValueError, match="unknown keys"):
+        adaptation_train_config({"lr_steps": 3})
+
+
+def test_bad_teachers_and_histories_are_named(tmp_path):
+    with pytest.raises(ValueError, match="needs a teacher"):
+        AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": None}})
+    with pytest.raises(CheckpointError, match="does not exist"):
+        AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": str(tmp_path / "no.pt")}})
+    with pytest.raises(KeyError, match="available: .*blind_stairs"):
+        AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": "pretrained:nope"}})
+    # a checkpoint of the wrong stage
+    models = make_models({})
+    wrong = save_small_checkpoint(tmp_path / "other.pt", models, {})
+    state = torch.load(wrong, weights_only=True)
+    state["stage"] = "adaptation"
+    torch.save(state, wrong)
+    with pytest.raises(CheckpointError, match="stage 'adaptation'; expected a policy of stage blind or lookahead"):
+        AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": str(wrong)}})
+    # g_0 sizes that do not fit the teacher's latents
+    with pytest.raises(ValueError, match="z_dim=4"):
+        AdaptationTrainer(make_cfg(tmp_path, model={"z_dim": 4}), log_fn=quiet)
+    # a history too short for the convolutions, and a history other than the module's
+    with pytest.raises(ValueError, match="at least 40"):
+        AdaptationConfig(history=20)
+    g0 = make_adaptation_module({"history": 50})
+    with pytest.raises(ValueError, match=r"history of shape \(50, 42\).*env.proprio_history=50"):
+        g0.module(torch.zeros(2, 45, 42))
+
+
+def test_resume_refuses_other_sizes(tmp_path):
+    trainer = AdaptationTrainer(make_cfg(tmp_path / "a", frames=16 * 8), log_fn=quiet)
+    try:
+        ckpt = trainer.train()["checkpoint"]
+    finally:
+        trainer.close()
+    cfg = make_cfg(tmp_path / "b", model={"embed_dim": 16})
+    cfg["train"]["resume"] = ckpt
+    with pytest.raises(CheckpointError, match="embed_dim"):
+        AdaptationTrainer(cfg, log_fn=quiet)
