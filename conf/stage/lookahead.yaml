@@ -1,5 +1,9 @@
 # @package _global_
 # Stage 2: freeze mu and delta (from the blind run), PPO trains pi(x_t, z_t, gamma_t, gamma_{t+dt}).
+#   python recipes/train.py +stage=lookahead train.init_from=pretrained:blind_stairs env.action_scale=[0.45,0.8,0.8]
+#   python recipes/train.py +experiment=lookahead_15cm      # the paper's terrain, d = 15 cm, one GPU
+# By default the actor starts as the blind actor (train.init_actor_from_blind): it acts exactly as the
+# blind policy at the first step and learns to use gamma_{t+dt} from there (docs/lookahead.md).
 defaults:
   - /model: released
   - /algo: ppo_released
@@ -18,7 +22,9 @@ train:
   checkpoint_every: 50
   keep_last: 5
   resume: null
-  init_from: null              # required: the blind checkpoint, e.g. train.init_from=runs/blind/<date>/checkpoints/ckpt_<frames>.pt
+  init_from: null              # required: the blind policy, e.g. runs/blind/<date>/checkpoints/ckpt_<frames>.pt, its export or pretrained:blind_stairs
+  init_actor_from_blind: true  # copy the blind actor (gamma_ahead weights at zero, proprio statistics, std) and its
+                               # critic where the sizes match; needs model.lookahead_actor_hidden = the blind actor's sizes
   export: true
   num_workers: auto
   loggers: [csv, tensorboard]

@@ -217,3 +217,48 @@ def make_critic(
         raise ValueError(f"make_critic: no dimension given for critic inputs {missing}")
     net = NormalizedMLP([dims[n] for n in inputs], hidden, 1, activation, normalize=True, clip=clip)
     return ValueOperator(net, in_keys=[CRITIC_INPUTS[n] for n in inputs], out_keys=[keys.STATE_VALUE])
+
+
+@torch.no_grad()
+def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> None:
+    """Copy the blind actor ``blind`` into the lookahead actor ``lookahead`` so that it acts the same.
+
+    The lookahead head reads ``[proprio, z, gamma_t, gamma_{t+dt}]``, the blind one the first three:
+    the first layer's weights for ``gamma_{t+dt}`` (its last ``gamma_dim`` input columns) are set to
+    zero and every other weight, the proprio normaliser's statistics and ``log_std`` are copied, so
+    the new input starts out ignored and PPO begins from where the blind policy stands.
+
+    Raises:
+        ValueError: the two actors differ in anything but that input (hidden sizes, proprio, latent or
+            action sizes); the message names both shapes.
+    """
+    src, dst = blind.body, lookahead.body
+    if len(dst.in_dims) != len(src.in_dims) + 1 or dst.in_dims[:-1] != src.in_dims:
+        raise ValueError(f"init_lookahead_actor_from_blind: the lookahead actor reads inputs of sizes {dst.in_dims}, "
+                         f"expected the blind actor's {src.in_dims} plus gamma_ahead")
+    src_lin = [m for m in src.mlp if isinstance(m, nn.Linear)]
+    dst_lin = [m for m in dst.mlp if isinstance(m, nn.Linear)]
+    src_sizes, dst_sizes = [m.out_features for m in src_lin[:-1]], [m.out_features for m in dst_lin[:-1]]
+    if src_sizes != dst_sizes or src_lin[-1].out_features != dst_lin[-1].out_features:
+        raise ValueError(f"init_lookahead_actor_from_blind: the blind actor's hidden sizes are {src_sizes} "
+                         f"({src_lin[-1].out_features} actions), the lookahead actor's {dst_sizes} "
+                         f"({dst_lin[-1].out_features} actions); they must be equal to copy the weights")
+    if [type(m) for m in src.mlp] != [type(m) for m in dst.mlp]:
+        raise ValueError("init_lookahead_actor_from_blind: the actors use different activations "
+                         f"({[type(m).__name__ for m in src.mlp]} vs {[type(m).__name__ for m in dst.mlp]})")
+    if blind.head.tanh_mean != lookahead.head.tanh_mean:
+        raise ValueError(f"init_lookahead_actor_from_blind: tanh_mean is {blind.head.tanh_mean} in the blind actor, "
+                         f"{lookahead.head.tanh_mean} in the lookahead one")
+    if (src.norm is None) != (dst.norm is None):
+        raise ValueError("init_lookahead_actor_from_blind: one actor normalises its proprio input and the other does not")
+    n_in = sum(src.in_dims)
+    first_src, first_dst = src_lin[0], dst_lin[0]
+    first_dst.weight.zero_()
+    first_dst.weight[:, :n_in].copy_(first_src.weight)
+    first_dst.bias.copy_(first_src.bias)
+    for a, b in zip(src_lin[1:], dst_lin[1:]):
+        b.weight.copy_(a.weight)
+        b.bias.copy_(a.bias)
+    if src.norm is not None:
+        dst.norm.load_state_dict(src.norm.state_dict())
+    lookahead.head.log_std.copy_(blind.head.log_std)

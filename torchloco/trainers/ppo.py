@@ -2,6 +2,7 @@
 
     python recipes/train.py +stage=blind                      # pi_blind with mu and delta
     python recipes/train.py +stage=lookahead train.init_from=runs/blind/.../checkpoints/ckpt_X.pt
+    python recipes/train.py +stage=lookahead train.init_from=pretrained:blind_stairs env.action_scale=[0.45,0.8,0.8]
     python recipes/train.py +stage=blind train.resume=PATH    # continue a run
 
 One iteration: collect ``num_envs x steps_per_env`` frames with ``torchrl.collectors.Collector``
@@ -41,6 +42,7 @@ from torchrl.collectors import Collector
 from torchloco import keys
 from torchloco.modules import Models, freeze, make_models, model_config
 from torchloco.modules.factory import resolve_action_std
+from torchloco.modules.policy import init_lookahead_actor_from_blind
 from torchloco.objectives.ppo import PPOConfig, ppo_config
 from torchloco.trainers.checkpoint import (
     FORMAT,
@@ -56,6 +58,7 @@ from torchloco.trainers.checkpoint import (
 )
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
+from torchloco.trainers.teacher import Teacher, load_teacher
 from torchloco.configutil import cfg_get, to_container
 from torchloco.envs.config import actuation_of, commands_of, joint_action_scale
 
@@ -83,7 +86,13 @@ class TrainConfig:
     resume: str | None = None
     """Checkpoint to continue from (policy, value, normalisers, optimiser, LR, curriculum, frames, RNG)."""
     init_from: str | None = None
-    """Lookahead stage: blind checkpoint whose mu and delta are loaded (and frozen)."""
+    """Lookahead stage: the blind policy whose mu and delta are loaded (and frozen): a blind checkpoint,
+    its export (``recipes/export.py``) or ``pretrained:NAME``."""
+    init_actor_from_blind: bool = True
+    """Lookahead stage: also start the actor from the blind actor of ``init_from`` (its weights with those
+    of the new ``gamma_{t+dt}`` input at zero, its proprio statistics and action std; the critic too when
+    the sizes match and it was trained), so that the lookahead policy begins acting exactly as the blind
+    one. Needs ``model.lookahead_actor_hidden`` equal to the blind actor's hidden sizes."""
     export: bool = True
     """Export the final policy as TorchScript to ``<run_dir>/export/policy.pt``."""
     num_workers: int | str = "auto"
@@ -249,6 +258,47 @@ def curriculum_metrics(state: dict) -> dict[str, float]:
     return out
 
 
+def load_blind_policy(source: str) -> Teacher:
+    """The blind policy ``source`` (a blind checkpoint, its export or ``pretrained:NAME``) that a lookahead
+    run starts from, read with :func:`~torchloco.trainers.teacher.load_teacher`.
+
+    Raises:
+        CheckpointError: ``source`` is missing, unreadable or not a blind policy (a lookahead or
+            adaptation checkpoint, a vision checkpoint, a deployable export); the message names it.
+    """
+    expected = "expected a blind policy (a blind-stage checkpoint, its export, or pretrained:NAME)"
+    try:
+        blind = load_teacher(source)
+    except CheckpointError as err:
+        raise CheckpointError(f"train.init_from={str(source)!r}: {expected}; {err}") from err
+    if blind.stage != "blind":
+        raise CheckpointError(f"train.init_from={str(source)!r} is a {blind.stage} policy; {expected}")
+    return blind
+
+
+def check_blind_actor_fits(blind: Teacher, model_cfg: Any, source: str) -> None:
+    """Raise a ValueError naming both sizes if the blind actor's hidden sizes differ from the lookahead's."""
+    theirs = [int(h) for h in model_config(blind.model_cfg).actor_hidden]
+    ours = [int(h) for h in model_config(model_cfg).lookahead_actor_hidden]
+    if theirs != ours:
+        raise ValueError(f"train.init_actor_from_blind: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
+                         f"model.lookahead_actor_hidden is {ours}; set model.lookahead_actor_hidden={theirs} to start "
+                         "from its weights, or train.init_actor_from_blind=false to train a fresh actor")
+
+
+def _copy_trained_critic(src: torch.nn.Module, dst: torch.nn.Module) -> bool:
+    """Copy the critic ``src`` into ``dst`` when every tensor has the same shape and ``src`` has seen data
+    (an export carries no critic: the one rebuilt from it is untrained); returns whether it did."""
+    theirs, ours = src.state_dict(), dst.state_dict()
+    if theirs.keys() != ours.keys() or any(theirs[k].shape != ours[k].shape for k in ours):
+        return False
+    counts = [v for k, v in theirs.items() if k.endswith("norm.count")]
+    if not counts or not all(float(c) > 0 for c in counts):
+        return False
+    dst.load_state_dict(theirs)
+    return True
+
+
 class PPOTrainer:
     """Blind / lookahead PPO training; ``train()`` runs to the frame or time budget.
 
@@ -275,13 +325,16 @@ class PPOTrainer:
             raise CheckpointError(f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}, this run is {self.stage!r}")
         self._prior_seconds = prior_training_seconds(self._resume, tc)
         self._segment_t0: float | None = None  # when this segment's train() started
-        self._init = None
+        self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
+        self._init_record = self._resume.get("init_from") if self._resume is not None else None
+        """What the lookahead run was started from (kept in its checkpoints)."""
         if self.stage == "lookahead" and self._resume is None:
             if not tc.init_from:
-                raise ValueError("the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt")
-            self._init = load_checkpoint(tc.init_from)
-            if "encoders" not in self._init:
-                raise CheckpointError(f"checkpoint {tc.init_from!r} has no 'encoders' entry (mu and delta)")
+                raise ValueError("the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt "
+                                 "(a blind checkpoint, its export or pretrained:NAME)")
+            self._init = load_blind_policy(tc.init_from)
+            if tc.init_actor_from_blind:
+                check_blind_actor_fits(self._init, self.model_cfg, tc.init_from)
         ref_path = self.algo.imitation.reference if self.algo.imitation.enabled else None
         if self.algo.imitation.enabled and not ref_path:
             raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
@@ -306,18 +359,15 @@ class PPOTrainer:
         self.model_cfg = resolve_action_std(self.model_cfg, joint_scale)
         for what, st in (("resume_from", self._resume), ("algo.imitation.reference", self._ref_state)):
             check_actuation(st, self.actuation, what)
+        if self._init is not None and tc.init_actor_from_blind:  # its actions must mean the same joint targets here
+            check_actuation({"actuation": self._init.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
         self.env = self.env_fns.make_env(cfg_get(cfg, "env"), device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter)
         self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
         self.models.policy.to(self.device)
         self.models.value.to(self.device)
         check_env_against_models(self.env, self.models, self.model_cfg)
         if self._init is not None:
-            try:
-                self.models.load_encoders_state_dict(self._init["encoders"])
-            except RuntimeError as err:
-                raise CheckpointError(f"encoders of {tc.init_from!r} do not match this model config: {err}") from err
-            freeze(self.models.mu)
-            freeze(self.models.delta)
+            self._start_from_blind(self._init)
         self.reference = self._make_reference(self._ref_state) if self._ref_state is not None else None
 
         # with a flat-phase reference the imitation term starts when the flat phase ends (_anchor_flat_phase)
@@ -350,6 +400,29 @@ class PPOTrainer:
             set_rng_state(self._resume["rng"])
         self._loggers = None
         self._overflow_warned = False
+
+    def _start_from_blind(self, blind: Teacher) -> None:
+        """Load the blind policy's frozen mu and delta and, with ``train.init_actor_from_blind``, its actor
+        (and critic where it fits) into this lookahead run's networks."""
+        src = self.train_cfg.init_from
+        try:
+            self.models.load_encoders_state_dict(blind.models.encoders_state_dict())
+        except RuntimeError as err:
+            raise CheckpointError(f"encoders of {src!r} do not match this model config: {err}") from err
+        freeze(self.models.mu)
+        freeze(self.models.delta)
+        record = {"source": str(src), "actor": False, "critic": False}
+        if self.train_cfg.init_actor_from_blind:
+            try:
+                init_lookahead_actor_from_blind(self.models.head.module, blind.models.head.module)
+            except ValueError as err:
+                raise ValueError(f"train.init_from={src!r}: {err}") from err
+            record["actor"] = True
+            record["critic"] = _copy_trained_critic(blind.models.value, self.models.value)
+        self._init_record = record
+        self.log_fn(f"[{self.stage}] started from the blind policy {src}: mu and delta (frozen)"
+                    + (", actor (gamma_ahead weights at zero)" if record["actor"] else ", a fresh actor")
+                    + (", critic" if record["critic"] else ", a fresh critic"))
 
     # --- curriculum reporting (the env's own log lines stay inside worker processes) ----------
     def _curriculum_metrics(self) -> dict[str, float]:
@@ -418,6 +491,7 @@ class PPOTrainer:
             "iteration": int(self.iteration),
             "rng": rng_state(),
             **({"flat_anchor": self._flat_anchor} if self._flat_anchor is not None else {}),
+            **({"init_from": self._init_record} if self._init_record is not None else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0
             **({"train_seconds": self.train_seconds()} if self._prior_seconds is not None else {}),
         }
@@ -566,6 +640,7 @@ class PPOTrainer:
             "vx": last.get("vx", math.nan),
             "vx_cmd": last.get("vx_cmd", math.nan),
             **({"physics_overflow": sum(overflow) / len(overflow)} if overflow else {}),
+            **({"init_from": self._init_record} if self._init_record is not None else {}),
             "checkpoint": str(ckpt),
             "checkpoints": [str(p) for p in self.checkpoints],  # this run's kept ones, oldest first
             "export": str(export_path) if export_path else None,

@@ -1,0 +1,165 @@
+"""The lookahead stage started from a blind policy: the actor copied with its gamma_{t+dt} weights at
+zero acts exactly as the blind one; checkpoints, exports and pretrained:NAME as sources; clear errors
+for a source that is not a blind policy and for an actor of other hidden sizes."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from helpers import point_env
+from helpers.checkpoints import save_small_checkpoint
+from torchloco import keys
+from torchloco.modules import is_frozen, make_models
+from torchloco.modules.policy import init_lookahead_actor_from_blind
+from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.trainers.ppo import EnvFns, PPOTrainer
+
+FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
+SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32, 16], "lookahead_actor_hidden": [32, 16],
+               "critic_hidden": [32]}
+STAIRS_SCALE = [0.45, 0.8, 0.8]  # pretrained:blind_stairs was trained with it
+
+
+def make_cfg(run_dir, stage="blind", iterations=1, model=None, env=None, **train):
+    n, t = 8, 8
+    return {
+        "stage": stage, "seed": 0, "device": "cpu", "run_dir": str(run_dir),
+        "env": {"num_envs": n, "max_steps": 6, **(env or {})},
+        "model": dict(SMALL_MODEL if model is None else model),
+        "algo": {"num_envs": n, "steps_per_env": t, "epochs": 1, "minibatches": 2, "lr": 1e-3},
+        "train": {"max_frames": n * t * iterations, "checkpoint_every": 0, "num_workers": 1, "loggers": [], **train},
+    }
+
+
+def random_obs(n=64, seed=7):
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict({keys.PROPRIO: 3 * torch.randn(n, 42, generator=g), keys.EXTRINSICS: torch.randn(n, 23, generator=g),
+                       keys.TERRAIN_NOW: 0.2 * torch.randn(n, 2, generator=g),
+                       keys.TERRAIN_AHEAD: 0.3 * torch.randn(n, 2, generator=g)}, [n])
+
+
+def act(policy, obs):
+    with torch.no_grad():  # outside a collector the policy takes the mean action
+        out = policy(obs.clone())
+    return out[keys.ACTION], out[keys.SCALE]
+
+
+@pytest.fixture(scope="module")
+def blind(tmp_path_factory):
+    """A blind policy trained for two iterations (so its normalisers have statistics), with its export."""
+    out = tmp_path_factory.mktemp("blind")
+    trainer = PPOTrainer(make_cfg(out, iterations=2, export=True), env_fns=FNS, log_fn=lambda s: None)
+    summary = trainer.train()
+    trainer.close()
+    return trainer, summary
+
+
+def lookahead(run_dir, init_from, **kw):
+    return PPOTrainer(make_cfg(run_dir, stage="lookahead", init_from=str(init_from), **kw), env_fns=FNS, log_fn=lambda s: None)
+
+
+def test_lookahead_actor_from_a_blind_checkpoint_acts_as_the_blind_policy(blind, tmp_path):
+    trainer, summary = blind
+    la = lookahead(tmp_path / "la", summary["checkpoint"])
+    try:
+        obs = random_obs()
+        a_blind, s_blind = act(trainer.models.policy, obs)
+        a_la, s_la = act(la.models.policy, obs)
+        torch.testing.assert_close(a_la, a_blind, rtol=0, atol=0)
+        torch.testing.assert_close(s_la, s_blind, rtol=0, atol=0)
+        # gamma_{t+dt} enters with zero weights: changing it changes nothing, for now
+        other = obs.clone().set(keys.TERRAIN_AHEAD, -obs[keys.TERRAIN_AHEAD] + 1.0)
+        torch.testing.assert_close(act(la.models.policy, other)[0], a_blind, rtol=0, atol=0)
+        body = la.models.head.module.body
+        assert torch.all(body.mlp[0].weight[:, -1] == 0) and body.mlp[0].weight.shape[1] == 42 + 8 + 1 + 1
+        torch.testing.assert_close(body.norm.mean, trainer.models.head.module.body.norm.mean)
+        assert float(body.norm.count) > 0
+        # the critic fits (the same privileged inputs) and was trained: copied too
+        with torch.no_grad():
+            torch.testing.assert_close(la.models.value(obs.clone())[keys.STATE_VALUE],
+                                       trainer.models.value(obs.clone())[keys.STATE_VALUE])
+        assert is_frozen(la.models.mu) and is_frozen(la.models.delta)
+        result = la.train()
+    finally:
+        la.close()
+    assert result["init_from"] == {"source": summary["checkpoint"], "actor": True, "critic": True}
+    assert load_checkpoint(result["checkpoint"])["init_from"]["actor"] is True
+    # the actor trains on from there: the gamma_ahead column is a parameter like the others
+    assert la.models.head.module.body.mlp[0].weight[:, -1].abs().sum() > 0
+
+
+def test_lookahead_actor_from_a_blind_export_and_a_fresh_actor(blind, tmp_path):
+    trainer, summary = blind
+    la = lookahead(tmp_path / "la", summary["export"])
+    try:
+        obs = random_obs()
+        torch.testing.assert_close(act(la.models.policy, obs)[0], act(trainer.models.policy, obs)[0], rtol=0, atol=1e-6)
+        assert la._init_record == {"source": summary["export"], "actor": True, "critic": False}  # an export has no critic
+    finally:
+        la.close()
+    fresh = lookahead(tmp_path / "fresh", summary["checkpoint"], init_actor_from_blind=False,
+                      model={**SMALL_MODEL, "lookahead_actor_hidden": [64]})
+    try:
+        assert fresh._init_record == {"source": summary["checkpoint"], "actor": False, "critic": False}
+        assert fresh.models.head.module.body.mlp[0].weight.shape == (64, 52)
+        for k, v in trainer.models.mu.state_dict().items():  # the encoders come all the same
+            torch.testing.assert_close(fresh.models.mu.state_dict()[k], v)
+    finally:
+        fresh.close()
+
+
+def test_lookahead_actor_from_pretrained_blind_stairs(tmp_path):
+    from torchloco.deploy.export import FlatPolicy
+    from torchloco.eval.run import load_policy
+
+    la = lookahead(tmp_path / "la", "pretrained:blind_stairs", model={}, env={"action_scale": STAIRS_SCALE})
+    try:
+        shipped = load_policy("pretrained:blind_stairs").module
+        obs = random_obs()
+        flat = torch.cat([obs[keys.PROPRIO], obs[keys.EXTRINSICS], obs[keys.TERRAIN_NOW]], -1)
+        with torch.no_grad():
+            want = shipped.module(flat)
+        torch.testing.assert_close(act(la.models.policy, obs)[0], want, rtol=0, atol=1e-5)
+        assert FlatPolicy(la.models.policy).layout[-1].key == "priv/h_ahead"
+    finally:
+        la.close()
+    # trained under another action scale, its actions would mean other joint targets here
+    with pytest.raises(CheckpointError, match=r"train.init_from='pretrained:blind_stairs'.*env.action_scale"):
+        lookahead(tmp_path / "la2", "pretrained:blind_stairs", model={}, env={"action_scale": 0.45})
+
+
+def test_blind_actor_of_other_hidden_sizes_is_a_clear_error(blind, tmp_path):
+    _, summary = blind
+    with pytest.raises(ValueError, match=r"hidden sizes \[32, 16\] but model.lookahead_actor_hidden is \[256, 128\]"):
+        lookahead(tmp_path / "la", summary["checkpoint"], model={**SMALL_MODEL, "lookahead_actor_hidden": [256, 128]})
+    assert not (tmp_path / "la").exists()  # refused before anything was built or written
+
+
+def test_init_from_that_is_not_a_blind_policy_is_a_clear_error(blind, tmp_path):
+    trainer, summary = blind
+    la = lookahead(tmp_path / "la", summary["checkpoint"])
+    la.train()
+    la.close()
+    with pytest.raises(CheckpointError, match=r"train.init_from='.*ckpt_\d+.pt' is a lookahead policy; expected a blind"):
+        lookahead(tmp_path / "x1", la.checkpoints[-1])
+    models = make_models(SMALL_MODEL)
+    adapt = save_small_checkpoint(tmp_path / "adaptation.pt", models, SMALL_MODEL, stage="adaptation")
+    with pytest.raises(CheckpointError, match=r"train.init_from='.*adaptation.pt': expected a blind policy.*stage 'adaptation'"):
+        lookahead(tmp_path / "x2", adapt)
+    vision = tmp_path / "vision_best.pt"
+    torch.save({"format": "torchloco.cms", "model": {}}, vision)
+    with pytest.raises(CheckpointError, match=r"train.init_from='.*vision_best.pt': expected a blind policy.*not a torchloco PPO"):
+        lookahead(tmp_path / "x3", vision)
+    with pytest.raises(CheckpointError, match=r"train.init_from='.*nope.pt'.*does not exist"):
+        lookahead(tmp_path / "x4", tmp_path / "nope.pt")
+    with pytest.raises(KeyError, match="no pretrained model 'nothing'"):
+        lookahead(tmp_path / "x5", "pretrained:nothing")
+
+
+def test_copy_refuses_actors_that_differ_beyond_the_new_input():
+    blind = make_models(SMALL_MODEL).head.module
+    other = make_models({**SMALL_MODEL, "lookahead_actor_hidden": [32, 8]}, lookahead=True).head.module
+    with pytest.raises(ValueError, match=r"hidden sizes are \[32, 16\].*lookahead actor's \[32, 8\]"):
+        init_lookahead_actor_from_blind(other, blind)
+    with pytest.raises(ValueError, match="plus gamma_ahead"):
+        init_lookahead_actor_from_blind(make_models(SMALL_MODEL).head.module, blind)
