@@ -207,7 +207,9 @@ class EnvConfig:
                f"action_delay = {self.action_delay!r}; expected an integer in [0, 10]")
         _check(self.lookahead >= 0.05, f"lookahead = {self.lookahead}; expected >= 0.05 [m] (the point 5 cm behind must lie ahead)")
         self.lookahead_sweep = tuple(float(v) for v in self.lookahead_sweep)
-        _check(all(v >= 0.05 for v in self.lookahead_sweep), f"lookahead_sweep = {self.lookahead_sweep}; expected >= 0.05 [m]")
+        short = [v for v in self.lookahead_sweep if not v >= 0.05]
+        _check(not short, f"lookahead_sweep = {list(self.lookahead_sweep)}: {short} below 0.05 [m]; every distance must be "
+                          ">= 0.05 (the point 5 cm behind must lie ahead)")
         _check(self.randomize_every >= 1, f"randomize_every = {self.randomize_every}; expected >= 1")
         _check(0 < self.velocity_filter <= 1, f"velocity_filter = {self.velocity_filter}; expected in (0, 1]")
         _check(isinstance(self.proprio_history, int) and not isinstance(self.proprio_history, bool)
