@@ -41,6 +41,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--label", default=None, help="policy_label for --jsonl (default: the checkpoint's name)")
     p.add_argument("--jsonl", default=None, help="append every evaluation, labelled, to this JSON-lines file")
     a = p.parse_args(argv)
+    from torchloco.pretrained import resolve
+
+    try:
+        a.checkpoint = str(resolve(a.checkpoint))  # pretrained:NAME -> its file
+    except KeyError as err:
+        p.error(str(err))
     if not Path(a.checkpoint).is_file():
         p.error(f"--checkpoint {a.checkpoint!r} is not a file")
     if a.episodes < 1 or a.jobs < 1:

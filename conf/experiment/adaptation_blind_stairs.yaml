@@ -19,4 +19,4 @@ env:
 train:
   init_from: pretrained:blind_stairs
   max_frames: 60000000     # ~610 iterations of 98k frames; the learning rate is 5e-5 after 400
-  max_minutes: 9
+  max_minutes: 7            # the clock starts after the first iteration (kernel compilation); <= 10 minutes in all

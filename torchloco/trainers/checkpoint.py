@@ -81,13 +81,15 @@ def save_checkpoint(path: str | os.PathLike, state: dict[str, Any]) -> Path:
 
 
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read and validate a checkpoint written by the PPO trainer.
+    """Read and validate a checkpoint written by the PPO trainer (``path`` may be ``pretrained:NAME``).
 
     Raises:
         CheckpointError: if ``path`` does not exist, is not a file, cannot be unpickled, or lacks
             the expected entries; the message names the path and the problem.
     """
-    p = Path(path)
+    from torchloco.pretrained import resolve
+
+    p = Path(resolve(path))
     if not p.exists():
         raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
     if not p.is_file():
