@@ -13,7 +13,7 @@ $(BIN)/python:
 # would pull a multi-GB CUDA build).
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -U pip
-	$(BIN)/pip install -q -e ".[test,deploy]"
+	$(BIN)/pip install -q -e ".[test,deploy,figures]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -2,6 +2,8 @@
 zero acts exactly as the blind one; checkpoints, exports and pretrained:NAME as sources; clear errors
 for a source that is not a blind policy and for an actor of other hidden sizes."""
 
+from pathlib import Path
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -163,3 +165,26 @@ def test_copy_refuses_actors_that_differ_beyond_the_new_input():
         init_lookahead_actor_from_blind(other, blind)
     with pytest.raises(ValueError, match="plus gamma_ahead"):
         init_lookahead_actor_from_blind(make_models(SMALL_MODEL).head.module, blind)
+
+
+def test_lookahead_15cm_preset_composes_and_fits_its_blind_start():
+    from hydra import compose, initialize_config_dir
+
+    from torchloco.configutil import to_container
+    from torchloco.envs.config import EnvConfig, actuation_of
+    from torchloco.trainers.checkpoint import check_actuation
+    from torchloco.trainers.ppo import check_blind_actor_fits, load_blind_policy, train_config
+
+    conf = str(Path(__file__).resolve().parents[2] / "conf")
+    with initialize_config_dir(conf, version_base="1.3"):
+        cfg = compose("config", overrides=["+experiment=lookahead_15cm"])
+        mixed = compose("config", overrides=["+stage=lookahead", "terrain@env.terrain=mixed"]).env.terrain
+    assert cfg.stage == "lookahead" and cfg.algo.name == "ppo_gpu" and cfg.algo.num_envs == cfg.env.num_envs == 8192
+    assert cfg.env.lookahead == 0.15 and list(cfg.env.action_scale) == STAIRS_SCALE
+    assert cfg.env.terrain == mixed and {"rough", "incline_up", "stairs_up", "flat"} <= set(cfg.env.terrain.mix)
+    tc = train_config(cfg.train)
+    assert tc.init_from == "pretrained:blind_stairs" and tc.init_actor_from_blind
+    env = EnvConfig.from_mapping(to_container(cfg.env))
+    blind = load_blind_policy(tc.init_from)
+    check_blind_actor_fits(blind, to_container(cfg.model), tc.init_from)  # the released [128, 128]
+    check_actuation({"actuation": blind.actuation}, actuation_of(env), "preset")

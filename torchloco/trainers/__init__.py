@@ -13,6 +13,7 @@ STAGES: dict[str, str] = {
     "blind": "torchloco.trainers.ppo",
     "lookahead": "torchloco.trainers.ppo",
     "eval": "torchloco.eval.run",
+    "table1": "torchloco.eval.table1",
     "adaptation": "torchloco.trainers.adaptation",
     "cms": "torchloco.trainers.cms",
     "lifelong": "torchloco.trainers.lifelong",

@@ -1,0 +1,42 @@
+# @package _global_
+# The lookahead policy pi(x_t, z_t, gamma_t, gamma_{t+dt}) at d = 15 cm on the paper's terrain, one GPU:
+#   python recipes/train.py +experiment=lookahead_15cm
+#   python recipes/train.py +experiment=lookahead_15cm train.resume=<run>/checkpoints/ckpt_<frames>.pt   # next segment
+# mu and delta come frozen from pretrained:blind_stairs. The actor starts as that blind actor (its
+# gamma_{t+dt} weights at zero), so it begins where the blind policy stands and needs far fewer frames
+# than a fresh one. That fixes the actor at the blind actor's size, the released [128, 128]; the paper
+# prints [256, 128] for pi, which needs train.init_actor_from_blind=false (a fresh actor) and
+# model.lookahead_actor_hidden=[256,128]. Table I (+experiment=table1) uses this start for every distance.
+# Terrain: the paper's mix of fractal ground, inclines and stairs with 10% flat (conf/terrain/mixed.yaml);
+# no flat phase (the blind policy already walks), and every world climbs its own riser levels from
+# 10 cm (performance curriculum). Rewards and actuation as the blind_stairs teacher was trained
+# (benchmarks/gpu_blind_run.sh): 8192 robots, action scale (0.45, 0.8, 0.8), the overshoot and low-trunk terms.
+# The budget is a starting point, not a tuned result: 100 M frames or 10 minutes of training over the segments.
+defaults:
+  - /stage: lookahead
+  - override /algo: ppo_gpu
+  - override /terrain@env.terrain: mixed
+  - _self_
+
+device: auto
+algo:
+  num_envs: 8192
+  minibatches: 8           # 24.6k frames each, as the blind GPU run
+env:
+  lookahead: 0.15          # [m] d
+  action_scale: [0.45, 0.8, 0.8]
+  reward_scales: {forward_overshoot: -60, flat_low_trunk: -600}
+  curriculum:
+    enabled: true
+    mode: performance
+    flat_steps: 0
+    init_max_level: 0
+model:
+  lookahead_actor_hidden: [128, 128]   # = the blind actor's, for the blind start
+train:
+  init_from: pretrained:blind_stairs
+  init_actor_from_blind: true
+  max_frames: 100000000
+  max_total_minutes: 10    # over the resumed segments; train.max_minutes=N caps one segment (a short GPU slice)
+  checkpoint_every: 40
+  keep_last: 5

@@ -1,0 +1,19 @@
+# The Table I sweep (torchloco/eval/table1.py: Table1Config): lookahead policies at several distances,
+# trained with equal budgets (the train: node) from one blind policy, evaluated on the same test terrains.
+defaults:
+  - /terrain@terrains.stairs: stairs    # test terrains by name (conf/terrain); tests.NAME restricts each
+  - /terrain@terrains.mixed: mixed
+  - _self_
+
+distances: [0.05, 0.15, 0.25, 0.35]   # [m] env.lookahead of each lookahead row (>= 0.05)
+blind: ${train.init_from}             # the 0 cm row, and the start of every lookahead run
+blind_row: true                       # evaluate the blind policy as the 0 cm row
+train_seeds: [0]                      # one lookahead run per distance and seed, equal budgets (train.max_frames, train.max_total_minutes)
+eval_seeds: [0, 1, 2]                 # every policy on every test terrain with each of these seeds
+episodes: 100                         # finished episodes per evaluation
+num_envs: null                        # robots at once in an evaluation; null: min(episodes, 128)
+tests:                                # eval restrictions per test terrain (torchloco/eval/run.py EvalConfig fields)
+  stairs: {kinds: [stairs_up, stairs_down], stair_height: [0.10, 0.17]}
+  mixed: {}
+out_dir: runs/table1                  # train/<row>_seed<k>/ (checkpoints), eval/*.json, table1.{json,md,png}; reused when called again
+figure: true                          # table1.png (needs matplotlib: pip install -e ".[figures]")
