@@ -304,12 +304,17 @@ class AdaptationTrainer:
                 "lr": float(self.optimizer.param_groups[0]["lr"])}
 
     def _student_episodes(self, batch: TensorDictBase) -> dict[str, float]:
-        """Episodes that ended in ``batch`` on the robots the student drove: count and share that fell."""
+        """Episodes that ended in ``batch``, on the robots the student drove and on the teacher's: counts and
+        the share that fell (the teacher's is the baseline of the same terrain)."""
         student = ~self.mix.use_teacher.reshape(*batch.shape[:-1], 1).expand(*batch.shape).to(batch.device)
-        done = batch.get((keys.NEXT, keys.DONE)).reshape(batch.shape) & student
+        done = batch.get((keys.NEXT, keys.DONE)).reshape(batch.shape)
         fell = batch.get((keys.NEXT, keys.TERMINATED)).reshape(batch.shape) & done
-        ended = int(done.sum())
-        return {"student_episodes": ended, "student_fall_rate": float(fell.sum()) / ended if ended else math.nan}
+        out = {}
+        for who, mask in (("student", student), ("teacher", ~student)):
+            ended = int((done & mask).sum())
+            out[f"{who}_episodes"] = ended
+            out[f"{who}_fall_rate"] = float((fell & mask).sum()) / ended if ended else math.nan
+        return out
 
     # --- the loop -----------------------------------------------------------------------------------
     def train(self) -> dict[str, Any]:
@@ -370,11 +375,14 @@ class AdaptationTrainer:
     def _progress(self, s: dict[str, Any], eta: float) -> str:
         eta_txt = "--" if not math.isfinite(eta) else f"{int(eta // 3600)}h{int(eta % 3600 // 60):02d}m" if eta >= 3600 \
             else f"{int(eta // 60)}m{int(eta % 60):02d}s"
-        fall = s["student_fall_rate"]
+        def falls(who: str) -> str:
+            rate = s[f"{who}_fall_rate"]
+            return f"{'--' if not math.isfinite(rate) else f'{100 * rate:.0f}%'} of {s[f'{who}_episodes']}"
+
         return (f"[{STAGE}] it {s['iteration']:5d}  frames {s['frames']:>12,}  {s['steps_per_s']:>9,.0f} steps/s  "
                 f"mse z {s['mse_z']:.4f} gamma {s['mse_gamma']:.4f}  teacher share {s['teacher_share']:.2f}  "
-                f"student falls {'--' if not math.isfinite(fall) else f'{100 * fall:.0f}%'} "
-                f"of {s['student_episodes']}  lr {s['lr']:.1e}  ETA {eta_txt}")
+                f"episodes that fell: student {falls('student')}, teacher {falls('teacher')}  lr {s['lr']:.1e}  "
+                f"ETA {eta_txt}")
 
     def _make_loggers(self) -> list:
         from torchrl.record.loggers import get_logger
