@@ -1,7 +1,7 @@
 """Table I of the paper: lookahead policies at 5 / 15 / 25 / 35 cm against the blind policy (0 cm).
 
     python recipes/table1.py +experiment=table1                    # the paper's setting, one GPU
-    python recipes/table1.py +experiment=table1 train.max_minutes=5  # a short GPU slice; call again to go on
+    python recipes/table1.py +experiment=table1 train.max_minutes=5  # segments of at most 5 min; call again to go on
     python recipes/table1.py train.init_from=PATH table1.distances=[0.05,0.15] table1.out_dir=runs/mine
 
 Arguments are Hydra overrides of ``conf/stage/table1.yaml`` (chosen unless ``+experiment=`` or ``+stage=``
