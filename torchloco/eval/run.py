@@ -67,7 +67,8 @@ class EvalConfig:
     """The ``eval:`` node of ``conf/stage/eval.yaml``."""
 
     checkpoint: str | None = None
-    """PPO checkpoint (``.../checkpoints/ckpt_*.pt``) or exported policy (``.../export/policy.pt``)."""
+    """PPO checkpoint (``.../checkpoints/ckpt_*.pt``), exported policy (``.../export/policy.pt``) or a vision
+    system file (:mod:`torchloco.eval.system`)."""
     episodes: int = 100
     """Finished episodes to count."""
     num_envs: int | None = None
@@ -202,6 +203,9 @@ class LoadedPolicy:
     """The command rule (``CommandConfig`` fields) it was trained under (None: not recorded)."""
     averaged_from: list[dict[str, Any]] | None = None
     """The checkpoints whose weights it averages (``recipes/average.py``; None: not an average)."""
+    camera: dict[str, Any] | None = None
+    """The camera it sees (a vision system, :mod:`torchloco.eval.system`): ``width``, ``height`` [px], ``rate``
+    [Hz] and ``frame_spacing`` its ``g_i`` was trained on; None: it reads no frames."""
 
     @property
     def privileged_inputs(self) -> bool:
@@ -228,6 +232,10 @@ def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", mod
     p = Path(resolve(path))
     if not p.is_file():
         raise CheckpointError(f"policy {str(p)!r} does not exist (or is not a file)")
+    from torchloco.eval.system import is_system_file, load_system
+
+    if is_system_file(p):  # lookahead policy + g_0 + g_i, composed by reference
+        return load_system(p, device)
     layout_path = p.with_suffix(".json")
     if _is_torchscript(p):
         if not layout_path.is_file():
@@ -588,6 +596,10 @@ def run(cfg: Any) -> dict[str, Any]:
     env_node = with_policy_actuation(to_container(cfg_get(cfg, "env")), policy)
     if policy.history_length:  # a policy behind g_0 reads the proprio history: the env must produce it
         env_node["proprio_history"] = policy.history_length
+    if policy.camera:  # a vision system: the camera renders what its g_i was trained on
+        from torchloco.eval.system import with_policy_camera
+
+        env_node = with_policy_camera(env_node, policy)
     num_envs = min(ev.episodes, ev.num_envs or 128)
     env_cfg = eval_env_config(env_node, ev, num_envs)
     diff = command_differences(policy, env_cfg, fixed_command=ev.command is not None)
@@ -613,6 +625,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "trained_frames": policy.frames,
         "privileged_inputs": policy.privileged_inputs,
         "inputs": [_key_text(k) for k, _ in policy.inputs],
+        **({"camera": policy.camera} if policy.camera else {}),
         **({"averaged_from": policy.averaged_from} if policy.averaged_from else {}),
         "episodes": int(len(per["success"])),
         **_summary(per),
@@ -649,7 +662,8 @@ def _record(env_node: Any, ev: EvalConfig, policy: LoadedPolicy, device: str, se
     from torchloco.eval.render import write_strip, write_video
 
     kind = ev.record_kind or (ev.kinds[0] if ev.kinds else None)
-    rec_cfg = eval_env_config(env_node, ev, 1, camera=ev.camera, record_kind=kind)
+    camera = env_node["camera"] if policy.camera else ev.camera  # a vision system needs its own camera size
+    rec_cfg = eval_env_config(env_node, ev, 1, camera=camera, record_kind=kind)
     rec_cfg = dataclasses.replace(rec_cfg, device=device, seed=ev.record_seed if ev.record_seed is not None else seed)
     env = LocomotionEnv(rec_cfg)
     try:

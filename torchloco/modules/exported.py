@@ -77,3 +77,63 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
     from dataclasses import asdict
 
     return models, asdict(cfg)
+
+
+def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping) -> tuple:
+    """``(policy, model_config_dict, adaptation_config_dict)``: the deployable policy of an export behind
+    ``g_0`` (``[proprio, proprio_history(, priv/h_ahead)]``) rebuilt as TensorDict modules.
+
+    An export only maps observations to actions; rebuilt, ``g_0`` writes ``LATENT_Z`` and
+    ``LATENT_GAMMA_NOW`` into the TensorDict, where a collection logs them. The export keeps ``g_0``, the
+    lookahead policy's ``delta`` on ``h_{t+dt}`` (when it reads ``priv/h_ahead``) and the actor head under
+    ``nets.<i>.``, in that order. Sizes are read from the weights; ``gamma`` is taken 1-dim for a blind
+    head (its input cannot tell ``z`` from ``gamma``) and the activations are the released ones, so
+    the caller should compare the rebuilt policy's actions with the export's.
+
+    Raises:
+        ValueError: the export is not a policy behind ``g_0``.
+    """
+    from dataclasses import asdict
+
+    from torchloco.modules.adaptation import AdaptationConfig, deployable_policy, make_adaptation_module
+
+    names = [s["key"] for s in layout.get("inputs", [])]
+    hist = next((s for s in layout.get("inputs", []) if s["key"] == "proprio_history"), None)
+    if names[:2] != ["proprio", "proprio_history"] or names[2:] not in ([], ["priv/h_ahead"]) or not hist.get("shape"):
+        raise ValueError(f"the export reads {names}; expected a policy behind g_0: [proprio, proprio_history] "
+                         "(+ priv/h_ahead for a lookahead policy)")
+    lookahead = names[2:] == ["priv/h_ahead"]
+    groups = _groups(state)
+    g0_i = [i for i, g in groups.items() if "embed.0.weight" in g and "out.weight" in g]
+    head_i = [i for i, g in groups.items() if "head.log_std" in g]
+    delta_i = [i for i in groups if i not in g0_i + head_i]
+    if len(g0_i) != 1 or len(head_i) != 1 or len(delta_i) != int(lookahead):
+        raise ValueError(f"the export holds {len(groups)} networks; expected g_0, {'delta, ' if lookahead else ''}"
+                         "and one actor head")
+    g0_state, head = groups[g0_i[0]], groups[head_i[0]]
+    history, obs_dim = (int(v) for v in hist["shape"])
+    out_dim = int(g0_state["out.weight"].shape[0])
+    actor_in, actor_hidden, action_dim = _mlp_sizes(head, "body.mlp.")
+    proprio_dim = int(head["body.norm.mean"].shape[0])
+    terrain_dim, delta_hidden, gamma_dim = _mlp_sizes(groups[delta_i[0]]) if lookahead else (2, [64, 16], 1)
+    z_dim = out_dim - gamma_dim
+    expected_in = proprio_dim + z_dim + gamma_dim * (2 if lookahead else 1)
+    if z_dim < 1 or actor_in != expected_in:
+        raise ValueError(f"the export's actor reads {actor_in} values; g_0 writes {out_dim} (z + gamma_t) and a "
+                         f"{'lookahead' if lookahead else 'blind'} head reads proprio {proprio_dim} + those"
+                         f"{f' + gamma_ahead {gamma_dim}' if lookahead else ''}")
+    min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
+    init_std = torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
+    cfg = ModelConfig(proprio_dim=proprio_dim, terrain_dim=terrain_dim, action_dim=action_dim, z_dim=z_dim,
+                      gamma_dim=gamma_dim, delta_hidden=delta_hidden, actor_hidden=actor_hidden,
+                      lookahead_actor_hidden=actor_hidden, init_std=init_std, min_std=min_std, std_reference_scale=None)
+    models = make_models(cfg, lookahead=lookahead)
+    models.head.module.load_state_dict({k: v for k, v in head.items() if k != "head.min_std"})
+    if lookahead:
+        models.delta.load_state_dict(groups[delta_i[0]])
+    acfg = AdaptationConfig(history=history, obs_dim=obs_dim, embed_dim=int(g0_state["embed.0.weight"].shape[0]),
+                            z_dim=z_dim, gamma_dim=gamma_dim)
+    g0 = make_adaptation_module(acfg)
+    g0.module.load_state_dict(g0_state)
+    policy = deployable_policy(models.policy, g0, models.delta if lookahead else None)
+    return policy, asdict(cfg), acfg.to_dict()
