@@ -127,6 +127,21 @@ CMS_RUN = "cms_run"
 CMS_TIME = "cms_time"
 """Run time of a CMS sample's current frame [s] (float64)."""
 
+# --- privileged values logged beside a collected rollout, for analysis only (trainers/collect.py) ---
+PRIV_LOG = "priv_log"
+"""Privileged simulator values that a collection may log beside each step row, for analysis only.
+Nothing that labels or trains reads this group: CMS labels come from ``latent`` (``g_0``'s estimates)."""
+PRIV_LOG_TERRAIN_NOW = (PRIV_LOG, "h_t")
+"""The privileged ``h_t`` [m], 2 values (what ``g_0``'s ``gamma_t`` estimates)."""
+PRIV_LOG_TERRAIN_AHEAD = (PRIV_LOG, "h_ahead")
+"""The privileged ``h_{t+dt}`` [m], 2 values (what ``g_i``'s ``gamma_ahead`` predicts)."""
+PRIV_LOG_TERRAIN_HEIGHT = (PRIV_LOG, "terrain_height")
+"""Terrain height under the trunk [m], 1 value."""
+PRIV_LOG_BASE_POS = (PRIV_LOG, "base_pos")
+"""Trunk position in its world's frame [m], 3 values."""
+PRIV_LOG_GAMMA_AHEAD = (PRIV_LOG, "gamma_ahead")
+"""``delta(h_{t+dt})`` of a lookahead policy run on the privileged terrain ahead (analysis runs only), 1 value."""
+
 # --- PPO stages (modules/policy.py, objectives/ppo.py, trainers/ppo.py) ----------------------
 IMITATION_MASK = (PRIV, "imitation_mask")
 """bool ``[1]``: True on envs whose samples get the imitation term (released: fractal and up-stairs)."""

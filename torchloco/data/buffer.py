@@ -100,7 +100,8 @@ class CMSBuffer:
         start = len(self)
         if n:
             self.rb.extend(samples)
-        info = {**info, "name": name, "start": start, "stop": start + n}
+        # the camera rate gives the frame spacing its time span: g_i is tied to it (trainers/cms.py)
+        info = {**info, "name": name, "start": start, "stop": start + n, "camera_rate": log.meta.get("camera_rate")}
         self.runs.append(info)
         return info
 

@@ -15,6 +15,7 @@ STAGES: dict[str, str] = {
     "eval": "torchloco.eval.run",
     "table1": "torchloco.eval.table1",
     "adaptation": "torchloco.trainers.adaptation",
+    "collect": "torchloco.trainers.collect",
     "cms": "torchloco.trainers.cms",
     "lifelong": "torchloco.trainers.lifelong",
     "prism": "torchloco.trainers.prism",

@@ -290,6 +290,7 @@ def run(cfg: DictConfig) -> dict:
     train_idx, val_idx = buf.indices(train_runs), buf.indices(val_runs)
     if train_idx.numel() < 2:
         raise ValueError(f"only {train_idx.numel()} training samples in runs {train_runs}: nothing to train on")
+    camera_rate = _camera_rate(buf, train_runs, src.get("camera_rate") if finetune else None, sample_cfg.frame_spacing)
     if not (finetune and bool(ft.get("keep_stats", True))):
         mean, std = buf.label_stats(train_runs)
         model.set_target_stats(mean, std)
@@ -328,6 +329,7 @@ def run(cfg: DictConfig) -> dict:
             checkpoint_state(
                 model, sample_cfg, epoch=epoch, val_cms_error=m["val_cms_error"], train_cms_error=m["train_cms_error"],
                 train_runs=train_runs, val_runs=val_runs, finetuned_from=str(ft.checkpoint) if finetune else None,
+                camera_rate=camera_rate,
             ),
         )  # fmt: skip
 
@@ -347,8 +349,22 @@ def run(cfg: DictConfig) -> dict:
         "targets": _names(sample_cfg),
         "label_modes": {r["name"]: f"{r['labels']['mode']}/{r['labels']['source']}" for r in buf.runs},
         "finetune": finetune,
+        "camera_rate": camera_rate,
         "checkpoint": str(ckpt_path),
     }
+
+
+def _camera_rate(buf: CMSBuffer, runs: list[str], inherited: float | None, spacing: int) -> float | None:
+    """[Hz] The one camera rate of ``runs`` (their logs' ``meta["camera_rate"]``; None: not recorded): frames
+    ``spacing`` apart are a time span only at a given rate, and the deployed camera must run at it."""
+    wanted = set(runs)
+    rates = {float(r["camera_rate"]) for r in buf.runs if r["name"] in wanted and r.get("camera_rate") is not None}
+    if inherited is not None:
+        rates.add(float(inherited))
+    if len(rates) > 1:
+        raise ValueError(f"the training runs (and the fine-tuned checkpoint) were recorded at camera rates "
+                         f"{sorted(rates)} Hz: frames {spacing} apart span different times; train on logs of one rate")
+    return rates.pop() if rates else None
 
 
 def _names(sample_cfg: SampleConfig) -> list[str]:
