@@ -10,7 +10,7 @@
 # Terrain: the paper's mix of fractal ground, inclines and stairs with 10% flat (conf/terrain/mixed.yaml);
 # no flat phase (the blind policy already walks), and every world climbs its own riser levels from
 # 10 cm (performance curriculum). Rewards and actuation as the blind_stairs teacher was trained
-# (benchmarks/gpu_blind_run.sh): 8192 robots, action scale (0.45, 0.8, 0.8), the overshoot and low-trunk terms.
+# (tools/gpu_blind_run.sh): 8192 robots, action scale (0.45, 0.8, 0.8), the overshoot and low-trunk terms.
 # The budget is a starting point, not a tuned result: 100 M frames or 10 minutes of training over the segments.
 defaults:
   - /stage: lookahead

@@ -136,7 +136,7 @@ class SimConfig:
     njmax: int = 96
     """Constraint rows per world (contacts and limits): four per contact (pyramidal friction cone), so
     96 holds ``nconmax`` = 24 contacts. At 64, robots coming down 19-23 cm steps had rows dropped in
-    0.06-0.10% of substeps (14-24% of the robots within 4 s; ``benchmarks/contact_capacity.py``)."""
+    0.06-0.10% of substeps (14-24% of the robots within 4 s; ``tools/contact_capacity.py``)."""
     nconmax: int = 24
     """Contacts per world."""
     solver_iterations: int | None = None

@@ -1,13 +1,12 @@
 #!/usr/bin/env bash
 # Pack Warp's kernel cache (~/.cache/warp) into DIR/warp_cache.tgz for a later machine's WARP_CACHE
-# (benchmarks/gpu_blind_run.sh unpacks it, so Warp need not compile its kernels again).
-#   usage: bash benchmarks/warp_cache_pack.sh DIR
+# (tools/gpu_blind_run.sh unpacks it, so Warp need not compile its kernels again).
+#   usage: bash tools/warp_cache_pack.sh DIR
 # Binaries (.cubin, .ptx, and .o for modules run on the host) and their .meta only: Warp loads a
-# cached module from those. With the generated sources (.cu, .cpp) the pack was about 19 MB on
-# December 14 2026, over the 16 MiB a call brings back; without them it was 17.0 MB on December 15,
-# still over: so a pack over 15 MiB is split into warp_cache.tgz.part_00, _01, ... (bring them all
-# back; WARP_CACHE=warp_cache.tgz reads the parts). Packed under temporary names first, so a pack
-# that fails (no cache, a full disk) leaves the earlier one as it was.
+# cached module from those, and the generated sources (.cu, .cpp) would about double the pack. A pack
+# over 15 MiB (a call brings back 16 MiB per file at most) is split into warp_cache.tgz.part_00, _01,
+# ... (bring them all back; WARP_CACHE=warp_cache.tgz reads the parts). Packed under temporary names
+# first, so a pack that fails (no cache, a full disk) leaves the earlier one as it was.
 set -u
 dir=${1:?usage: warp_cache_pack.sh DIR}
 tmp=$dir/.warp_cache.tgz.tmp

@@ -1,19 +1,16 @@
 #!/usr/bin/env bash
-# One poll of a background benchmarks/gpu_blind_run.sh on a lent machine: wait, then copy to this
+# One poll of a background tools/gpu_blind_run.sh on a lent machine: wait, then copy to this
 # call's $OUT what a machine taken back before the next poll would otherwise lose.
-#   usage: bash benchmarks/gpu_poll.sh SECONDS
+#   usage: bash tools/gpu_poll.sh SECONDS
 # - the training logs so far (train.log; with IMITATION=1 also train_flat.log, the flat phase's);
 # - checkpoints.tar: every checkpoint the run has kept so far (~1.2 MB each, train.keep_last of them;
-#   with IMITATION=1 the flat phase's under flat/), in one archive because a call brings back at
-#   most 8 files. Each one resumes the run (train.resume=ckpt_*.pt train.max_total_minutes=20) and
-#   evaluates as it is (recipes/evaluate.py --checkpoint ckpt_*.pt).
+#   with IMITATION=1 the flat phase's under flat/), in one archive because a call brings back only a
+#   few files. Each one resumes the run (train.resume=ckpt_*.pt train.max_total_minutes=BUDGET) and
+#   evaluates as it is (recipes/evaluate.py --checkpoint ckpt_*.pt). Copying the log alone would lose
+#   all training done so far when the machine is taken back.
 # - warp_cache.tgz (or its .part_NN files): Warp's kernel cache, for the next machine's WARP_CACHE,
-#   whenever it has changed since the last poll sent it (new kernels compiled), so a machine taken back
-#   mid-run still leaves the cache its GPU built (benchmarks/warp_cache_pack.sh).
-# On December 14 2026 an H100 was taken back 4.7 minutes before the end of a 15-minute run whose
-# polls had copied train.log only: its 150 M frames of training were lost with it. On December 15 an
-# H100 was taken back 6.4 minutes before the end of a 19.5-minute run: its polls had kept the
-# checkpoints (to 251.7 M frames) but not the kernel cache, which the run packs only at its end.
+#   whenever it has changed since the last poll sent it (new kernels compiled): the run packs it only
+#   at its end, so a machine taken back mid-run would otherwise leave none (tools/warp_cache_pack.sh).
 # Exits 3 when the run's output folder is not there (a fresh machine: the lent one was given back).
 set -u
 wait_s=${1:?usage: gpu_poll.sh SECONDS}

@@ -1,6 +1,6 @@
 """Why stairs episodes end on the yaw rule: heading, yaw-rate command and yaw rate over time.
 
-    python benchmarks/yaw_trace.py POLICY [--robots 100] [--stair-height 0.10 0.17] [--seed 0] [overrides...]
+    python tools/yaw_trace.py POLICY [--robots 100] [--stair-height 0.10 0.17] [--seed 0] [overrides...]
 
 Runs ``--robots`` robots on the evaluation's up-stairs (``conf/terrain/stairs.yaml``, risers in
 ``--stair-height``, randomised dynamics, mean action, the heading-holding yaw-rate command

@@ -1,6 +1,6 @@
 """Does the solver have room for every contact? Dropped-constraint share and speed against ``njmax``.
 
-    python benchmarks/contact_capacity.py POLICY [--kind stairs_up] [--robots 100] [--steps 400]
+    python tools/contact_capacity.py POLICY [--kind stairs_up] [--robots 100] [--steps 400]
         [--njmax 64 96 128] [--nconmax 24] [--stair-height 0.10 0.17] [overrides...]
 
 MuJoCo Warp keeps ``njmax`` constraint rows and ``nconmax`` contacts per world; beyond them it drops

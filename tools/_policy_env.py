@@ -1,4 +1,4 @@
-"""Shared by the trace benchmarks: a policy and the env node its evaluation would use."""
+"""Shared by the trace tools (contact_capacity.py, yaw_trace.py): a policy and the env node its evaluation would use."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """How far a blind policy's trunk pitches and sinks on flat ground: the margins to the flat rules
 (pitch 0.2 rad, trunk height above the ground 0.24 m).
 
-    python benchmarks/pitch_trace.py POLICY [--vx 0.55] [--robots 100] [--steps 1200]
+    python tools/pitch_trace.py POLICY [--vx 0.55] [--robots 100] [--steps 1200]
 
 Runs ``--robots`` robots on flat ground at a fixed forward command (no slow commands, no turning,
 randomised dynamics) under the policy's mean action, with the flat pitch rule relaxed to 0.8 rad

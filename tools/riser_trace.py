@@ -1,6 +1,6 @@
 """What a blind policy does at the first riser of a staircase up: feet, trunk and contacts over time.
 
-    python benchmarks/riser_trace.py POLICY [--height 0.10] [--robots 16] [--steps 400] [--noise 0.0]
+    python tools/riser_trace.py POLICY [--height 0.10] [--robots 16] [--steps 400] [--noise 0.0]
 
 Runs ``--robots`` robots on up-stairs with ``--height`` risers (0.4 m treads, randomisation off,
 no slow commands) under the policy's mean action (plus Gaussian noise of ``--noise`` per unit
