@@ -5,7 +5,7 @@ kernels on one thread). Prints a table and, last, one JSON line with the verdict
 
     python benchmarks/blind_goal.py --checkpoint ckpt.pt --dir /tmp/goal_ckpt            # seeds 0-4
     python benchmarks/blind_goal.py --checkpoint avg.pt --dir /tmp/goal_avg --seeds 0 --label "avg"
-    python benchmarks/blind_goal.py ... --jsonl docs/results/RUN_cpu_evals.jsonl   # for make_goal_scatter.py
+    python benchmarks/blind_goal.py ... --jsonl experiments/NAME/cpu_evals.jsonl   # for docs/figures/make_goal_scatter.py
 
 Each evaluation's JSON is kept in ``--dir`` and reused when the command is run again with the same
 policy (so an interrupted check resumes and a wider one, more seeds, adds only what is new). On the

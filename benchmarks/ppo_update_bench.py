@@ -12,8 +12,9 @@ times after one warm-up. ``--baseline`` also times the update as it was before
 :class:`~torchloco.trainers.ppo_update.PPOUpdate` (every key indexed, every diagnostic read on
 the host per minibatch), for the comparison. Prints one JSON line.
 
-In the 8192-robot H100 run of December 13 2026 the update took 0.70 s of every 1.10 s iteration
-(the collection 0.40 s), far more than its arithmetic: it is bound by the host.
+At 8192 robots on an H100 the update is bound by the host, not by its arithmetic: before
+:class:`~torchloco.trainers.ppo_update.PPOUpdate` it took 0.70 s of every 1.10 s iteration (the
+collection 0.40 s). Measured figures: docs/benchmarks.md.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ matplotlib):
     python docs/figures/make_goal_scatter.py OUT.png EVALS.jsonl [--title TEXT]
 
 Each line of EVALS.jsonl is one ``recipes/evaluate.py`` JSON line with a ``policy_label`` added
-(as in ``docs/results/gpu_h100_blind_19min_trunk_dec15_cpu_evals.jsonl``). Every policy evaluated on
+(as in ``experiments/blind_stairs_gpu/segment2_cpu_evals.jsonl``). Every policy evaluated on
 flat ground at all of 0.35, 0.45 and 0.55 m/s (seed 0) is one point: x = its lowest flat success of
 the three, y = its stairs climbing success on seed 0, with a bar over the other stairs seeds where
 there are any. Labels that start with ``avg`` (weight averages, ``recipes/average.py``) are squares;

@@ -1,4 +1,4 @@
-"""Plot a checkpoint screen (``benchmarks/gpu_screen.sh``) against training frames (needs matplotlib):
+"""Plot a checkpoint screen (``tools/gpu_screen.sh``) against training frames (needs matplotlib):
 
     python docs/figures/make_screen_plot.py OUT.png SCREEN.jsonl=LABEL [SCREEN2.jsonl=LABEL2 ...]
 
