@@ -283,6 +283,7 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
                 td = nxt
                 if max_episodes is not None and counts["episodes_ended"] >= max_episodes:
                     break
+        loop_s = time.perf_counter() - t0
         for r in range(m):
             if keep_partial:
                 finish(r, "collection_stopped")
@@ -301,7 +302,7 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
                          + ("" if keep_partial else ", or set collect.keep_partial=true"))
     robot_s = done_steps * m * dt
     return {**counts, "run_names": names, "control_steps": done_steps, "robots": m, "robot_seconds": robot_s,
-            "wall_s": wall, "rate": robot_s / max(wall, 1e-9)}
+            "wall_s": wall, "loop_s": loop_s, "drain_s": wall - loop_s, "rate": robot_s / max(wall, 1e-9)}
 
 
 # ----------------------------------------------------------------------------------------------
