@@ -1,4 +1,4 @@
-"""Every relative link in the README and docs/ leads somewhere: the file exists and, for a
+"""Every relative link in the README, docs/, experiments/ and tools/ leads somewhere: the file exists and, for a
 `page.md#anchor` link, the page has a heading with that anchor (GitHub's rule: lower case, spaces
 to hyphens, punctuation dropped, a repeated heading gets -1, -2, ...). Sections move between pages
 as the docs grow; a link left pointing at the old page fails here rather than on a reader."""
@@ -13,7 +13,9 @@ HEADING = re.compile(r"^#+\s+(.*)")
 
 
 def pages() -> list[Path]:
-    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    """The README, docs/ and the READMEs of experiments/ and tools/ (they link into docs/ and back)."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted((ROOT / "experiments").rglob("*.md")),
+            *sorted((ROOT / "tools").glob("*.md"))]
 
 
 def slug(heading: str) -> str:
