@@ -122,6 +122,9 @@ def test_reset_without_episode_ids_and_leading_batch_dims():
     for row in rows[40:]:
         a = prod(batch([row])).get(K.CMS_PREDICTION)
         assert torch.equal(a, fresh(batch([row])).get(K.CMS_PREDICTION))
+    # one robot without a batch dimension, as a runtime may hand it over
+    single = VisionProducer(p)(TensorDict(rows[0], batch_size=[]))
+    assert single.get(K.LATENT_GAMMA_AHEAD).shape == (1,)
     # a [2, 2] batch (ParallelEnv's [workers, robots]) is four robots
     two = VisionProducer(p)
     td = batch([rows[0]] * 4).reshape(2, 2)

@@ -342,6 +342,8 @@ def run(cfg: Any) -> dict[str, Any]:
     seed = int(cfg_get(cfg, "seed", 0) or 0)
     torch.manual_seed(seed)
     device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
+    if device == "cpu":
+        torch.set_num_threads(1)  # the simulator and its camera run on one core each; torch's pool would contend
     loaded, latent_source, priv = load_deployed(str(c.policy), device, c.allow_privileged)
     env_node = with_policy_actuation(to_container(cfg_get(cfg, "env")), loaded)
     if loaded.history_length:
