@@ -50,8 +50,8 @@ def test_world_levels_checkpoint_and_resume():
 
 
 def test_resume_under_another_flat_phase_warns_and_names_both_levels(caplog):
-    # December 14 2026: a checkpoint saved on stairs (a 4 M-frame flat phase) resumed under the
-    # 40 M-frame one went back to flat ground without a word
+    # a checkpoint saved on stairs (a 4 M-frame flat phase) resumed under a 40 M-frame one goes back
+    # to flat ground: that must not happen without a word
     cur = _cur()
     cur.update(150)
     state = cur.state_dict()

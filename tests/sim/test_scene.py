@@ -13,7 +13,7 @@ from torchloco.sim.terrain import box_layout, fractal_heightfield, num_boxes, sa
 
 
 def _world_by_world(cfg, spec, params, layout, hfield, origin):
-    """The builder before replication (December 2026): each world's robot, boxes and heightfield added in turn."""
+    """The world-by-world builder that replication replaced: each world's robot, boxes and heightfield added in turn."""
     robot_builder, _ = build_robot(spec)
     scene = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(scene)

@@ -113,8 +113,8 @@ def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: 
     """N copies of one world (the robot, ``K`` terrain boxes, the shared heightfield), merged by
     ``ModelBuilder.replicate`` in one pass; then each world's boxes and heightfield are placed in the
     builder's shape lists before ``finalize``, so that what Newton derives from them (bounds, radii)
-    is theirs. World by world (``add_builder`` and ``add_shape_box`` per world) the builder's Python
-    took most of the 44 s that 8192 stairs worlds took to build on one CPU core (December 2026); the
+    is theirs. Built world by world instead (``add_builder`` and ``add_shape_box`` per world), the
+    builder's Python takes most of the 44 s that 8192 stairs worlds take to build on one CPU core; the
     model is the same (``tests/sim/test_scene.py``)."""
     robot_builder, indices = build_robot(spec)
     terrain_cfg = newton.ModelBuilder.ShapeConfig(mu=cfg.terrain.friction)

@@ -1,7 +1,7 @@
 """Weight averaging of one run's checkpoints (a "checkpoint soup"), with no further training.
 
 Neighbouring checkpoints of a stairs run, 8 M frames apart, swing by up to 30 points in flat and
-16 in stairs success (docs/blind_runs.md): the policy wanders around a region where each checkpoint is good
+16 in stairs success (docs/blind.md#stairs-on-a-gpu): the policy wanders around a region where each checkpoint is good
 at one thing. The element-wise mean of a few of them (the networks, their observation normalisers
 and the encoders) is a policy of the same shape; what it is worth is for an evaluation to say.
 
