@@ -13,9 +13,11 @@ stage: collect
 
 env:
   num_envs: 64
-  # 80 x 60: the released 240 x 320 crop at a quarter of its size, the vision module's input in
-  # simulation; a vision system must get the size its g_i was trained on (a clear error otherwise)
-  camera: {width: 80, height: 60}
+  # 64 x 48: 4:3 like the released 240 x 320 crop, at a fifth of its side (the simulated camera's
+  # default), the vision module's input in simulation; the CPU renderer's cost grows with the pixels
+  # and sets the collection rate (docs/cms.md). A vision system must get the size its g_i was
+  # trained on (a clear error otherwise).
+  camera: {width: 64, height: 48}
   camera_rate: 15.0          # [Hz] the released frame spacing (current, -4, -8) assumes 15 Hz
 
 collect:

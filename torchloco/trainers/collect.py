@@ -47,6 +47,8 @@ from torchloco import keys
 from torchloco.configutil import cfg_get, to_container
 
 STAGE = "collect"
+MAX_PENDING_WRITES = 64
+"""Finished episodes queued for the writer thread before the collection waits for it."""
 
 
 @dataclass
@@ -220,7 +222,7 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
     out_dir.mkdir(parents=True, exist_ok=True)
     present = set(env.observation_spec.keys(include_nested=True, leaves_only=True))
     if keys.CAMERA_GRAY not in present:
-        raise ValueError("the env has no camera: set env.camera={width: W, height: H} (the frames are what CMS learns from)")
+        raise ValueError("the env has no camera: set env.camera={width: 64, height: 48} (the frames are what CMS learns from)")
     step_keys = {k: k for k in STEP_KEYS}
     if log_gamma_ahead:
         step_keys[keys.LATENT_GAMMA_AHEAD] = keys.LATENT_GAMMA_AHEAD
@@ -252,6 +254,11 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
                     "steps": int(st.batch_size[0]), "frames": int(fr.batch_size[0])}
         log = RolloutLog(steps=st, frames=fr, name=name, frame_kind="gray", meta=log_meta)
         pending.append(pool.submit(_write, log, out_dir, authors, chunk_steps))
+        for f in [f for f in pending if f.done()]:
+            f.result()  # a write error surfaces at once
+            pending.remove(f)
+        while len(pending) > MAX_PENDING_WRITES:  # the disk sets the pace, not the memory
+            pending.pop(0).result()
         names.append(name)
         counts["runs"] += 1
         counts["frames"] += int(fr.batch_size[0])
@@ -350,7 +357,7 @@ def run(cfg: Any) -> dict[str, Any]:
         env_node["proprio_history"] = loaded.history_length
     env_node = with_policy_camera(env_node, loaded)
     if not env_node.get("camera"):
-        raise ValueError("env.camera is null: collect needs the egocentric camera, e.g. env.camera={width: 80, height: 60}")
+        raise ValueError("env.camera is null: collect needs the egocentric camera, e.g. env.camera={width: 64, height: 48}")
     restrict = EvalConfig(kinds=c.kinds, stair_height=c.stair_height, command=c.command)
     env_cfg = eval_env_config(env_node, restrict, int(env_node.get("num_envs", 64)))
     dt = env_cfg.physics_dt * env_cfg.substeps
