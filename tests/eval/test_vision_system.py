@@ -103,3 +103,19 @@ def test_bad_compositions_are_named(parts, tmp_path):
     bad.write_text(json.dumps({"format": "torchloco.vision_system", "version": 1, "policy": str(parts["policy"])}))
     with pytest.raises(CheckpointError, match=r"lacks \['vision'\]"):
         load_policy(bad)
+
+
+def test_collecting_with_the_system_logs_g_i_beside_g_0(parts, tmp_path):
+    from torchloco.data import find_runs, read_run
+    from torchloco.trainers.collect import run as collect
+
+    summary = collect({"seed": 0, "device": "cpu", "env": dict(ENV),
+                       "collect": {"policy": str(parts["system"]), "out_dir": str(tmp_path), "seconds": 0.3,
+                                   "name_prefix": "v_"}})
+    assert summary["policy_kind"] == "vision_system" and summary["latent_source"] == "g_0"
+    assert summary["camera"]["width"] == W and summary["privileged_inputs"] == []
+    log = read_run(find_runs(tmp_path)[0])
+    gamma = log.steps.get(K.LATENT_GAMMA_AHEAD)
+    # g_i's output, in latent units, beside g_0's latents; no privileged gamma_ahead
+    assert gamma.shape == (30, 1) and log.meta["vision"].endswith("vision_best.pt")
+    assert K.PRIV_LOG_GAMMA_AHEAD not in set(log.steps.keys(True, True))
