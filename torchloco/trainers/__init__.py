@@ -17,8 +17,6 @@ STAGES: dict[str, str] = {
     "adaptation": "torchloco.trainers.adaptation",
     "collect": "torchloco.trainers.collect",
     "cms": "torchloco.trainers.cms",
-    "lifelong": "torchloco.trainers.lifelong",
-    "prism": "torchloco.trainers.prism",
 }
 
 
@@ -26,10 +24,4 @@ def get_stage(name: str) -> Callable[[Any], dict]:
     """Return the ``run(cfg)`` function of stage ``name``."""
     if name not in STAGES:
         raise ValueError(f"unknown stage {name!r}; expected one of {sorted(STAGES)}")
-    try:
-        module = importlib.import_module(STAGES[name])
-    except ModuleNotFoundError as err:
-        if err.name and err.name.startswith("torchloco"):
-            raise RuntimeError(f"stage {name!r} is not implemented yet ({err.name} is missing)") from err
-        raise
-    return module.run
+    return importlib.import_module(STAGES[name]).run
