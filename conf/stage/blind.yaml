@@ -24,3 +24,4 @@ train:
   loggers: [csv, tensorboard]
   env_module: torchloco.envs.make
   log_every: 1
+  reward_schedule: []         # [{frames: N, scales: {term: scale}}, ...]: reward scales from N frames on

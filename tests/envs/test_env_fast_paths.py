@@ -4,6 +4,7 @@
 a CUDA graph on GPUs, which is only correct while every tensor it reads keeps its storage.
 """
 
+import pytest
 import torch
 
 from torchloco import keys
@@ -162,3 +163,19 @@ def test_packed_merge_matches_the_per_key_merge():
     for x, y in zip(a, b):
         for key in y.keys(True, True):
             assert torch.equal(x[key], y[key]), key
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
+def test_an_invalidated_graph_records_the_python_numbers_anew():
+    # A reward schedule changes a Python float that the env's step pass multiplies by.
+    from torchloco.envs.graphed import GraphedPass
+
+    x = torch.ones(4, device="cuda")
+    scale = {"value": 2.0}
+    p = GraphedPass(lambda: {"y": x * scale["value"]}, [], enabled=True)
+    assert torch.equal(p()["y"], x * 2) and p.captured
+    scale["value"] = 3.0
+    assert torch.equal(p()["y"], x * 2)  # the recorded graph kept 2.0
+    p.invalidate()
+    assert torch.equal(p()["y"], x * 3) and p.captured
+    assert torch.equal(p()["y"], x * 3)

@@ -102,6 +102,18 @@ def test_unknown_reward_term_or_preset_is_rejected():
     assert "forward" in REWARD_TERMS
 
 
+def test_reward_scales_change_mid_run_for_the_terms_computed():
+    fn = RewardFunction("released", {"flat_low_trunk": -200.0})
+    fn.set_scales({"flat_low_trunk": -600, "survival": 0})
+    assert fn.scales["flat_low_trunk"] == -600.0 and fn.scales["survival"] == 0.0
+    assert "survival" in fn.names  # a term at 0 stays: the env's spec logs every term it started with
+    with pytest.raises(ValueError, match="reward term 'flat_tilt' is not computed here"):
+        fn.set_scales({"forward": 1.0, "flat_tilt": -1.0})
+    assert fn.scales["forward"] == 60.0  # nothing applied from a rejected change
+    with pytest.raises(ValueError, match="reward scale forward='fast' is not a number"):
+        fn.set_scales({"forward": "fast"})
+
+
 def test_flipped_robot_terminates_and_timed_out_robot_truncates():
     from torchloco.sim.math import quat_to_rpy  # noqa: F401
 

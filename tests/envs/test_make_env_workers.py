@@ -1,9 +1,11 @@
 """``make_env`` with worker processes: the curriculum helpers work before the first reset; the
-dropped-contact share is read from every worker."""
+dropped-contact share is read from every worker; reward scales reach every worker."""
 
 import torch
 
-from torchloco.envs import EnvConfig, curriculum_state, load_curriculum_state, make_env, physics_overflow
+from torchloco import keys
+from torchloco.envs import (EnvConfig, curriculum_state, load_curriculum_state, make_env, physics_overflow,
+                            set_reward_scales)
 
 
 def test_curriculum_state_round_trips_through_workers_before_any_reset():
@@ -38,5 +40,25 @@ def test_physics_overflow_is_read_from_every_worker_and_restarts():
         share = physics_overflow(env)
         assert 0.1 < share <= 1.0
         assert physics_overflow(env) == 0.0  # read and restarted in both workers, no step since
+    finally:
+        env.close()
+
+
+def test_reward_scales_reach_every_worker():
+    cfg = EnvConfig(num_envs=4, episode_length=50, push_force=(0.0, 0.0), reward_scales={"flat_low_trunk": -200.0})
+    env = make_env(cfg, num_workers=2)
+    try:
+        in_force = set_reward_scales(env, {})  # {}: a question, nothing changes
+        assert in_force["survival"] == 9.0 and in_force["flat_low_trunk"] == -200.0
+
+        def survival_terms():
+            td = env.reset()
+            td["action"] = torch.zeros(2, 2, 12)
+            return env.step(td)["next", *keys.REWARD_TERMS, "survival"]  # [workers, envs per worker, 1]
+
+        assert torch.allclose(survival_terms(), torch.full((2, 2, 1), 0.09))  # 9 x 1 (flat) x total scale 0.01
+        after = set_reward_scales(env, {"survival": 18, "flat_low_trunk": -600})
+        assert after["survival"] == 18.0 and after["flat_low_trunk"] == -600.0
+        assert torch.allclose(survival_terms(), torch.full((2, 2, 1), 0.18))  # both workers compute with it
     finally:
         env.close()

@@ -2,7 +2,7 @@
 
 It follows the env contract the PPO trainer is written against (``torchloco.envs.make``):
 ``make_env(cfg_env, device=..., num_workers=..., seed=...)``, ``curriculum_update``,
-``curriculum_state``, ``load_curriculum_state``. Nothing in ``torchloco/`` imports it.
+``curriculum_state``, ``load_curriculum_state``, ``set_reward_scales``. Nothing in ``torchloco/`` imports it.
 
 Dynamics (dt = 0.1 s): each env has a hidden "motor strength" ``s`` in [0.5, 1.5] (exposed in
 ``EXTRINSICS[0]``). The forward velocity is ``vx = s * mean(a[0:4])``, the lateral one
@@ -58,6 +58,7 @@ class PointEnv(EnvBase):
         self._t = torch.zeros(num_envs, 1, dtype=torch.long)
         self._prev_a = z(num_envs, 12)
         self._mask = torch.zeros(num_envs, 1, dtype=torch.bool)
+        self.reward_scales = {k: 1.0 for k in REWARD_TERM_NAMES}
         f = lambda d: Unbounded((*n, d), device=device)  # noqa: E731
         self.observation_spec = Composite(
             {
@@ -143,6 +144,7 @@ class PointEnv(EnvBase):
         self._t += 1
         self._prev_a = a.clone()
         terms = {"tracking": torch.exp(-4.0 * (vx - self._cmd).abs()), "lateral": -0.5 * vy.abs()}
+        terms = {k: v * self.reward_scales[k] for k, v in terms.items()}
         reward = sum(terms.values())
         terminated = self._y.abs() > 0.5
         truncated = (self._t >= self.max_steps) & ~terminated
@@ -156,6 +158,15 @@ class PointEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         if seed is not None:
             self._gen.manual_seed(seed)
+
+    def set_reward_scales(self, scales: dict) -> dict:
+        """As ``LocomotionEnv.set_reward_scales``: the terms' scales (``{}``: none); returns those in force."""
+        unknown = sorted(set(scales) - set(self.reward_scales))
+        if unknown:
+            raise ValueError(f"reward terms {unknown} are not computed here; its terms are "
+                             f"{sorted(self.reward_scales)}")
+        self.reward_scales.update({k: float(v) for k, v in scales.items()})
+        return dict(self.reward_scales)
 
 
 # --- the env-module contract (mirrors torchloco.envs.make) ----------------------------------
@@ -186,3 +197,7 @@ def curriculum_state(env: PointEnv) -> dict:
 def load_curriculum_state(env: PointEnv, state: dict) -> None:
     env.level = int(state["level"])
     env.frames_seen = int(state["frames_seen"])
+
+
+def set_reward_scales(env: PointEnv, scales: dict) -> dict:
+    return env.set_reward_scales(scales)

@@ -42,6 +42,14 @@ class GraphedPass:
     def captured(self) -> bool:
         return self._graph is not None
 
+    def invalidate(self) -> None:
+        """Drop the recorded graph, so that the next call records the pass again.
+
+        A graph keeps the Python numbers the pass read while it was recorded (a reward scale, say) as
+        constants: after such a number changes, only a new recording computes with it.
+        """
+        self._graph, self._static = None, None
+
     def __call__(self) -> Outputs:
         if self._graph is not None:
             self._graph.replay()

@@ -234,6 +234,14 @@ class LocomotionEnv(EnvBase):
         self.sim.clear_overflow()
         return share
 
+    def set_reward_scales(self, scales: dict[str, float]) -> dict[str, float]:
+        """Change the scales of reward terms this env computes (``{}``: none); returns the scales in force.
+        The step pass's CUDA graph holds the old scales as constants, so it is recorded again."""
+        self.reward_fn.set_scales(scales)
+        if scales:
+            self._step_pass_graph.invalidate()
+        return dict(self.reward_fn.scales)
+
     def load_curriculum_state(self, state: dict) -> None:
         """Restore the curriculum; per-world levels saved from several workers are sliced by this worker's rank."""
         n = self.cfg.num_envs

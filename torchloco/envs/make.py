@@ -143,3 +143,14 @@ def physics_overflow(env: EnvBase) -> float:
 
 def load_curriculum_state(env: EnvBase, state: dict) -> None:
     _call(env, "load_curriculum_state", state)
+
+
+def set_reward_scales(env: EnvBase, scales: dict[str, float]) -> dict[str, float]:
+    """Set reward-term scales in every worker (``{}``: change none); returns the scales in force, the
+    same in every worker. A term the env does not compute is an error: the caller checks the names
+    against what ``set_reward_scales(env, {})`` returns first, because an error inside a worker
+    process ends that worker."""
+    in_force = _call(env, "set_reward_scales", dict(scales))
+    if any(s != in_force[0] for s in in_force[1:]):
+        raise RuntimeError(f"env workers hold different reward scales after set_reward_scales: {in_force}")
+    return in_force[0]

@@ -180,6 +180,22 @@ class RewardFunction:
     def names(self) -> list[str]:
         return list(self.scales)
 
+    def set_scales(self, scales: dict[str, float]) -> None:
+        """Change the scales of terms this function already computes (a reward schedule mid-run).
+
+        The set of terms stays fixed, a term set to 0 included, because the env's spec logs each one;
+        a term that is off from the start has to be given a scale when the function is built.
+        Every entry is checked before any is applied.
+        """
+        new = {}
+        for name, value in scales.items():
+            if name not in self.scales:
+                raise ValueError(f"reward term {name!r} is not computed here; its terms are {self.names}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"reward scale {name}={value!r} is not a number")
+            new[name] = float(value)
+        self.scales.update(new)
+
     def __call__(self, ctx: RewardContext) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Total reward ``[N]`` and each scaled term ``[N]`` (already multiplied by ``total_scale``)."""
         terms = {name: REWARD_TERMS[name](ctx) * (scale * self.total_scale) for name, scale in self.scales.items()}

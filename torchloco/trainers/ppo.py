@@ -18,7 +18,7 @@ Config (``conf/stage/{blind,lookahead}.yaml`` + ``conf/model``, ``conf/algo``, `
 
 Environment contract (``train.env_module``, default ``torchloco.envs.make``): ``make_env(cfg.env,
 device=, num_workers=, seed=)``, ``curriculum_update(env, frames)``, ``curriculum_state(env)``,
-``load_curriculum_state(env, state)``.
+``load_curriculum_state(env, state)``; for ``train.reward_schedule``, ``set_reward_scales(env, scales)``.
 """
 
 from __future__ import annotations
@@ -58,6 +58,8 @@ from torchloco.trainers.checkpoint import (
 )
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, format_progress
+from torchloco.trainers.reward_schedule import (ScheduleEntry, check_terms, describe, parse_reward_schedule,
+                                                scales_through)
 from torchloco.trainers.teacher import Teacher, load_teacher
 from torchloco.configutil import cfg_get, to_container
 from torchloco.envs.config import actuation_of, commands_of, joint_action_scale
@@ -103,6 +105,10 @@ class TrainConfig:
     """Module providing the env contract (make_env, curriculum_*)."""
     log_every: int = 1
     """Iterations between progress lines / log writes."""
+    reward_schedule: list[dict[str, Any]] = field(default_factory=list)
+    """Reward-term scales that change by frames collected: ``[{frames: N, scales: {term: scale}}, ...]``,
+    frames increasing (:mod:`torchloco.trainers.reward_schedule`). Each entry applies, in every env
+    worker, after the iteration that reaches its frames; checkpoints keep what it has set."""
 
 
 FLAT_PHASE = "flat_phase"
@@ -137,6 +143,7 @@ def train_config(cfg: Any) -> TrainConfig:
         value = getattr(out, key)
         if value is not None and float(value) < 0:
             raise ValueError(f"train.{key} = {value}; expected minutes >= 0 (null or 0: no limit)")
+    parse_reward_schedule(out.reward_schedule)
     return out
 
 
@@ -194,6 +201,9 @@ class EnvFns:
     load_curriculum_state: Callable[[Any, dict], None]
     physics_overflow: Callable[[Any], float] | None = None
     """Optional: share of robot-substeps since the last call in which the simulator dropped contacts."""
+    set_reward_scales: Callable[[Any, dict], dict] | None = None
+    """Optional (needed by ``train.reward_schedule``): set reward-term scales in every worker; returns the
+    scales in force (``{}``: change none)."""
 
     @classmethod
     def from_module(cls, name: str) -> "EnvFns":
@@ -383,6 +393,8 @@ class PPOTrainer:
         self.checkpoints: list[Path] = []
         if self._resume is not None:
             self.load_state_dict(self._resume)
+        self._schedule: list[ScheduleEntry] = parse_reward_schedule(tc.reward_schedule)
+        self._start_reward_schedule(dict(self._resume.get("scheduled_reward_scales") or {}) if self._resume else {})
         self.tracker = EpisodeTracker()
         self.history: list[dict[str, Any]] = []
         """Per-iteration statistics of this process's iterations (what is logged)."""
@@ -423,6 +435,46 @@ class PPOTrainer:
         self.log_fn(f"[{self.stage}] started from the blind policy {src}: mu and delta (frozen)"
                     + (", actor (gamma_ahead weights at zero)" if record["actor"] else ", a fresh actor")
                     + (", critic" if record["critic"] else ", a fresh critic"))
+
+    # --- the reward schedule ---------------------------------------------------------------------
+    def _start_reward_schedule(self, saved: dict[str, float]) -> None:
+        """Check the schedule's terms against the env, then put in force what the run has set so far: the
+        scales a resumed checkpoint kept (``saved``), then those of the entries whose frames it has passed."""
+        self._next_entry = 0
+        self._scheduled: dict[str, float] = {}  # what the schedule has set (checkpoints keep it)
+        self._reward_in_force: dict[str, float] = {}
+        if not self._schedule and not saved:
+            return
+        if self.env_fns.set_reward_scales is None:
+            raise RuntimeError(f"train.reward_schedule (or a checkpoint with scheduled reward scales) needs "
+                               f"set_reward_scales in the environment module {self.train_cfg.env_module!r}")
+        # names first: an error inside an env worker process would end that worker
+        in_force = self.env_fns.set_reward_scales(self.env, {})
+        check_terms(self._schedule, in_force)
+        unknown = sorted(set(saved) - set(in_force))
+        if unknown:
+            raise CheckpointError(f"checkpoint {self.train_cfg.resume!r} was trained with scheduled reward scales "
+                                  f"{saved}, but this env has no term {unknown}; its terms are {sorted(in_force)}")
+        self._next_entry = sum(1 for e in self._schedule if e.frames <= self.frames)
+        scales = {**saved, **scales_through(self._schedule, self.frames)}
+        if scales:
+            self.env_fns.set_reward_scales(self.env, scales)
+            self.log_fn(f"[{self.stage}] reward schedule: resumed at {self.frames:,} frames with "
+                        f"{describe(scales, in_force)}")
+        self._scheduled = scales
+        self._reward_in_force = {**in_force, **scales}
+
+    def _advance_reward_schedule(self) -> None:
+        """Apply the entries whose frames the run has reached (in every worker) and say so."""
+        while self._next_entry < len(self._schedule) and self.frames >= self._schedule[self._next_entry].frames:
+            entry = self._schedule[self._next_entry]
+            self._next_entry += 1
+            self.env_fns.set_reward_scales(self.env, entry.scales)
+            self.log_fn(f"[{self.stage}] reward schedule: {describe(entry.scales, self._reward_in_force)} from "
+                        f"{self.frames:,} frames on (train.reward_schedule[{self._next_entry - 1}], "
+                        f"frames {entry.frames:,})")
+            self._reward_in_force.update(entry.scales)
+            self._scheduled.update(entry.scales)
 
     # --- curriculum reporting (the env's own log lines stay inside worker processes) ----------
     def _curriculum_metrics(self) -> dict[str, float]:
@@ -492,6 +544,7 @@ class PPOTrainer:
             "rng": rng_state(),
             **({"flat_anchor": self._flat_anchor} if self._flat_anchor is not None else {}),
             **({"init_from": self._init_record} if self._init_record is not None else {}),
+            **({"scheduled_reward_scales": dict(self._scheduled)} if self._scheduled else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0
             **({"train_seconds": self.train_seconds()} if self._prior_seconds is not None else {}),
         }
@@ -571,6 +624,7 @@ class PPOTrainer:
                     self._anchor_flat_phase(self.models.policy.state_dict(), self.frames)
                 if self.env_fns.curriculum_update(self.env, self.frames):
                     self.log_fn(f"[{self.stage}] curriculum: {self._curriculum_summary(verbose=True)}")
+                self._advance_reward_schedule()
                 metrics.update(self._curriculum_metrics())
                 now = time.time()
                 dt = now - t_iter
@@ -641,6 +695,7 @@ class PPOTrainer:
             "vx_cmd": last.get("vx_cmd", math.nan),
             **({"physics_overflow": sum(overflow) / len(overflow)} if overflow else {}),
             **({"init_from": self._init_record} if self._init_record is not None else {}),
+            **({"scheduled_reward_scales": dict(self._scheduled)} if self._scheduled else {}),
             "checkpoint": str(ckpt),
             "checkpoints": [str(p) for p in self.checkpoints],  # this run's kept ones, oldest first
             "export": str(export_path) if export_path else None,
