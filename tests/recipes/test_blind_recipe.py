@@ -46,6 +46,10 @@ def test_blind_recipe_trains_checkpoints_and_exports(blind_run):
     assert summary["stopped_by"] == "max_frames"
     assert summary["physics_overflow"] == 0.0  # no contact dropped for want of solver capacity
     assert "[blind] it 1 |" in proc.stdout + proc.stderr  # the progress line
+    # where the policy is and how to evaluate it, just before the summary
+    said = proc.stdout.strip().splitlines()[-3:-1]
+    assert said[0] == f"[blind] policy: {summary['export']}"
+    assert said[1].endswith(f"recipes/evaluate.py --checkpoint {summary['export']} --command 0.45 0")
     ckpt, export = Path(summary["checkpoint"]), Path(summary["export"])
     assert ckpt.is_file() and ckpt.parent == out / "checkpoints"
     assert export == out / "export" / "policy.pt" and export.is_file() and export.with_suffix(".json").is_file()

@@ -1,0 +1,64 @@
+"""Every preset of conf/experiment/ composes; the blind presets hold their recipes (what `make train` runs)."""
+
+import re
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from torchloco.trainers.ppo import train_config
+from torchloco.trainers.reward_schedule import parse_reward_schedule
+
+ROOT = Path(__file__).resolve().parents[2]
+PRESETS = sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml"))
+
+
+def preset(name, *overrides):
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=[f"+experiment={name}", *overrides])
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_every_preset_composes(name):
+    cfg = preset(name)
+    assert cfg.stage
+    if cfg.stage in ("blind", "lookahead"):
+        train_config(cfg.train)  # the trainer accepts its train node
+
+
+def test_the_cpu_preset_is_the_30_minute_flat_recipe():
+    cfg = preset("blind_flat_cpu")
+    assert cfg.stage == "blind" and cfg.device == "cpu" and cfg.algo.name == "ppo_gpu"
+    assert cfg.algo.num_envs == cfg.env.num_envs == 512 and cfg.algo.steps_per_env == 24 and cfg.train.num_workers == 2
+    assert dict(cfg.env.terrain.mix) == {"flat": 1.0} and not cfg.env.curriculum.enabled
+    # ends by itself within 35 minutes: the budget counts from the start of training, with time to spare
+    # for the start-up, the final checkpoint and the export
+    assert cfg.train.max_total_minutes <= 31 and cfg.train.max_minutes is None
+
+
+def test_the_gpu_stairs_preset_schedules_the_trunk_term():
+    cfg = preset("blind_stairs_gpu")
+    assert cfg.algo.name == "ppo_gpu" and cfg.algo.num_envs == cfg.env.num_envs == 8192 and cfg.algo.minibatches == 8
+    assert dict(cfg.env.terrain.mix) == {"flat": 0.1, "stairs_up": 0.45, "stairs_down": 0.45}
+    assert cfg.env.terrain.chamfer == 0
+    cur = cfg.env.curriculum
+    assert cur.enabled and cur.mode == "performance" and cur.flat_steps == 40_000_000 and cur.init_max_level == 0
+    assert list(cur.levels) == [0.05, 0.075, 0.10, 0.13, 0.16, 0.19, 0.21, 0.23] and cur.min_height == 0.05
+    assert dict(cfg.env.reward_scales) == {"forward_overshoot": -60, "flat_low_trunk": -200}
+    assert list(cfg.env.action_scale) == [0.45, 0.8, 0.8]
+    assert cfg.train.max_total_minutes == 19.9 and cfg.train.checkpoint_every == 40 and cfg.train.keep_last == 12
+    (entry,) = parse_reward_schedule(train_config(cfg.train).reward_schedule)
+    assert entry.frames == 204_472_320 and entry.frames % (8192 * 24) == 0  # the end of iteration 1040
+    assert entry.scales == {"flat_low_trunk": -600.0}
+
+
+def test_the_released_preset_is_the_stage_as_released():
+    cfg, stage = preset("blind_released"), None
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        stage = compose("config", overrides=["+stage=blind"])
+    assert cfg == stage and cfg.train.max_frames == 1_500_000_000 and cfg.algo.name == "ppo_released"
+
+
+def test_make_train_picks_presets_that_exist():
+    names = set(re.findall(r"blind_\w+", (ROOT / "Makefile").read_text()))
+    assert {"blind_stairs_gpu", "blind_flat_cpu"} <= names and names <= set(PRESETS)
