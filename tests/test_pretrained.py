@@ -7,7 +7,7 @@ from torchloco import pretrained
 
 def test_names_resolve_to_small_shipped_files():
     names = pretrained.names()
-    assert {"blind_stairs", "blind_flat_cpu"} <= set(names)
+    assert {"blind_stairs", "blind_flat_cpu", "blind_stairs_g0"} <= set(names)
     for name in names:
         path = pretrained.path(name)
         assert path.is_file() and path.with_suffix(".json").is_file()
@@ -28,3 +28,11 @@ def test_evaluation_loads_pretrained_names():
     teacher = load_policy("pretrained:blind_stairs")
     assert teacher.kind == "exported" and teacher.privileged_inputs and teacher.history_length == 0
     assert teacher.actuation["action_scale"] == [0.45, 0.8, 0.8]
+
+
+def test_the_deployable_policy_reads_no_privileged_input():
+    from torchloco.eval.run import load_policy
+
+    g0 = load_policy("pretrained:blind_stairs_g0")
+    assert not g0.privileged_inputs and g0.history_length == 50
+    assert [k for k, _ in g0.inputs] == ["proprio", "proprio_history"]
