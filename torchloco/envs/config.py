@@ -223,8 +223,8 @@ class EnvConfig:
                f"imitation_kinds = {list(self.imitation_kinds)}; expected terrain kinds out of {list(TERRAIN_KINDS)}")
 
     def _check_flat_share(self) -> None:
-        # The curriculum used to take its flat share from flat_fraction alone and silently drop the
-        # mix's flat weight: "terrain.mix={flat:0.2,...}" trained with 10% flat ground.
+        # Two places set the flat share; were they to disagree, one would be silently dropped
+        # ("terrain.mix={flat:0.2,...}" training with 10% flat ground).
         cur, mix = self.curriculum, self.terrain.mix
         if not cur.enabled or cur.flat_fraction is None or "flat" not in mix:
             return

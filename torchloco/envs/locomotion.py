@@ -413,7 +413,7 @@ class LocomotionEnv(EnvBase):
         if len(stale):
             kinds = self._curriculum_kinds(len(stale))
             # Walking 2.5 m down stairs promotes a world too: had it drawn a new kind, up-stairs
-            # worlds would get the risers won going down (as in every run before December 13 2026).
+            # worlds would get the risers won going down.
             kinds = [TERRAIN_KINDS[c] if c >= 0 else k for c, k in zip(self._next_kind[stale].tolist(), kinds)]
             self._next_kind[stale] = -1
             params = sample_terrain(cfg.terrain, len(stale), g, kinds=kinds, height_range=self._height_range(stale))

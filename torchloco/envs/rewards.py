@@ -133,8 +133,8 @@ def flat_tilt(ctx: RewardContext) -> torch.Tensor:
 
 
 # The flat-ground height rule ends an episode below 0.24 m; a trunk that stays above 0.27 m has
-# 3 cm of margin (the 20%-flat GPU policy of December 15 2026 walked at 0.293 m on average, its
-# lowest at 0.25-0.26 m, with randomised dynamics: docs/blind_runs.md).
+# 3 cm of margin (a stairs policy trained with 20% flat ground walked flat ground at 0.293 m on
+# average and at its lowest 0.25-0.26 m, with randomised dynamics).
 FLAT_TRUNK_TARGET = 0.27  # [m]
 
 
