@@ -13,11 +13,12 @@ stage: collect
 
 env:
   num_envs: 64
-  # 64 x 48: 4:3 like the released 240 x 320 crop, at a fifth of its side (the simulated camera's
-  # default), the vision module's input in simulation; the CPU renderer's cost grows with the pixels
-  # and sets the collection rate (docs/cms.md). A vision system must get the size its g_i was
-  # trained on (a clear error otherwise).
-  camera: {width: 64, height: 48}
+  # 48 x 36: 4:3 like the released 240 x 320 crop, and the smallest such frame on which g_i's
+  # ShuffleNetV2 (stride 32) still keeps two rows of features, near and far terrain, as at 64 x 48;
+  # the CPU renderer's cost grows with the pixels and sets the collection rate (docs/cms.md).
+  # g_i is trained at this size (cms.vision.height=36 cms.vision.width=48), and a vision system
+  # refuses a camera of another size.
+  camera: {width: 48, height: 36}
   camera_rate: 15.0          # [Hz] the released frame spacing (current, -4, -8) assumes 15 Hz
 
 collect:
@@ -31,7 +32,7 @@ collect:
   allow_privileged: false    # run a policy that reads privileged inputs (analysis only: its latents are privileged)
   authors: false             # also write each run in the authors' CSV + JPEG format under <out_dir>/authors/
   deterministic: true        # mean actions
-  num_workers: 1             # env processes (env.num_envs must split over them)
+  num_workers: auto          # env processes (env.num_envs must split over them); auto: one per CPU core
   kinds: null                # restrict env.terrain.mix, e.g. [stairs_up]
   stair_height: null         # [low, high] riser range [m]
   command: null              # fixed [vx m/s, wz rad/s]; null: the env's command distribution

@@ -111,7 +111,7 @@ def test_collecting_with_the_system_logs_g_i_beside_g_0(parts, tmp_path):
 
     summary = collect({"seed": 0, "device": "cpu", "env": dict(ENV),
                        "collect": {"policy": str(parts["system"]), "out_dir": str(tmp_path), "seconds": 0.3,
-                                   "name_prefix": "v_"}})
+                                   "name_prefix": "v_", "num_workers": 1}})
     assert summary["policy_kind"] == "vision_system" and summary["latent_source"] == "g_0"
     assert summary["camera"]["width"] == W and summary["privileged_inputs"] == []
     log = read_run(find_runs(tmp_path)[0])

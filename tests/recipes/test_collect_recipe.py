@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_collect_stage_writes_logs(tmp_path):
     cmd = [sys.executable, str(ROOT / "recipes" / "train.py"), "+stage=collect", f"hydra.run.dir={tmp_path}",
            "collect.policy=pretrained:blind_stairs", "collect.allow_privileged=true", "collect.seconds=0.3",
-           "collect.name_prefix=smoke_", "env.num_envs=2", "env.camera.width=32", "env.camera.height=24", "device=cpu"]
+           "collect.name_prefix=smoke_", "collect.num_workers=1", "env.num_envs=2", "env.camera.width=32", "env.camera.height=24", "device=cpu"]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])

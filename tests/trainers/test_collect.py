@@ -23,7 +23,8 @@ SAMPLES = SampleConfig(height=24, width=32, targets=("z", "gamma_t", "gamma_ahea
 
 def cfg(out, policy, env=None, **collect):
     return {"stage": "collect", "seed": 0, "device": "cpu", "env": {**ENV, **(env or {})},
-            "collect": {"policy": str(policy), "out_dir": str(out), "seconds": 2.0, "name_prefix": "t_", **collect}}
+            "collect": {"policy": str(policy), "out_dir": str(out), "seconds": 2.0, "name_prefix": "t_",
+                        "num_workers": 1, **collect}}
 
 
 @pytest.fixture(scope="module")

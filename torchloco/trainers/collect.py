@@ -76,8 +76,9 @@ class CollectConfig:
     """Also write each run in the authors' format (``<out_dir>/authors/<name>``)."""
     deterministic: bool = True
     """Act with the mean action (True) or sample (False)."""
-    num_workers: int = 1
-    """Env worker processes (``env.num_envs`` must split over them)."""
+    num_workers: int | str = "auto"
+    """Env worker processes (``env.num_envs`` must split over them); ``auto``: one per core on the CPU (the
+    camera and the physics of each worker then run on their own core), one on a GPU."""
     kinds: list[str] | None = None
     """Restrict ``env.terrain.mix`` to these kinds (as ``eval.kinds``)."""
     stair_height: list[float] | None = None
@@ -92,8 +93,8 @@ class CollectConfig:
             raise ValueError(f"collect.seconds = {self.seconds!r}; expected > 0 [s of simulated time per robot]")
         if self.max_episodes is not None and (not isinstance(self.max_episodes, int) or self.max_episodes < 1):
             raise ValueError(f"collect.max_episodes = {self.max_episodes!r}; expected an integer >= 1 or null")
-        if not isinstance(self.num_workers, int) or self.num_workers < 1:
-            raise ValueError(f"collect.num_workers = {self.num_workers!r}; expected an integer >= 1")
+        if self.num_workers != "auto" and (not isinstance(self.num_workers, int) or self.num_workers < 1):
+            raise ValueError(f"collect.num_workers = {self.num_workers!r}; expected an integer >= 1 or 'auto'")
 
 
 def collect_config(node: Any) -> CollectConfig:
@@ -222,7 +223,7 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
     out_dir.mkdir(parents=True, exist_ok=True)
     present = set(env.observation_spec.keys(include_nested=True, leaves_only=True))
     if keys.CAMERA_GRAY not in present:
-        raise ValueError("the env has no camera: set env.camera={width: 64, height: 48} (the frames are what CMS learns from)")
+        raise ValueError("the env has no camera: set env.camera={width: 48, height: 36} (the frames are what CMS learns from)")
     step_keys = {k: k for k in STEP_KEYS}
     if log_gamma_ahead:
         step_keys[keys.LATENT_GAMMA_AHEAD] = keys.LATENT_GAMMA_AHEAD
@@ -339,7 +340,7 @@ def run(cfg: Any) -> dict[str, Any]:
     from torchloco.envs import make_env
     from torchloco.eval.run import EvalConfig, eval_env_config, with_policy_actuation
     from torchloco.eval.system import vision_producer, with_policy_camera
-    from torchloco.envs.make import resolve_device
+    from torchloco.envs.make import resolve_device, resolve_workers
 
     t_start = time.time()
     c = collect_config(cfg_get(cfg, STAGE))
@@ -357,7 +358,7 @@ def run(cfg: Any) -> dict[str, Any]:
         env_node["proprio_history"] = loaded.history_length
     env_node = with_policy_camera(env_node, loaded)
     if not env_node.get("camera"):
-        raise ValueError("env.camera is null: collect needs the egocentric camera, e.g. env.camera={width: 64, height: 48}")
+        raise ValueError("env.camera is null: collect needs the egocentric camera, e.g. env.camera={width: 48, height: 36}")
     restrict = EvalConfig(kinds=c.kinds, stair_height=c.stair_height, command=c.command)
     env_cfg = eval_env_config(env_node, restrict, int(env_node.get("num_envs", 64)))
     dt = env_cfg.physics_dt * env_cfg.substeps
@@ -375,7 +376,8 @@ def run(cfg: Any) -> dict[str, Any]:
     if priv:
         print(f"collect: note: analysis run with a privileged policy ({priv}); the logs' latents are {latent_source}",
               file=sys.stderr)
-    env = make_env(env_cfg, device=device, num_workers=c.num_workers, seed=seed)
+    workers = resolve_workers(c.num_workers, device)
+    env = make_env(env_cfg, device=device, num_workers=workers, seed=seed)
     try:
         from torchloco.eval.run import check_inputs
 
@@ -392,7 +394,7 @@ def run(cfg: Any) -> dict[str, Any]:
     return {"stage": STAGE, "out_dir": str(c.out_dir), "policy": str(c.policy), "policy_kind": loaded.kind,
             "latent_source": latent_source, "privileged_inputs": priv, "vision": meta["vision"],
             "camera": {**meta["camera"], "rate": meta["camera_rate"]}, "num_envs": result["robots"],
-            "num_workers": c.num_workers, "device": str(device), "control_dt": dt, **result,
+            "num_workers": workers, "device": str(device), "control_dt": dt, **result,
             "first_runs": names[:3], "seconds": time.time() - t_start}
 
 
