@@ -29,7 +29,7 @@ def make_cfg(run_dir, frames=16 * 8 * 3, **adaptation):
 
 
 def quiet(_):
-    pass
+    """Progress lines are not what these tests check."""
 
 
 @torch.no_grad()
