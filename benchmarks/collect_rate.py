@@ -1,6 +1,6 @@
 """Collection rate: simulated robot-seconds per wall-second of ``+stage=collect`` with the camera on.
 
-    python benchmarks/collect_rate.py --num-envs 256 --workers 2 --width 48 --height 36 --seconds 10
+    python benchmarks/collect_rate.py --num-envs 512 --workers 2 --width 48 --height 36 --seconds 5
     python benchmarks/collect_rate.py --policy runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt --workers 2
 
 Runs the stage's own loop (:func:`torchloco.trainers.collect.collect`: policy + ``g_0`` as TensorDict
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default="auto", help="adaptation checkpoint / export, vision system file, or pretrained:NAME")
-    p.add_argument("--num-envs", type=int, default=256)
+    p.add_argument("--num-envs", type=int, default=512)
     p.add_argument("--workers", type=int, default=2, help="env processes (num-envs must split over them)")
     p.add_argument("--width", type=int, default=48)
     p.add_argument("--height", type=int, default=36)

@@ -12,7 +12,7 @@ defaults:
 stage: collect
 
 env:
-  num_envs: 64
+  num_envs: 512              # robots; fewer pay the physics' fixed cost per step more often (docs/cms.md, the rate)
   # 48 x 36: 4:3 like the released 240 x 320 crop, and the smallest such frame on which g_i's
   # ShuffleNetV2 (stride 32) still keeps two rows of features, near and far terrain, as at 64 x 48;
   # the CPU renderer's cost grows with the pixels and sets the collection rate (docs/cms.md).
