@@ -13,7 +13,6 @@ last line printed is a JSON summary of the run.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shlex
 import sys
@@ -24,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    from torchloco.configutil import strict_json
     from torchloco.trainers import get_stage
 
     if "stage" not in cfg:
@@ -31,7 +31,7 @@ def main(cfg: DictConfig) -> None:
     summary = get_stage(cfg.stage)(cfg)
     for line in _next_steps(cfg, summary):
         print(line)
-    print(json.dumps(_strict(summary), default=str))
+    print(json.dumps(strict_json(summary), default=str))
 
 
 def _next_steps(cfg: DictConfig, summary: dict) -> list[str]:
@@ -59,15 +59,6 @@ def _short(path: str) -> str:
     return rel if not rel.startswith("..") else os.path.abspath(path)
 
 
-def _strict(value):
-    """NaN / inf (e.g. no episode finished yet) become null: the line stays strict JSON."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict(v) for v in value]
-    return value
 
 
 if __name__ == "__main__":

@@ -21,3 +21,16 @@ def cfg_get(cfg: Any, name: str, default: Any = None) -> Any:
     if hasattr(cfg, "get"):
         return cfg.get(name, default)
     return getattr(cfg, name, default)
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with NaN / inf floats as ``None``, so that ``json.dumps`` writes strict JSON."""
+    import math
+
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value

@@ -3,7 +3,6 @@ exports compute what their modules compute, and a file of another kind, a checkp
 file is refused with an error naming it and what was expected."""
 
 import json
-from importlib.util import find_spec
 
 import pytest
 import torch
@@ -25,8 +24,6 @@ from torchloco.deploy.vision_export import export_vision_onnx, export_vision_tor
 from torchloco.modules import make_models
 from torchloco.modules.vision import make_vision_predictor
 
-needs_onnx = pytest.mark.skipif(find_spec("onnx") is None or find_spec("onnxruntime") is None,
-                                reason="needs the deploy extra: pip install -e '.[deploy]'")
 SMALL = {"mu_hidden": [16], "actor_hidden": [32], "critic_hidden": [32]}
 TOL = 1e-5
 H, W = 64, 96  # small frames: the parity does not depend on the resolution, the test time does
@@ -77,7 +74,7 @@ def vision():
 def vision_files(vision, tmp_path_factory):
     d = tmp_path_factory.mktemp("vision")
     ts = export_vision_torchscript(vision, d / "vision.pt")
-    ox = export_vision_onnx(vision, d / "vision.onnx") if find_spec("onnxruntime") and find_spec("onnx") else None
+    ox = export_vision_onnx(vision, d / "vision.onnx")
     return d, ts, ox
 
 
@@ -89,8 +86,6 @@ def test_policy_torchscript_and_onnx_act_as_the_policy(policy, tmp_path):
     with torch.no_grad():
         ref = FlatPolicy(policy).eval()(obs)
         assert _max_diff(ts(obs), ref) <= TOL
-    if find_spec("onnxruntime") is None or find_spec("onnx") is None:
-        pytest.skip("ONNX half needs the deploy extra")
     record = export_policy_onnx(policy, tmp_path / "policy.onnx", actuation={"action_scale": 0.45})
     assert json.loads((tmp_path / "policy.onnx.json").read_text()) == record
     assert {k: v for k, v in record.items() if k not in ("format", "kind", "graph")} == \
@@ -116,8 +111,6 @@ def test_g0_shaped_network_exports_in_both_formats(tmp_path):
     assert record["graph"]["outputs"] == [{"name": "latent", "shape": ["batch", 9], "dtype": "float32"}]
     ts, _ = load_torchscript(tmp_path / "g0.pt", expect="adaptation")
     assert _max_diff(ts(hist), ref) <= TOL
-    if find_spec("onnxruntime") is None or find_spec("onnx") is None:
-        pytest.skip("ONNX half needs the deploy extra")
     export_onnx(g0, torch.zeros(1, 50, 42), tmp_path / "g0.onnx", kind="adaptation", output_name="latent")
     onnx_g0 = OnnxModule(tmp_path / "g0.onnx", expect="adaptation")
     assert _max_diff(onnx_g0(hist), ref) <= TOL
@@ -127,7 +120,6 @@ def test_g0_shaped_network_exports_in_both_formats(tmp_path):
         onnx_g0(hist.transpose(1, 2))
 
 
-@needs_onnx
 def test_a_failed_export_keeps_what_exists(tmp_path):
     g0 = G0Shaped()
     out = tmp_path / "g0.onnx"
@@ -155,7 +147,6 @@ def test_vision_torchscript_matches_the_module(vision, vision_files):
         assert _max_diff(ts(frames, hist), ref) <= TOL
 
 
-@needs_onnx
 def test_vision_onnx_matches_the_module(vision, vision_files):
     d, _, record = vision_files
     frames = torch.randint(0, 256, (2, 3, H, W), dtype=torch.uint8, generator=torch.Generator().manual_seed(3))
@@ -190,7 +181,6 @@ def test_torchscript_of_another_kind_or_a_checkpoint_is_refused(vision_files, po
         load_torchscript(tmp_path / "nope.pt", expect="vision")
 
 
-@needs_onnx
 def test_onnx_of_another_kind_a_checkpoint_or_a_damaged_file_is_refused(vision_files, tmp_path):
     d, _, _ = vision_files
     with pytest.raises(ExportError, match=r"vision.onnx' is a 'vision' export, expected a 'policy' export"):

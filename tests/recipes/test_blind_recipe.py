@@ -112,14 +112,11 @@ def test_corrupted_checkpoint_gets_a_clear_error(tmp_path):
 
 
 def test_summary_line_is_strict_json():
-    import importlib.util
     import json
     import math
-    from pathlib import Path
 
-    spec = importlib.util.spec_from_file_location("train_recipe", Path(__file__).parents[2] / "recipes" / "train.py")
-    train = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(train)
-    line = json.dumps(train._strict({"fall_rate": math.nan, "nested": [math.inf, 1.0], "ok": 2}))
+    from torchloco.configutil import strict_json
+
+    line = json.dumps(strict_json({"fall_rate": math.nan, "nested": [math.inf, 1.0], "ok": 2}))
     assert json.loads(line, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c))) == {
         "fall_rate": None, "nested": [None, 1.0], "ok": 2}

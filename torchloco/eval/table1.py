@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from torchloco.configutil import cfg_get, to_container
+from torchloco.configutil import cfg_get, strict_json, to_container
 
 METRICS = ("success_rate", "time_to_fall", "distance", "smoothness")
 """Table I's columns, as :func:`torchloco.eval.run.run` names them."""
@@ -242,7 +242,7 @@ def eval_key(eval_cfg: dict, row: Row, test: str) -> dict[str, Any]:
     config = {"seed": eval_cfg["seed"], "eval": eval_cfg["eval"],
               "env": {k: v for k, v in eval_cfg["env"].items() if k != "device"}}
     return {"row": row.name, "distance": row.distance, "train_seed": row.train_seed, "policy": row.policy, "test": test,
-            "config": _strict(config)}
+            "config": strict_json(config)}
 
 
 def eval_config_for(base_env: dict, model: Any, device: Any, tc: Table1Config, row: Row, test: str, seed: int) -> dict:
@@ -296,18 +296,10 @@ def _write_json(path: Path, value: Any) -> None:
     """Write atomically: an interrupted call leaves no half-written evaluation to be reused."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(_strict(value), indent=2, default=str))
+    tmp.write_text(json.dumps(strict_json(value), indent=2, default=str))
     os.replace(tmp, path)
 
 
-def _strict(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict(v) for v in value]
-    return value
 
 
 # ----------------------------------------------------------------------------------------------
