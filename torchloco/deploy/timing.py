@@ -1,0 +1,59 @@
+"""Per-loop latency and missed deadlines of a periodic loop (the control loop, the vision loop)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def percentiles(values_s: list[float]) -> dict[str, float]:
+    """``p50``, ``p90``, ``p99``, ``max`` [ms] of durations given in seconds (empty: all NaN)."""
+    if not values_s:
+        return {k: float("nan") for k in ("p50", "p90", "p99", "max")}
+    a = np.asarray(values_s) * 1e3
+    p50, p90, p99 = np.percentile(a, [50, 90, 99])
+    return {"p50": round(float(p50), 4), "p90": round(float(p90), 4), "p99": round(float(p99), 4),
+            "max": round(float(a.max()), 4)}
+
+
+class LoopTimer:
+    """Collects one entry per iteration of a loop of period ``period`` [s].
+
+    ``work`` is the loop's own computation (the control loop: without the robot's ``read_state`` and
+    ``send_joint_targets``, which a simulator spends its physics in), ``total`` the whole iteration,
+    ``late`` how long after its scheduled start the iteration began. An iteration misses its deadline
+    when it ends more than one period after its scheduled start (in a loop paced as fast as possible:
+    when it takes longer than one period).
+    """
+
+    def __init__(self, name: str, period: float) -> None:
+        if not period > 0:
+            raise ValueError(f"{name}: period = {period!r} s; expected > 0")
+        self.name, self.period = name, float(period)
+        self.work: list[float] = []
+        self.total: list[float] = []
+        self.late: list[float] = []
+        self.missed = 0
+        self.skipped = 0
+        self.first_missed: int | None = None
+
+    def add(self, work: float, total: float, late: float = 0.0) -> bool:
+        """Record one iteration; returns whether it missed its deadline."""
+        self.work.append(work)
+        self.total.append(total)
+        self.late.append(late)
+        missed = late + total > self.period
+        if missed:
+            self.missed += 1
+            if self.first_missed is None:
+                self.first_missed = len(self.total) - 1
+        return missed
+
+    def skip(self, n: int) -> None:
+        """``n`` scheduled iterations never ran (the loop fell a whole period or more behind)."""
+        self.skipped += int(n)
+
+    def summary(self) -> dict:
+        return {"iterations": len(self.total), "period_ms": round(self.period * 1e3, 4),
+                "missed_deadlines": self.missed, "skipped": self.skipped, "first_missed": self.first_missed,
+                "work_ms": percentiles(self.work), "total_ms": percentiles(self.total),
+                "late_ms": percentiles(self.late)}
