@@ -55,7 +55,7 @@ def deployed(policy: str, device: str):
 
         loaded, source, _ = load_deployed(policy, device)
         return loaded, f"{policy} (latents: {source})"
-    from torchloco.eval.run import LoadedPolicy
+    from torchloco.eval.policy import LoadedPolicy
     from torchloco.modules.adaptation import copy_proprio_stats, deployable_policy, make_adaptation_module
     from torchloco.trainers.teacher import load_teacher
 
@@ -79,7 +79,7 @@ def main(argv=None) -> None:
 
     from torchloco.configutil import to_container
     from torchloco.envs import make_env
-    from torchloco.eval.run import EvalConfig, eval_env_config, with_policy_actuation
+    from torchloco.eval.config import EvalConfig, eval_env_config, with_policy_actuation
     from torchloco.eval.system import vision_producer, with_policy_camera
     from torchloco.trainers.collect import collect
 

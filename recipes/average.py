@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     from torchloco.trainers.averaging import save_average
-    from torchloco.trainers.checkpoint import CheckpointError
+    from torchloco.checkpoint import CheckpointError
 
     try:
         state = save_average(args.checkpoint, args.output, args.weights, overwrite=args.force)

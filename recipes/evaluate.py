@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     from hydra import compose, initialize_config_dir
 
     from torchloco.eval.run import run
-    from torchloco.trainers.checkpoint import CheckpointError
+    from torchloco.checkpoint import CheckpointError
 
     torch.set_num_threads(1)  # the simulator runs on one core; torch's pool only contends with it
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):

@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     from torchloco.deploy.export import export_checkpoint
-    from torchloco.trainers.checkpoint import CheckpointError
+    from torchloco.checkpoint import CheckpointError
 
     for ckpt, out in targets(args.checkpoint, args.output):
         try:

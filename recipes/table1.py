@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> None:
     from hydra import compose, initialize_config_dir
 
     from torchloco.eval.table1 import run
-    from torchloco.trainers.checkpoint import CheckpointError
+    from torchloco.checkpoint import CheckpointError
 
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help") for a in argv):

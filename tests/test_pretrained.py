@@ -23,7 +23,7 @@ def test_a_bad_name_lists_the_available_ones():
 
 
 def test_evaluation_loads_pretrained_names():
-    from torchloco.eval.run import load_policy
+    from torchloco.eval.system import load_policy
 
     teacher = load_policy("pretrained:blind_stairs")
     assert teacher.kind == "exported" and teacher.privileged_inputs and teacher.history_length == 0
@@ -31,7 +31,7 @@ def test_evaluation_loads_pretrained_names():
 
 
 def test_the_deployable_policy_reads_no_privileged_input():
-    from torchloco.eval.run import load_policy
+    from torchloco.eval.system import load_policy
 
     g0 = load_policy("pretrained:blind_stairs_g0")
     assert not g0.privileged_inputs and g0.history_length == 50

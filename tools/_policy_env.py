@@ -14,7 +14,8 @@ def policy_and_env_node(policy_path: str, overrides: Sequence[str] = (), terrain
     from hydra import compose, initialize_config_dir
 
     from torchloco.configutil import to_container
-    from torchloco.eval.run import load_policy, with_policy_actuation
+    from torchloco.eval.config import with_policy_actuation
+    from torchloco.eval.system import load_policy
 
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=["+stage=eval", f"terrain@env.terrain={terrain}", *overrides])

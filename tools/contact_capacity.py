@@ -26,7 +26,7 @@ WARMUP = 20  # control steps before counting and timing (the drop onto the terra
 def measure(policy, env_node: dict, kind: str, robots: int, steps: int, stair_height, njmax: int, nconmax: int,
             seed: int) -> dict:
     from torchloco.envs.locomotion import LocomotionEnv
-    from torchloco.eval.run import EvalConfig, eval_env_config
+    from torchloco.eval.config import EvalConfig, eval_env_config
     from torchloco.sim.simulator import overflow_names
 
     ev = EvalConfig(checkpoint="-", kinds=[kind], stair_height=list(stair_height) if kind != "flat" else None)

@@ -23,7 +23,7 @@ import torch
 from torchloco import keys
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.locomotion import LocomotionEnv
-from torchloco.eval.run import load_policy
+from torchloco.eval.system import load_policy
 
 SKIP = 100  # steps of the start from standing
 

@@ -19,7 +19,7 @@ import torch
 from torchloco import keys
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.locomotion import LocomotionEnv
-from torchloco.eval.run import load_policy
+from torchloco.eval.system import load_policy
 
 
 def main() -> None:

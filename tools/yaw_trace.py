@@ -31,7 +31,7 @@ def main() -> None:
     a = p.parse_intermixed_args()
     from _policy_env import policy_and_env_node
     from torchloco.envs.locomotion import LocomotionEnv
-    from torchloco.eval.run import EvalConfig, eval_env_config
+    from torchloco.eval.config import EvalConfig, eval_env_config
     from torchloco.sim.config import TERRAIN_KINDS
 
     torch.set_num_threads(1)

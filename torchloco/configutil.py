@@ -1,4 +1,5 @@
-"""Small helpers to read Hydra/OmegaConf nodes, dicts and dataclasses alike."""
+"""Small helpers to read Hydra/OmegaConf nodes, dicts and dataclasses alike: the one dataclass-from-node
+loader (:func:`dataclass_from`), :func:`resolve_device` and :func:`resolve_workers`."""
 
 from __future__ import annotations
 
@@ -34,3 +35,61 @@ def strict_json(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [strict_json(v) for v in value]
     return value
+
+
+def dataclass_from(cls: type, values: Any, where: str | None = None, *, ignore: tuple[str, ...] = (),
+                   sequences: type | None = None) -> Any:
+    """Build dataclass ``cls`` from a mapping or a Hydra/OmegaConf node; the one loader every config uses.
+
+    An instance of ``cls`` comes back as it is and ``None`` gives the defaults. Unknown keys raise,
+    naming them and ``where`` (a typo would otherwise silently keep a default). Keys in ``ignore``
+    (such as a Hydra group's ``name``) are dropped. ``sequences`` (``tuple`` or ``list``): the type that
+    list and tuple values become (Hydra gives lists; frozen fields want tuples).
+    """
+    from collections.abc import Mapping
+    from dataclasses import fields
+
+    if isinstance(values, cls):
+        return values
+    if values is None:
+        return cls()
+    values = to_container(values)
+    where = where or cls.__name__
+    if not isinstance(values, Mapping):
+        raise TypeError(f"{where}: expected a mapping or {cls.__name__}, got {type(values).__name__}")
+    names = {f.name for f in fields(cls)}
+    values = {k: v for k, v in values.items() if k not in ignore}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {unknown}; expected some of {sorted(names)}")
+    if sequences is not None:
+        values = {k: sequences(v) if isinstance(v, (list, tuple)) else v for k, v in values.items()}
+    return cls(**values)
+
+
+def resolve_device(device: Any = None):
+    """``None`` / ``"auto"`` -> ``cuda:0`` when torch sees CUDA, else ``cpu``; anything else through
+    ``torch.device``. Callers that keep devices as strings (env configs) take ``str(...)`` of it."""
+    import torch
+
+    if device is None or str(device) == "auto":
+        return torch.device("cuda:0" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def resolve_workers(num_workers: int | str | None, device: Any, where: str = "num_workers") -> int:
+    """``None`` / ``"auto"`` -> one process on CUDA (the GPU simulator runs every env in one), else one
+    per core (Warp's CPU kernels are single-threaded); otherwise an integer >= 1."""
+    import os
+
+    import torch
+
+    if num_workers is None or str(num_workers) == "auto":
+        return 1 if torch.device(device).type == "cuda" else max(1, os.cpu_count() or 1)
+    try:
+        n = int(num_workers)
+    except (TypeError, ValueError):
+        n = 0
+    if n < 1:
+        raise ValueError(f"{where} = {num_workers!r}; expected an integer >= 1 or 'auto'")
+    return n

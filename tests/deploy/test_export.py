@@ -11,9 +11,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchloco import keys
 from torchloco.deploy.export import export_checkpoint
-from torchloco.eval.run import load_policy
+from torchloco.eval.system import load_policy
 from torchloco.modules import make_models
-from torchloco.trainers.checkpoint import CheckpointError
+from torchloco.checkpoint import CheckpointError
 
 SMALL = {"mu_hidden": [16], "actor_hidden": [32], "critic_hidden": [32]}
 TRAINED = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay": 2}

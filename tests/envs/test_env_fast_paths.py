@@ -45,13 +45,13 @@ def test_fast_maybe_reset_matches_torchrl():
 def test_state_tensors_keep_their_storage():
     # A CUDA graph reads fixed addresses: state must be updated in place, never rebound.
     env = _env(seed=2, curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10})
-    tensors = {**env._state, "timers": env._timers, "domain": env._domain_in_force, "kind": env._kind,
+    tensors = {**env._state, "timers": env.events.timers, "domain": env._domain_in_force, "kind": env._kind,
                "on_stairs": env._on_stairs, "exploded": env._exploded_seen, "targets": env.sim.joint_targets,
                "kp": env.sim.kp, "strength": env.sim.motor_strength, "corners": env.sim.heights.corners}
     ptrs = {k: v.data_ptr() for k, v in tensors.items()}
     env.curriculum_update(1000)  # terrain changes as worlds reset
     _rollout(env, steps=40)
-    now = {**env._state, "timers": env._timers, "domain": env._domain_in_force, "kind": env._kind,
+    now = {**env._state, "timers": env.events.timers, "domain": env._domain_in_force, "kind": env._kind,
            "on_stairs": env._on_stairs, "exploded": env._exploded_seen, "targets": env.sim.joint_targets,
            "kp": env.sim.kp, "strength": env.sim.motor_strength, "corners": env.sim.heights.corners}
     assert {k: v.data_ptr() for k, v in now.items()} == ptrs
@@ -120,9 +120,9 @@ def test_device_reset_defers_to_host_when_terrain_is_due():
     env = _env(seed=6, curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10})
     env.device_reset = True
     env.reset()
-    assert env._resets_on_device()
+    assert env.resets.on_device()
     env.curriculum_update(1000)  # every world is due new terrain at its next reset
-    assert not env._resets_on_device()
+    assert not env.resets.on_device()
 
 
 def test_reset_draws_are_renewed_and_recorded():

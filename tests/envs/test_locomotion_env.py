@@ -29,7 +29,7 @@ def test_check_env_specs(mix):
     assert td[keys.PROPRIO].shape == (4, 3, 42)
     assert td[keys.EXTRINSICS].shape == (4, 3, 23)
     assert td[keys.TERRAIN_NOW].shape == (4, 3, 2) and td[keys.TERRAIN_AHEAD].shape == (4, 3, 2)
-    assert set(td["next", *keys.REWARD_TERMS].keys()) == set(RewardFunction("released").names)
+    assert set(td[("next", *keys.REWARD_TERMS)].keys()) == set(RewardFunction("released").names)
 
 
 @pytest.fixture(scope="module")
@@ -257,7 +257,7 @@ def test_env_curriculum_gives_new_terrain_on_reset():
     ({"terrain": {"mix": {"moon": 1.0}}}, "unknown terrain kind 'moon'"),
     ({"commands": {"vx": (0.5, 0.1)}}, "commands.vx"),
     ({"curriculum": {"flat_fraction": 2.0}}, "flat_fraction"),
-    ({"terrain": {"colour": "red"}}, "unknown TerrainConfig field"),
+    ({"terrain": {"colour": "red"}}, r"TerrainConfig: unknown keys \['colour'\]"),
     ({"imitation_kinds": ["stairs"]}, "imitation_kinds"),
 ])
 def test_bad_config_values_get_clear_errors(kwargs, message):
@@ -318,8 +318,8 @@ def test_push_changes_velocity_by_impulse_over_robot_mass():
     env.reset()
     env._state["command"][:, 0] = torch.tensor([0.0, 0.5])  # only slow-commanded robots are pushed
     before = env.sim.base_lin_vel_w.clone()
-    env._timers[2] = 0  # both push timers due: the periodic pass pushes the slow-commanded robot only
-    env._periodic()
+    env.events.timers[2] = 0  # both push timers due: the periodic pass pushes the slow-commanded robot only
+    env.events.run_due()
     dv = (env.sim.base_lin_vel_w - before)[:, :2].norm(dim=-1)
     mass = env.sim.robot_mass()
     assert float(mass[0]) == pytest.approx(12.45, abs=0.05 + float(env.sim.domain.payload[0].abs()))

@@ -54,7 +54,7 @@ def test_reward_scales_reach_every_worker():
         def survival_terms():
             td = env.reset()
             td["action"] = torch.zeros(2, 2, 12)
-            return env.step(td)["next", *keys.REWARD_TERMS, "survival"]  # [workers, envs per worker, 1]
+            return env.step(td)[("next", *keys.REWARD_TERMS, "survival")]  # [workers, envs per worker, 1]
 
         assert torch.allclose(survival_terms(), torch.full((2, 2, 1), 0.09))  # 9 x 1 (flat) x total scale 0.01
         after = set_reward_scales(env, {"survival": 18, "flat_low_trunk": -600})

@@ -154,7 +154,7 @@ def test_level_summary_splits_the_kinds():
                                               "levels": list(LEVELS), "flat_fraction": 0.0}))
     kinds = env.sim.terrain.kind
     env.curriculum.world_levels[:] = torch.where(kinds == KIND_INDEX["stairs_down"], 2, 0)  # down at the top
-    text = env._level_summary()
+    text = env.terrain_curriculum.level_summary()
     assert "stairs_up 0.100 m" in text and "stairs_down 0.160 m" in text
     assert "top riser per world 0.130 m on average (50% at the highest level" in text
 
@@ -200,7 +200,7 @@ def test_resume_gives_each_level_back_its_kind():
     other.reset()
     assert other.terrain_kinds() == state["world_kinds"]
     assert other.curriculum.world_levels.tolist() == state["world_levels"]
-    env._terrain_stale[0] = True  # a world still waiting for new terrain saves no kind: it draws one
+    env.terrain_curriculum.stale[0] = True  # a world still waiting for new terrain saves no kind: it draws one
     assert env.curriculum_state()["world_kinds"][0] is None
     with pytest.raises(ValueError, match="terrain kinds.*unknown"):
         other.load_curriculum_state({**state, "world_kinds": ["lava"] * 8})

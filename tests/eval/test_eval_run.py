@@ -18,11 +18,14 @@ from helpers.point_env import PointEnv
 from torchloco import keys
 from torchloco.deploy.export import export_policy
 from torchloco.eval.render import Trace, side_view, top_view, write_strip, write_video
-from torchloco.eval.run import (CLIMB_MIN, EvalConfig, LoadedPolicy, _by_kind, climbing_success, command_differences,
-                                eval_config, eval_env_config, evaluate, load_policy, with_policy_actuation)
+from torchloco.eval.config import EvalConfig, command_differences, eval_config, eval_env_config, with_policy_actuation
+from torchloco.eval.policy import LoadedPolicy
+from torchloco.eval.report import CLIMB_MIN, by_kind, climbing_success
+from torchloco.eval.rollout import evaluate
+from torchloco.eval.system import load_policy
 from torchloco.sim.config import TERRAIN_KINDS
 from torchloco.modules import make_models
-from torchloco.trainers.checkpoint import CheckpointError
+from torchloco.checkpoint import CheckpointError
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 SMALL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "critic_hidden": [32]}
@@ -83,10 +86,10 @@ def test_standing_at_the_first_riser_is_no_climbing_success():
            "height_change": torch.tensor([0.0, 0.4, 0.3, -0.8, 0.0]),
            "time_to_fall": torch.ones(5), "distance": torch.ones(5)}
     assert climbing_success(per).tolist() == [0.0, 1.0, 0.0, 1.0, 1.0]  # down-stairs and flat as before
-    up = _by_kind(per)["stairs_up"]
+    up = by_kind(per)["stairs_up"]
     assert up["success_rate"] == pytest.approx(2 / 3)
     assert up["climbed"] == pytest.approx(2 / 3) and up["climbing_success_rate"] == pytest.approx(1 / 3)
-    assert "climbed" not in _by_kind(per)["stairs_down"]
+    assert "climbed" not in by_kind(per)["stairs_down"]
     per["height_change"][0] = CLIMB_MIN  # on the first tread of a 5 cm riser
     assert climbing_success(per)[0] == 1.0
     assert climbing_success({k: v for k, v in per.items() if k != "height_change"}) is None

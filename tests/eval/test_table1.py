@@ -8,7 +8,7 @@ import math
 import pytest
 
 from torchloco.eval.table1 import PAPER, aggregate, markdown, run, spread, table1_config
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.checkpoint import CheckpointError, load_checkpoint
 from torchloco.trainers.ppo import PPOTrainer
 
 SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "lookahead_actor_hidden": [32],

@@ -9,7 +9,7 @@ import torch
 
 from helpers.deployed import lookahead_teacher, train_g0, vision_checkpoint
 from torchloco import keys as K
-from torchloco.eval.run import load_policy
+from torchloco.eval.system import load_policy
 from torchloco.eval.run import run as evaluate
 from torchloco.eval.system import compose, vision_producer, with_policy_camera, write_system
 
@@ -95,7 +95,7 @@ def test_bad_compositions_are_named(parts, tmp_path):
         with_policy_camera({}, spaced)
     with pytest.warns(UserWarning, match="records no camera rate"):
         compose(parts["policy"], vision_checkpoint(tmp_path / "n.pt", H, W, camera_rate=None))
-    from torchloco.trainers.checkpoint import CheckpointError
+    from torchloco.checkpoint import CheckpointError
 
     with pytest.raises(CheckpointError, match="vision module .*does not exist"):
         compose(parts["policy"], tmp_path / "missing.pt")

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from torchloco.trainers.checkpoint import FORMAT, VERSION, rng_state, save_checkpoint
+from torchloco.checkpoint import FORMAT, VERSION, rng_state, save_checkpoint
 
 
 def save_small_checkpoint(path: Path, models, model_cfg: dict, frames: int = 123, **extra) -> Path:

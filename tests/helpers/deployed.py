@@ -42,7 +42,7 @@ def vision_checkpoint(path: Path, height: int, width: int, targets=("gamma_ahead
     """An untrained ShuffleNetV2 x0.5 g_i checkpoint as ``+stage=cms`` writes it."""
     from torchloco.data import SampleConfig, target_names
     from torchloco.modules.vision import make_vision_predictor
-    from torchloco.trainers.checkpoint import save_checkpoint
+    from torchloco.checkpoint import save_checkpoint
     from torchloco.trainers.cms import checkpoint_state
 
     torch.manual_seed(0)

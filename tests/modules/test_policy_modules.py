@@ -37,12 +37,12 @@ def obs(b=5):
 
 def test_released_sizes_and_keys():
     m = make_models(None)
-    mu_linears = [l for l in m.mu.module.mlp if isinstance(l, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in mu_linears] == [(23, 256), (256, 128), (128, 8)]
-    d_linears = [l for l in m.delta.mlp if isinstance(l, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in d_linears] == [(2, 64), (64, 16), (16, 1)]
-    head_linears = [l for l in m.head.module.body.mlp if isinstance(l, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in head_linears] == [(42 + 8 + 1, 128), (128, 128), (128, 12)]
+    mu_linears = [lin for lin in m.mu.module.mlp if isinstance(lin, torch.nn.Linear)]
+    assert [(lin.in_features, lin.out_features) for lin in mu_linears] == [(23, 256), (256, 128), (128, 8)]
+    d_linears = [lin for lin in m.delta.mlp if isinstance(lin, torch.nn.Linear)]
+    assert [(lin.in_features, lin.out_features) for lin in d_linears] == [(2, 64), (64, 16), (16, 1)]
+    head_linears = [lin for lin in m.head.module.body.mlp if isinstance(lin, torch.nn.Linear)]
+    assert [(lin.in_features, lin.out_features) for lin in head_linears] == [(42 + 8 + 1, 128), (128, 128), (128, 12)]
     assert isinstance(m.head.module.body.mlp[1], torch.nn.LeakyReLU)
     out = m.policy(obs())
     assert out[keys.LATENT_Z].shape == (5, 8)

@@ -1,6 +1,5 @@
 """Terrain geometry: the height query agrees with the collision shapes (a dropped sphere rests on it)."""
 
-import math
 
 import numpy as np
 import pytest

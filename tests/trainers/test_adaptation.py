@@ -13,7 +13,7 @@ from torchloco.deploy.export import load_exported
 from torchloco.modules import make_models
 from torchloco.modules.adaptation import AdaptationConfig, make_adaptation_module
 from torchloco.trainers.adaptation import AdaptationTrainer, adaptation_train_config, teacher_share
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.checkpoint import CheckpointError, load_checkpoint
 
 ENV = {"num_envs": 16, "episode_length": 200, "terrain": {"mix": {"flat": 1.0}}, "action_scale": [0.45, 0.8, 0.8]}
 
@@ -72,7 +72,7 @@ def test_checkpoint_resume_and_deployable_export(tmp_path):
     assert [s["key"] for s in layout["inputs"]] == ["proprio", "proprio_history"]
     assert layout["inputs"][1]["shape"] == [50, 42]
     exported = load_exported(summary["export"])
-    from torchloco.eval.run import load_policy
+    from torchloco.eval.system import load_policy
 
     loaded = load_policy(summary["checkpoint"])
     assert not loaded.privileged_inputs and loaded.history_length == 50

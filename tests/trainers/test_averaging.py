@@ -10,7 +10,7 @@ from helpers.checkpoints import save_small_checkpoint
 
 from torchloco.modules import make_models
 from torchloco.trainers.averaging import average_checkpoints, save_average
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.checkpoint import CheckpointError, load_checkpoint
 
 SMALL = {"mu_hidden": [16], "actor_hidden": [32], "critic_hidden": [32]}
 ACTUATION = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay": 2}
@@ -98,7 +98,7 @@ def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, c
     assert out.read_bytes() == before
     # the average loads as a policy and exports with its inputs on record
     from torchloco.deploy.export import export_checkpoint
-    from torchloco.eval.run import load_policy
+    from torchloco.eval.system import load_policy
     assert [a["frames"] for a in load_policy(str(out)).averaged_from] == [4096, 8192, 12288]
     layout = export_checkpoint(out, tmp_path / "policy.pt")
     assert layout["source"]["averaged_from"][2] == {"checkpoint": str(paths[2]), "frames": 12288, "weight": 1 / 3}

@@ -3,11 +3,11 @@
 import pytest
 import torch
 
-from torchloco.data import CMSBuffer, SampleConfig, target_names
+from torchloco.data import CMSBuffer, SampleConfig
 from torchloco.data.synthetic import make_synthetic_log
 from torchloco.modules.vision import make_vision_predictor
 from torchloco.trainers.cms import checkpoint_state, cms_error, load_vision_checkpoint, split_runs, train
-from torchloco.trainers.checkpoint import save_checkpoint
+from torchloco.checkpoint import save_checkpoint
 
 RES = 32
 

@@ -87,7 +87,7 @@ def test_logs_round_trip_through_the_authors_format_and_the_cms_buffer(collected
 
 
 def test_labels_come_from_g0s_latent_column_never_the_privileged_terrain(g0_run, collected):
-    from torchloco.eval.run import load_policy
+    from torchloco.eval.system import load_policy
     from torchloco.eval.system import adaptation_module
 
     out, _ = collected

@@ -13,7 +13,7 @@ from helpers.checkpoints import save_small_checkpoint
 from torchloco import keys
 from torchloco.modules import is_frozen, make_models
 from torchloco.modules.policy import init_lookahead_actor_from_blind
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.checkpoint import CheckpointError, load_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer
 
 FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
@@ -112,7 +112,7 @@ def test_lookahead_actor_from_a_blind_export_and_a_fresh_actor(blind, tmp_path):
 
 def test_lookahead_actor_from_pretrained_blind_stairs(tmp_path):
     from torchloco.deploy.export import FlatPolicy
-    from torchloco.eval.run import load_policy
+    from torchloco.eval.system import load_policy
 
     la = lookahead(tmp_path / "la", "pretrained:blind_stairs", model={}, env={"action_scale": STAIRS_SCALE})
     try:
@@ -172,7 +172,7 @@ def test_lookahead_15cm_preset_composes_and_fits_its_blind_start():
 
     from torchloco.configutil import to_container
     from torchloco.envs.config import EnvConfig, actuation_of
-    from torchloco.trainers.checkpoint import check_actuation
+    from torchloco.checkpoint import check_actuation
     from torchloco.trainers.ppo import check_blind_actor_fits, load_blind_policy, train_config
 
     conf = str(Path(__file__).resolve().parents[2] / "conf")

@@ -1,7 +1,6 @@
 """The PPO trainer on the stand-in env: learning, checkpoints and resume, bad checkpoints, export,
 the stage configs, the lookahead stage and the imitation term."""
 
-import math
 import shutil
 import time
 from pathlib import Path
@@ -15,7 +14,7 @@ from helpers import point_env
 from torchloco import keys
 from torchloco.deploy.export import load_exported
 from torchloco.modules import is_frozen
-from torchloco.trainers.checkpoint import CheckpointError, checkpoint_name, load_checkpoint, save_checkpoint
+from torchloco.checkpoint import CheckpointError, checkpoint_name, load_checkpoint, save_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer, run, train_config
 
 FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)

@@ -9,7 +9,7 @@ from torchrl.envs import ParallelEnv
 
 from helpers import point_env
 from torchloco.envs.make import set_reward_scales
-from torchloco.trainers.checkpoint import load_checkpoint
+from torchloco.checkpoint import load_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer, train_config
 from torchloco.trainers.reward_schedule import parse_reward_schedule, scales_through
 

@@ -192,18 +192,21 @@ def export_checkpoint(checkpoint: str | os.PathLike, path: str | os.PathLike, ov
         CheckpointError: the checkpoint is missing, corrupted or already an exported policy.
         FileExistsError: ``path`` exists and ``overwrite`` is off (nothing is written).
     """
-    from torchloco.eval.run import load_policy
-    from torchloco.trainers.checkpoint import CheckpointError
+    from torchloco.checkpoint import CheckpointError, is_torchscript, load_checkpoint
+    from torchloco.modules.factory import policy_from_checkpoint
+    from torchloco.pretrained import resolve
 
     src, path = Path(checkpoint), Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{str(path)!r} exists; pass overwrite=True (--force) to replace it")
     if path.exists() and path.resolve() == src.resolve():
         raise CheckpointError(f"the export {str(path)!r} would replace its own checkpoint")
-    loaded = load_policy(src)
-    if loaded.kind != "checkpoint":
+    file = Path(resolve(src))
+    if file.is_file() and is_torchscript(file):
         raise CheckpointError(f"{str(src)!r} is already an exported policy; export a PPO checkpoint (ckpt_*.pt)")
-    source = {"checkpoint": str(src), "stage": loaded.stage, "frames": loaded.frames}
-    if loaded.averaged_from:
-        source["averaged_from"] = loaded.averaged_from
-    return export_policy(loaded.module, path, actuation=loaded.actuation, commands=loaded.commands, source=source)
+    state = load_checkpoint(file)
+    policy = policy_from_checkpoint(state, where=repr(str(file))).eval()
+    source = {"checkpoint": str(src), "stage": str(state["stage"]), "frames": int(state["frames"])}
+    if state.get("averaged_from"):
+        source["averaged_from"] = state["averaged_from"]
+    return export_policy(policy, path, actuation=state.get("actuation"), commands=state.get("commands"), source=source)

@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
-from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig, from_mapping
+from torchloco.sim.config import CameraConfig, SimConfig, TerrainConfig
 from torchloco.sim.randomization import RandomizationConfig
 from torchloco.sim.terrain import TERRAIN_KINDS
-from torchloco.configutil import to_container
+from torchloco.checkpoint import ACTUATION_KEYS, canonical_action_scale, canonical_actuation
+from torchloco.configutil import dataclass_from, to_container
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -197,7 +198,7 @@ class EnvConfig:
             if isinstance(value, str) and (key, value) in presets:
                 setattr(self, key, presets[(key, value)]())
             elif value is not None and not isinstance(value, sub):
-                setattr(self, key, from_mapping(sub, to_container(value)))
+                setattr(self, key, dataclass_from(sub, value, sequences=tuple))
         _check(isinstance(self.num_envs, int) and self.num_envs >= 1, f"num_envs = {self.num_envs!r}; expected an integer >= 1")
         _check(self.episode_length >= 2, f"episode_length = {self.episode_length}; expected >= 2")
         _check(self.rewards in ("released", "paper"), f"rewards = {self.rewards!r}; expected 'released' or 'paper'")
@@ -249,23 +250,7 @@ class EnvConfig:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any] | "EnvConfig") -> "EnvConfig":
-        if isinstance(values, cls):
-            return values
-        values = to_container(values)
-        return from_mapping(cls, values)
-
-
-ACTUATION_KEYS = ("action_scale", "action_clip", "action_delay")
-"""The env settings that give an action its meaning: a policy trained under one value acts wrongly under
-another, so checkpoints and exported policies record them and evaluation adopts them."""
-
-
-def canonical_action_scale(value: Any) -> float | tuple[float, float, float]:
-    """One positive number, or a (hip, thigh, calf) triple of them (a list or a one-element list is accepted)."""
-    values = [value] if isinstance(value, (int, float)) else list(value) if isinstance(value, (list, tuple)) else None
-    _check(values is not None and len(values) in (1, 3) and all(isinstance(v, (int, float)) and v > 0 for v in values),
-           f"action_scale = {value!r}; expected a number > 0 [rad] or three of them (hip, thigh, calf)")
-    return float(values[0]) if len(values) == 1 else tuple(float(v) for v in values)
+        return dataclass_from(cls, values, sequences=tuple)
 
 
 def joint_action_scale(action_scale: Any, num_joints: int) -> list[float]:
@@ -276,20 +261,6 @@ def joint_action_scale(action_scale: Any, num_joints: int) -> list[float]:
     _check(num_joints % 3 == 0, f"action_scale = {list(scale)} gives (hip, thigh, calf) per leg, "
                                 f"but the robot has {num_joints} joints; expected a multiple of 3 (or one number)")
     return list(scale) * (num_joints // 3)
-
-
-def canonical_actuation(actuation: Mapping[str, Any]) -> dict[str, Any]:
-    """Actuation settings in one comparable, JSON-friendly form: a scale triple as a list, the clip a float,
-    the delay an int (a checkpoint's tuple and an exported policy's JSON list then compare equal)."""
-    out = dict(actuation)
-    if "action_scale" in out:
-        scale = canonical_action_scale(out["action_scale"])
-        out["action_scale"] = list(scale) if isinstance(scale, tuple) else scale
-    if "action_clip" in out:
-        out["action_clip"] = float(out["action_clip"])
-    if "action_delay" in out:
-        out["action_delay"] = int(out["action_delay"])
-    return out
 
 
 def actuation_of(env_node: Mapping[str, Any] | EnvConfig | None) -> dict[str, Any]:

@@ -7,31 +7,14 @@ Warp runs CPU kernels on one thread, so ``num_workers > 1`` runs one :class:`Loc
 
 from __future__ import annotations
 
-import os
 import time
 from typing import Any
 
 import torch
 from torchrl.envs import EnvBase, ParallelEnv, StepCounter, TransformedEnv
 
+from torchloco.configutil import resolve_device, resolve_workers
 from torchloco.envs.config import EnvConfig
-
-
-def resolve_device(device: str | None) -> str:
-    """``"auto"`` -> ``"cuda:0"`` when CUDA (and Warp CUDA) is present, else ``"cpu"``."""
-    if device in (None, "auto"):
-        return "cuda:0" if torch.cuda.is_available() else "cpu"
-    return str(device)
-
-
-def resolve_workers(num_workers: int | str | None, device: str) -> int:
-    """``"auto"`` -> one worker per core on CPU, one process on CUDA."""
-    if num_workers in (None, "auto"):
-        return 1 if device.startswith("cuda") else max(1, os.cpu_count() or 1)
-    n = int(num_workers)
-    if n < 1:
-        raise ValueError(f"num_workers = {num_workers!r}; expected an integer >= 1 or 'auto'")
-    return n
 
 
 class PoliteParallelEnv(ParallelEnv):
@@ -79,7 +62,7 @@ def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None 
     """
     if not isinstance(cfg, EnvConfig):
         cfg = EnvConfig.from_mapping(cfg)
-    dev = resolve_device(device if device is not None else cfg.device)
+    dev = str(resolve_device(device if device is not None else cfg.device))
     workers = resolve_workers(num_workers, dev)
     if cfg.num_envs % workers:
         raise ValueError(f"num_envs = {cfg.num_envs} does not split over {workers} workers; "

@@ -5,7 +5,7 @@ PD gains, motor strength, friction, payload, COM offset). Drawing them on the ho
 the host must first learn which worlds are done, and then copy the draws to the device: two waits
 for the GPU per step. Instead every world holds one set of draws in a device table; a reset takes
 its row with a ``where`` (no host involved), and the host draws a fresh row for the worlds that used
-theirs when it next synchronises anyway (every few control steps, see ``LocomotionEnv._periodic``).
+theirs when it next synchronises anyway (every few control steps, see ``torchloco.envs.events.IntervalEvents.run_due``).
 
 A world that resets twice before its row is redrawn (two episodes within a few steps) starts both
 episodes with the same draws.

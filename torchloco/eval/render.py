@@ -1,7 +1,7 @@
 """Pictures of one evaluated robot: side and top views of trunk and feet, camera frames, video, image strip.
 
 Pure drawing over arrays recorded during a rollout (no simulator here): :class:`Trace` holds what
-:func:`torchloco.eval.run.record_episode` collected, and the functions below turn it into
+:func:`torchloco.eval.rollout.record_episode` collected, and the functions below turn it into
 
 * :func:`side_view`: world ``x`` (forward) against height ``z``, with the terrain profile under the
   trunk's path, the trunk's track, a stick figure (trunk to each foot) and the footholds so far;

@@ -1,5 +1,5 @@
 """Deployed systems as TensorDict modules: a policy behind ``g_0``, and the vision system (lookahead
-policy + ``g_0`` + ``g_i``), loadable wherever a policy is (``torchloco.eval.run.load_policy``).
+policy + ``g_0`` + ``g_i``), loadable wherever a policy is (:func:`load_policy`, which reads every kind of policy file).
 
 A **vision system file** composes two trained parts by reference (JSON, relative paths read from the
 file's folder, ``pretrained:NAME`` allowed)::
@@ -30,7 +30,8 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 
 from torchloco import keys
-from torchloco.trainers.checkpoint import CheckpointError
+from torchloco.checkpoint import CheckpointError
+from torchloco.eval.policy import LoadedPolicy, inputs_of, load_policy_file
 
 SYSTEM_FORMAT = "torchloco.vision_system"
 SYSTEM_VERSION = 1
@@ -47,6 +48,24 @@ def is_system_file(path: str | os.PathLike) -> bool:
         return False
 
 
+def load_policy(path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None) -> LoadedPolicy:
+    """Load any policy file as a TensorDict module: a PPO or adaptation checkpoint, an exported
+    TorchScript policy (:func:`~torchloco.eval.policy.load_policy_file`) or a vision system file.
+
+    Raises:
+        CheckpointError: the file is missing, corrupted, or no kind of policy; the message names
+            the path and the problem.
+    """
+    from torchloco.pretrained import resolve
+
+    p = Path(resolve(path))
+    if not p.is_file():
+        raise CheckpointError(f"policy {str(p)!r} does not exist (or is not a file)")
+    if is_system_file(p):  # lookahead policy + g_0 + g_i, composed by reference
+        return load_system(p, device)
+    return load_policy_file(p, device, model_cfg)
+
+
 def write_system(path: str | os.PathLike, policy: str | os.PathLike, vision: str | os.PathLike) -> Path:
     """Write a vision system file at ``path`` composing ``policy`` and ``vision`` (paths as given:
     relative ones are read from ``path``'s folder)."""
@@ -54,21 +73,15 @@ def write_system(path: str | os.PathLike, policy: str | os.PathLike, vision: str
     if p.suffix != ".json":
         raise ValueError(f"a vision system file is JSON: {str(p)!r} should end in .json")
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps({"format": SYSTEM_FORMAT, "version": SYSTEM_VERSION, "policy": str(policy),
-                             "vision": str(vision)}, indent=2) + "\n")
+    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")  # write, then rename: a crash leaves no half-written file
+    tmp.write_text(json.dumps({"format": SYSTEM_FORMAT, "version": SYSTEM_VERSION, "policy": str(policy),
+                               "vision": str(vision)}, indent=2) + "\n")
+    os.replace(tmp, p)
     return p
 
 
 def _name(key: Any) -> str:
     return key if isinstance(key, str) else "/".join(key)
-
-
-def _inputs_of(policy: torch.nn.Module) -> list[tuple[Any, int]]:
-    from torchloco.deploy.export import FlatPolicy
-
-    from torchloco.eval.run import _key
-
-    return [(_key(s.key), s.stop - s.start) for s in FlatPolicy(policy).layout]
 
 
 @torch.no_grad()
@@ -83,13 +96,12 @@ def _check_same_actions(policy: torch.nn.Module, scripted: torch.nn.Module, obs_
 
 
 def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "cpu"):
-    """:func:`~torchloco.eval.run.load_policy`, with an exported policy rebuilt as TensorDict modules.
+    """:func:`load_policy`, with an exported policy rebuilt as TensorDict modules.
 
     An export only gives the action; rebuilt, its latent producers (``g_0``, or ``mu`` and ``delta`` of
     a privileged policy) write their latents into the TensorDict, where a collection logs them. The
     rebuilt policy must act as the export does.
     """
-    from torchloco.eval.run import load_policy
     from torchloco.modules.exported import deployable_from_exported, models_from_exported
     from torchloco.pretrained import resolve
 
@@ -112,7 +124,7 @@ def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "c
         cpu = torch.jit.load(str(path), map_location="cpu").eval()
     _check_same_actions(policy, cpu, int(layout["obs_dim"]), str(source))
     policy = policy.to(device).eval()
-    return dataclasses.replace(loaded, module=policy, inputs=_inputs_of(policy))
+    return dataclasses.replace(loaded, module=policy, inputs=inputs_of(policy))
 
 
 def adaptation_module(policy: torch.nn.Module) -> TensorDictModule | None:
@@ -130,19 +142,14 @@ def vision_producer(policy: torch.nn.Module):
     return next((m for m in policy.modules() if isinstance(m, VisionProducer)), None)
 
 
-def compose(policy_source: str | os.PathLike, vision_source: str | os.PathLike, device: str | torch.device = "cpu"):
-    """The vision system: the lookahead policy of ``policy_source`` behind its ``g_0`` and the ``g_i`` of
-    ``vision_source`` (a :class:`~torchloco.eval.run.LoadedPolicy` of kind ``vision_system``).
+def lookahead_behind_g0(policy_source: str | os.PathLike, device: str | torch.device = "cpu"):
+    """The policy of ``policy_source`` (:func:`tensordict_policy`), checked to be a lookahead policy behind
+    ``g_0``: what a vision system is built on.
 
     Raises:
-        ValueError: the policy has no lookahead input or no ``g_0``, or ``g_i`` does not predict ``gamma_ahead``.
-        CheckpointError: a file is missing or not what it should be.
+        ValueError: its head reads no ``gamma_ahead``, or it has no ``g_0``.
     """
-    from torchloco.eval.run import LoadedPolicy
-    from torchloco.modules import find_actor_head, with_latent_producer
-    from torchloco.modules.vision_producer import VisionProducer
-    from torchloco.pretrained import resolve
-    from torchloco.trainers.cms import load_vision_checkpoint
+    from torchloco.modules import find_actor_head
 
     base = tensordict_policy(policy_source, device)
     head = find_actor_head(base.module)
@@ -150,11 +157,28 @@ def compose(policy_source: str | os.PathLike, vision_source: str | os.PathLike, 
         raise ValueError(f"policy {str(policy_source)!r} has no lookahead input: its head reads "
                          f"{[_name(k) for k in head.in_keys]}, not {_name(keys.LATENT_GAMMA_AHEAD)!r}, which the vision "
                          "module writes; expected a lookahead policy (stage lookahead) behind g_0")
-    g0 = adaptation_module(base.module)
-    if g0 is None:
+    if adaptation_module(base.module) is None:
         raise ValueError(f"policy {str(policy_source)!r} has no adaptation module g_0 (it is of stage {base.stage!r}); "
                          "the vision system reads z_t and gamma_t from g_0: expected an adaptation checkpoint or its "
                          "export of a lookahead policy")
+    return base
+
+
+def compose(policy_source: str | os.PathLike, vision_source: str | os.PathLike, device: str | torch.device = "cpu"):
+    """The vision system: the lookahead policy of ``policy_source`` behind its ``g_0`` and the ``g_i`` of
+    ``vision_source`` (a :class:`~torchloco.eval.policy.LoadedPolicy` of kind ``vision_system``).
+
+    Raises:
+        ValueError: the policy has no lookahead input or no ``g_0``, or ``g_i`` does not predict ``gamma_ahead``.
+        CheckpointError: a file is missing or not what it should be.
+    """
+    from torchloco.modules import find_actor_head, with_latent_producer
+    from torchloco.modules.vision import load_vision_checkpoint
+    from torchloco.modules.vision_producer import VisionProducer
+    from torchloco.pretrained import resolve
+
+    base = lookahead_behind_g0(policy_source, device)
+    g0 = adaptation_module(base.module)
     try:
         predictor, sample_cfg, state = load_vision_checkpoint(resolve(vision_source))
     except (FileNotFoundError, ValueError) as err:
@@ -178,6 +202,11 @@ def compose(policy_source: str | os.PathLike, vision_source: str | os.PathLike, 
 
 def load_system(path: str | os.PathLike, device: str | torch.device = "cpu"):
     """Read a vision system file (see the module's docstring) and :func:`compose` its parts."""
+    return compose(*system_parts(path), device)
+
+
+def system_parts(path: str | os.PathLike) -> tuple[str, str]:
+    """``(policy, vision)`` of a vision system file, relative paths made relative to the file's folder."""
     from torchloco.pretrained import PREFIX
 
     p = Path(path)
@@ -196,7 +225,7 @@ def load_system(path: str | os.PathLike, device: str | torch.device = "cpu"):
         value = str(value)
         return value if value.startswith(PREFIX) or os.path.isabs(value) else str(p.parent / value)
 
-    return compose(ref(spec["policy"]), ref(spec["vision"]), device)
+    return ref(spec["policy"]), ref(spec["vision"])
 
 
 def with_policy_camera(env_node: dict | None, policy) -> dict:

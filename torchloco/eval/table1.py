@@ -29,7 +29,6 @@ evaluation: call again to continue.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
 import math
 import os
@@ -38,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from torchloco.configutil import cfg_get, strict_json, to_container
+from torchloco.configutil import cfg_get, dataclass_from, strict_json, to_container
 
 METRICS = ("success_rate", "time_to_fall", "distance", "smoothness")
 """Table I's columns, as :func:`torchloco.eval.run.run` names them."""
@@ -113,14 +112,7 @@ class Table1Config:
 
 def table1_config(node: Any) -> Table1Config:
     """A :class:`Table1Config` from a mapping / OmegaConf node; unknown keys raise, naming them."""
-    if isinstance(node, Table1Config):
-        return node
-    values = dict(to_container(node) or {})
-    names = {f.name for f in dataclasses.fields(Table1Config)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"table1 config: unknown keys {unknown}; expected some of {sorted(names)}")
-    return Table1Config(**values)
+    return dataclass_from(Table1Config, node, "table1 config")
 
 
 def _cm(d: float) -> int:
@@ -181,7 +173,7 @@ def last_checkpoint(run_dir: Path) -> Path | None:
 
 def training_state(ckpt: Path, train: dict) -> dict[str, Any]:
     """Frames and minutes of the run at ``ckpt`` and whether it has used the budget of ``train``."""
-    from torchloco.trainers.checkpoint import load_checkpoint
+    from torchloco.checkpoint import load_checkpoint
 
     state = load_checkpoint(ckpt)
     frames, seconds = int(state["frames"]), state.get("train_seconds")

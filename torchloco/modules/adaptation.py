@@ -22,7 +22,7 @@ running mean and variance), so ``g_0`` sees the inputs the teacher saw.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
@@ -30,7 +30,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from torchloco import keys
-from torchloco.configutil import to_container
+from torchloco.configutil import dataclass_from
 from torchloco.modules.mlp import get_activation
 from torchloco.modules.normalizer import RunningNorm
 
@@ -66,14 +66,7 @@ class AdaptationConfig:
 
     @classmethod
     def from_mapping(cls, values: Any) -> "AdaptationConfig":
-        if isinstance(values, cls):
-            return values
-        values = dict(to_container(values) or {})
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ValueError(f"adaptation.model: unknown keys {unknown}; expected some of {sorted(names)}")
-        return cls(**values)
+        return dataclass_from(cls, values, "adaptation.model")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

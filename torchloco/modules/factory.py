@@ -14,7 +14,7 @@ from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchloco.modules.encoders import make_delta_net, make_latent_encoder, make_mu
 from torchloco.modules.freeze import freeze
 from torchloco.modules.policy import make_actor_head, make_critic, make_policy
-from torchloco.configutil import to_container
+from torchloco.configutil import dataclass_from
 
 
 @dataclass
@@ -71,19 +71,7 @@ def model_config(cfg: Any) -> ModelConfig:
 
     Unknown keys raise (a typo would otherwise silently keep a default); ``name`` is ignored.
     """
-    if isinstance(cfg, ModelConfig):
-        return cfg
-    if cfg is None:
-        return ModelConfig()
-    cfg = to_container(cfg)
-    if not isinstance(cfg, Mapping):
-        raise TypeError(f"model_config: expected a mapping or ModelConfig, got {type(cfg).__name__}")
-    names = {f.name for f in dataclasses.fields(ModelConfig)}
-    values = {k: v for k, v in cfg.items() if k != "name"}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"model config: unknown keys {unknown}; expected some of {sorted(names)}")
-    return ModelConfig(**{k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()})
+    return dataclass_from(ModelConfig, cfg, "model config", ignore=("name",), sequences=list)
 
 
 def resolve_action_std(cfg: Any, joint_scale: list[float]) -> dict:
@@ -185,3 +173,32 @@ def make_lookahead_models(cfg: Any = None) -> tuple[ProbabilisticActor, ValueOpe
     :func:`make_models` to keep the handle)."""
     m = make_models(cfg, lookahead=True)
     return m.policy, m.value
+
+
+def policy_from_checkpoint(state: Mapping[str, Any], model_cfg: Any = None, where: str = "the checkpoint") -> nn.Module:
+    """The deployable policy of a checkpoint's state (:func:`torchloco.checkpoint.load_checkpoint`), on the CPU.
+
+    A PPO checkpoint gives its stage's policy; an adaptation checkpoint gives the teacher's head
+    behind ``g_0`` (and the lookahead teacher's ``delta``). ``model_cfg`` stands in for checkpoints
+    that record no model config.
+
+    Raises:
+        CheckpointError: the saved weights do not fit the networks its model config describes.
+    """
+    from torchloco.checkpoint import CheckpointError
+
+    if state["stage"] == "adaptation":  # the teacher's head behind g_0
+        from torchloco.modules.adaptation import deployable_policy, make_adaptation_module
+
+        lookahead = state["teacher"]["stage"] == "lookahead"
+        models = make_models(state["model"], lookahead=lookahead)
+        policy = deployable_policy(models.policy, make_adaptation_module(state["adaptation"]),
+                                   models.delta if lookahead else None)
+    else:
+        models = make_models(state.get("model", model_cfg), lookahead=state["stage"] == "lookahead")
+        policy = models.policy
+    try:
+        policy.load_state_dict(state["policy"])
+    except RuntimeError as err:
+        raise CheckpointError(f"the networks in {where} do not match its model config: {err}") from err
+    return policy

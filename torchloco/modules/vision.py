@@ -18,13 +18,16 @@ so its parameter count equals torchvision's minus the fc: 341,792 at x0.5 and 1,
 from __future__ import annotations
 
 import copy
-from typing import Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from torchloco import keys as K
+
+if TYPE_CHECKING:
+    from torchloco.data.samples import SampleConfig
 
 STAGE_OUT_CHANNELS = {
     "0.5": (24, 48, 96, 192, 1024),
@@ -355,3 +358,43 @@ def inference_model(predictor: VisionPredictor, channels_last: bool = True, jit:
         with torch.no_grad():
             model = torch.jit.optimize_for_inference(torch.jit.freeze(torch.jit.trace(model, ex)))
     return model
+
+
+# ----------------------------------------------------------------------------------------------
+# CMS checkpoints: what the cms stage writes, what evaluation and export read
+# ----------------------------------------------------------------------------------------------
+CKPT_FORMAT = "torchloco.cms"
+CKPT_VERSION = 1
+
+
+def checkpoint_state(model: VisionPredictor, sample_cfg: SampleConfig, **extra) -> dict[str, Any]:
+    """What a CMS checkpoint holds: model config + weights (target stats included), sample settings."""
+    return {
+        "format": CKPT_FORMAT,
+        "version": CKPT_VERSION,
+        "model_config": dict(model.config),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "target_mean": model.target_mean.cpu().clone(),
+        "target_std": model.target_std.cpu().clone(),
+        "sample_cfg": sample_cfg.to_dict(),
+        **extra,
+    }
+
+
+def load_vision_checkpoint(path) -> tuple[VisionPredictor, SampleConfig, dict]:
+    """Rebuild the predictor (weights and target stats) and its sample settings from a CMS checkpoint."""
+    from pathlib import Path
+
+    from torchloco.data.samples import SampleConfig
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"CMS checkpoint {str(p)!r} does not exist")
+    state = torch.load(p, map_location="cpu", weights_only=True)
+    if not isinstance(state, dict) or state.get("format") != CKPT_FORMAT:
+        raise ValueError(f"{p} is not a CMS vision checkpoint (expected format {CKPT_FORMAT!r})")
+    if state.get("version") != CKPT_VERSION:
+        raise ValueError(f"{p}: checkpoint version {state.get('version')!r}, this code reads {CKPT_VERSION}")
+    model = VisionPredictor(**state["model_config"])
+    model.load_state_dict(state["state_dict"])
+    return model, SampleConfig(**state["sample_cfg"]), state

@@ -16,8 +16,6 @@ The loss is built with ``functional=False`` so that the policy's own parameters 
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,7 +27,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from torchloco import keys
-from torchloco.configutil import to_container
+from torchloco.configutil import dataclass_from, to_container
 
 
 @dataclass
@@ -82,34 +80,19 @@ class PPOConfig:
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
 
 
-def _to_container(cfg: Any) -> Any:
-    return to_container(cfg)
-
-
-def _dataclass_from(cls: type, values: Mapping[str, Any], where: str) -> Any:
-    names = {f.name for f in dataclasses.fields(cls)}
-    values = {k: v for k, v in values.items() if k != "name"}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"{where}: unknown keys {unknown}; expected some of {sorted(names)}")
-    return cls(**values)
-
-
 def ppo_config(cfg: Any = None) -> PPOConfig:
     """A :class:`PPOConfig` from a mapping / OmegaConf node (unknown keys raise)."""
     if isinstance(cfg, PPOConfig):
         return cfg
-    values = dict(_to_container(cfg) or {})
+    values = dict(to_container(cfg) or {})
     imitation = values.pop("imitation", None)
-    out = _dataclass_from(PPOConfig, values, "algo config")
+    out = dataclass_from(PPOConfig, values, "algo config", ignore=("name",))
     if isinstance(imitation, ImitationConfig):
         out.imitation = imitation
     elif imitation is not None:
-        im = dict(imitation)
-        for k in ("mask_key", "reference_key"):
-            if isinstance(im.get(k), list):
-                im[k] = tuple(im[k])
-        out.imitation = _dataclass_from(ImitationConfig, im, "algo.imitation config")
+        # keys come as lists from Hydra; nested TensorDict keys are tuples
+        out.imitation = dataclass_from(ImitationConfig, imitation, "algo.imitation config", ignore=("name",),
+                                       sequences=tuple)
     if out.normalize_advantage not in ("batch", "minibatch", "none"):
         raise ValueError(f"algo.normalize_advantage={out.normalize_advantage!r}; expected 'batch', 'minibatch' or 'none'")
     if out.lr_schedule not in ("constant", "linear", "adaptive"):

@@ -6,10 +6,10 @@ typo in a Hydra override fails at start-up rather than as NaNs an hour into trai
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from torchloco.configutil import to_container
+from torchloco.configutil import dataclass_from
 
 TERRAIN_KINDS = ("flat", "stairs_up", "stairs_down", "incline_up", "incline_down", "rough")
 
@@ -158,33 +158,11 @@ class SimConfig:
         ok = dev == "cpu" or dev == "cuda" or (dev.startswith("cuda:") and dev[5:].isdigit())
         _check(ok, f"device = {self.device!r}; expected 'cpu', 'cuda' or 'cuda:K'")
         if isinstance(self.terrain, Mapping):
-            self.terrain = from_mapping(TerrainConfig, self.terrain)
+            self.terrain = dataclass_from(TerrainConfig, self.terrain, sequences=tuple)
         if isinstance(self.camera, Mapping):
-            self.camera = from_mapping(CameraConfig, self.camera)
+            self.camera = dataclass_from(CameraConfig, self.camera, sequences=tuple)
         _check(self.njmax >= 8 and self.nconmax >= 4, f"njmax = {self.njmax}, nconmax = {self.nconmax}; expected >= 8 and >= 4")
 
     @property
     def control_dt(self) -> float:
         return self.physics_dt * self.substeps
-
-
-def from_mapping(cls, values: Mapping[str, Any] | Any):
-    """Build dataclass ``cls`` from a mapping (e.g. a Hydra node), rejecting unknown keys by name."""
-    if isinstance(values, cls) or values is None:
-        return values
-    if is_dataclass(values):
-        return values
-    values = to_container(values)
-    names = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; expected some of {sorted(names)}")
-    kwargs = {}
-    for f in fields(cls):
-        if f.name not in values:
-            continue
-        v = values[f.name]
-        if isinstance(v, list):
-            v = tuple(v)
-        kwargs[f.name] = v
-    return cls(**kwargs)

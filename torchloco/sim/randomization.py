@@ -5,7 +5,7 @@ Ranges follow the released CMS code (``cms_method.md``); ``RandomizationConfig.r
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 

@@ -22,7 +22,6 @@ whose ``gamma_{t+dt}`` comes from vision on a robot).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -36,14 +35,14 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
 from torchloco import keys
-from torchloco.configutil import cfg_get, to_container
+from torchloco.configutil import cfg_get, dataclass_from, resolve_device, resolve_workers, to_container
 from torchloco.envs.config import canonical_actuation
 from torchloco.modules import make_policy
 from torchloco.modules.adaptation import (AdaptationConfig, AdaptationNet, copy_proprio_stats, deployable_policy,
                                           make_adaptation_module)
-from torchloco.trainers.checkpoint import (FORMAT, VERSION, CheckpointError, checkpoint_name, load_checkpoint, prune,
+from torchloco.checkpoint import (FORMAT, VERSION, CheckpointError, checkpoint_name, load_checkpoint, prune,
                                            rng_state, save_checkpoint, set_rng_state)
-from torchloco.trainers.ppo import EnvFns, resolve_device, resolve_num_workers, seed_everything, train_config
+from torchloco.trainers.ppo import EnvFns, seed_everything, train_config
 from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state, teacher_state
 
 STAGE = "adaptation"
@@ -88,12 +87,7 @@ class AdaptationTrainConfig:
 
 
 def adaptation_train_config(node: Any) -> AdaptationTrainConfig:
-    values = dict(to_container(node) or {})
-    names = {f.name for f in dataclasses.fields(AdaptationTrainConfig)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"adaptation config: unknown keys {unknown}; expected some of {sorted(names)}")
-    return AdaptationTrainConfig(**values)
+    return dataclass_from(AdaptationTrainConfig, node, "adaptation config")
 
 
 def teacher_share(ac: AdaptationTrainConfig, frames: int, max_frames: int) -> float:
@@ -167,7 +161,7 @@ class AdaptationTrainer:
                              f"gamma_dim={self.ac.model.gamma_dim}; the teacher {t.source!r} reads proprio "
                              f"{proprio_dim} and latents z {t.model_cfg['z_dim']}, gamma {t.model_cfg['gamma_dim']}")
 
-        self.num_workers = resolve_num_workers(tc.num_workers, self.device)
+        self.num_workers = resolve_workers(tc.num_workers, self.device, "train.num_workers")
         self.seed = int(cfg_get(cfg, "seed", 0) or 0)
         self.run_dir = Path(str(cfg_get(cfg, "run_dir", None) or f"runs/{STAGE}/{time.strftime('%Y-%m-%d_%H-%M-%S')}"))
         self.env_fns = env_fns or EnvFns.from_module(tc.env_module)

@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchloco.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
 AVERAGED = ("policy", "value", "encoders")  # entries holding network state
 SAME = ("stage", "model", "actuation", "commands")  # entries that must agree

@@ -22,21 +22,19 @@ import math
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.nn import functional as F
 
 from torchloco import keys as K
+from torchloco.configutil import resolve_device
 from torchloco.data import CMSBuffer, LabelConfig, SampleConfig, find_runs, read_run
-from torchloco.modules.vision import VisionPredictor, make_vision_predictor
-from torchloco.trainers.checkpoint import save_checkpoint
+from torchloco.modules.vision import VisionPredictor, checkpoint_state, load_vision_checkpoint, make_vision_predictor
+from torchloco.checkpoint import save_checkpoint
 
 log = logging.getLogger(__name__)
 
-CKPT_FORMAT = "torchloco.cms"
-CKPT_VERSION = 1
 BEST_NAME = "vision_best.pt"
 
 
@@ -83,43 +81,6 @@ def split_runs(names: list[str], val_runs, val_fraction: float, seed: int) -> tu
     if not train:
         raise ValueError(f"no training runs left after the validation split (val: {val})")
     return train, val
-
-
-def _device(cfg: DictConfig) -> torch.device:
-    dev = str(cfg.get("device", "cpu"))
-    if dev == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(dev)
-
-
-# --- checkpoints -----------------------------------------------------------------------------
-def checkpoint_state(model: VisionPredictor, sample_cfg: SampleConfig, **extra) -> dict[str, Any]:
-    """What a CMS checkpoint holds: model config + weights (target stats included), sample settings."""
-    return {
-        "format": CKPT_FORMAT,
-        "version": CKPT_VERSION,
-        "model_config": dict(model.config),
-        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-        "target_mean": model.target_mean.cpu().clone(),
-        "target_std": model.target_std.cpu().clone(),
-        "sample_cfg": sample_cfg.to_dict(),
-        **extra,
-    }
-
-
-def load_vision_checkpoint(path) -> tuple[VisionPredictor, SampleConfig, dict]:
-    """Rebuild the predictor (weights and target stats) and its sample settings from a CMS checkpoint."""
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"CMS checkpoint {str(p)!r} does not exist")
-    state = torch.load(p, map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or state.get("format") != CKPT_FORMAT:
-        raise ValueError(f"{p} is not a CMS vision checkpoint (expected format {CKPT_FORMAT!r})")
-    if state.get("version") != CKPT_VERSION:
-        raise ValueError(f"{p}: checkpoint version {state.get('version')!r}, this code reads {CKPT_VERSION}")
-    model = VisionPredictor(**state["model_config"])
-    model.load_state_dict(state["state_dict"])
-    return model, SampleConfig(**state["sample_cfg"]), state
 
 
 # --- data ------------------------------------------------------------------------------------
@@ -269,7 +230,7 @@ def run(cfg: DictConfig) -> dict:
     torch.manual_seed(seed)
     if c.get("num_threads"):
         torch.set_num_threads(int(c.num_threads))
-    device = _device(cfg)
+    device = resolve_device(cfg.get("device", "cpu"))
     ft = c.finetune
     finetune = bool(ft.get("checkpoint"))
 

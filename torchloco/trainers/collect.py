@@ -35,7 +35,7 @@ import math
 import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchloco import keys
-from torchloco.configutil import cfg_get, to_container
+from torchloco.configutil import cfg_get, dataclass_from, resolve_device, resolve_workers, to_container
 
 STAGE = "collect"
 MAX_PENDING_WRITES = 64
@@ -99,12 +99,7 @@ class CollectConfig:
 
 def collect_config(node: Any) -> CollectConfig:
     """A :class:`CollectConfig` from a mapping / OmegaConf node; unknown keys raise, naming them."""
-    values = dict(to_container(node) or {})
-    names = {f.name for f in fields(CollectConfig)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"collect config: unknown keys {unknown}; expected some of {sorted(names)}")
-    return CollectConfig(**values)
+    return dataclass_from(CollectConfig, node, "collect config")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -338,9 +333,8 @@ def load_deployed(source: str, device: Any = "cpu", allow_privileged: bool = Fal
 def run(cfg: Any) -> dict[str, Any]:
     """``+stage=collect``: write the logs and return the summary (the recipe prints it as JSON)."""
     from torchloco.envs import make_env
-    from torchloco.eval.run import EvalConfig, eval_env_config, with_policy_actuation
+    from torchloco.eval.config import EvalConfig, eval_env_config, with_policy_actuation
     from torchloco.eval.system import vision_producer, with_policy_camera
-    from torchloco.envs.make import resolve_device, resolve_workers
 
     t_start = time.time()
     c = collect_config(cfg_get(cfg, STAGE))
@@ -349,7 +343,7 @@ def run(cfg: Any) -> dict[str, Any]:
                          "vision system file, or pretrained:NAME)")
     seed = int(cfg_get(cfg, "seed", 0) or 0)
     torch.manual_seed(seed)
-    device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
+    device = str(resolve_device(cfg_get(cfg, "device", "auto") or "auto"))
     if device == "cpu":
         torch.set_num_threads(1)  # the simulator and its camera run on one core each; torch's pool would contend
     loaded, latent_source, priv = load_deployed(str(c.policy), device, c.allow_privileged)
@@ -376,10 +370,10 @@ def run(cfg: Any) -> dict[str, Any]:
     if priv:
         print(f"collect: note: analysis run with a privileged policy ({priv}); the logs' latents are {latent_source}",
               file=sys.stderr)
-    workers = resolve_workers(c.num_workers, device)
+    workers = resolve_workers(c.num_workers, device, "collect.num_workers")
     env = make_env(env_cfg, device=device, num_workers=workers, seed=seed)
     try:
-        from torchloco.eval.run import check_inputs
+        from torchloco.eval.policy import check_inputs
 
         check_inputs(env, loaded.inputs)
         result = collect(env, loaded.module, c.out_dir, steps=steps, dt=dt, camera_rate=float(env_cfg.camera_rate),

@@ -17,7 +17,7 @@ import torch
 
 from torchloco.modules import Models, freeze, make_models
 from torchloco.pretrained import resolve
-from torchloco.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchloco.checkpoint import CheckpointError, load_checkpoint
 
 TEACHER_STAGES = ("blind", "lookahead")
 
