@@ -13,7 +13,7 @@ $(BIN)/python:
 # would pull a multi-GB CUDA build).
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -U pip
-	$(BIN)/pip install -q -e ".[test,deploy,figures]"
+	$(BIN)/pip install -q -e ".[test,deploy,figures,ray]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -30,7 +30,10 @@ train: $(STAMP)
 	echo "$(BIN)/python recipes/train.py +experiment=$$exp $(ARGS)"; \
 	$(BIN)/python recipes/train.py +experiment=$$exp $(ARGS)
 
+# ruff's lint rules and line length are in pyproject.toml; `ruff format --check .` joins here once the
+# tree has been formatted.
 test: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q tests $(ARGS)
 
 bench: $(STAMP)
