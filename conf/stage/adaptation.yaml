@@ -29,6 +29,8 @@ adaptation:
   teacher_share: [1.0, 0.0] # share of robots acting on the teacher's latents: start, end
   teacher_share_frames: 0.2 # ... moving linearly over this fraction of train.max_frames; then g_0 drives alone
   heldout_steps: 600        # [control steps] of the held-out rollout at the end (other seeds); 0: none
+  latent_loss: 1.0          # weight of MSE(z) + MSE(gamma_t) (released: the only term)
+  action_loss: 0.0          # weight of MSE(head(g_0's latents), head(teacher's latents)) on the mean actions; 0: off
 
 train:
   init_from: null           # required: blind / lookahead checkpoint, its export, or pretrained:NAME

@@ -37,8 +37,8 @@ def _teacher_batch(trainer):
     """One batch with the teacher driving every robot: the held-out states the error is measured on."""
     trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
     batch = next(iter(trainer.collector)).reshape(-1)
-    z, g = trainer._targets(batch)
-    return batch.get(keys.PROPRIO_HISTORY), z, g
+    targets = trainer._targets(batch)
+    return batch.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
 
 
 def test_dagger_lowers_the_latent_error(tmp_path):
@@ -55,6 +55,39 @@ def test_dagger_lowers_the_latent_error(tmp_path):
     assert summary["iterations"] == 40
     assert after[0] < 0.7 * before[0], f"mse z {before[0]:.4f} -> {after[0]:.4f}"
     assert after[1] < 0.7 * before[1], f"mse gamma {before[1]:.4f} -> {after[1]:.4f}"
+
+
+def test_action_loss_fits_the_heads_actions(tmp_path):
+    """With only the action term, g_0 learns latents on which the frozen head acts as on the teacher's."""
+    cfg = make_cfg(tmp_path, frames=16 * 8 * 30, teacher_share=[1.0, 1.0], lr_step=1000, epochs=4,
+                   latent_loss=0.0, action_loss=1.0)
+    cfg["train"]["checkpoint_every"] = 0
+    trainer = AdaptationTrainer(cfg, log_fn=quiet)
+    try:
+        trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
+        batch = next(iter(trainer.collector)).reshape(-1)
+        targets = trainer._targets(batch)
+        hist = batch.get(keys.PROPRIO_HISTORY)
+
+        def action_error():
+            with torch.no_grad():
+                pz, pg = trainer.net(hist)
+                return float(((trainer._head_loc(targets, pz, pg) - targets.get(keys.LOC)) ** 2).mean())
+
+        before = action_error()
+        summary = trainer.train()
+        after = action_error()
+    finally:
+        trainer.close()
+    assert "train_mse_action" in trainer.history[-1]
+    assert summary["iterations"] == 30
+    assert after < 0.5 * before, f"action mse {before:.4f} -> {after:.4f}"
+
+
+@pytest.mark.parametrize("weights", [{"latent_loss": 0.0, "action_loss": 0.0}, {"action_loss": -1.0}])
+def test_loss_weights_are_checked(weights):
+    with pytest.raises(ValueError, match="latent_loss"):
+        adaptation_train_config({**weights})
 
 
 def test_checkpoint_resume_and_deployable_export(tmp_path):

@@ -67,6 +67,11 @@ class AdaptationTrainConfig:
     """Fraction of ``train.max_frames`` over which the share moves linearly from start to end (0: the end share at once)."""
     heldout_steps: int = 600
     """Control steps of the held-out rollout at the end (student in control, other seeds); 0: none."""
+    latent_loss: float = 1.0
+    """Weight of ``MSE(z) + MSE(gamma_t)`` against the teacher's latents (released: the only term)."""
+    action_loss: float = 0.0
+    """Weight of the MSE between the frozen head's mean actions on ``g_0``'s latents and on the teacher's:
+    it weighs each latent error by how much it moves the action (0: off, as released)."""
 
     def __post_init__(self) -> None:
         self.model = AdaptationConfig.from_mapping(self.model)
@@ -84,6 +89,9 @@ class AdaptationTrainConfig:
             raise ValueError(f"adaptation.teacher_share_frames = {self.teacher_share_frames}; expected a fraction in [0, 1]")
         if not isinstance(self.heldout_steps, int) or self.heldout_steps < 0:
             raise ValueError(f"adaptation.heldout_steps = {self.heldout_steps!r}; expected an integer >= 0")
+        if not (self.latent_loss >= 0 and self.action_loss >= 0 and self.latent_loss + self.action_loss > 0):
+            raise ValueError(f"adaptation.latent_loss = {self.latent_loss}, action_loss = {self.action_loss}; "
+                             "expected weights >= 0, not both 0")
 
 
 def adaptation_train_config(node: Any) -> AdaptationTrainConfig:
@@ -252,11 +260,27 @@ class AdaptationTrainer:
 
     # --- one iteration ------------------------------------------------------------------------------
     @torch.no_grad()
-    def _targets(self, flat: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """The teacher's latents on the visited states (never the mixed ones the head acted on)."""
+    def _targets(self, flat: TensorDictBase) -> TensorDict:
+        """The teacher's latents on the visited states (never the mixed ones the head acted on), with the
+        head's other inputs and, when the action loss is on, the teacher's mean action ``LOC``."""
+        head_keys = [k for k in self.teacher.models.head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)]
         td = TensorDict({k: flat.get(k) for k in self.labels.in_keys}, batch_size=flat.batch_size, device=flat.device)
         self.labels(td)
-        return td.get(keys.LATENT_Z), td.get(keys.LATENT_GAMMA_NOW)
+        for k in head_keys:
+            if k not in td.keys(True, True):
+                td.set(k, flat.get(k))
+        if self.ac.action_loss > 0:
+            td.set(keys.LOC, self._head_loc(td, td.get(keys.LATENT_Z), td.get(keys.LATENT_GAMMA_NOW)))
+        return td
+
+    def _head_loc(self, td: TensorDictBase, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """The frozen head's mean action on ``td``'s other inputs and the latents ``z``, ``g`` (differentiable in them)."""
+        head = self.teacher.models.head
+        inp = TensorDict({k: td.get(k) for k in head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)},
+                         batch_size=td.batch_size, device=td.device)
+        inp.set(keys.LATENT_Z, z)
+        inp.set(keys.LATENT_GAMMA_NOW, g)
+        return head(inp).get(keys.LOC)
 
     @torch.no_grad()
     def _errors(self, hist: torch.Tensor, z: torch.Tensor, g: torch.Tensor, chunk: int = 65536) -> tuple[float, float]:
@@ -273,7 +297,8 @@ class AdaptationTrainer:
         before any step on this batch (states ``g_0`` was not trained on); ``train_mse_*``: the last minibatch's."""
         flat = batch.reshape(-1)
         hist = flat.get(keys.PROPRIO_HISTORY)
-        z, g = self._targets(flat)
+        targets = self._targets(flat)
+        z, g = targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
         n = hist.shape[0]
         mb = max(1, n // self.ac.minibatches)
         fresh: tuple[float, float] | None = None
@@ -288,14 +313,23 @@ class AdaptationTrainer:
                 loss_g = torch.nn.functional.mse_loss(pg, g[idx])
                 if fresh is None:
                     fresh = (loss_z.item(), loss_g.item())
+                loss = self.ac.latent_loss * (loss_z + loss_g)
+                if self.ac.action_loss > 0:
+                    part = targets[idx]
+                    loss_a = torch.nn.functional.mse_loss(self._head_loc(part, pz, pg), part.get(keys.LOC))
+                    loss = loss + self.ac.action_loss * loss_a
+                    action_err = loss_a.detach()
                 self.optimizer.zero_grad(set_to_none=True)
-                (loss_z + loss_g).backward()
+                loss.backward()
                 self.optimizer.step()
                 loss_z, loss_g = loss_z.detach(), loss_g.detach()
         self.lr_schedule.step()
         self.net.eval()
-        return {"mse_z": fresh[0], "mse_gamma": fresh[1], "train_mse_z": loss_z.item(), "train_mse_gamma": loss_g.item(),
-                "lr": float(self.optimizer.param_groups[0]["lr"])}
+        out = {"mse_z": fresh[0], "mse_gamma": fresh[1], "train_mse_z": loss_z.item(), "train_mse_gamma": loss_g.item(),
+               "lr": float(self.optimizer.param_groups[0]["lr"])}
+        if self.ac.action_loss > 0:
+            out["train_mse_action"] = float(action_err)
+        return out
 
     def _student_episodes(self, batch: TensorDictBase) -> dict[str, float]:
         """Episodes that ended in ``batch``, on the robots the student drove and on the teacher's: counts and
