@@ -37,6 +37,18 @@ def test_deployable_layout_exports_to_onnx(tmp_path):
         ref = FlatPolicy(policy.eval())(obs)
         assert float((onnx_out - ref).abs().max()) <= TOL
         assert float((onnx_out - ts(obs)).abs().max()) <= TOL
+    # load_policy reads the .onnx as it reads the .pt: same inputs, same actions through TensorDict keys
+    from tensordict import TensorDict
+
+    from torchloco.eval.system import load_policy
+
+    by_onnx, by_ts = load_policy(tmp_path / "policy.onnx"), load_policy(tmp_path / "policy.pt")
+    assert by_onnx.inputs == by_ts.inputs and by_onnx.kind == "exported" and not by_onnx.privileged_inputs
+    td = TensorDict({"proprio": obs[:, :42], "proprio_history": obs[:, 42:].reshape(3, 50, 42)}, batch_size=[3])
+    with torch.no_grad():
+        a_onnx = by_onnx.module(td.clone()).get("action")
+        a_ts = by_ts.module(td.clone()).get("action")
+    assert float((a_onnx - a_ts).abs().max()) <= TOL
 
 
 def test_shipped_g0_policy_splits_to_onnx_with_the_same_actions(tmp_path):

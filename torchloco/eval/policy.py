@@ -36,9 +36,10 @@ def key_text(key: Any) -> str:
 
 
 class ExportedPolicy(TensorDictModuleBase):
-    """An exported TorchScript policy (flat observation -> action mean) behind TensorDict keys.
+    """An exported TorchScript or ONNX policy (flat observation -> action mean) behind TensorDict keys.
 
-    ``layout`` is the ``policy.json`` written next to it by :func:`torchloco.deploy.export.export_policy`.
+    ``layout`` is the ``policy.json`` written next to it by :func:`torchloco.deploy.export.export_policy`
+    (for ONNX, the ``policy.onnx.json`` record, which holds the same layout).
     """
 
     def __init__(self, module: torch.nn.Module, layout: dict) -> None:
@@ -51,7 +52,8 @@ class ExportedPolicy(TensorDictModuleBase):
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         nb = td.batch_dims  # inputs with more than one dimension per sample (the history) travel flattened
         obs = torch.cat([td.get(k).float().reshape(*td.batch_size, -1) for k, _, _ in self.inputs], -1)
-        td.set(keys.ACTION, self.module(obs.reshape(-1, obs.shape[-1])).reshape(*obs.shape[:nb], -1))
+        action = self.module(obs.reshape(-1, obs.shape[-1])).to(obs.device)  # onnxruntime answers on the CPU
+        td.set(keys.ACTION, action.reshape(*obs.shape[:nb], -1))
         return td
 
 
@@ -105,6 +107,16 @@ def load_policy_file(path: str | os.PathLike, device: str | torch.device = "cpu"
     p = Path(resolve(path))
     if not p.is_file():
         raise CheckpointError(f"policy {str(p)!r} does not exist (or is not a file)")
+    if p.suffix == ".onnx":  # deploy.onnx_export's policy, run by onnxruntime on the CPU
+        from torchloco.deploy.onnx_export import ExportError, OnnxPolicy
+
+        try:
+            onnx = OnnxPolicy(p)
+        except ExportError as err:
+            raise CheckpointError(str(err)) from err
+        ins = [(key_of(s["key"]), int(s["stop"]) - int(s["start"])) for s in onnx.layout["inputs"]]
+        return LoadedPolicy(ExportedPolicy(onnx, onnx.layout), ins, "exported", None, None, onnx.actuation,
+                            onnx.layout.get("commands"))
     layout_path = p.with_suffix(".json")
     if is_torchscript(p):
         if not layout_path.is_file():
