@@ -19,5 +19,5 @@ def test_the_registered_stages_are_the_configured_ones():
 
 
 def test_an_unknown_stage_is_named():
-    with pytest.raises(ValueError, match="unknown stage 'lifelong'; expected one of"):
-        get_stage("lifelong")
+    with pytest.raises(ValueError, match="unknown stage 'lifelong_typo'; expected one of"):
+        get_stage("lifelong_typo")

@@ -17,6 +17,8 @@ STAGES: dict[str, str] = {
     "adaptation": "torchloco.trainers.adaptation",
     "collect": "torchloco.trainers.collect",
     "cms": "torchloco.trainers.cms",
+    "lifelong": "torchloco.trainers.lifelong",
+    "prism": "torchloco.trainers.prism",
 }
 
 

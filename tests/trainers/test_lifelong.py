@@ -1,0 +1,177 @@
+"""The lifelong stage: two tiny days on the real env (day 1 collects with day 0's vision system and trains on
+both days), a run resumed at the day and step it reached (stand-in steps, crashes injected), and bad input
+named before anything runs."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from torchloco import keys as K
+from torchloco.data import find_runs, read_run
+from torchloco.trainers import lifelong
+from torchloco.trainers.lifelong import run
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+TINY = ["device=cpu", "env.num_envs=4", "env.episode_length=100", "env.camera.width=32", "env.camera.height=24",
+        "env.randomization.enabled=false", "+env.terrain.first_step=0.4", "lifelong.collect.seconds=1.5",
+        "lifelong.collect.num_workers=1", "lifelong.heldout.episodes=4", "lifelong.heldout.num_envs=4",
+        "lifelong.heldout.num_workers=1", "cms.epochs=1", "cms.optim.batch_size=16", "data.labels.mode=time",
+        "data.labels.shift=0.3"]
+
+
+def compose(run_dir, *overrides):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return hydra_compose("config", overrides=["+stage=lifelong", f"run_dir={run_dir}", *TINY, *overrides])
+
+
+def test_two_days_collect_with_the_latest_system_and_train_on_everything(lookahead_g0, tmp_path, capsys):
+    cfg = compose(tmp_path, f"lifelong.vision_policy={lookahead_g0}", "lifelong.days=2", "lifelong.baseline=false")
+    summary = run(cfg)
+    assert summary["days"] == 2 and len(summary["success_by_day"]) == 2 and summary["resumed_at"] is None
+    for d in (0, 1):
+        day = tmp_path / f"day_{d:02d}"
+        assert {"DONE.json", "collect.json", "cms.json", "eval.json", "system.json", "vision_best.pt"} <= {
+            p.name for p in day.iterdir()}
+    # day 0 walked without vision, day 1 with day 0's system: its logs carry g_i's gamma_ahead
+    col1 = json.loads((tmp_path / "day_01" / "collect.json").read_text())
+    assert col1["policy"].endswith("day_00/system.json") and col1["policy_kind"] == "vision_system"
+    has_gamma = {d: K.LATENT_GAMMA_AHEAD in set(read_run(find_runs(tmp_path / f"day_{d:02d}" / "logs")[0])
+                                                 .steps.keys(True, True)) for d in (0, 1)}
+    assert has_gamma == {0: False, 1: True}
+    # g_2 is trained on both days' runs, through the persistent buffer
+    cms1 = json.loads((tmp_path / "day_01" / "cms.json").read_text())
+    runs = cms1["runs"]["train"] + cms1["runs"]["val"]
+    assert any(r.startswith("day00_") for r in runs) and any(r.startswith("day01_") for r in runs)
+    buffered = json.loads((tmp_path / "buffer" / "cms_runs.json").read_text())
+    assert len(json.dumps(buffered)) and sorted(runs) == sorted(r["name"] for r in buffered["runs"])
+    # evaluated on the held-out staircases: their own seed
+    ev = json.loads((tmp_path / "day_01" / "eval.json").read_text())
+    assert ev["settings"]["seed"] == 1000 and ev["policy"] == "vision_system" and ev["episodes"] == 4
+    report = json.loads((tmp_path / "days.json").read_text())
+    assert [r["day"] for r in report["days"]] == [0, 1] and (tmp_path / "success_by_day.png").stat().st_size > 1000
+    out = capsys.readouterr().out
+    assert "[lifelong] day 0/1: collecting with pretrained:blind_stairs_g0 (no vision)" in out
+    assert "[lifelong] day 1/1: held-out success" in out
+    # started again: both days are done, nothing runs
+    marker = (tmp_path / "day_01" / "DONE.json").stat().st_mtime_ns
+    again = run(cfg)
+    assert again["resumed_at"] == 2 and again["success_by_day"] == summary["success_by_day"]
+    assert (tmp_path / "day_01" / "DONE.json").stat().st_mtime_ns == marker
+
+
+class StandIns:
+    """Stand-ins for the collect, cms and eval stages behind the lifelong steps: they count their calls and
+    crash on request."""
+
+    def __init__(self, monkeypatch):
+        self.calls: list[tuple[str, int]] = []
+        self.crash: tuple[str, int] | None = None
+        monkeypatch.setattr("torchloco.trainers.collect.run", self.collect)
+        monkeypatch.setattr("torchloco.trainers.cms.run", self.train)
+        monkeypatch.setattr("torchloco.eval.run.run", self.evaluate)
+        monkeypatch.setattr("torchloco.trainers.collect.load_deployed", lambda *a, **k: None)
+        monkeypatch.setattr("torchloco.eval.system.lookahead_behind_g0", lambda *a, **k: None)
+
+    def _step(self, name, day):
+        self.calls.append((name, day))
+        if self.crash == (name, day):
+            self.crash = None
+            raise RuntimeError(f"crash in {name} of day {day}")
+
+    def collect(self, cfg):
+        c = cfg["collect"]
+        out = Path(c["out_dir"])
+        out.mkdir(parents=True)  # the step hands over an empty folder
+        (out / "partial_run").write_text("x")
+        self._step("collect", int(c["name_prefix"][3:5]))
+        return {"runs": 1, "robot_seconds": 1.0, "rate": 1.0, "policy": c["policy"], "seed": cfg["seed"]}
+
+    def train(self, cfg):
+        out = Path(cfg.cms.out_dir)
+        self._step("train", int(out.name[4:]))
+        (out / "vision_best.pt").write_text("weights")
+        return {"runs": {"train": list(cfg.data.logs), "val": []}, "samples": {"train": 2, "val": 0},
+                "val_cms_error": None, "train_cms_error": 0.5, "buffer_dir": cfg.data.buffer_dir}
+
+    def evaluate(self, cfg):
+        policy = Path(cfg["eval"]["checkpoint"])
+        day = -1 if policy.name != "system.json" else int(policy.parent.name[4:])
+        self._step("evaluate", day)
+        return {"success_rate": 0.5 + 0.1 * day, "episodes": 4, "by_kind": {"stairs_up": {"success_rate": 0.5}}}
+
+
+def test_an_interrupted_run_resumes_at_the_day_and_step_it_reached(monkeypatch, tmp_path):
+    steps = StandIns(monkeypatch)
+    cfg = lambda days: compose(tmp_path, "lifelong.vision_policy=vision.pt", f"lifelong.days={days}")  # noqa: E731
+    steps.crash = ("train", 1)
+    with pytest.raises(RuntimeError, match="lifelong day 1 \\(train g_i\\): crash in train of day 1"):
+        run(cfg(3))
+    assert steps.calls == [("evaluate", -1), ("collect", 0), ("train", 0), ("evaluate", 0), ("collect", 1), ("train", 1)]
+    # day 1 is not done (its marker is written last), but its collection is
+    assert (tmp_path / "day_00" / "DONE.json").is_file() and not (tmp_path / "day_01" / "DONE.json").exists()
+    assert (tmp_path / "day_01" / "collect.json").is_file() and lifelong.days_done(tmp_path) == 1
+    steps.calls.clear()
+    steps.crash = ("collect", 2)
+    with pytest.raises(RuntimeError, match="crash in collect of day 2"):
+        run(cfg(3))
+    # the baseline and day 0 are not run again; day 1 trains on the collection it had; day 1's system walks day 2
+    assert steps.calls == [("train", 1), ("evaluate", 1), ("collect", 2)]
+    steps.calls.clear()
+    summary = run(cfg(3))
+    # a collection cut short is collected again from an empty folder
+    assert steps.calls == [("collect", 2), ("train", 2), ("evaluate", 2)]
+    assert summary["resumed_at"] == 2 and summary["success_by_day"] == pytest.approx([0.5, 0.6, 0.7])
+    assert json.loads((tmp_path / "day_02" / "collect.json").read_text())["policy"].endswith("day_01/system.json")
+    trained_on = json.loads((tmp_path / "day_02" / "cms.json").read_text())["runs"]["train"]
+    assert [Path(p).parent.name for p in trained_on] == ["day_00", "day_01", "day_02"]
+    # more days later: the run goes on from day 3
+    steps.calls.clear()
+    run(cfg(4))
+    assert steps.calls == [("collect", 3), ("train", 3), ("evaluate", 3)]
+
+
+def test_resuming_with_other_settings_or_a_gap_in_the_days_is_named(monkeypatch, tmp_path):
+    StandIns(monkeypatch)
+    run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=1", "lifelong.baseline=false"))
+    with pytest.raises(ValueError, match=r"was started with other settings \(lifelong.heldout.seed: 1000 -> 7\)"):
+        run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=1", "lifelong.baseline=false",
+                    "lifelong.heldout.seed=7"))
+    (tmp_path / "day_02").mkdir()
+    (tmp_path / "day_02" / "DONE.json").write_text("{}")
+    with pytest.raises(ValueError, match=r"days \[0, 2\] are marked done but day 1 is not"):
+        lifelong.days_done(tmp_path)
+
+
+def test_bad_input_is_named_before_anything_runs(lookahead_g0, tmp_path):
+    def fails(match, *overrides, exc=ValueError):
+        with pytest.raises(exc, match=match):
+            run(compose(tmp_path / "r", *overrides))
+        assert not (tmp_path / "r").exists() or not any((tmp_path / "r").glob("day_*"))
+
+    vp = f"lifelong.vision_policy={lookahead_g0}"
+    fails("lifelong.vision_policy is not set")
+    # a policy without a lookahead input cannot take a vision module
+    fails(r"'pretrained:blind_stairs_g0' has no lookahead input: its head reads \['proprio', 'latent/z', "
+          r"'latent/gamma_t'\]", "lifelong.vision_policy=pretrained:blind_stairs_g0")
+    # g_i must be trained at the camera's size, or the next day's system cannot read the frames
+    fails(r"cms.vision is 36 x 48 \(height x width\) but env.camera renders 24 x 32", vp, "cms.vision.height=36",
+          "cms.vision.width=48")
+    fails("env.camera is null", vp, "env.camera=null")
+    fails(r"heldout.step_lengths \[0.3, 0.45\] share \[0.3\] with the collection's treads", vp,
+          "lifelong.heldout.step_lengths=[0.3,0.45]")
+    fails(r"heldout.seed = 2 is also a collection seed \(collections use seeds 0..2\)", vp, "lifelong.heldout.seed=2")
+    fails(r"lifelong.collect sets \['out_dir'\], which the stage sets", vp, "+lifelong.collect.out_dir=x")
+    fails(r"collect config: unknown keys \['secs'\]", vp, "+lifelong.collect.secs=3")
+    fails(r"lifelong.days = 0; expected an integer >= 1", vp, "lifelong.days=0")
+
+
+def test_an_empty_collection_is_named_with_its_day(lookahead_g0, tmp_path):
+    with pytest.raises(ValueError, match=r"lifelong day 0 \(collect\): the collection wrote no log: no episode ended "
+                                         r"with a camera frame in 5 control steps of 4 robots"):
+        run(compose(tmp_path, f"lifelong.vision_policy={lookahead_g0}", "lifelong.baseline=false",
+                    "lifelong.collect.seconds=0.05", "+lifelong.collect.keep_partial=false"))
+    assert not (tmp_path / "day_00" / "collect.json").exists() and lifelong.days_done(tmp_path) == 0

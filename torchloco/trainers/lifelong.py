@@ -1,0 +1,270 @@
+"""The lifelong stage: collect, learn to see, walk with it, and do it again the next day.
+
+    python recipes/train.py +stage=lifelong lifelong.vision_policy=runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt
+    python recipes/train.py +stage=lifelong lifelong.vision_policy=... run_dir=runs/lifelong/<date>   # resume
+
+Day ``d`` (0 .. ``lifelong.days - 1``), under ``<run_dir>/day_<dd>/``:
+
+1. **collect** (``logs/``, ``collect.json``): the deployed system walks ``env.num_envs`` robots on the
+   training staircases (``env.terrain`` restricted by ``lifelong.collect``, seed ``seed + d``) with the
+   camera on. Day 0 deploys ``lifelong.policy``, a policy behind ``g_0`` with no vision (the shipped
+   ``pretrained:blind_stairs_g0``); day ``d > 0`` deploys the vision system of day ``d - 1``.
+2. **train** (``vision_best.pt``, ``cms/``, ``cms.json``): ``g_d`` from scratch on everything collected so
+   far, the persistent CMS buffer ``<run_dir>/buffer`` extended with the day's runs (``data``, ``cms``).
+3. **evaluate** (``system.json``, ``eval.json``): ``lifelong.vision_policy`` (a lookahead policy behind
+   ``g_0``) with ``g_d`` on the held-out staircases (``lifelong.heldout``: another seed, other treads,
+   risers drawn anew), the eval stage's JSON.
+4. ``DONE.json`` last: the day is done only once it exists. Then ``days.json`` and ``success_by_day.png``
+   (success by day, the paper's Fig. 4, beside ``lifelong.policy`` evaluated once on the same staircases
+   in ``baseline/eval.json``, and the validation CMS error by day).
+
+Each step writes its summary JSON (atomically) after its outputs, so a run started again with the same
+``run_dir`` resumes at the day it reached, and within it at the step: a collection cut short is collected
+again, a finished one is trained on. The settings are kept in ``lifelong.json``; resuming with other ones
+(``lifelong.days`` aside) is an error that names them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchloco.configutil import cfg_get, to_container
+from torchloco.trainers.closed_loop import (HeldOut, check_heldout, collect_logs, config_from, evaluate_policy, in_step,
+                                            plot_rounds, read_json, run_step, success_of, train_vision, write_json)
+
+STAGE = "lifelong"
+DONE = "DONE.json"
+SYSTEM = "system.json"
+SETTINGS = "lifelong.json"
+SET_BY_STAGE = ("policy", "out_dir", "name_prefix")
+"""``collect`` keys the stage sets itself for each day."""
+
+
+@dataclass
+class LifelongConfig:
+    """The ``lifelong:`` node of ``conf/stage/lifelong.yaml``."""
+
+    days: int = 3
+    """Days to run (a resumed run may be given more)."""
+    policy: str | None = "pretrained:blind_stairs_g0"
+    """Day 0's deployed system: a policy behind ``g_0`` (adaptation checkpoint or export, ``pretrained:NAME``)."""
+    vision_policy: str | None = None
+    """A lookahead policy behind ``g_0`` (adaptation checkpoint or export of a lookahead teacher): each day's
+    ``g_i`` feeds its ``gamma_{t+dt}``."""
+    collect: dict = field(default_factory=dict)
+    """Collect-stage settings of every day's collection (``CollectConfig`` fields but policy, out_dir, name_prefix)."""
+    heldout: dict = field(default_factory=dict)
+    """Held-out staircases (:class:`~torchloco.trainers.closed_loop.HeldOut` fields)."""
+    baseline: bool = True
+    """Also evaluate ``policy`` (no vision) on the held-out staircases, once."""
+
+    def __post_init__(self) -> None:
+        from torchloco.trainers.collect import collect_config
+
+        if not isinstance(self.days, int) or isinstance(self.days, bool) or self.days < 1:
+            raise ValueError(f"lifelong.days = {self.days!r}; expected an integer >= 1")
+        if not self.policy:
+            raise ValueError("lifelong.policy is not set: day 0 deploys a policy behind g_0 without vision, e.g. "
+                             "lifelong.policy=pretrained:blind_stairs_g0")
+        if not self.vision_policy:
+            raise ValueError("lifelong.vision_policy is not set: the vision days need a lookahead policy behind g_0 "
+                             "(an adaptation checkpoint or export of a lookahead teacher), e.g. "
+                             "lifelong.vision_policy=runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt")
+        own = sorted(set(self.collect) & set(SET_BY_STAGE))
+        if own:
+            raise ValueError(f"lifelong.collect sets {own}, which the stage sets for each day; remove them")
+        collect_config({**self.collect, "policy": str(self.policy)})  # its checks, before day 0
+
+
+def _source(value: str) -> str:
+    """``value`` as a system file can hold it from any folder: ``pretrained:NAME`` as is, a path made absolute."""
+    from torchloco.pretrained import PREFIX
+
+    return value if value.startswith(PREFIX) else os.path.abspath(value)
+
+
+def _check_camera(cfg: Any, env_node: dict) -> None:
+    cam = env_node.get("camera")
+    if not cam:
+        raise ValueError("env.camera is null: the lifelong loop collects frames and trains g_i on them, e.g. "
+                         "env.camera={width: 48, height: 36}")
+    vision = cfg_get(cfg_get(cfg, "cms"), "vision")
+    size = (int(cfg_get(vision, "height")), int(cfg_get(vision, "width")))
+    if size != (int(cam["height"]), int(cam["width"])):
+        raise ValueError(f"cms.vision is {size[0]} x {size[1]} (height x width) but env.camera renders "
+                         f"{int(cam['height'])} x {int(cam['width'])}: the next day's vision system reads the camera's "
+                         f"frames, so g_i must be trained at the camera's size (set cms.vision.height={cam['height']} "
+                         f"cms.vision.width={cam['width']})")
+
+
+def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
+    """What a day's data and models depend on (a resumed run must keep it)."""
+    data = {k: v for k, v in dict(to_container(cfg_get(cfg, "data")) or {}).items() if k not in ("logs", "buffer_dir")}
+    cms = {k: v for k, v in dict(to_container(cfg_get(cfg, "cms")) or {}).items() if k not in ("out_dir", "num_threads")}
+    env = {k: v for k, v in env_node.items() if k not in ("device", "seed")}
+    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k != "days"}
+    return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
+
+
+def _differences(old: Any, new: Any, where: str = "") -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            out += _differences(old.get(k), new.get(k), f"{where}.{k}" if where else str(k))
+        return out
+    return [] if old == new else [f"{where}: {old!r} -> {new!r}"]
+
+
+def _check_resume(run_dir: Path, settings: dict) -> None:
+    import json
+
+    old = read_json(run_dir / SETTINGS)
+    if old is None:
+        write_json(run_dir / SETTINGS, settings)
+        return
+    diff = _differences(old, json.loads(json.dumps(settings, default=str)))
+    if diff:
+        raise ValueError(f"run_dir {str(run_dir)!r} was started with other settings ({'; '.join(diff[:6])}"
+                         f"{'; ...' if len(diff) > 6 else ''}): resume with those, or start another run_dir")
+
+
+def days_done(run_dir: Path) -> int:
+    """Days done in ``run_dir`` (their markers are there), counted from day 0.
+
+    Raises:
+        ValueError: a later day has a marker and an earlier one has none (a run_dir put together by hand).
+    """
+    marked = sorted(int(m.parent.name[4:]) for m in run_dir.glob(f"day_*/{DONE}") if m.parent.name[4:].isdigit())
+    n = 0
+    while n in marked:
+        n += 1
+    if any(d > n for d in marked):
+        raise ValueError(f"{str(run_dir)!r}: days {marked} are marked done but day {n} is not; a day builds on the "
+                         "days before it")
+    return n
+
+
+def run(cfg: Any) -> dict[str, Any]:
+    """``+stage=lifelong``: run (or resume) the days and return the summary (the recipe prints it as JSON)."""
+    from torchloco.envs.make import resolve_device
+    from torchloco.eval.system import lookahead_behind_g0
+    from torchloco.trainers.collect import load_deployed
+
+    t0 = time.time()
+    c = config_from(LifelongConfig, cfg_get(cfg, STAGE), "lifelong config")
+    heldout = config_from(HeldOut, c.heldout, "lifelong.heldout")
+    run_dir = Path(str(cfg_get(cfg, "run_dir")))
+    seed = int(cfg_get(cfg, "seed", 0) or 0)
+    device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
+    threads = torch.get_num_threads()  # a collection sets one thread; training gets these back
+    env_node = dict(to_container(cfg_get(cfg, "env")) or {})
+    # Every check before day 0: a bad value found after a day of collection costs the day.
+    _check_camera(cfg, env_node)
+    check_heldout(env_node, heldout, [seed + d for d in range(c.days)])
+    load_deployed(c.policy, "cpu")
+    lookahead_behind_g0(c.vision_policy, "cpu")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _check_resume(run_dir, _settings(cfg, c, env_node, seed))
+    start = days_done(run_dir)
+    if start:
+        print(f"[lifelong] {run_dir}: days 0-{start - 1} done, resuming at day {start}", flush=True)
+
+    baseline = None
+    if c.baseline:
+        blind_env = {**env_node, "camera": None}  # it reads no frames: no camera to render
+        print(f"[lifelong] baseline: {c.policy} (no vision) on the held-out staircases", flush=True)
+        baseline, _ = run_step(run_dir / "baseline" / "eval.json", lambda: in_step(
+            "lifelong baseline (evaluate)", lambda: evaluate_policy(c.policy, blind_env, heldout, device)))
+        print(f"[lifelong] baseline: success {_pct(baseline['success_rate'])} over {baseline['episodes']} episodes",
+              flush=True)
+
+    for d in range(start, c.days):
+        _day(d, cfg, c, run_dir, env_node, heldout, seed, device, threads)
+        _report(run_dir, baseline)
+
+    records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
+    figure = _report(run_dir, baseline)
+    return {"stage": STAGE, "run_dir": str(run_dir), "days": len(records), "resumed_at": start or None,
+            "success_by_day": [r["success_rate"] for r in records],
+            "val_cms_error_by_day": [r["val_cms_error"] for r in records],
+            "baseline_success": baseline["success_rate"] if baseline else None, "policy": c.policy,
+            "vision_policy": c.vision_policy, "heldout": dataclasses.asdict(heldout),
+            "systems": [r["system"] for r in records], "report": str(run_dir / "days.json"),
+            "figure": str(figure) if figure else None, "seconds": time.time() - t0}
+
+
+def _day(d: int, cfg: Any, c: LifelongConfig, run_dir: Path, env_node: dict, heldout: HeldOut, seed: int,
+         device: str, threads: int) -> dict:
+    from torchloco.eval.system import write_system
+
+    day = run_dir / f"day_{d:02d}"
+    tag = f"[lifelong] day {d}/{c.days - 1}"
+    where = f"lifelong day {d}"
+    deployed = c.policy if d == 0 else str(run_dir / f"day_{d - 1:02d}" / SYSTEM)
+    print(f"{tag}: collecting with {deployed}" + (" (no vision)" if d == 0 else ""), flush=True)
+    col, ran = run_step(day / "collect.json", lambda: in_step(f"{where} (collect)", lambda: collect_logs(
+        deployed, day / "logs", env_node, c.collect, seed=seed + d, device=device, prefix=f"day{d:02d}_")))
+    print(f"{tag}: {'collected' if ran else 'collection done before:'} {col['runs']} runs, {col['robot_seconds']:.0f} "
+          f"robot-s ({col['rate']:.1f}x real time)", flush=True)
+
+    logs = [run_dir / f"day_{k:02d}" / "logs" for k in range(d + 1)]
+    print(f"{tag}: training g_{d + 1} on days 0-{d}", flush=True)
+    vis, _ = run_step(day / "cms.json", lambda: in_step(f"{where} (train g_i)", lambda: train_vision(
+        cfg, logs, day, seed=seed + d, threads=threads, buffer_dir=run_dir / "buffer")))
+    runs = len(vis["runs"]["train"]) + len(vis["runs"]["val"])
+    total = vis["samples"]["train"] + vis["samples"]["val"]
+    before = (read_json(run_dir / f"day_{d - 1:02d}" / DONE) or {}).get("samples_total", 0) if d else 0
+    print(f"{tag}: g_{d + 1} on {runs} runs ({vis['samples']['train']} + {vis['samples']['val']} samples): validation "
+          f"CMS error {_num(vis['val_cms_error'])} (train {_num(vis['train_cms_error'])})", flush=True)
+    if total <= before:  # every frame dropped: no label within the episode (robots that stand never cover the lookahead)
+        print(f"{tag}: note: the day's runs added no CMS sample (see the [cms] lines: frames dropped without a label)",
+              flush=True)
+
+    system = write_system(day / SYSTEM, _source(c.vision_policy), "vision_best.pt")
+    ev, _ = run_step(day / "eval.json", lambda: in_step(f"{where} (evaluate)", lambda: evaluate_policy(
+        system, env_node, heldout, device)))
+    record = {"day": d, **success_of(ev), "val_cms_error": vis["val_cms_error"],
+              "train_cms_error": vis["train_cms_error"], "samples": vis["samples"], "samples_total": total,
+              "samples_added": total - before, "runs_trained_on": runs,
+              "collected": {"runs": col["runs"], "robot_seconds": col["robot_seconds"], "rate": col["rate"],
+                            "policy": str(deployed)},
+              "system": str(system), "vision": str(day / "vision_best.pt")}
+    write_json(day / DONE, record)  # last: the day is done
+    print(f"{tag}: held-out success {_pct(ev['success_rate'])} over {ev['episodes']} episodes ("
+          + ", ".join(f"{k} {_pct(v)}" for k, v in record["by_kind"].items())
+          + f"; climbing counted {_pct(ev.get('success_rate_climbing'))}, distance {_num(ev.get('distance'), 2)} m)",
+          flush=True)
+    return record
+
+
+def _report(run_dir: Path, baseline: dict | None) -> Path | None:
+    """``days.json`` and ``success_by_day.png`` from the days marked done."""
+    records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
+    write_json(run_dir / "days.json", {"days": records, "baseline": success_of(baseline) if baseline else None})
+    if not records:
+        return None
+    x = [r["day"] for r in records]
+    series = {"vision system (held-out)": [r["success_rate"] for r in records]}
+    if any(r.get("success_rate_climbing") is not None for r in records):  # a robot standing before the stairs survives
+        series["climbing counted (up-stairs must gain 5 cm)"] = [r.get("success_rate_climbing") for r in records]
+    for kind in sorted({k for r in records for k in r["by_kind"]}):
+        series[kind] = [r["by_kind"].get(kind) for r in records]
+    lines = {"day-0 policy, no vision": baseline["success_rate"]} if baseline else None
+    return plot_rounds(run_dir / "success_by_day.png", x, series, xlabel="day (g_i trained on days 0..day)",
+                       title="Lifelong CMS: held-out success by day", lines=lines,
+                       lower=("val CMS error", [r["val_cms_error"] for r in records]))
+
+
+def _pct(v: float | None) -> str:
+    return "n/a" if v is None else f"{100 * v:.0f}%"
+
+
+def _num(v: float | None, digits: int = 4) -> str:
+    return "n/a" if v is None else f"{v:.{digits}f}"
