@@ -141,3 +141,20 @@ def format_progress(stage: str, iteration: int, frames: int, steps_per_s: float,
         f" | vx {_fmt(m.get('vx', math.nan), '.2f')}/{_fmt(m.get('vx_cmd', math.nan), '.2f')} m/s"
         f" | fall {_fmt(100 * ep.fall_rate(), '.0f')}% ({ep.count} ep) | ETA {format_duration(eta_s)}"
     )
+
+
+def curriculum_metrics(state: dict) -> dict[str, float]:
+    """What a curriculum state logs per iteration: ``curriculum_level`` (-1: flat phase) and, with
+    per-world levels, their mean over all worlds and per graded terrain kind
+    (``curriculum_mean_world_level_stairs_up``: up and down stairs climb their levels apart)."""
+    out = {}
+    if "level" in state:
+        out["curriculum_level"] = float(state["level"])
+    levels = state.get("world_levels")
+    if levels:
+        out["curriculum_mean_world_level"] = sum(levels) / len(levels)
+        kinds = state.get("world_kinds") or []
+        for kind in sorted({k for k in kinds if k not in (None, "flat")}):
+            mine = [lv for lv, k in zip(levels, kinds) if k == kind]
+            out[f"curriculum_mean_world_level_{kind}"] = sum(mine) / len(mine)
+    return out

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 
 @dataclass(frozen=True)
@@ -97,3 +97,50 @@ def describe(scales: dict[str, float], before: dict[str, float] | None = None) -
         old = (before or {}).get(name)
         parts.append(f"{name} {fmt(old)} -> {fmt(value)}" if old is not None else f"{name} {fmt(value)}")
     return ", ".join(parts)
+
+
+class RewardScheduler:
+    """A schedule applied through a collection's ``set_reward_scales`` (every env worker or collector);
+    :attr:`scheduled` is what it has set so far, which checkpoints keep."""
+
+    def __init__(self, schedule: list[ScheduleEntry], collection: Any, log: Callable[[str], None]) -> None:
+        self.schedule, self.collection, self.log = schedule, collection, log
+        self.scheduled: dict[str, float] = {}
+        self._in_force: dict[str, float] = {}
+        self._next = 0
+
+    def start(self, frames: int, saved: dict[str, float], env_module: str, resume: str | None) -> None:
+        """Check the schedule's terms against the env, then put in force what the run has set so far: the
+        scales a resumed checkpoint kept (``saved``), then those of the entries whose frames it has passed."""
+        if not self.schedule and not saved:
+            return
+        if not self.collection.has_reward_scales:
+            raise RuntimeError(f"train.reward_schedule (or a checkpoint with scheduled reward scales) needs "
+                               f"set_reward_scales in the environment module {env_module!r}")
+        # names first: an error inside an env worker process would end that worker
+        in_force = self.collection.set_reward_scales({})
+        check_terms(self.schedule, in_force)
+        unknown = sorted(set(saved) - set(in_force))
+        if unknown:
+            from torchloco.checkpoint import CheckpointError
+
+            raise CheckpointError(f"checkpoint {resume!r} was trained with scheduled reward scales "
+                                  f"{saved}, but this env has no term {unknown}; its terms are {sorted(in_force)}")
+        self._next = sum(1 for e in self.schedule if e.frames <= frames)
+        scales = {**saved, **scales_through(self.schedule, frames)}
+        if scales:
+            self.collection.set_reward_scales(scales)
+            self.log(f"reward schedule: resumed at {frames:,} frames with {describe(scales, in_force)}")
+        self.scheduled = scales
+        self._in_force = {**in_force, **scales}
+
+    def advance(self, frames: int) -> None:
+        """Apply the entries whose frames the run has reached and say so."""
+        while self._next < len(self.schedule) and frames >= self.schedule[self._next].frames:
+            entry = self.schedule[self._next]
+            self._next += 1
+            self.collection.set_reward_scales(entry.scales)
+            self.log(f"reward schedule: {describe(entry.scales, self._in_force)} from {frames:,} frames on "
+                     f"(train.reward_schedule[{self._next - 1}], frames {entry.frames:,})")
+            self._in_force.update(entry.scales)
+            self.scheduled.update(entry.scales)
