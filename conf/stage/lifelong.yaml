@@ -5,7 +5,7 @@
 # no vision); later days lifelong.vision_policy (a lookahead policy + g_0) with the previous day's g_i.
 #   python recipes/train.py +stage=lifelong lifelong.vision_policy=runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt
 #   python recipes/train.py +stage=lifelong lifelong.vision_policy=... run_dir=runs/lifelong/<date>   # resume
-# Sized for the 2-core CPU (about 20-30 min for 3 days; docs/cms.md gives a GPU-sized command).
+# Sized for the 2-core CPU (not yet timed at these sizes; docs/cms.md has the rates they come from and a GPU command).
 defaults:
   - /env: default
   - /stage/cms              # the data: and cms: nodes (label rule, ShuffleNetV2, optimiser), set below
@@ -51,4 +51,4 @@ cms:
     width: ${env.camera.width}
     targets: [gamma_ahead]  # the system reads only gamma_{t+dt} from g_i (z_t and gamma_t come from g_0)
   optim:
-    batch_size: 256         # on the CPU a batch of 32 spends its time in per-layer overhead (~50 vs ~1000 samples/s)
+    batch_size: 256         # on the CPU a batch of 32 spends its time in per-layer overhead (docs/cms.md)

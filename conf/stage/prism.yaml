@@ -3,7 +3,7 @@
 # system by prism.yaw, evaluate, then per trial collect one trial's data with the turned camera, fine-tune only
 # the last 3 layers of g_i for 10 epochs and evaluate; then turn the camera back and adapt again.
 #   python recipes/train.py +stage=prism prism.system=runs/lifelong/<date>/day_02/system.json
-# Sized for the 2-core CPU (about 15 min for 3 trials each way; docs/cms.md gives a GPU-sized command).
+# Sized for the 2-core CPU (not yet timed at these sizes; docs/cms.md gives a GPU-sized command).
 defaults:
   - /env: default
   - /stage/cms              # the data: and cms: nodes; fine-tuning keeps the checkpoint's sample settings
