@@ -175,3 +175,24 @@ def test_an_empty_collection_is_named_with_its_day(lookahead_g0, tmp_path):
         run(compose(tmp_path, f"lifelong.vision_policy={lookahead_g0}", "lifelong.baseline=false",
                     "lifelong.collect.seconds=0.05", "+lifelong.collect.keep_partial=false"))
     assert not (tmp_path / "day_00" / "collect.json").exists() and lifelong.days_done(tmp_path) == 0
+
+
+def test_runs_whose_frames_all_lack_a_label_are_named_with_why(tmp_path):
+    """A day of robots that never walk the lookahead distance gives no CMS sample: the cms step says so."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    from torchloco.data import write_native
+    from torchloco.data.synthetic import make_synthetic_log
+    from torchloco.trainers.cms import run as cms
+
+    for r in range(2):  # SYNTHETIC TEST DATA
+        write_native(make_synthetic_log(f"r{r}", seed=r, n_episodes=1, episode_s=2.0, height=24, width=32),
+                     tmp_path / "logs" / f"r{r}")
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = hydra_compose("config", overrides=["+stage=cms", f"run_dir={tmp_path}", f"data.logs=[{tmp_path / 'logs'}]",
+                                                 "data.labels.distance=100", "data.val_fraction=0", "cms.vision.height=24",
+                                                 "cms.vision.width=32", "cms.vision.width_mult=0.5", "device=cpu"])
+    with pytest.raises(ValueError, match=r"only 0 training samples in runs \['r0', 'r1'\]: nothing to train on; frames "
+                                         r"dropped: \{.*'no_label': [1-9].*robots that stand still give none"):
+        cms(cfg)

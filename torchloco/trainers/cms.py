@@ -250,7 +250,8 @@ def run(cfg: DictConfig) -> dict:
     train_runs, val_runs = split_runs(buf.run_names, list(cfg.data.get("val_runs") or []), float(cfg.data.val_fraction), seed)
     train_idx, val_idx = buf.indices(train_runs), buf.indices(val_runs)
     if train_idx.numel() < 2:
-        raise ValueError(f"only {train_idx.numel()} training samples in runs {train_runs}: nothing to train on")
+        raise ValueError(f"only {train_idx.numel()} training samples in runs {train_runs}: nothing to train on"
+                         + _why_dropped(buf, train_runs))
     camera_rate = _camera_rate(buf, train_runs, src.get("camera_rate") if finetune else None, sample_cfg.frame_spacing)
     if not (finetune and bool(ft.get("keep_stats", True))):
         mean, std = buf.label_stats(train_runs)
@@ -326,6 +327,21 @@ def _camera_rate(buf: CMSBuffer, runs: list[str], inherited: float | None, spaci
         raise ValueError(f"the training runs (and the fine-tuned checkpoint) were recorded at camera rates "
                          f"{sorted(rates)} Hz: frames {spacing} apart span different times; train on logs of one rate")
     return rates.pop() if rates else None
+
+
+def _why_dropped(buf: CMSBuffer, runs: list[str]) -> str:
+    """The frames of ``runs`` dropped, by reason, and what a frame without a label usually means."""
+    wanted, total = set(runs), {}
+    for r in buf.runs:
+        if r["name"] in wanted:
+            for reason, n in (r.get("dropped") or {}).items():
+                if reason != "frames":
+                    total[reason] = total.get(reason, 0) + int(n)
+    if not total:
+        return ""
+    hint = (" (no label: in distance mode a frame is labelled only once the robot has walked data.labels.distance "
+            "within its episode; robots that stand still give none)") if total.get("no_label") else ""
+    return f"; frames dropped: {total}{hint}"
 
 
 def _names(sample_cfg: SampleConfig) -> list[str]:
