@@ -130,6 +130,30 @@ def test_bad_settings_are_clear_errors(local_ray, tmp_path, train, match):
         PPOTrainer(cfg, log_fn=lambda s: None)
 
 
+def test_a_local_checkpoint_resumes_on_ray(local_ray, tmp_path):
+    """The same per-world list either way: one env's 8 worlds become the two collectors' 4 and 4."""
+    local = make_cfg(tmp_path / "local", iterations=1, collector="local", num_workers=1)
+    tr = PPOTrainer(local, log_fn=lambda s: None)
+    try:
+        summary = tr.train()
+    finally:
+        tr.close()
+    saved = load_checkpoint(summary["checkpoint"])["curriculum"]
+    assert saved["world_levels"] == [1, 2, 3, 4, 5, 6, 7, 8]
+    on_ray = PPOTrainer(make_cfg(tmp_path / "ray", iterations=2, resume=summary["checkpoint"]), log_fn=lambda s: None)
+    try:
+        assert on_ray.collection.curriculum_state() == saved
+    finally:
+        on_ray.close()
+
+
+def test_a_collector_that_cannot_start_names_the_cause(local_ray, tmp_path):
+    cfg = make_cfg(tmp_path, iterations=1)
+    cfg["env"]["max_steps"] = "soon"  # the stand-in's make_env raises in the collector's process
+    with pytest.raises(CollectorLost, match=r"failed to start: .*invalid literal for int\(\) with base 10: 'soon'"):
+        PPOTrainer(cfg, log_fn=lambda s: None)
+
+
 def test_envs_must_split_over_the_collectors(local_ray, tmp_path):
     cfg = make_cfg(tmp_path, iterations=1)
     cfg["env"]["num_envs"] = 7

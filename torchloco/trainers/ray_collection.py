@@ -109,6 +109,11 @@ class EnvCollector(Collector):
     def __repr__(self) -> str:  # Ray prefixes an actor's log lines with it
         return f"collector {getattr(self, 'worker_idx', '?')}"
 
+    def __bool__(self) -> bool:
+        # Ray tests the actor's truth when an error in __init__ is stored; BaseCollector.__len__ would read
+        # attributes not yet set and kill the process, hiding the error
+        return True
+
     def where(self) -> dict:
         import socket
 
@@ -208,11 +213,15 @@ class RayCollection:
         if "num_envs" not in env:
             raise ValueError("train.collector=ray splits env.num_envs over the collectors; the env config has no num_envs")
         self._owns_ray = connect(cfg)
-        self.num_collectors = k = resolve_num_collectors(cfg)
-        total, workers = int(env["num_envs"]), int(cfg.workers_per_collector)
-        if total % (k * workers):
-            raise ValueError(f"env.num_envs = {total} does not split over {k} Ray collectors x {workers} workers "
-                             f"(train.ray.num_collectors, workers_per_collector); expected a multiple of {k * workers}")
+        try:
+            self.num_collectors = k = resolve_num_collectors(cfg)
+            total, workers = int(env["num_envs"]), int(cfg.workers_per_collector)
+            if total % (k * workers):
+                raise ValueError(f"env.num_envs = {total} does not split over {k} Ray collectors x {workers} workers "
+                                 f"(train.ray.num_collectors, workers_per_collector); expected a multiple of {k * workers}")
+        except Exception:
+            self._stop_ray()
+            raise
         self.per_collector = total // k
         dev = cfg.collector_device
         self.collector_device = ("cuda:0" if float(cfg.gpus_per_collector) > 0 else "cpu") if dev == "auto" else str(dev)
@@ -249,7 +258,8 @@ class RayCollection:
             self._actors = list(self._rc.remote_collectors)
             self._where = self._gather([c.where.remote() for c in self._actors], "starting")
         except Exception as err:
-            if self._rc is None and _is_actor_error(err):
+            self.close()
+            if _is_actor_error(err):
                 raise CollectorLost(f"a Ray collector failed to start: {_cause(err)}") from err
             raise
         self.log_fn(f"[ray] {self.describe()}")
@@ -381,8 +391,14 @@ class RayCollection:
             for actor in self._actors:  # those the RayCollector no longer lists
                 ray.kill(actor, no_restart=True)
         finally:
-            if self._owns_ray and ray.is_initialized():
-                ray.shutdown()
+            self._stop_ray()
+
+    def _stop_ray(self) -> None:
+        import ray
+
+        if self._owns_ray and ray.is_initialized():
+            ray.shutdown()
+        self._owns_ray = False
 
 
 def _is_actor_error(err: Exception) -> bool:
@@ -392,7 +408,10 @@ def _is_actor_error(err: Exception) -> bool:
 
 
 def _cause(err: Exception) -> str:
-    """The first line of a Ray error and the line that says why the actor is dead, if any."""
+    """The first line of a Ray error and the line that says why the actor is dead, if any; for an error
+    raised while a collector was built, its last line (the exception itself, after the traceback)."""
     lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+    if getattr(err, "actor_init_failed", False) and lines:
+        return lines[-1]
     why = next((ln.split(". ")[0].rstrip(".") + "." for ln in lines if ln.startswith("The actor is dead because")), None)
     return " ".join(dict.fromkeys([lines[0] if lines else type(err).__name__, *([why] if why else [])]))
