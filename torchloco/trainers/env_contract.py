@@ -1,5 +1,6 @@
-"""The env contract: what the PPO trainer calls on an environment module (``train.env_module``), and the
-check that an env's observations fit the networks."""
+"""The env contract: what the PPO trainer calls on an environment module (``train.env_module``), the
+check that an env's observations fit the networks, and how the curriculum states of several envs
+(remote collectors) make one."""
 
 from __future__ import annotations
 
@@ -66,3 +67,35 @@ def check_env_against_models(env: Any, models: Any, model_cfg: Any) -> None:
     a = env.action_spec.shape[-1]
     if a != c.action_dim:
         raise ValueError(f"env action size is {a}, model.action_dim is {c.action_dim}")
+
+
+PER_WORLD_KEYS = ("world_levels", "world_kinds")
+"""Curriculum-state entries with one value per world (concatenated over collectors)."""
+
+
+def merge_curriculum_states(states: list[dict]) -> dict:
+    """One curriculum state from every collector's: the global part must agree; per-world lists are
+    concatenated in collector order."""
+    first = dict(states[0] or {})
+    for i, state in enumerate(states[1:], start=1):
+        for key in sorted(set(state or {}) | set(first)):
+            if key not in PER_WORLD_KEYS and (state or {}).get(key) != first.get(key):
+                raise RuntimeError(f"Ray collectors disagree on the curriculum's {key!r}: collector 0 has "
+                                   f"{first.get(key)!r}, collector {i} has {(state or {}).get(key)!r}; expected one "
+                                   "curriculum (every collector is told the same frame count)")
+    for key in PER_WORLD_KEYS:
+        if key in first:
+            first[key] = [v for state in states for v in state[key]]
+    return first
+
+
+def split_curriculum_state(state: dict, per_collector: int, num_collectors: int) -> list[dict]:
+    """Each collector's part of a curriculum state: the global part, and its slice of the per-world lists."""
+    total = per_collector * num_collectors
+    for key in PER_WORLD_KEYS:
+        if key in state and len(state[key]) != total:
+            raise ValueError(f"curriculum state has {len(state[key])} {key} but this run has {total} worlds "
+                             f"({num_collectors} Ray collectors x {per_collector}); expected one per world "
+                             "(was the checkpoint trained with another env.num_envs?)")
+    return [{k: (list(v)[c * per_collector:(c + 1) * per_collector] if k in PER_WORLD_KEYS else v) for k, v in state.items()}
+            for c in range(num_collectors)]

@@ -18,7 +18,6 @@ raises :class:`CollectorLost`, naming it; the trainer then stops (see ``PPOTrain
 from __future__ import annotations
 
 import copy
-import dataclasses
 import os
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator
@@ -27,11 +26,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 
-from torchloco.configutil import to_container
-from torchloco.trainers.env_contract import EnvFns
+from torchloco.configutil import dataclass_from, to_container
+from torchloco.trainers.env_contract import EnvFns, merge_curriculum_states, split_curriculum_state
 
-PER_WORLD_KEYS = ("world_levels", "world_kinds")
-"""Curriculum-state entries with one value per world (concatenated over collectors)."""
 FRAMES_LIMIT = 2**62
 """RayCollector's ``total_frames``: the trainer, not the collector, decides when to stop."""
 
@@ -68,12 +65,7 @@ class RayConfig:
 
 def ray_config(node: Any) -> RayConfig:
     """A :class:`RayConfig` from a mapping / OmegaConf node (``None``: defaults; unknown keys raise)."""
-    values = dict(to_container(node) or {})
-    names = {f.name for f in dataclasses.fields(RayConfig)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ValueError(f"train.ray: unknown keys {unknown}; expected some of {sorted(names)}")
-    return RayConfig(**values)
+    return dataclass_from(RayConfig, node, "train.ray")
 
 
 class CollectorLost(RuntimeError):
@@ -162,34 +154,6 @@ def resolve_num_collectors(cfg: RayConfig) -> int:
                          f"and {gpus:g} GPUs, room for {fits} collectors of {per_cpu:g} CPUs and {per_gpu:g} GPUs; "
                          "expected at least 1 and at most that many")
     return n
-
-
-def merge_curriculum_states(states: list[dict]) -> dict:
-    """One curriculum state from every collector's: the global part must agree; per-world lists are
-    concatenated in collector order."""
-    first = dict(states[0] or {})
-    for i, state in enumerate(states[1:], start=1):
-        for key in sorted(set(state or {}) | set(first)):
-            if key not in PER_WORLD_KEYS and (state or {}).get(key) != first.get(key):
-                raise RuntimeError(f"Ray collectors disagree on the curriculum's {key!r}: collector 0 has "
-                                   f"{first.get(key)!r}, collector {i} has {(state or {}).get(key)!r}; expected one "
-                                   "curriculum (every collector is told the same frame count)")
-    for key in PER_WORLD_KEYS:
-        if key in first:
-            first[key] = [v for state in states for v in state[key]]
-    return first
-
-
-def split_curriculum_state(state: dict, per_collector: int, num_collectors: int) -> list[dict]:
-    """Each collector's part of a curriculum state: the global part, and its slice of the per-world lists."""
-    total = per_collector * num_collectors
-    for key in PER_WORLD_KEYS:
-        if key in state and len(state[key]) != total:
-            raise ValueError(f"curriculum state has {len(state[key])} {key} but this run has {total} worlds "
-                             f"({num_collectors} Ray collectors x {per_collector}); expected one per world "
-                             "(was the checkpoint trained with another env.num_envs?)")
-    return [{k: (list(v)[c * per_collector:(c + 1) * per_collector] if k in PER_WORLD_KEYS else v) for k, v in state.items()}
-            for c in range(num_collectors)]
 
 
 def traffic_per_iteration(policy: torch.nn.Module, batch: TensorDictBase, num_collectors: int) -> dict[str, int]:
