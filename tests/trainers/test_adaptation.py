@@ -60,7 +60,7 @@ def test_dagger_lowers_the_latent_error(tmp_path):
 def test_action_loss_fits_the_heads_actions(tmp_path):
     """With only the action term, g_0 learns latents on which the frozen head acts as on the teacher's."""
     cfg = make_cfg(tmp_path, frames=16 * 8 * 30, teacher_share=[1.0, 1.0], lr_step=1000, epochs=4,
-                   latent_loss=0.0, action_loss=1.0)
+                   latent_loss=0.0, action_loss=1.0, heldout_steps=4)
     cfg["train"]["checkpoint_every"] = 0
     trainer = AdaptationTrainer(cfg, log_fn=quiet)
     try:
@@ -81,6 +81,7 @@ def test_action_loss_fits_the_heads_actions(tmp_path):
         trainer.close()
     assert "train_mse_action" in trainer.history[-1]
     assert summary["iterations"] == 30
+    assert summary["heldout_steps"] == 4 * 16 and summary["heldout_mse_z"] >= 0  # the held-out rollout ran
     assert after < 0.5 * before, f"action mse {before:.4f} -> {after:.4f}"
 
 

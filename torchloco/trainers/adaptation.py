@@ -443,8 +443,9 @@ class AdaptationTrainer:
             with set_exploration_type(ExplorationType.DETERMINISTIC):
                 for _ in range(self.ac.heldout_steps):
                     flat = td.reshape(-1)
-                    z, g = self._targets(flat)
-                    ez, eg = self._errors(flat.get(keys.PROPRIO_HISTORY), z, g)
+                    targets = self._targets(flat)
+                    ez, eg = self._errors(flat.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z),
+                                          targets.get(keys.LATENT_GAMMA_NOW))
                     se_z, se_g = se_z + ez, se_g + eg
                     td = self.acting(td)
                     td, nxt = env.step_and_maybe_reset(td)
