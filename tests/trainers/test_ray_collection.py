@@ -177,9 +177,10 @@ def test_curriculum_states_merge_and_split():
 
 @pytest.mark.timeout(240)
 def test_the_recipe_trains_the_blind_stage_on_ray(local_ray, tmp_path):
-    """The real env through the recipe, joining the running Ray instance as a cluster (train.ray.address=auto)."""
+    """The real env through the recipe, joining the running Ray instance as a cluster (train.ray.address=HOST:PORT)."""
     run = tmp_path / "run"
-    args = ["+stage=blind", "train.collector=ray", "train.ray.address=auto", "device=cpu", f"run_dir={run}",
+    address = ray.get_runtime_context().gcs_address
+    args = ["+stage=blind", "train.collector=ray", f"train.ray.address={address}", "device=cpu", f"run_dir={run}",
             "algo.num_envs=8", "algo.steps_per_env=8", "algo.epochs=1", "algo.minibatches=2", "train.max_frames=128",
             "train.checkpoint_every=1", "train.loggers=[]", "env.curriculum.enabled=true",
             "env.curriculum.mode=performance", "env.curriculum.flat_steps=0"]
