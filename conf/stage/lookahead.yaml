@@ -31,3 +31,11 @@ train:
   env_module: torchloco.envs.make
   log_every: 1
   reward_schedule: []         # [{frames: N, scales: {term: scale}}, ...]: reward scales from N frames on
+  collector: local             # local: this process + train.num_workers env processes; ray: remote collectors (docs/cluster.md)
+  ray:                         # with collector=ray (torchloco/trainers/ray_collection.py: RayConfig)
+    address: local             # local: a Ray instance sized to this machine; auto: the cluster `ray start` joined; HOST:PORT
+    num_collectors: auto       # auto: as many as the cluster's CPUs (or GPUs) fit; env.num_envs is split over them
+    cpus_per_collector: 1
+    gpus_per_collector: 0      # 1: each collector simulates on a GPU of its own
+    workers_per_collector: 1   # env processes inside each collector
+    collector_device: auto     # auto: cuda:0 with a GPU, else cpu
