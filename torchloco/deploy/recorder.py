@@ -106,7 +106,7 @@ class RunRecorder:
         try:
             while True:
                 if self.priority is not None:  # set by the runtime after this thread started
-                    from torchloco.deploy.runtime import set_priority
+                    from torchloco.deploy.timing import set_priority
 
                     set_priority(self.priority, warn=False)
                     self.priority = None

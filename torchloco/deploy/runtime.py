@@ -20,10 +20,8 @@ numpy and OpenCV only: no simulator, TensorDict or TorchRL.
 from __future__ import annotations
 
 import gc
-import os
 import sys
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -33,7 +31,7 @@ import torch
 from torchloco.deploy.control import A1_DEFAULT_JOINT_Q, Controller, TickResult
 from torchloco.deploy.interface import RobotInterface, RobotState, RobotStopped, check_state
 from torchloco.deploy.networks import DeployedSystem
-from torchloco.deploy.timing import LoopTimer
+from torchloco.deploy.timing import LoopTimer, set_priority
 from torchloco.deploy.vision_loop import VisionLoop, to_gray
 
 PACES = ("realtime", "fast")
@@ -106,31 +104,6 @@ class RunReport:
         return {"ticks": self.ticks, "stopped": self.stopped, "wall_s": round(self.wall_s, 3),
                 "robot_time_s": round(self.robot_time_s, 4), "control": self.control, "vision": self.vision,
                 "recording": self.recording, "system": self.system}
-
-
-def set_priority(priority: int | None, warn: bool = True) -> Callable[[], None]:
-    """Put the calling thread under ``SCHED_FIFO`` at ``priority``; returns a function that undoes it.
-
-    Linux applies a scheduling policy set for thread id 0 to the calling thread alone.
-    """
-    noop = lambda: None  # noqa: E731
-    if priority is None:
-        return noop
-    if not isinstance(priority, int) or not 1 <= priority <= 99:
-        raise ValueError(f"priority = {priority!r}; expected an integer in [1, 99] (SCHED_FIFO) or None")
-    if not hasattr(os, "sched_setscheduler"):
-        if warn:
-            warnings.warn("real-time priority is not available on this system; running at normal priority", stacklevel=3)
-        return noop
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except PermissionError:
-        if warn:
-            warnings.warn(f"no right to real-time priority {priority} (SCHED_FIFO needs root or CAP_SYS_NICE); running "
-                          "at normal priority", stacklevel=3)
-        return noop
-    return lambda: os.sched_setscheduler(0, policy, param)
 
 
 class Runtime:

@@ -1,6 +1,10 @@
-"""Per-loop latency and missed deadlines of a periodic loop (the control loop, the vision loop)."""
+"""Timing of a periodic loop (the control loop, the vision loop): latency, missed deadlines, real-time priority."""
 
 from __future__ import annotations
+
+import os
+import warnings
+from typing import Callable
 
 import numpy as np
 
@@ -57,3 +61,28 @@ class LoopTimer:
                 "missed_deadlines": self.missed, "skipped": self.skipped, "first_missed": self.first_missed,
                 "work_ms": percentiles(self.work), "total_ms": percentiles(self.total),
                 "late_ms": percentiles(self.late)}
+
+
+def set_priority(priority: int | None, warn: bool = True) -> Callable[[], None]:
+    """Put the calling thread under ``SCHED_FIFO`` at ``priority``; returns a function that undoes it.
+
+    Linux applies a scheduling policy set for thread id 0 to the calling thread alone.
+    """
+    noop = lambda: None  # noqa: E731
+    if priority is None:
+        return noop
+    if not isinstance(priority, int) or not 1 <= priority <= 99:
+        raise ValueError(f"priority = {priority!r}; expected an integer in [1, 99] (SCHED_FIFO) or None")
+    if not hasattr(os, "sched_setscheduler"):
+        if warn:
+            warnings.warn("real-time priority is not available on this system; running at normal priority", stacklevel=3)
+        return noop
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        if warn:
+            warnings.warn(f"no right to real-time priority {priority} (SCHED_FIFO needs root or CAP_SYS_NICE); running "
+                          "at normal priority", stacklevel=3)
+        return noop
+    return lambda: os.sched_setscheduler(0, policy, param)

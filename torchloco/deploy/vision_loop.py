@@ -141,7 +141,7 @@ class VisionLoop:
         self._thread.start()
 
     def _run(self, latest_frame: Callable[[], Frame | None]) -> None:
-        from torchloco.deploy.runtime import set_priority
+        from torchloco.deploy.timing import set_priority
 
         set_priority(self.priority, warn=False)
         period = self.timer.period
