@@ -4,22 +4,22 @@ acted on in batches so that a control step never waits for the device.
 Friction and mass changes make MuJoCo Warp refresh constants for every world (about 1 ms and 90 ms
 at 256 worlds on one core): they are collected and applied every so many control steps. The
 extrinsics always report the values in force, so observations and physics agree.
+
+The env is typed by its base class here: naming :class:`~torchloco.envs.locomotion.LocomotionEnv`
+would import it back (an import cycle).
 """
 
 from __future__ import annotations
 
 import logging
 from copy import deepcopy
-from typing import TYPE_CHECKING
 
 import torch
+from torchrl.envs import EnvBase
 
 from torchloco.envs.commands import next_resample, sample_commands
 from torchloco.envs.reset_draws import randomisation_period
 from torchloco.sim.randomization import sample_domain
-
-if TYPE_CHECKING:
-    from torchloco.envs.locomotion import LocomotionEnv
 
 log = logging.getLogger("torchloco.envs.locomotion")
 FRICTION_EVERY = 10
@@ -31,7 +31,7 @@ INERTIAL_EVERY = 100
 class IntervalEvents:
     """The timers of ``env``'s worlds and what happens when they run out."""
 
-    def __init__(self, env: LocomotionEnv):
+    def __init__(self, env: EnvBase):
         n, dev = env.cfg.num_envs, env.device
         self.env = env
         # Timers in one tensor (one decrement a step): command resampling, randomisation, pushes.

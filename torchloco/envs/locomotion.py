@@ -7,13 +7,14 @@ on truncated steps.
 The env's parts, one job each: :mod:`~torchloco.envs.terrain_curriculum` (which worlds get which
 terrain), :mod:`~torchloco.envs.events` (command resampling, randomisation, pushes on timers),
 :mod:`~torchloco.envs.resets` (resetting worlds, and the fast path after a step),
+:mod:`~torchloco.envs.observe` (what a step or a reset hands out: observations, rewards, dones),
 :mod:`~torchloco.envs.rewards` and :mod:`~torchloco.envs.terminations` (registries of terms and rules).
 """
 
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
@@ -21,15 +22,15 @@ from torchloco import keys
 from torchloco.configutil import resolve_device
 from torchloco.envs.commands import hold_heading
 from torchloco.envs.config import EnvConfig
+from torchloco.envs.events import IntervalEvents
 from torchloco.envs.graphed import GraphedPass
 from torchloco.envs.history import ProprioHistory
-from torchloco.envs.observations import (EXTRINSICS_DIM, PROPRIO_DIM, extrinsics, lookahead_points, proprioception,
-                                         terrain_ahead, terrain_now)
-from torchloco.envs.events import IntervalEvents
+from torchloco.envs.observations import EXTRINSICS_DIM, PROPRIO_DIM
+from torchloco.envs.observe import CameraFrames, kinematics, observe, to_tensordict
 from torchloco.envs.reset_draws import ResetDraws
 from torchloco.envs.resets import Resets
-from torchloco.envs.rewards import RewardContext, RewardFunction
-from torchloco.envs.terminations import TerminationContext, Terminations
+from torchloco.envs.rewards import RewardFunction
+from torchloco.envs.terminations import Terminations
 from torchloco.envs.terrain_curriculum import TerrainCurriculum
 from torchloco.sim.terrain import KIND_INDEX
 
@@ -119,8 +120,7 @@ class LocomotionEnv(EnvBase):
                                              name="env reset pass")
         self._handed_out: dict = {}  # the step pass's outputs, as last handed out
         self.resets = Resets(self)
-        self._camera_clock = -1
-        self._frames: dict[str, torch.Tensor] = {}
+        self._camera_frames = CameraFrames(self) if cfg.camera is not None else None
         self._make_specs()
 
     # ------------------------------------------------------------------------------------------
@@ -285,7 +285,7 @@ class LocomotionEnv(EnvBase):
         return td
 
     def _step_pass(self) -> dict:
-        """Everything computed from the new physics state: filters, odometry and :meth:`_observe`.
+        """Everything computed from the new physics state: filters, odometry and :func:`observe`.
 
         Reads and writes tensors in place only, with no host synchronisation: on a GPU it is
         replayed as one CUDA graph (:class:`GraphedPass`).
@@ -293,7 +293,7 @@ class LocomotionEnv(EnvBase):
         cfg, st, sim = self.cfg, self._state, self.sim
         exploded = sim.exploded()
         self._exploded_seen |= exploded
-        kin = self._kinematics()
+        kin = kinematics(sim)
         rpy, lin_vel, ang_vel = kin
         vel = torch.cat([lin_vel[:, :2], ang_vel[:, 2:3]], -1)
         st["filtered_vel"] += cfg.velocity_filter * (vel - st["filtered_vel"])
@@ -303,128 +303,12 @@ class LocomotionEnv(EnvBase):
         st["cmd_odometry"] += st["command"][:, 0:1].abs() * sim.control_dt
         if cfg.commands.stairs_heading_gain > 0:
             hold_heading(cfg.commands, st["command"], yaw, self._on_stairs)
-        return self._observe(exploded, kin=kin)
+        return observe(self, exploded, kin=kin)
 
     def _reset_pass(self) -> dict:
-        return self._observe(torch.zeros(self.cfg.num_envs, dtype=torch.bool, device=self.device), reset=True)
-
-    # ------------------------------------------------------------------------------------------
-    # observations, rewards, terminations
-    # ------------------------------------------------------------------------------------------
-    def _kinematics(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Roll/pitch/yaw and body-frame linear and angular velocity, NaN-free (computed once a step)."""
-        sim = self.sim
-        return (torch.nan_to_num(sim.rpy), torch.nan_to_num(sim.base_lin_vel_b), torch.nan_to_num(sim.base_ang_vel_b))
-
-    def _observe(self, exploded: torch.Tensor, reset: bool = False, kin=None) -> dict:
-        """All observation, reward and done tensors by key (camera frames are added outside)."""
-        cfg, st, sim = self.cfg, self._state, self.sim
-        n, dev = cfg.num_envs, self.device
-        rpy, lin_vel, ang_vel = kin if kin is not None else self._kinematics()
-        q = torch.nan_to_num(sim.joint_q)
-        qd = torch.nan_to_num(sim.joint_qd)
-        base_pos = torch.nan_to_num(sim.base_pos)
-        foot_pos = torch.nan_to_num(sim.foot_pos)
-        contact = sim.foot_contact if cfg.contact_sensors else torch.zeros(n, 4, dtype=torch.bool, device=dev)
-
-        # One batched height query: trunk (1), feet (4), lookahead points (2 feet x 2 points per distance).
-        distances = (cfg.lookahead, *cfg.lookahead_sweep)
-        pts = [base_pos[:, None, :2], foot_pos[..., :2]]
-        pts += [lookahead_points(foot_pos[..., :2], rpy[:, 2], d).reshape(n, 4, 2) for d in distances]
-        heights = sim.height(self._world_ids[:, None], torch.cat(pts, 1))
-        ground = heights[:, 0:1]
-        foot_ground = heights[:, 1:5]
-        ahead = [terrain_ahead(heights[:, 5 + 4 * i: 9 + 4 * i].reshape(n, 2, 2), cfg.terrain_dead_band)
-                 for i in range(len(distances))]
-
-        dom = self._domain_in_force  # payload, COM x/y, friction
-        ext = extrinsics(contact, dom[:, 0], dom[:, 1:3], sim.motor_strength, dom[:, 3], st["filtered_vel"])
-        proprio = proprioception(rpy[:, :2], q - sim.default_joint_q, qd, st["prev_action"], st["command"])
-
-        on_stairs = self._on_stairs
-        if reset:  # a fresh episode has no reward and is not over: skip those terms (half the pass)
-            reward = torch.zeros(n, device=dev)
-            terms = {name: torch.zeros(n, device=dev) for name in self.reward_fn.names}
-            terminated = torch.zeros(n, dtype=torch.bool, device=dev)
-            cause = torch.zeros(n, dtype=torch.long, device=dev)
-        else:
-            ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
-                                prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
-                                torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel),
-                                foot_contact=contact, on_stairs=on_stairs, downstairs=self._downstairs,
-                                roll_pitch=rpy[:, :2], trunk_height=base_pos[:, 2] - ground[:, 0])
-            reward, terms = self.reward_fn(ctx)
-            cause = self.terminations(TerminationContext(
-                rpy=rpy, trunk_height=ctx.trunk_height, on_stairs=on_stairs, exploded=exploded,
-                body_contact=self.sim.body_contact if cfg.contact_sensors else None))
-            terminated = cause != 0
-            reward = torch.where(exploded, torch.zeros_like(reward), reward)
-        truncated = (st["step"] >= cfg.episode_length) & ~terminated
-        st["episode_return"] += reward[:, None]
-
-        out = {
-            keys.PROPRIO: proprio,
-            **({keys.PROPRIO_HISTORY: self._history.observe_reset(proprio) if reset else self._history.push(proprio)}
-               if self._history is not None else {}),
-            keys.COMMAND: st["command"].clone(),
-            keys.EXTRINSICS: ext,
-            keys.TERRAIN_NOW: terrain_now(foot_ground, cfg.terrain_dead_band),
-            keys.TERRAIN_AHEAD: ahead[0],
-            keys.IMITATION_MASK: self._imitation[:, None].clone(),
-            keys.ROLL_PITCH: rpy[:, :2],
-            keys.BASE_LIN_VEL: lin_vel,
-            keys.BASE_ANG_VEL: ang_vel,
-            keys.BASE_POS: base_pos,
-            keys.ODOMETRY: st["odometry"].clone(),
-            keys.JOINT_TORQUE: sim.joint_torque.clone(),
-            keys.FOOT_CONTACT: contact,
-            keys.TIME: (st["step"].float() * sim.control_dt)[:, None],
-            keys.EPISODE_ID: st["episode_id"][:, None].clone(),
-            keys.TERRAIN_HEIGHT: ground,
-            keys.EXPLODED: exploded[:, None],
-            keys.TERMINATION_CAUSE: cause[:, None],
-            (keys.LOG, "episode_return"): st["episode_return"].clone(),
-            (keys.LOG, "episode_length"): st["step"][:, None].clone(),
-            (keys.LOG, "terrain_kind"): self._kind[:, None].clone(),
-        }
-        if cfg.lookahead_sweep:
-            out[keys.TERRAIN_AHEAD_SWEEP] = torch.stack(ahead[1:], 1)
-        for name, value in terms.items():
-            out[(*keys.REWARD_TERMS, name)] = value[:, None]
-        out[keys.REWARD] = reward[:, None]  # zero after a reset: kept so both passes share one layout
-        out[keys.TERMINATED] = terminated[:, None]
-        out[keys.TRUNCATED] = truncated[:, None]
-        out[keys.DONE] = (terminated | truncated)[:, None]
-        return out
+        return observe(self, torch.zeros(self.cfg.num_envs, dtype=torch.bool, device=self.device), reset=True)
 
     def _to_tensordict(self, out: dict) -> TensorDictBase:
-        if self.cfg.camera is not None:
+        if self._camera_frames is not None:
             out.update(self._camera_frames())
-        # Built from nested dicts without TensorDict's per-key checks (a sixth of the cost of ~70
-        # ``set`` calls, which showed in the per-step overhead): every value is ours, on the device
-        # and batched [N, ...].
-        nested: dict = {}
-        for k, v in out.items():
-            if isinstance(k, str):
-                nested[k] = v
-                continue
-            node = nested
-            for part in k[:-1]:
-                node = node.setdefault(part, {})
-            node[k[-1]] = v
-        return TensorDict._new_unsafe(nested, batch_size=self.batch_size, device=self.device)
-
-    def _camera_frames(self) -> dict:
-        """Frames refresh at ``camera_rate``: re-render only when some world's camera clock ticks."""
-        # One clock for the whole batch: every world gets a frame at the camera rate, so rendering
-        # (far costlier than physics) happens at 15 Hz however the episodes are staggered.
-        clock = int(self.events.steps_taken * self.sim.control_dt * self.cfg.camera_rate)
-        fresh = clock != self._camera_clock or not self._frames
-        if fresh:
-            frames = self.sim.camera.render()
-            self._frames = {k: v.to(self.device) for k, v in frames.items()}
-            self._camera_clock = clock
-        is_new = torch.full((self.cfg.num_envs,), fresh, dtype=torch.bool, device=self.device)
-        return {keys.CAMERA_GRAY: self._frames["gray"].clone(), keys.CAMERA_DEPTH: self._frames["depth"].clone(),
-                keys.CAMERA_IS_NEW: is_new[:, None]}
-
+        return to_tensordict(out, self.batch_size, self.device)

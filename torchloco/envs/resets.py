@@ -6,19 +6,18 @@ more than the physics. :meth:`Resets.maybe_reset` does it with one sync to find 
 at all on CUDA, where a device mask resets them), the reset pass (one CUDA graph) and one ``where``
 per key (per dtype when both passes were replayed from graphs). A reset reads each world's draws from
 :class:`~torchloco.envs.reset_draws.ResetDraws`; the host renews them when it next synchronises anyway.
+
+The env is typed by its base class here: naming :class:`~torchloco.envs.locomotion.LocomotionEnv`
+would import it back (an import cycle).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
 
 from torchloco import keys
-
-if TYPE_CHECKING:
-    from torchloco.envs.locomotion import LocomotionEnv
 
 
 def where_worlds(mask: torch.Tensor, new: torch.Tensor, old: torch.Tensor) -> torch.Tensor:
@@ -29,7 +28,7 @@ def where_worlds(mask: torch.Tensor, new: torch.Tensor, old: torch.Tensor) -> to
 class Resets:
     """The reset paths of ``env``: by ids on the host, by a device mask, and after a step."""
 
-    def __init__(self, env: LocomotionEnv):
+    def __init__(self, env: EnvBase):
         self.env = env
         self._layouts_match: bool | None = None
 

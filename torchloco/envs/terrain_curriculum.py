@@ -5,21 +5,21 @@ riser range, when the level changes, an episode is graded or a run resumes.
 mode, per world from how far its robot walked); this class turns them into terrain: worlds marked
 stale get new terrain at their next reset, a world whose level an episode moved keeps its kind, and
 the state saved in checkpoints names each world's kind.
+
+The env is typed by its base class here: naming :class:`~torchloco.envs.locomotion.LocomotionEnv`
+would import it back (an import cycle).
 """
 
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING
 
 import torch
+from torchrl.envs import EnvBase
 
 from torchloco.envs.curriculum import Curriculum
 from torchloco.sim.config import TERRAIN_KINDS
 from torchloco.sim.terrain import KIND_INDEX, sample_terrain, split_mix
-
-if TYPE_CHECKING:
-    from torchloco.envs.locomotion import LocomotionEnv
 
 log = logging.getLogger("torchloco.envs.locomotion")
 
@@ -27,7 +27,7 @@ log = logging.getLogger("torchloco.envs.locomotion")
 class TerrainCurriculum:
     """Curriculum bookkeeping of ``env``'s worlds (CPU tensors: no device sync)."""
 
-    def __init__(self, env: LocomotionEnv):
+    def __init__(self, env: EnvBase):
         cfg = env.cfg
         self.env = env
         self.curriculum = Curriculum(cfg.curriculum, cfg.terrain.mix)
