@@ -23,6 +23,7 @@ from torchloco.configutil import resolve_device
 from torchloco.envs.commands import hold_heading
 from torchloco.envs.config import EnvConfig
 from torchloco.envs.events import IntervalEvents
+from torchloco.envs.finite import contain_non_finite, zero_non_finite
 from torchloco.envs.graphed import GraphedPass
 from torchloco.envs.history import ProprioHistory
 from torchloco.envs.observations import EXTRINSICS_DIM, PROPRIO_DIM
@@ -303,10 +304,15 @@ class LocomotionEnv(EnvBase):
         st["cmd_odometry"] += st["command"][:, 0:1].abs() * sim.control_dt
         if cfg.commands.stairs_heading_gain > 0:
             hold_heading(cfg.commands, st["command"], yaw, self._on_stairs)
-        return observe(self, exploded, kin=kin)
+        out = observe(self, exploded, kin=kin)
+        # finite but absurd states (a joint at 1e30 rad) can still overflow a reward: those worlds explode too
+        self._exploded_seen |= contain_non_finite(out, cfg.num_envs, st["episode_return"])
+        return out
 
     def _reset_pass(self) -> dict:
-        return observe(self, torch.zeros(self.cfg.num_envs, dtype=torch.bool, device=self.device), reset=True)
+        out = observe(self, torch.zeros(self.cfg.num_envs, dtype=torch.bool, device=self.device), reset=True)
+        zero_non_finite(out, self.cfg.num_envs)
+        return out
 
     def _to_tensordict(self, out: dict) -> TensorDictBase:
         if self._camera_frames is not None:
