@@ -27,7 +27,7 @@ def measure(policy, env_node: dict, kind: str, robots: int, steps: int, stair_he
             seed: int) -> dict:
     from torchloco.envs.locomotion import LocomotionEnv
     from torchloco.eval.config import EvalConfig, eval_env_config
-    from torchloco.sim.simulator import overflow_names
+    from torchloco.sim.contacts import overflow_names
 
     ev = EvalConfig(checkpoint="-", kinds=[kind], stair_height=list(stair_height) if kind != "flat" else None)
     cfg = eval_env_config({**env_node, "njmax": njmax, "nconmax": nconmax}, ev, robots)

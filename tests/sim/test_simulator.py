@@ -205,7 +205,8 @@ def test_cuda_device_without_cuda_is_refused(monkeypatch):
 def test_dropped_constraints_are_counted_not_printed(flat_sim, capfd):
     """Too few constraint rows (njmax) drop contacts: the simulator counts the substeps where that
     happened per world, instead of MuJoCo Warp printing a line per world and substep."""
-    from torchloco.sim.simulator import Simulator, overflow_names
+    from torchloco.sim.contacts import overflow_names
+    from torchloco.sim.simulator import Simulator
 
     tight = Simulator(SimConfig(num_worlds=2, terrain=TerrainConfig(mix={"flat": 1.0}), njmax=8, nconmax=4))
     tight.reset(tight.all_worlds)  # Newton raises njmax to what the start needs (16 rows: four feet)
