@@ -7,7 +7,9 @@ import math
 
 import pytest
 
-from torchloco.eval.table1 import PAPER, aggregate, markdown, run, spread, table1_config
+from torchloco.eval.table1 import run
+from torchloco.eval.table1_config import PAPER, table1_config
+from torchloco.eval.table1_report import aggregate, markdown, spread
 from torchloco.checkpoint import CheckpointError, load_checkpoint
 from torchloco.trainers.ppo import PPOTrainer
 
