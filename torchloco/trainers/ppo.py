@@ -11,7 +11,9 @@ One iteration: collect ``num_envs x steps_per_env`` frames (batch ``[*B, T]``) f
 GAE (time last), ``epochs x minibatches`` clipped-PPO steps on the flattened batch (grad-norm
 clipping, LR schedule, std floor), then update the observation normalisers from
 the batch (after the epochs, so that log-probabilities of a batch are always computed with the
-statistics that sampled it), push the weights to the collectors, advance the curriculum, log, checkpoint.
+statistics that sampled it), push the weights to the collectors, advance the curriculum, log, checkpoint,
+stop when a budget is spent (:mod:`~torchloco.trainers.budget`). The imitation term's reference policy
+is :mod:`~torchloco.trainers.imitation_reference`'s.
 
 Config (``conf/stage/{blind,lookahead}.yaml`` + ``conf/model``, ``conf/algo``, ``conf/env``):
 ``seed``, ``device`` (``auto``: CUDA if present, else CPU), ``run_dir``, ``stage``, ``model.*``,
@@ -50,13 +52,14 @@ from torchloco.checkpoint import (
 )
 from torchloco.configutil import cfg_get, resolve_device, resolve_workers, to_container
 from torchloco.envs.config import actuation_of, commands_of, joint_action_scale
-from torchloco.modules import freeze, make_models, model_config
+from torchloco.modules import make_models, model_config
 from torchloco.modules.factory import resolve_action_std
 from torchloco.objectives.ppo import PPOConfig, ppo_config
+from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
+from torchloco.trainers.imitation_reference import FLAT_PHASE, ImitationReference, flat_phase_end, without_imitation
 from torchloco.trainers.lookahead_start import check_blind_actor_fits, load_blind_policy, start_from_blind
-from torchloco.trainers.ppo_config import (FLAT_PHASE, TrainConfig, flat_phase_end, prior_training_seconds,
-                                           seed_everything, train_config, without_imitation)
+from torchloco.trainers.ppo_config import TrainConfig, seed_everything, train_config
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
 from torchloco.trainers.ray_collection import CollectorLost
@@ -98,8 +101,7 @@ class PPOTrainer:
         self._resume = load_checkpoint(tc.resume) if tc.resume else None
         if self._resume is not None and self._resume["stage"] != self.stage:
             raise CheckpointError(f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}, this run is {self.stage!r}")
-        self._prior_seconds = prior_training_seconds(self._resume, tc)
-        self._segment_t0: float | None = None  # when this segment's train() started
+        self.clock = RunClock(prior_training_seconds(self._resume, tc))
         self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
         """What the lookahead run was started from (kept in its checkpoints)."""
@@ -110,13 +112,7 @@ class PPOTrainer:
             self._init = load_blind_policy(tc.init_from)
             if tc.init_actor_from_blind:
                 check_blind_actor_fits(self._init, self.model_cfg, tc.init_from)
-        ref_path = self.algo.imitation.reference if self.algo.imitation.enabled else None
-        if self.algo.imitation.enabled and not ref_path:
-            raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
-                             f" or {FLAT_PHASE!r}")
-        self._flat_anchor_at = flat_phase_end(cfg) if ref_path == FLAT_PHASE else None
-        self._ref_state = load_checkpoint(ref_path) if ref_path and self._flat_anchor_at is None else None
-        self._flat_anchor: dict[str, Any] | None = None  # the flat-phase policy's weights, once copied
+        self.imitation = ImitationReference(self.algo, cfg)
 
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         self.num_workers = resolve_workers(tc.num_workers, self.device, "train.num_workers")
@@ -131,7 +127,7 @@ class PPOTrainer:
         # exploration noise in radians, whatever the action scale (ModelConfig.std_reference_scale)
         joint_scale = joint_action_scale(self.actuation["action_scale"], model_config(self.model_cfg).action_dim)
         self.model_cfg = resolve_action_std(self.model_cfg, joint_scale)
-        for what, st in (("resume_from", self._resume), ("algo.imitation.reference", self._ref_state)):
+        for what, st in (("resume_from", self._resume), ("algo.imitation.reference", self.imitation.checkpoint)):
             check_actuation(st, self.actuation, what)
         if self._init is not None and tc.init_actor_from_blind:  # its actions must mean the same joint targets here
             check_actuation({"actuation": self._init.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
@@ -149,10 +145,8 @@ class PPOTrainer:
             self.log_fn(f"[{self.stage}] started from the blind policy {tc.init_from}: mu and delta (frozen)"
                         + (", actor (gamma_ahead weights at zero)" if self._init_record["actor"] else ", a fresh actor")
                         + (", critic" if self._init_record["critic"] else ", a fresh critic"))
-        self.reference = self._make_reference(self._ref_state) if self._ref_state is not None else None
-
-        # with a flat-phase reference the imitation term starts when the flat phase ends (_anchor_flat_phase)
-        algo_now = self.algo if self._flat_anchor_at is None else without_imitation(self.algo)
+        # with a flat-phase reference the imitation term starts when the flat phase ends
+        algo_now = self.imitation.build(self.model_cfg, self.stage, self.device)
         self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
 
         self.frames = 0
@@ -164,8 +158,7 @@ class PPOTrainer:
         self.checkpoints: list[Path] = []
         if self._resume is not None:
             self.load_state_dict(self._resume)
-        self._rewards = RewardScheduler(parse_reward_schedule(tc.reward_schedule), self.collection,
-                                        lambda line: self.log_fn(f"[{self.stage}] {line}"))
+        self._rewards = RewardScheduler(parse_reward_schedule(tc.reward_schedule), self.collection, self._say)
         saved = dict(self._resume.get("scheduled_reward_scales") or {}) if self._resume else {}
         self._rewards.start(self.frames, saved, tc.env_module, tc.resume)
         self.tracker = EpisodeTracker()
@@ -192,12 +185,14 @@ class PPOTrainer:
             text += f", mean world level {m['curriculum_mean_world_level']:.2f}"
         return text
 
-    # --- construction helpers -----------------------------------------------------------------
-    def _make_reference(self, state: dict) -> torch.nn.Module:
-        ref = make_models(state.get("model", self.model_cfg), lookahead=state["stage"] == "lookahead")
-        ref.policy.load_state_dict(state["policy"])
-        ref.policy.to(self.device)
-        return freeze(ref.policy)
+    # --- log lines, the imitation reference, the update's parts ---------------------------------
+    def _say(self, line: str) -> None:
+        self.log_fn(f"[{self.stage}] {line}")
+
+    @property
+    def reference(self) -> torch.nn.Module | None:
+        """The frozen policy of the imitation term (``None``: no term, or before the flat phase ends)."""
+        return self.imitation.policy
 
     # the update owns the loss, the optimiser and the schedule; the trainer saves and steps them
     @property
@@ -211,14 +206,6 @@ class PPOTrainer:
     @property
     def lr_schedule(self):
         return self._update.lr_schedule
-
-    def _anchor_flat_phase(self, policy_state: dict[str, torch.Tensor], frames: int) -> None:
-        """Make a frozen copy of the policy (``policy_state``) the imitation reference from now on."""
-        self.reference = self._make_reference({"model": self.model_cfg, "stage": self.stage, "policy": policy_state})
-        self._flat_anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
-        self._update.start_imitation(self.reference, self.algo)
-        self.log_fn(f"[{self.stage}] imitation: the policy at {frames:,} frames (flat phase: the first {self._flat_anchor_at:,}) "
-                    f"is the reference from now on, on the terrain kinds of env.imitation_kinds")
 
     def _make_loggers(self) -> list:
         from torchrl.record.loggers import get_logger
@@ -248,21 +235,17 @@ class PPOTrainer:
             "frames": int(self.frames),
             "iteration": int(self.iteration),
             "rng": rng_state(),
-            **({"flat_anchor": self._flat_anchor} if self._flat_anchor is not None else {}),
+            **self.imitation.state_dict(),
             **({"init_from": self._init_record} if self._init_record is not None else {}),
             **({"scheduled_reward_scales": dict(self._rewards.scheduled)} if self._rewards.scheduled else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0
-            **({"train_seconds": self.train_seconds()} if self._prior_seconds is not None else {}),
+            **({"train_seconds": self.train_seconds()} if self.clock.prior is not None else {}),
         }
 
     def train_seconds(self, now: float | None = None) -> float | None:
         """Training time of the whole run until ``now`` (default: this moment) [s]: the earlier segments'
         plus this one's (``None``: resumed from a checkpoint that does not say)."""
-        if self._prior_seconds is None:
-            return None
-        if self._segment_t0 is None:
-            return self._prior_seconds
-        return self._prior_seconds + ((now if now is not None else time.time()) - self._segment_t0)
+        return self.clock.seconds(now)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore networks (with normaliser statistics), optimiser, LR schedule, curriculum and counters.
@@ -277,8 +260,7 @@ class PPOTrainer:
         self.collection.load_curriculum_state(state["curriculum"])
         self.frames = int(state["frames"])
         self.iteration = int(state["iteration"])
-        if self._flat_anchor_at is not None and "flat_anchor" in state:
-            self._anchor_flat_phase(state["flat_anchor"]["policy"], state["flat_anchor"]["frames"])
+        self.imitation.load_state_dict(state, self._update, self._say)
 
     def save(self, path: str | os.PathLike | None = None, curriculum: dict | None = None) -> Path:
         """Write a checkpoint (default ``<run_dir>/checkpoints/ckpt_<frames>.pt``) and prune old ones."""
@@ -298,22 +280,59 @@ class PPOTrainer:
 
     # --- the loop -------------------------------------------------------------------------------
     def train(self) -> dict[str, Any]:
-        """Run until ``train.max_frames`` or ``train.max_minutes``; returns the summary dict."""
+        """Run until a budget of ``train:`` is spent (:mod:`~torchloco.trainers.budget`); returns the summary dict."""
         tc = self.train_cfg
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._loggers = self._make_loggers()
-        t0 = self._segment_t0 = time.time()
+        self.clock.start()
+        budget = Budget(tc, self.clock, self.frames)
         self.models.policy.train()
         self.models.value.train()
-        budget_s = float(tc.max_minutes) * 60.0 if tc.max_minutes else math.inf
-        # what the whole run's budget leaves this segment (its first iteration included)
-        total_left_s = float(tc.max_total_minutes) * 60.0 - self._prior_seconds if tc.max_total_minutes else math.inf
-        stopped_by, last, first_s = "max_frames", {}, math.nan
-        if self.frames < tc.max_frames:
-            try:
-                stopped_by, last, first_s = self._iterate(t0, budget_s, total_left_s)
-            except CollectorLost as err:
-                raise self._stop_on_lost(err) from err
+        stopped_by = "max_frames" if self.frames >= tc.max_frames else None
+        last: dict[str, Any] = {}
+        try:
+            for batch in self.collector if stopped_by is None else ():
+                # collect
+                self.frames += batch.numel()
+                self.iteration += 1
+                episodes, metrics = self.tracker.update(batch), batch_metrics(batch)
+                collect_s = budget.lap()
+                # update
+                stats = self.update(batch)
+                self.collection.update_policy_weights()
+                self.lr_schedule.step_iteration(self.frames / tc.max_frames)
+                if self.imitation.due(self.frames):
+                    self.imitation.anchor_flat_phase(self.models.policy.state_dict(), self.frames, self._update, self._say)
+                # curriculum (and the reward scales scheduled by frames)
+                if self.collection.curriculum_update(self.frames):
+                    self._say(f"curriculum: {self._curriculum_summary(verbose=True)}")
+                self._rewards.advance(self.frames)
+                metrics.update(self._curriculum_metrics())
+                # log
+                iteration_s, steps_per_s, eta = budget.end_iteration(self.frames, batch.numel())
+                last = {"frames": self.frames, "iteration": self.iteration, "steps_per_s": steps_per_s,
+                        "collect_s": collect_s, "update_s": iteration_s - collect_s,
+                        "mean_return": episodes.mean_return(), "episode_length": episodes.mean_length(),
+                        "fall_rate": episodes.fall_rate(), "episodes": episodes.count, **metrics, **stats}
+                self.history.append(last)
+                if self.iteration % max(tc.log_every, 1) == 0:
+                    self._note_physics_overflow(last)
+                    self.log_fn(format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta))
+                    self._log_scalars(last)
+                # checkpoint
+                if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
+                    self.save()
+                # stop
+                stopped_by = budget.spent(self.frames)
+                if stopped_by is not None:
+                    break
+        except CollectorLost as err:
+            raise self._stop_on_lost(err) from err
+        return self._finish(stopped_by or "max_frames", last, budget)
+
+    def _finish(self, stopped_by: str, last: dict[str, Any], budget: Budget) -> dict[str, Any]:
+        """The final checkpoint and export, the end of the segment's clock, and the summary."""
+        tc = self.train_cfg
         ckpt = self.save()
         export_path = None
         if tc.export:
@@ -322,10 +341,8 @@ class PPOTrainer:
             export_path = self.run_dir / "export" / "policy.pt"
             export_policy(self.models.policy, export_path, actuation=self.actuation, commands=self.commands)
         end = time.time()
-        minutes = (end - t0) / 60.0
-        total_s = self.train_seconds(end)
-        # the segment is over: a checkpoint written later (or another train()) starts from here
-        self._prior_seconds, self._segment_t0 = total_s, None
+        minutes = (end - budget.t0) / 60.0
+        total_s = self.clock.stop(end)
         overflow = [h["physics_overflow"] for h in self.history if "physics_overflow" in h]
         return {
             "stage": self.stage,
@@ -334,7 +351,7 @@ class PPOTrainer:
             "iterations": self.iteration,
             "minutes": minutes,  # this segment's
             "total_minutes": total_s / 60.0 if total_s is not None else None,  # the run's, over its segments
-            "first_iteration_s": first_s,
+            "first_iteration_s": budget.first_iteration_s,
             "device": str(self.device),
             "num_envs": self.batch_envs,
             "mean_return": last.get("mean_return", math.nan),
@@ -352,74 +369,13 @@ class PPOTrainer:
             "run_dir": str(self.run_dir),
         }
 
-    def _iterate(self, t0: float, budget_s: float, total_left_s: float) -> tuple[str, dict[str, Any], float]:
-        """Iterations until a budget is spent: collect, update, push weights, curriculum, log, checkpoint.
-        Returns what stopped it, the last iteration's statistics and the first iteration's seconds."""
-        tc = self.train_cfg
-        t_train = None  # the budget clock, started after the first iteration
-        first_s = math.nan
-        frames0 = self.frames
-        last: dict[str, Any] = {}
-        t_iter = time.time()
-        for batch in self.collector:
-            self.frames += batch.numel()
-            self.iteration += 1
-            episodes = self.tracker.update(batch)
-            metrics = batch_metrics(batch)
-            t_collect = time.time() - t_iter
-            stats = self.update(batch)
-            self.collection.update_policy_weights()
-            self.lr_schedule.step_iteration(self.frames / tc.max_frames)
-            if self._flat_anchor_at is not None and self._flat_anchor is None and self.frames >= self._flat_anchor_at:
-                self._anchor_flat_phase(self.models.policy.state_dict(), self.frames)
-            if self.collection.curriculum_update(self.frames):
-                self.log_fn(f"[{self.stage}] curriculum: {self._curriculum_summary(verbose=True)}")
-            self._rewards.advance(self.frames)
-            metrics.update(self._curriculum_metrics())
-            now = time.time()
-            dt = now - t_iter
-            t_iter = now
-            if t_train is None:
-                t_train, frames0, first_s = now, self.frames, now - t0
-            elapsed = now - t_train
-            steps_per_s = batch.numel() / max(dt, 1e-9)
-            rate = (self.frames - frames0) / elapsed if elapsed > 0 else steps_per_s
-            eta = min((tc.max_frames - self.frames) / max(rate, 1e-9), budget_s - elapsed, total_left_s - (now - t0))
-            last = {
-                "frames": self.frames,
-                "iteration": self.iteration,
-                "steps_per_s": steps_per_s,
-                "collect_s": t_collect,
-                "update_s": dt - t_collect,
-                "mean_return": episodes.mean_return(),
-                "episode_length": episodes.mean_length(),
-                "fall_rate": episodes.fall_rate(),
-                "episodes": episodes.count,
-                **metrics,
-                **stats,
-            }
-            self.history.append(last)
-            if self.iteration % max(tc.log_every, 1) == 0:
-                self._note_physics_overflow(last)
-                self.log_fn(format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta))
-                self._log_scalars(last)
-            if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
-                self.save()
-            if self.frames >= tc.max_frames:
-                return "max_frames", last, first_s
-            if elapsed >= budget_s:
-                return "max_minutes", last, first_s
-            if now - t0 >= total_left_s:
-                return "max_total_minutes", last, first_s
-        return "max_frames", last, first_s
-
     def _stop_on_lost(self, err: CollectorLost) -> CollectorLost:
         """A remote collector is gone: save the learner's state (with the curriculum as last gathered) and stop.
         Not continued on the rest: the batch size, the hyperparameters and each world's level assume all."""
         path = self.save(curriculum=self._curriculum)
         msg = (f"{err}. The run stopped; its state after iteration {self.iteration} ({self.frames:,} frames) is in "
                f"{path}: continue with train.resume={path}")
-        self.log_fn(f"[{self.stage}] {msg}")
+        self._say(msg)
         return CollectorLost(msg, index=err.index)
 
     def _note_physics_overflow(self, last: dict[str, Any]) -> None:
@@ -431,7 +387,7 @@ class PPOTrainer:
         last["physics_overflow"] = share
         if share > 1e-3 and not self._overflow_warned:
             self._overflow_warned = True
-            self.log_fn(f"[{self.stage}] warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
+            self._say(f"warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
                         "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (docs/simulation.md)")
 
     def _log_scalars(self, values: dict[str, Any]) -> None:

@@ -1,8 +1,7 @@
-"""The PPO trainer's settings (``train:`` of the blind and lookahead stages) and small start-up helpers."""
+"""The PPO trainer's settings (``train:`` of the blind and lookahead stages) and seeding."""
 
 from __future__ import annotations
 
-import dataclasses
 import random
 from dataclasses import dataclass, field
 from typing import Any
@@ -10,9 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchloco.checkpoint import CheckpointError
-from torchloco.configutil import cfg_get, dataclass_from
-from torchloco.objectives.ppo import PPOConfig
+from torchloco.configutil import dataclass_from
 from torchloco.trainers.collection import COLLECTORS
 from torchloco.trainers.reward_schedule import parse_reward_schedule
 
@@ -66,24 +63,6 @@ class TrainConfig:
     """With ``collector=ray``: :class:`~torchloco.trainers.ray_collection.RayConfig` (address, collectors, resources)."""
 
 
-FLAT_PHASE = "flat_phase"
-"""``algo.imitation.reference`` value: the run's own policy at the end of the curriculum's flat phase."""
-
-
-def flat_phase_end(cfg: Any) -> int:
-    """Frames of the curriculum's flat phase (``env.curriculum.flat_steps``), checked for a flat-phase reference."""
-    cur = cfg_get(cfg_get(cfg, "env"), "curriculum")
-    flat = int(cfg_get(cur, "flat_steps", 0) or 0)
-    if not cfg_get(cur, "enabled", False) or flat <= 0:
-        raise ValueError(f"algo.imitation.reference={FLAT_PHASE!r} needs env.curriculum.enabled=true and "
-                         f"env.curriculum.flat_steps > 0 (got enabled={cfg_get(cur, 'enabled', False)}, flat_steps={flat})")
-    return flat
-
-
-def without_imitation(algo: PPOConfig) -> PPOConfig:
-    return dataclasses.replace(algo, imitation=dataclasses.replace(algo.imitation, enabled=False))
-
-
 def train_config(cfg: Any) -> TrainConfig:
     """A :class:`TrainConfig` from a mapping / OmegaConf node (unknown keys raise)."""
     out = dataclass_from(TrainConfig, cfg, "train config")
@@ -101,24 +80,6 @@ def train_config(cfg: Any) -> TrainConfig:
 
         ray_config(out.ray)  # bad settings fail here, before anything is built
     return out
-
-
-def prior_training_seconds(resume: dict[str, Any] | None, tc: TrainConfig) -> float | None:
-    """The training time a resumed run has behind it [s] (0 for a fresh run, ``None``: the checkpoint
-    does not say); a total budget needs it known and not yet spent."""
-    if resume is None:
-        return 0.0
-    prior = resume.get("train_seconds")
-    if not tc.max_total_minutes:
-        return None if prior is None else float(prior)
-    if prior is None:
-        raise CheckpointError(f"checkpoint {tc.resume!r} has no 'train_seconds' (written before checkpoints kept the "
-                              "training time), so train.max_total_minutes cannot count its segment; "
-                              "set train.max_minutes to this segment's share instead")
-    if float(prior) >= float(tc.max_total_minutes) * 60.0:
-        raise ValueError(f"train.max_total_minutes={tc.max_total_minutes} but checkpoint {tc.resume!r} has trained "
-                         f"{float(prior) / 60.0:.1f} minutes already; expected a budget above that")
-    return float(prior)
 
 
 def seed_everything(seed: int) -> None:

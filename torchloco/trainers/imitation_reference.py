@@ -1,0 +1,89 @@
+"""The reference policy of PPO's imitation term (``algo.imitation``): a frozen policy read from a
+checkpoint, or (``reference=flat_phase``) a frozen copy of the run's own policy taken when the
+curriculum's flat phase ends, kept in the run's checkpoints as ``flat_anchor``."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import torch
+
+from torchloco.checkpoint import load_checkpoint
+from torchloco.configutil import cfg_get
+from torchloco.modules import freeze, make_models
+from torchloco.objectives.ppo import PPOConfig
+from torchloco.trainers.ppo_update import PPOUpdate
+
+FLAT_PHASE = "flat_phase"
+"""``algo.imitation.reference`` value: the run's own policy at the end of the curriculum's flat phase."""
+
+
+def flat_phase_end(cfg: Any) -> int:
+    """Frames of the curriculum's flat phase (``env.curriculum.flat_steps``), checked for a flat-phase reference."""
+    cur = cfg_get(cfg_get(cfg, "env"), "curriculum")
+    flat = int(cfg_get(cur, "flat_steps", 0) or 0)
+    if not cfg_get(cur, "enabled", False) or flat <= 0:
+        raise ValueError(f"algo.imitation.reference={FLAT_PHASE!r} needs env.curriculum.enabled=true and "
+                         f"env.curriculum.flat_steps > 0 (got enabled={cfg_get(cur, 'enabled', False)}, flat_steps={flat})")
+    return flat
+
+
+def without_imitation(algo: PPOConfig) -> PPOConfig:
+    return dataclasses.replace(algo, imitation=dataclasses.replace(algo.imitation, enabled=False))
+
+
+class ImitationReference:
+    """What ``algo.imitation`` of the composed config ``cfg`` asks for. The constructor reads a reference
+    checkpoint (a bad path fails before anything is built); :meth:`build` makes the frozen policy."""
+
+    def __init__(self, algo: PPOConfig, cfg: Any) -> None:
+        self.algo = algo
+        path = algo.imitation.reference if algo.imitation.enabled else None
+        if algo.imitation.enabled and not path:
+            raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
+                             f" or {FLAT_PHASE!r}")
+        self.flat_phase_end = flat_phase_end(cfg) if path == FLAT_PHASE else None
+        """Frames at which the run's own policy becomes the reference (``None``: not a flat-phase reference)."""
+        self.checkpoint = load_checkpoint(path) if path and self.flat_phase_end is None else None
+        """The reference checkpoint's state (``None``: none named)."""
+        self.anchor: dict[str, Any] | None = None
+        """The flat-phase policy's weights and frames, once copied (what checkpoints keep)."""
+        self.policy: torch.nn.Module | None = None
+        """The frozen reference policy, once there is one."""
+
+    def build(self, model_cfg: dict, stage: str, device: torch.device) -> PPOConfig:
+        """Make the checkpoint's reference policy (if one is named); returns the PPO settings to start with
+        (a flat-phase reference adds the imitation term only when the flat phase ends)."""
+        self._model_cfg, self._stage, self._device = model_cfg, stage, device
+        if self.checkpoint is not None:
+            self.policy = self._frozen(self.checkpoint)
+        return self.algo if self.flat_phase_end is None else without_imitation(self.algo)
+
+    def _frozen(self, state: dict) -> torch.nn.Module:
+        ref = make_models(state.get("model", self._model_cfg), lookahead=state["stage"] == "lookahead")
+        ref.policy.load_state_dict(state["policy"])
+        ref.policy.to(self._device)
+        return freeze(ref.policy)
+
+    def due(self, frames: int) -> bool:
+        """Whether the flat phase has just ended at ``frames`` and its policy is not yet the reference."""
+        return self.flat_phase_end is not None and self.anchor is None and frames >= self.flat_phase_end
+
+    def anchor_flat_phase(self, policy_state: dict[str, torch.Tensor], frames: int, update: PPOUpdate,
+                          log_fn: Callable[[str], None]) -> None:
+        """Make a frozen copy of the policy (``policy_state``) the reference of ``update`` from now on."""
+        self.policy = self._frozen({"model": self._model_cfg, "stage": self._stage, "policy": policy_state})
+        self.anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
+        update.start_imitation(self.policy, self.algo)
+        log_fn(f"imitation: the policy at {frames:,} frames (flat phase: the first {self.flat_phase_end:,}) "
+               "is the reference from now on, on the terrain kinds of env.imitation_kinds")
+
+    def state_dict(self) -> dict[str, Any]:
+        """The checkpoint entries (``flat_anchor`` once taken)."""
+        return {"flat_anchor": self.anchor} if self.anchor is not None else {}
+
+    def load_state_dict(self, state: dict[str, Any], update: PPOUpdate, log_fn: Callable[[str], None]) -> None:
+        """A resumed run takes back the flat-phase copy its checkpoint kept."""
+        if self.flat_phase_end is not None and "flat_anchor" in state:
+            self.anchor_flat_phase(state["flat_anchor"]["policy"], state["flat_anchor"]["frames"], update, log_fn)
