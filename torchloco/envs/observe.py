@@ -29,8 +29,8 @@ def kinematics(sim) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
 def observe(env: EnvBase, exploded: torch.Tensor, reset: bool = False, kin=None) -> dict:
     """All observation, reward and done tensors of ``env`` by key (camera frames are added outside).
 
-    ``exploded``: ``[N]`` bool, worlds the step made non-finite; ``reset``: the pass after a reset (no
-    reward, not done); ``kin``: :func:`kinematics` if the caller has computed it already.
+    ``exploded``: ``[N]`` bool, worlds whose state blew up (``Simulator.exploded``); ``reset``: the pass
+    after a reset (no reward, not done); ``kin``: :func:`kinematics` if the caller has computed it already.
     """
     cfg, st, sim = env.cfg, env._state, env.sim
     n, dev = cfg.num_envs, env.device
