@@ -34,6 +34,18 @@ from torchloco.data.samples import SampleConfig, make_samples, target_names
 RUNS_JSON = "cms_runs.json"
 
 
+def recover_dump(path) -> bool:
+    """Put the previous dump back at ``path`` if a crash between :meth:`CMSBuffer.dumps`' two renames left
+    it aside (``.NAME.old``) and ``path`` missing; True if it did. A directory cannot replace another in
+    one rename, so ``dumps`` moves the old one aside first."""
+    path = Path(path)
+    old = path.with_name(f".{path.name}.old")
+    if path.exists() or not (old / RUNS_JSON).is_file():
+        return False
+    old.rename(path)
+    return True
+
+
 class CMSBuffer:
     """Labelled CMS samples of many runs, memory-mapped on disk.
 
@@ -140,6 +152,7 @@ class CMSBuffer:
         """Persist samples and run table to ``path`` (written aside, then swapped in)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        recover_dump(path)  # else the previous dump, left aside by a crash, would be deleted below
         tmp = path.with_name(f".{path.name}.tmp")
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -166,6 +179,7 @@ class CMSBuffer:
         """Load a buffer written by :meth:`dumps` (optionally with a larger capacity); ``scratch_dir`` and
         ``remove_scratch`` as in the constructor."""
         path = Path(path)
+        recover_dump(path)
         meta_path = path / RUNS_JSON
         if not meta_path.is_file():
             raise FileNotFoundError(f"{path} is not a CMS buffer dump (no {RUNS_JSON})")

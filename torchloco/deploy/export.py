@@ -153,7 +153,6 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
         policy.train(was_training)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     traced.save(str(tmp))
-    os.replace(tmp, path)
     layout = {
         "format": "torchscript",
         "obs_dim": flat.obs_dim,
@@ -172,7 +171,10 @@ def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
     json_path = path.with_suffix(".json")
     tmp_json = json_path.with_name(f".{json_path.name}.tmp{os.getpid()}")
     tmp_json.write_text(json.dumps(layout, indent=2))
+    # both written aside, then renamed back to back, the layout first: a policy file that exists has its
+    # layout beside it, whenever a crash comes
     os.replace(tmp_json, json_path)
+    os.replace(tmp, path)
     return layout
 
 

@@ -29,10 +29,8 @@ video (``eval.video``, mp4) and / or an image strip (``eval.strip``, PNG): see :
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -41,7 +39,7 @@ from torchloco.configutil import cfg_get, resolve_device, to_container
 from torchloco.eval import metrics
 from torchloco.eval.config import EvalConfig, command_differences, eval_config, eval_env_config, with_policy_actuation
 from torchloco.eval.policy import LoadedPolicy, check_inputs, key_text
-from torchloco.eval.report import by_kind, climbing_success, mean_metrics, up_hill, write_csv
+from torchloco.eval.report import by_kind, climbing_success, mean_metrics, up_hill, write_csv, write_summary
 from torchloco.eval.rollout import evaluate, record_episode
 from torchloco.eval.system import load_policy
 
@@ -126,9 +124,7 @@ def run(cfg: Any) -> dict[str, Any]:
         summary.update(_record(env_node, ev, policy, device, seed))
     summary["seconds"] = time.time() - t0
     if ev.output:
-        out = Path(ev.output)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(summary, indent=2, default=str))
+        write_summary(ev.output, summary)
     return summary
 
 

@@ -30,6 +30,7 @@ from torch.nn import functional as F
 from torchloco import keys as K
 from torchloco.configutil import resolve_device
 from torchloco.data import CMSBuffer, LabelConfig, SampleConfig, find_runs, read_run
+from torchloco.data.buffer import recover_dump
 from torchloco.modules.vision import VisionPredictor, checkpoint_state, load_vision_checkpoint, make_vision_predictor
 from torchloco.checkpoint import save_checkpoint
 
@@ -95,7 +96,8 @@ def build_buffer(cfg: DictConfig, sample_cfg: SampleConfig, out_dir: Path) -> tu
     # the buffer: data.buffer_dir is the copy that stays (it was left behind as buffer_scratch/).
     out_dir.mkdir(parents=True, exist_ok=True)
     scratch = tempfile.mkdtemp(dir=out_dir, prefix="buffer_scratch_")
-    if buffer_dir and (Path(buffer_dir) / "cms_runs.json").is_file():
+    # a dump a crash left aside is put back first: else a fresh buffer would replace it
+    if buffer_dir and (recover_dump(buffer_dir) or (Path(buffer_dir) / "cms_runs.json").is_file()):
         buf = CMSBuffer.loads(buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity), remove_scratch=True)
         buf.check_config(sample_cfg)
         log.info("CMS buffer %s: %d samples of %d runs", buffer_dir, len(buf), len(buf.runs))
