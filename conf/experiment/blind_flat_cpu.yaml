@@ -10,6 +10,10 @@
 # machine mostly Warp compiling its kernels, 1-2 minutes); the start-up before it and the final
 # checkpoint, export and shutdown after it took 1.5 minutes on a busy 2-core machine, so the whole
 # command stays within 35 minutes. A machine faster than ~5.4k frames/s stops at the frame budget first.
+# The exported policy is the mean of the last 5 checkpoints (50 iterations, ~0.6 M frames apart; the
+# recipe's own selection, train.export_average): two runs on a busy machine stopped at 6.6 M frames
+# with final policies of 77% and 72-81% success at 0.45 m/s, and the mean of their last 5 gave 90% and
+# 94-97% (100 episodes, seeds 0-1).
 defaults:
   - /stage: blind
   - override /algo: ppo_gpu
@@ -23,3 +27,6 @@ train:
   num_workers: 2
   max_frames: 10000000
   max_total_minutes: 31
+  checkpoint_every: 50
+  keep_last: 5
+  export_average: 5

@@ -1,6 +1,7 @@
 """The PPO trainer on the stand-in env: learning, checkpoints and resume, bad checkpoints, export,
 the stage configs, the lookahead stage and the imitation term."""
 
+import copy
 import shutil
 import time
 from pathlib import Path
@@ -241,6 +242,34 @@ def test_export_matches_the_module(tmp_path):
         torch.testing.assert_close(exported(flat), ref)
     layout = (Path(summary["export"]).with_suffix(".json")).read_text()
     assert '"obs_dim": 67' in layout
+
+
+def test_export_of_the_last_checkpoints_mean(tmp_path):
+    """train.export_average=K exports the mean of the run's last K checkpoints, not the final policy."""
+    from torchloco.trainers.averaging import average_checkpoints
+
+    tr = PPOTrainer(make_cfg(tmp_path, iterations=4, keep_last=3, export_average=3), env_fns=FNS, log_fn=lambda s: None)
+    summary = tr.train()
+    tr.close()
+    tail = summary["checkpoints"][-3:]
+    assert summary["export_averaged_from"] == tail and (tmp_path / "checkpoints" / "average_last3.pt").is_file()
+    mean = average_checkpoints(tail)
+    obs = fixed_obs(16)
+    flat = torch.cat([obs[keys.PROPRIO], obs[keys.EXTRINSICS], obs[keys.TERRAIN_NOW]], -1)
+    final = tr.models.policy
+    averaged = copy.deepcopy(final)  # the final policy's networks with the mean's weights
+    averaged.load_state_dict(mean["policy"])
+    exported = load_exported(summary["export"])
+    with torch.no_grad():
+        torch.testing.assert_close(exported(flat), averaged(obs.clone())[keys.ACTION])
+        assert not torch.allclose(exported(flat), final(obs.clone())[keys.ACTION])
+
+
+@pytest.mark.parametrize("train, match", [({"export_average": -1}, "export_average"),
+                                          ({"export_average": 5, "keep_last": 3}, "keep_last")])
+def test_export_average_settings_are_checked(train, match):
+    with pytest.raises(ValueError, match=match):
+        train_config({"max_frames": 100, **train})
 
 
 def test_stage_configs_compose_and_run(tmp_path, capsys):

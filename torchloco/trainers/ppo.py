@@ -27,6 +27,8 @@ device=, num_workers=, seed=)``, ``curriculum_update(env, frames)``, ``curriculu
 
 from __future__ import annotations
 
+import copy
+
 import dataclasses
 import math
 import os
@@ -335,11 +337,16 @@ class PPOTrainer:
         tc = self.train_cfg
         ckpt = self.save()
         export_path = None
+        averaged = self._average_tail() if tc.export and tc.export_average >= 2 else None
         if tc.export:
             from torchloco.deploy.export import export_policy
 
             export_path = self.run_dir / "export" / "policy.pt"
-            export_policy(self.models.policy, export_path, actuation=self.actuation, commands=self.commands)
+            policy = self.models.policy
+            if averaged is not None:
+                policy = copy.deepcopy(policy)
+                policy.load_state_dict(averaged["policy"])
+            export_policy(policy, export_path, actuation=self.actuation, commands=self.commands)
         end = time.time()
         minutes = (end - budget.t0) / 60.0
         total_s = self.clock.stop(end)
@@ -366,8 +373,24 @@ class PPOTrainer:
             "checkpoint": str(ckpt),
             "checkpoints": [str(p) for p in self.checkpoints],  # this run's kept ones, oldest first
             "export": str(export_path) if export_path else None,
+            **({"export_averaged_from": [a["checkpoint"] for a in averaged["averaged_from"]]} if averaged else {}),
             "run_dir": str(self.run_dir),
         }
+
+    def _average_tail(self) -> dict[str, Any] | None:
+        """``train.export_average``: the mean of this run's last K checkpoints, saved beside them; None (the
+        final policy is exported) when the run kept fewer than two."""
+        from torchloco.trainers.averaging import save_average
+
+        k = self.train_cfg.export_average
+        tail = self.checkpoints[-k:]
+        if len(tail) < 2:
+            self.log_fn(f"[{self.stage}] train.export_average={k}: only {len(tail)} checkpoint kept; exporting the final policy")
+            return None
+        out = self.run_dir / "checkpoints" / f"average_last{k}.pt"
+        state = save_average(tail, out, overwrite=True)
+        self.log_fn(f"[{self.stage}] exporting the mean of the last {len(tail)} checkpoints ({out})")
+        return state
 
     def _stop_on_lost(self, err: CollectorLost) -> CollectorLost:
         """A remote collector is gone: save the learner's state (with the curriculum as last gathered) and stop.

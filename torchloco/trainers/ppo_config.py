@@ -44,6 +44,11 @@ class TrainConfig:
     one. Needs ``model.lookahead_actor_hidden`` equal to the blind actor's hidden sizes."""
     export: bool = True
     """Export the final policy as TorchScript to ``<run_dir>/export/policy.pt``."""
+    export_average: int = 0
+    """0 or 1: export the final policy. K >= 2: export the element-wise mean of this run's last K kept
+    checkpoints (the final one included; :mod:`torchloco.trainers.averaging`), written beside them as
+    ``average_last<K>.pt``. Neighbouring PPO checkpoints differ a lot; their mean varies far less from
+    run to run than the last one does. Needs ``keep_last`` 0 or >= K."""
     num_workers: int | str = "auto"
     """Env worker processes passed to ``make_env``; ``auto``: 1 on CUDA, ``os.cpu_count()`` on CPU."""
     loggers: list[str] = field(default_factory=lambda: ["csv", "tensorboard"])
@@ -73,6 +78,12 @@ def train_config(cfg: Any) -> TrainConfig:
         if value is not None and float(value) < 0:
             raise ValueError(f"train.{key} = {value}; expected minutes >= 0 (null or 0: no limit)")
     parse_reward_schedule(out.reward_schedule)
+    k = out.export_average
+    if not isinstance(k, int) or isinstance(k, bool) or k < 0:
+        raise ValueError(f"train.export_average = {k!r}; expected an integer >= 0 (0 or 1: the final policy)")
+    if k >= 2 and 0 < out.keep_last < k:
+        raise ValueError(f"train.export_average = {k} averages the last {k} checkpoints, but train.keep_last = "
+                         f"{out.keep_last} keeps fewer; set keep_last >= {k} (or 0: all)")
     if out.collector not in COLLECTORS:
         raise ValueError(f"train.collector = {out.collector!r}; expected one of {COLLECTORS}")
     if out.collector == "ray":
