@@ -96,6 +96,9 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
         raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
     if not p.is_file():
         raise CheckpointError(f"checkpoint {str(p)!r} is not a file")
+    if is_torchscript(p):
+        raise CheckpointError(f"checkpoint {str(p)!r} is an exported (TorchScript) policy, not a checkpoint; "
+                              "expected a ckpt_*.pt of a training run")
     try:
         state = torch.load(p, map_location=map_location, weights_only=True)
     except Exception as err:  # torch raises several types for corrupt files

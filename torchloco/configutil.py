@@ -74,7 +74,15 @@ def resolve_device(device: Any = None):
 
     if device is None or str(device) == "auto":
         return torch.device("cuda:0" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device = {device!r}; expected 'cpu', 'cuda', 'cuda:N' or 'auto'") from err
+    have = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    if dev.type == "cuda" and (dev.index or 0) >= have:
+        raise ValueError(f"device = {device!r}, but torch sees {have} CUDA device(s) here; expected 'cpu', 'auto'"
+                         + (f" or cuda:0..cuda:{have - 1}" if have else ""))
+    return dev
 
 
 def resolve_workers(num_workers: int | str | None, device: Any, where: str = "num_workers") -> int:

@@ -255,4 +255,7 @@ def read_native(run_dir) -> RolloutLog:
         frame_kind=frame_kind,
         meta={**info.get("meta", {}), "format": "native", "path": str(run_dir)},
     )
-    return validate_log(log)
+    try:
+        return validate_log(log)
+    except LogFormatError as err:  # runs are often all named "run": say which folder
+        raise LogFormatError(f"{run_dir}: {err}") from err

@@ -390,7 +390,10 @@ def load_vision_checkpoint(path) -> tuple[VisionPredictor, SampleConfig, dict]:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"CMS checkpoint {str(p)!r} does not exist")
-    state = torch.load(p, map_location="cpu", weights_only=True)
+    try:
+        state = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises several types for corrupt files
+        raise ValueError(f"CMS checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})") from err
     if not isinstance(state, dict) or state.get("format") != CKPT_FORMAT:
         raise ValueError(f"{p} is not a CMS vision checkpoint (expected format {CKPT_FORMAT!r})")
     if state.get("version") != CKPT_VERSION:

@@ -100,6 +100,13 @@ def ppo_config(cfg: Any = None) -> PPOConfig:
     for name in ("epochs", "minibatches", "steps_per_env"):
         if int(getattr(out, name)) < 1:
             raise ValueError(f"algo.{name} must be >= 1, got {getattr(out, name)}")
+    # out of range these train without an error and learn nothing (a negative lr climbs the loss)
+    for name, ok, expected in (("lr", out.lr > 0, "> 0"), ("clip_epsilon", out.clip_epsilon > 0, "> 0"),
+                               ("gamma", 0 <= out.gamma <= 1, "in [0, 1]"), ("lmbda", 0 <= out.lmbda <= 1, "in [0, 1]"),
+                               ("max_grad_norm", out.max_grad_norm > 0, "> 0"),
+                               ("min_lr", 0 < out.min_lr <= out.max_lr, f"in (0, algo.max_lr = {out.max_lr}]")):
+        if not ok:
+            raise ValueError(f"algo.{name} = {getattr(out, name)!r}; expected {expected}")
     return out
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -94,28 +95,36 @@ def build_buffer(cfg: DictConfig, sample_cfg: SampleConfig, out_dir: Path) -> tu
     buffer_dir = cfg.data.get("buffer_dir")
     # The working copy (frames included) lives beside the run's outputs, not in /tmp, and goes with
     # the buffer: data.buffer_dir is the copy that stays (it was left behind as buffer_scratch/).
+    made_out_dir = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
     scratch = tempfile.mkdtemp(dir=out_dir, prefix="buffer_scratch_")
-    # a dump a crash left aside is put back first: else a fresh buffer would replace it
-    if buffer_dir and (recover_dump(buffer_dir) or (Path(buffer_dir) / "cms_runs.json").is_file()):
-        buf = CMSBuffer.loads(buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity), remove_scratch=True)
-        buf.check_config(sample_cfg)
-        log.info("CMS buffer %s: %d samples of %d runs", buffer_dir, len(buf), len(buf.runs))
-    else:
-        buf = CMSBuffer(int(cfg.data.buffer_capacity), sample_cfg, scratch_dir=scratch, remove_scratch=True)
-    added = []
-    for r in runs:
-        if r.name in buf.run_names:
-            log.info("run %s already in the CMS buffer, skipped", r.name)
-            continue
-        info = buf.add_run(read_run(r))
-        lab = info["labels"]
-        print(
-            f"[cms] run {r.name}: {info['samples']} samples, labels by {lab['mode']} ({lab['source']}), "
-            f"dropped {info['dropped']}",
-            flush=True,
-        )
-        added.append(info)
+    try:
+        # a dump a crash left aside is put back first: else a fresh buffer would replace it
+        if buffer_dir and (recover_dump(buffer_dir) or (Path(buffer_dir) / "cms_runs.json").is_file()):
+            buf = CMSBuffer.loads(buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity),
+                                  remove_scratch=True)
+            buf.check_config(sample_cfg)
+            log.info("CMS buffer %s: %d samples of %d runs", buffer_dir, len(buf), len(buf.runs))
+        else:
+            buf = CMSBuffer(int(cfg.data.buffer_capacity), sample_cfg, scratch_dir=scratch, remove_scratch=True)
+        added = []
+        for r in runs:
+            if r.name in buf.run_names:
+                log.info("run %s already in the CMS buffer, skipped", r.name)
+                continue
+            info = buf.add_run(read_run(r))
+            lab = info["labels"]
+            print(
+                f"[cms] run {r.name}: {info['samples']} samples, labels by {lab['mode']} ({lab['source']}), "
+                f"dropped {info['dropped']}",
+                flush=True,
+            )
+            added.append(info)
+    except BaseException:  # a bad log or buffer: leave no working copy (nor an empty output folder) behind
+        shutil.rmtree(scratch, ignore_errors=True)
+        if made_out_dir and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
     if buffer_dir:
         buf.dumps(buffer_dir)
     return buf, added
@@ -226,8 +235,7 @@ def train(
 def run(cfg: DictConfig) -> dict:
     """``+stage=cms``: train (or fine-tune) ``g_i`` on ``data.logs``; returns the JSON summary."""
     c = cfg.cms
-    out_dir = Path(str(c.out_dir))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = Path(str(c.out_dir))  # made by build_buffer once the logs are found: bad input writes nothing
     seed = int(cfg.get("seed", 0))
     torch.manual_seed(seed)
     if c.get("num_threads"):
