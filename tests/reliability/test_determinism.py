@@ -1,0 +1,116 @@
+"""Determinism on the CPU, real env: the same seed gives the same rollout bit for bit (every terrain kind,
+randomisation, pushes and resets included), and the same training run twice gives the same weights.
+
+Resuming: a checkpoint holds the learner (networks, normalisers, optimiser, LR schedule, curriculum,
+frame count, RNG), not the robots. A resumed run starts its envs afresh (every robot reset, env seed
+``seed + iteration``), so N iterations + resume + N iterations is a run of its own, not the same bits as
+2N iterations: what must hold is that it starts from exactly the saved learner and is itself
+reproducible. Both are checked here (docs/reliability.md#determinism).
+"""
+
+import copy
+
+import pytest
+import torch
+
+from torchloco import keys
+from torchloco.envs.config import EnvConfig
+
+MIX = {"flat": 1.0, "stairs_up": 1.0, "stairs_down": 1.0, "incline_up": 1.0, "rough": 1.0}
+ENV = {"num_envs": 5, "episode_length": 25, "terrain": {"mix": MIX, "rough_samples": 40}, "push_every": 20,
+       "randomize_every": 10}
+
+
+def _rollout(seed: int, steps: int = 60):
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    env = LocomotionEnv(EnvConfig(**ENV, seed=seed))
+    gen = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td.set(keys.ACTION, 1.5 * torch.randn(5, 12, generator=gen))  # beyond the clip: falls and resets
+        step, td = env.step_and_maybe_reset(td)
+        out.append(step.clone())
+    env.close()
+    return torch.stack(out, 1)
+
+
+def test_same_seed_same_rollout_bit_for_bit():
+    a, b, other = _rollout(3), _rollout(3), _rollout(4, steps=3)
+    assert bool(a[("next", keys.DONE)].any()), "no episode ended: the resets were not exercised"
+    for key in a.keys(True, True):
+        assert torch.equal(a[key], b[key]), f"{key} differs between two rollouts of seed 3"
+    assert not torch.equal(a[("next", keys.PROPRIO)][:, :3], other[("next", keys.PROPRIO)])
+
+
+SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "critic_hidden": [32]}
+N, ENVS, STEPS = 2, 4, 8
+
+
+def _train(run_dir, iterations: int, resume=None, checkpoint_every: int = 0):
+    from torchloco.trainers.ppo import PPOTrainer
+
+    cfg = {"stage": "blind", "seed": 7, "device": "cpu", "run_dir": str(run_dir),
+           "env": {**ENV, "num_envs": ENVS}, "model": dict(SMALL_MODEL),
+           "algo": {"num_envs": ENVS, "steps_per_env": STEPS, "epochs": 2, "minibatches": 2, "lr": 1e-3},
+           "train": {"max_frames": ENVS * STEPS * iterations, "checkpoint_every": checkpoint_every, "keep_last": 0,
+                     "num_workers": 1, "loggers": [], "export": False, "resume": resume}}
+    trainer = PPOTrainer(cfg, log_fn=lambda s: None)
+    try:
+        start = copy.deepcopy(trainer.state_dict())  # its tensors are the live ones: copy before training
+        summary = trainer.train()
+        state = trainer.state_dict()
+    finally:
+        trainer.close()
+    return summary, state, [h["mean_return"] for h in trainer.history], start
+
+
+def _assert_same(a, b, what: str) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), what
+        for k in a:
+            _assert_same(a[k], b[k], f"{what}/{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), what
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{what}[{i}]")
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), f"{what} differs"
+    else:
+        assert a == b or (a != a and b != b), f"{what}: {a!r} != {b!r}"  # NaN == NaN here
+
+
+LEARNER = ("policy", "value", "optimizer", "lr_schedule", "curriculum", "frames", "iteration")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("determinism")
+    first = _train(d / "a", 2 * N, checkpoint_every=N)
+    second = _train(d / "b", 2 * N)
+    ckpt = d / "a" / "checkpoints" / f"ckpt_{ENVS * STEPS * N:012d}.pt"
+    resumed = [_train(d / f"r{i}", 2 * N, resume=str(ckpt)) for i in range(2)]
+    return first, second, resumed, ckpt
+
+
+def test_same_seed_same_training_bit_for_bit(runs):
+    (s1, a, ret_a, _), (s2, b, ret_b, _), _, _ = runs
+    assert s1["iterations"] == s2["iterations"] == 2 * N
+    for k in LEARNER:
+        _assert_same(a[k], b[k], k)
+    _assert_same(ret_a, ret_b, "mean returns")
+
+
+def test_resume_continues_from_the_saved_learner_reproducibly(runs):
+    from torchloco.checkpoint import load_checkpoint
+
+    (_, full, _, _), _, [(s1, r1, ret1, start), (s2, r2, ret2, _)], ckpt = runs
+    saved = load_checkpoint(ckpt)
+    assert saved["iteration"] == N and s1["iterations"] == s2["iterations"] == 2 * N
+    for k in (*LEARNER, "rng"):  # the resumed trainer, before its first step, is the saved one
+        _assert_same(start[k], saved[k], k)
+    assert r1["frames"] == full["frames"] == 2 * N * ENVS * STEPS
+    for k in LEARNER:  # N + resume + N, twice: the same bits
+        _assert_same(r1[k], r2[k], k)
+    _assert_same(ret1, ret2, "mean returns")
