@@ -15,6 +15,6 @@ algo:
   minibatches: 4
 train:
   num_workers: 2
-  max_frames: 4000000      # ~25 minutes on a quiet 2-core machine
+  max_frames: 3000000      # 244 iterations of 12,288 frames
   max_total_minutes: null
   checkpoint_every: 50
