@@ -30,10 +30,10 @@ train: $(STAMP)
 	echo "$(BIN)/python recipes/train.py +experiment=$$exp $(ARGS)"; \
 	$(BIN)/python recipes/train.py +experiment=$$exp $(ARGS)
 
-# ruff's lint rules and line length are in pyproject.toml; `ruff format --check .` joins here once the
-# tree has been formatted.
+# Lint and format check first (ruff's rules and line length are in pyproject.toml), then the tests.
 test: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q tests $(ARGS)
 
 bench: $(STAMP)

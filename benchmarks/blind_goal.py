@@ -58,10 +58,28 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def evaluations(a: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """(name, evaluate.py flags) for each evaluation of the check."""
-    out = [(f"stairs_seed{s}", ["--seed", str(s), "--terrain", "stairs", "--kinds", "stairs_up", "stairs_down",
-                                "--stair-height", *map(str, STAIRS_HEIGHT)]) for s in a.seeds]
-    out += [(f"flat{v:.2f}_seed{s}", ["--seed", str(s), "--command", str(v), "0"])
-            for s in (a.flat_seeds if a.flat_seeds is not None else a.seeds) for v in a.speeds]
+    out = [
+        (
+            f"stairs_seed{s}",
+            [
+                "--seed",
+                str(s),
+                "--terrain",
+                "stairs",
+                "--kinds",
+                "stairs_up",
+                "stairs_down",
+                "--stair-height",
+                *map(str, STAIRS_HEIGHT),
+            ],
+        )
+        for s in a.seeds
+    ]
+    out += [
+        (f"flat{v:.2f}_seed{s}", ["--seed", str(s), "--command", str(v), "0"])
+        for s in (a.flat_seeds if a.flat_seeds is not None else a.seeds)
+        for v in a.speeds
+    ]
     return out
 
 
@@ -73,17 +91,32 @@ def run_one(a: argparse.Namespace, name: str, flags: list[str]) -> dict:
         if row.get("checkpoint") == str(Path(a.checkpoint).resolve()) and row.get("episodes") == a.episodes:
             print(f"  {name}: reused {out}", flush=True)
             return row
-    cmd = [sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--checkpoint", str(Path(a.checkpoint).resolve()),
-           "--episodes", str(a.episodes), "--num-envs", str(min(a.episodes, 100)), "--device", a.device, *flags,
-           "--output", str(out)]
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / "evaluate.py"),
+        "--checkpoint",
+        str(Path(a.checkpoint).resolve()),
+        "--episodes",
+        str(a.episodes),
+        "--num-envs",
+        str(min(a.episodes, 100)),
+        "--device",
+        a.device,
+        *flags,
+        "--output",
+        str(out),
+    ]
     with open(log, "w") as f:
         proc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "OMP_NUM_THREADS": "1"})
     if proc.returncode != 0:
         raise SystemExit(f"evaluation {name} failed (exit {proc.returncode}): see {log}")
     row = json.loads(out.read_text())
-    print(f"  {name}: success {100 * row['success_rate']:.0f}%"
-          f" climbing {100 * row.get('success_rate_climbing', row['success_rate']):.0f}%"
-          f" vx error {row['vx_error']:.3f} m/s ({row['seconds']:.0f} s)", flush=True)
+    print(
+        f"  {name}: success {100 * row['success_rate']:.0f}%"
+        f" climbing {100 * row.get('success_rate_climbing', row['success_rate']):.0f}%"
+        f" vx error {row['vx_error']:.3f} m/s ({row['seconds']:.0f} s)",
+        flush=True,
+    )
     return row
 
 
@@ -109,8 +142,10 @@ def main(argv: list[str] | None = None) -> None:
     print("[goal] flat ground (success / vx error):")
     for (v, seed), (s, e) in sorted(verdict.flat.items()):
         print(f"  {v:.2f} m/s seed {seed}: {100 * s:3.0f}% / {e:.3f} m/s")
-    print("[goal] stairs 10-17 cm (climbing success): "
-          + ", ".join(f"seed {seed} {100 * s:.0f}%" for seed, s in sorted(verdict.stairs.items())))
+    print(
+        "[goal] stairs 10-17 cm (climbing success): "
+        + ", ".join(f"seed {seed} {100 * s:.0f}%" for seed, s in sorted(verdict.stairs.items()))
+    )
     print(f"[goal] {'MET' if verdict.met else 'not met: ' + '; '.join(verdict.misses())}")
     if a.jsonl:
         label = a.label or Path(a.checkpoint).stem

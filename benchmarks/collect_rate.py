@@ -29,7 +29,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", default="auto", help="adaptation checkpoint / export, vision system file, or pretrained:NAME")
+    p.add_argument(
+        "--policy", default="auto", help="adaptation checkpoint / export, vision system file, or pretrained:NAME"
+    )
     p.add_argument("--num-envs", type=int, default=512)
     p.add_argument("--workers", type=int, default=2, help="env processes (num-envs must split over them)")
     p.add_argument("--width", type=int, default=48)
@@ -65,8 +67,15 @@ def deployed(policy: str, device: str):
     module = deployable_policy(teacher.models.policy, g0).to(device).eval()
     from torchloco import keys
 
-    loaded = LoadedPolicy(module, [(keys.PROPRIO, 42), (keys.PROPRIO_HISTORY, 50 * 42)], "checkpoint", None, None,
-                          teacher.actuation, teacher.commands)
+    loaded = LoadedPolicy(
+        module,
+        [(keys.PROPRIO, 42), (keys.PROPRIO_HISTORY, 50 * 42)],
+        "checkpoint",
+        None,
+        None,
+        teacher.actuation,
+        teacher.commands,
+    )
     return loaded, "pretrained:blind_stairs head behind a fresh (untrained) g_0"
 
 
@@ -84,9 +93,17 @@ def main(argv=None) -> None:
     from torchloco.trainers.collect import collect
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["+stage=collect", f"terrain@env.terrain={args.terrain}",
-                                           f"env.num_envs={args.num_envs}", f"env.camera_rate={args.rate}",
-                                           f"env.camera.width={args.width}", f"env.camera.height={args.height}"])
+        cfg = compose(
+            "config",
+            overrides=[
+                "+stage=collect",
+                f"terrain@env.terrain={args.terrain}",
+                f"env.num_envs={args.num_envs}",
+                f"env.camera_rate={args.rate}",
+                f"env.camera.width={args.width}",
+                f"env.camera.height={args.height}",
+            ],
+        )
     loaded, what = deployed(args.policy, args.device)
     node = with_policy_actuation(to_container(cfg.env), loaded)
     node["proprio_history"] = loaded.history_length
@@ -98,26 +115,49 @@ def main(argv=None) -> None:
     env = make_env(env_cfg, device=args.device, num_workers=args.workers, seed=0)
     build_s = time.perf_counter() - t_build
     out = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="collect_rate_"))
-    common = dict(dt=dt, camera_rate=args.rate, episode_length=env_cfg.episode_length, meta={"benchmark": True},
-                  log_gamma_ahead=vision_producer(loaded.module) is not None)
+    common = dict(
+        dt=dt,
+        camera_rate=args.rate,
+        episode_length=env_cfg.episode_length,
+        meta={"benchmark": True},
+        log_gamma_ahead=vision_producer(loaded.module) is not None,
+    )
     try:
-        warm = collect(env, loaded.module, out / "warmup", steps=max(1, round(args.warmup / dt)), name_prefix="w_",
-                       **common)
-        res = collect(env, loaded.module, out / "logs", steps=max(1, round(args.seconds / dt)), name_prefix="b_", **common)
+        warm = collect(
+            env, loaded.module, out / "warmup", steps=max(1, round(args.warmup / dt)), name_prefix="w_", **common
+        )
+        res = collect(
+            env, loaded.module, out / "logs", steps=max(1, round(args.seconds / dt)), name_prefix="b_", **common
+        )
     finally:
         env.close()
         if not args.keep:
             shutil.rmtree(out, ignore_errors=True)
     summary = {
-        "benchmark": "collect_rate", "rate": res["rate"], "robot_seconds": res["robot_seconds"], "wall_s": res["wall_s"],
-        "loop_s": res["loop_s"], "drain_s": res["drain_s"],
-        "num_envs": args.num_envs, "workers": args.workers, "camera": {"width": args.width, "height": args.height,
-                                                                       "rate": args.rate},
-        "control_dt": dt, "terrain": args.terrain, "policy": what, "runs": res["runs"], "frames": res["frames"],
-        "episodes_ended": res["episodes_ended"], "warmup_rate": warm["rate"], "env_build_s": build_s,
-        "device": args.device, "cpu_count": os.cpu_count(), "loadavg_before": list(load_before),
-        "loadavg_after": list(os.getloadavg()), "machine": platform.processor() or platform.machine(),
-        "torch_threads": torch.get_num_threads(), "note": args.note,
+        "benchmark": "collect_rate",
+        "rate": res["rate"],
+        "robot_seconds": res["robot_seconds"],
+        "wall_s": res["wall_s"],
+        "loop_s": res["loop_s"],
+        "drain_s": res["drain_s"],
+        "num_envs": args.num_envs,
+        "workers": args.workers,
+        "camera": {"width": args.width, "height": args.height, "rate": args.rate},
+        "control_dt": dt,
+        "terrain": args.terrain,
+        "policy": what,
+        "runs": res["runs"],
+        "frames": res["frames"],
+        "episodes_ended": res["episodes_ended"],
+        "warmup_rate": warm["rate"],
+        "env_build_s": build_s,
+        "device": args.device,
+        "cpu_count": os.cpu_count(),
+        "loadavg_before": list(load_before),
+        "loadavg_after": list(os.getloadavg()),
+        "machine": platform.processor() or platform.machine(),
+        "torch_threads": torch.get_num_threads(),
+        "note": args.note,
     }
     print(json.dumps(summary))
 

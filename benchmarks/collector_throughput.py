@@ -65,7 +65,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--backend", nargs="+", choices=BACKENDS, default=list(BACKENDS))
     ap.add_argument("--collectors", type=int, default=2, help="env processes (parallel) or Ray collectors (ray)")
-    ap.add_argument("--num-envs", type=int, default=512, help="robots in all, split over the collectors (blind_flat_cpu: 512)")
+    ap.add_argument(
+        "--num-envs", type=int, default=512, help="robots in all, split over the collectors (blind_flat_cpu: 512)"
+    )
     ap.add_argument("--steps", type=int, default=24, help="steps per env per batch (blind_flat_cpu: 24)")
     ap.add_argument("--seconds", type=float, default=60.0, help="measured seconds per backend, over all rounds")
     ap.add_argument("--rounds", type=int, default=3)
@@ -87,9 +89,16 @@ def main() -> None:
     policy = make_models(model_cfg).policy
 
     cols, its, t_build = {}, {}, {}
-    result: dict = {"backends": args.backend, "collectors": args.collectors, "num_envs": args.num_envs,
-                    "steps_per_env": args.steps, "frames_per_batch": args.num_envs * args.steps,
-                    "rounds": args.rounds, "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine()}
+    result: dict = {
+        "backends": args.backend,
+        "collectors": args.collectors,
+        "num_envs": args.num_envs,
+        "steps_per_env": args.steps,
+        "frames_per_batch": args.num_envs * args.steps,
+        "rounds": args.rounds,
+        "cpu_count": os.cpu_count(),
+        "machine": platform.processor() or platform.machine(),
+    }
     try:
         for b in args.backend:
             t0 = time.perf_counter()

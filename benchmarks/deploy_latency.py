@@ -51,8 +51,14 @@ class G0StandIn(nn.Module):
         self.register_buffer("mean", torch.randn(obs_dim) * 0.1)
         self.register_buffer("std", torch.rand(obs_dim) + 0.5)
         self.embed = nn.Linear(obs_dim, 32)
-        self.convs = nn.Sequential(nn.Conv1d(32, 32, 8, 4), nn.LeakyReLU(), nn.Conv1d(32, 32, 5), nn.LeakyReLU(),
-                                   nn.Conv1d(32, 32, 5), nn.LeakyReLU())
+        self.convs = nn.Sequential(
+            nn.Conv1d(32, 32, 8, 4),
+            nn.LeakyReLU(),
+            nn.Conv1d(32, 32, 5),
+            nn.LeakyReLU(),
+            nn.Conv1d(32, 32, 5),
+            nn.LeakyReLU(),
+        )
         self.out = nn.Linear(32 * 3, 9)
 
     def forward(self, proprio_history: torch.Tensor) -> torch.Tensor:
@@ -93,16 +99,27 @@ def _stats(ts: list[float]) -> dict[str, float]:
     return {"median_ms": round(float(statistics.median(ms)), 4), "p99_ms": round(float(np.percentile(ms, 99)), 4)}
 
 
-def _measure(eager: nn.Module, ts_path: Path, onnx_path: Path, kind: str, inputs: tuple, calls: int, warmup: int) -> dict:
+def _measure(
+    eager: nn.Module, ts_path: Path, onnx_path: Path, kind: str, inputs: tuple, calls: int, warmup: int
+) -> dict:
     ts, _ = load_torchscript(ts_path, expect=kind)
     ort = OnnxModule(onnx_path, expect=kind, threads=1)
     arrays = [t.numpy() for t in inputs]
     with torch.inference_mode():
         ref = eager(*inputs)
-        diffs = {"torchscript": float((ts(*inputs) - ref).abs().max()),
-                 "onnxruntime": float(np.abs(ort.run(*arrays) - ref.numpy()).max())}
-        times = _time_blocks({"eager": lambda: eager(*inputs), "torchscript": lambda: ts(*inputs),
-                              "onnxruntime": lambda: ort.run(*arrays)}, calls, warmup)
+        diffs = {
+            "torchscript": float((ts(*inputs) - ref).abs().max()),
+            "onnxruntime": float(np.abs(ort.run(*arrays) - ref.numpy()).max()),
+        }
+        times = _time_blocks(
+            {
+                "eager": lambda: eager(*inputs),
+                "torchscript": lambda: ts(*inputs),
+                "onnxruntime": lambda: ort.run(*arrays),
+            },
+            calls,
+            warmup,
+        )
     return {**{k: _stats(v) for k, v in times.items()}, "max_abs_diff_from_eager": diffs}
 
 
@@ -125,7 +142,9 @@ def vision_step(width_mult: str, h: int, w: int, out: Path, calls: int, warmup: 
     g = torch.Generator().manual_seed(1)
     inputs = (torch.randint(0, 256, (1, 3, h, w), dtype=torch.uint8, generator=g), torch.randn(1, 50, 6, generator=g))
     eager = inference_model(predictor, channels_last=True)
-    return _measure(eager, out / f"vision_{width_mult}.pt", out / f"vision_{width_mult}.onnx", "vision", inputs, calls, warmup)
+    return _measure(
+        eager, out / f"vision_{width_mult}.pt", out / f"vision_{width_mult}.onnx", "vision", inputs, calls, warmup
+    )
 
 
 def main() -> None:
@@ -140,10 +159,19 @@ def main() -> None:
     import onnxruntime
 
     result = {
-        "machine": {"cpu_count": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-                    "load_avg_before": [round(v, 2) for v in os.getloadavg()]},
-        "settings": {"torch_threads": torch.get_num_threads(), "onnxruntime_intra_op_threads": 1, "batch": 1,
-                     "resolution": [args.height, args.width], "calls": args.calls, "control_calls": 10 * args.calls},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "load_avg_before": [round(v, 2) for v in os.getloadavg()],
+        },
+        "settings": {
+            "torch_threads": torch.get_num_threads(),
+            "onnxruntime_intra_op_threads": 1,
+            "batch": 1,
+            "resolution": [args.height, args.width],
+            "calls": args.calls,
+            "control_calls": 10 * args.calls,
+        },
         "versions": {"torch": torch.__version__, "onnxruntime": onnxruntime.__version__},
         "targets_ms": TARGETS_MS,
     }
@@ -156,8 +184,11 @@ def main() -> None:
             result[key] = vision_step(wm, args.height, args.width, out, args.calls, args.warmup)
             print(f"{key}: {result[key]}", flush=True)
     result["machine"]["load_avg_after"] = [round(v, 2) for v in os.getloadavg()]
-    result["meets_targets"] = {k: {b: result[k][b]["median_ms"] <= t for b in ("eager", "torchscript", "onnxruntime")}
-                               for k, t in TARGETS_MS.items() if k in result}
+    result["meets_targets"] = {
+        k: {b: result[k][b]["median_ms"] <= t for b in ("eager", "torchscript", "onnxruntime")}
+        for k, t in TARGETS_MS.items()
+        if k in result
+    }
     print(json.dumps(result))
 
 

@@ -33,8 +33,14 @@ def run_env(args) -> dict:
     from torchloco import keys
     from torchloco.envs import EnvConfig, make_env
 
-    cfg = EnvConfig(num_envs=args.num_envs, device=args.device, terrain={"mix": TERRAINS[args.terrain]},
-                    physics_dt=args.dt, substeps=args.substeps, cuda_graph=not args.no_graph)
+    cfg = EnvConfig(
+        num_envs=args.num_envs,
+        device=args.device,
+        terrain={"mix": TERRAINS[args.terrain]},
+        physics_dt=args.dt,
+        substeps=args.substeps,
+        cuda_graph=not args.no_graph,
+    )
     t0 = time.perf_counter()
     env = make_env(cfg, num_workers=args.workers)
     td = env.reset()
@@ -72,9 +78,13 @@ def run_env(args) -> dict:
     # Physics rate under the same actions, falls and resets; the rest of the second run's wall time
     # is the env's overhead (measured within one run: the physics cost drifts as robots fall).
     per_worker = physics / args.workers
-    return {"env_steps_per_s": args.num_envs * steps / elapsed, "env_setup_s": setup,
-            "sim_steps_per_s": args.num_envs * steps2 / per_worker, "overhead_fraction": 1.0 - per_worker / elapsed2,
-            "timed_run_env_steps_per_s": args.num_envs * steps2 / elapsed2}
+    return {
+        "env_steps_per_s": args.num_envs * steps / elapsed,
+        "env_setup_s": setup,
+        "sim_steps_per_s": args.num_envs * steps2 / per_worker,
+        "overhead_fraction": 1.0 - per_worker / elapsed2,
+        "timed_run_env_steps_per_s": args.num_envs * steps2 / elapsed2,
+    }
 
 
 def _profile(env, act, td, steps: int) -> None:
@@ -110,14 +120,24 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     if args.num_envs % args.workers:
         p.error(f"--num-envs {args.num_envs} must be a multiple of --workers {args.workers}")
-    result = {"settings": vars(args).copy(),
-              "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]}}
+    result = {
+        "settings": vars(args).copy(),
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
+    }
     result.update(run_env(args))
     print(f"env: {result['env_steps_per_s']:.0f} steps/s", file=sys.stderr)
     if not args.skip_sim:
-        sim_args = argparse.Namespace(num_worlds=args.num_envs // args.workers, processes=args.workers,
-                                      terrain=args.terrain, device=args.device, seconds=args.seconds, dt=args.dt,
-                                      substeps=args.substeps, chunk=args.chunk, no_contacts=False)
+        sim_args = argparse.Namespace(
+            num_worlds=args.num_envs // args.workers,
+            processes=args.workers,
+            terrain=args.terrain,
+            device=args.device,
+            seconds=args.seconds,
+            dt=args.dt,
+            substeps=args.substeps,
+            chunk=args.chunk,
+            no_contacts=False,
+        )
         sim = run_newton(sim_args)
         result["sim_standing_steps_per_s"] = sim["control_steps_per_s"]
     print(json.dumps(result))

@@ -129,8 +129,12 @@ def main() -> None:
     cfg = config([f"algo.num_envs={a.envs}", f"algo.minibatches={a.minibatches}"])
     from torchloco.trainers.ppo import _model_cfg_dict  # the trainer's own model config
 
-    result = {"device": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
-              "frames": batch.numel(), "minibatches": a.minibatches, "epochs": int(cfg.algo.epochs)}
+    result = {
+        "device": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
+        "frames": batch.numel(),
+        "minibatches": a.minibatches,
+        "epochs": int(cfg.algo.epochs),
+    }
     variants = {"ppo_update": lambda u, b: u(b)}
     if a.baseline:
         variants["before"] = legacy_update

@@ -30,9 +30,15 @@ TERRAINS = {
 def _sim_config(args, seed: int):
     from torchloco.sim.config import SimConfig, TerrainConfig
 
-    return SimConfig(num_worlds=args.num_worlds, device=args.device, physics_dt=args.dt, substeps=args.substeps,
-                     terrain=TerrainConfig(mix=TERRAINS[args.terrain]), contact_sensors=not args.no_contacts,
-                     seed=seed)
+    return SimConfig(
+        num_worlds=args.num_worlds,
+        device=args.device,
+        physics_dt=args.dt,
+        substeps=args.substeps,
+        terrain=TerrainConfig(mix=TERRAINS[args.terrain]),
+        contact_sensors=not args.no_contacts,
+        seed=seed,
+    )
 
 
 def _worker(args, rank: int, barrier, queue) -> None:
@@ -63,8 +69,16 @@ def _worker(args, rank: int, barrier, queue) -> None:
         if elapsed >= args.seconds:
             break
     exploded = int(sim.exploded().sum())
-    queue.put({"rank": rank, "steps": steps, "elapsed": elapsed, "setup_s": setup, "exploded": exploded,
-               "trunk_z_mean": float(sim.base_pos[:, 2].mean())})
+    queue.put(
+        {
+            "rank": rank,
+            "steps": steps,
+            "elapsed": elapsed,
+            "setup_s": setup,
+            "exploded": exploded,
+            "trunk_z_mean": float(sim.base_pos[:, 2].mean()),
+        }
+    )
 
 
 def run_newton(args) -> dict:
@@ -87,9 +101,13 @@ def run_newton(args) -> dict:
         for p in procs:
             p.join()
     rate = sum(args.num_worlds * r["steps"] / r["elapsed"] for r in results)
-    return {"control_steps_per_s": rate, "physics_steps_per_s": rate * args.substeps,
-            "setup_s": max(r["setup_s"] for r in results), "exploded_worlds": sum(r["exploded"] for r in results),
-            "trunk_z_mean": sum(r["trunk_z_mean"] for r in results) / len(results)}
+    return {
+        "control_steps_per_s": rate,
+        "physics_steps_per_s": rate * args.substeps,
+        "setup_s": max(r["setup_s"] for r in results),
+        "exploded_worlds": sum(r["exploded"] for r in results),
+        "trunk_z_mean": sum(r["trunk_z_mean"] for r in results) / len(results),
+    }
 
 
 def export_mjcf(args) -> tuple[str, str]:
@@ -159,9 +177,13 @@ def run_mujoco_c(args) -> dict:
     elapsed = time.perf_counter() - start
     z = state[:, -1, 1 + 2]  # FULLPHYSICS starts with time, then qpos
     physics = nbatch * steps / elapsed
-    return {"mujoco_c_physics_steps_per_s": physics, "mujoco_c_control_steps_per_s": physics / args.substeps,
-            "mujoco_c_trunk_z_mean": float(z.mean()), "mujoco_c_threads": threads,
-            "mujoco_c_worlds": nbatch}
+    return {
+        "mujoco_c_physics_steps_per_s": physics,
+        "mujoco_c_control_steps_per_s": physics / args.substeps,
+        "mujoco_c_trunk_z_mean": float(z.mean()),
+        "mujoco_c_threads": threads,
+        "mujoco_c_worlds": nbatch,
+    }
 
 
 def main(argv=None) -> dict:
@@ -181,8 +203,10 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     if args.num_worlds < 1 or args.processes < 1:
         p.error(f"--num-worlds and --processes must be >= 1 (got {args.num_worlds}, {args.processes})")
-    result = {"settings": {k: v for k, v in vars(args).items()},
-              "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]}}
+    result = {
+        "settings": {k: v for k, v in vars(args).items()},
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
+    }
     newton_res = run_newton(args)
     print(f"newton: {newton_res['control_steps_per_s']:.0f} control steps/s", file=sys.stderr)
     result.update(newton_res)

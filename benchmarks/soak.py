@@ -60,7 +60,8 @@ def actions(mode, sign, step: int, gen):
     out = torch.where((mode == 2)[:, None], sign * (1.0 if step % 2 else -1.0), out)
     out = torch.where((mode == 3)[:, None], sign, out)
     garbage = torch.tensor([1e6, -1e6, float("nan"), float("inf"), float("-inf")])[
-        torch.randint(0, 5, (n, j), generator=gen)]
+        torch.randint(0, 5, (n, j), generator=gen)
+    ]
     return torch.where((mode == 4)[:, None], garbage, out)
 
 
@@ -68,8 +69,9 @@ def count_non_finite(td, skip=("action",)) -> int:
     """NaN / inf values among ``td``'s floats; ``skip``: the action, our own (garbage) input carried over."""
     import torch
 
-    return sum(int((~torch.isfinite(v)).sum()) for k, v in td.items(True, True)
-               if v.is_floating_point() and k not in skip)
+    return sum(
+        int((~torch.isfinite(v)).sum()) for k, v in td.items(True, True) if v.is_floating_point() and k not in skip
+    )
 
 
 def worker(rank: int, args, deadline: float, queue) -> None:
@@ -81,14 +83,28 @@ def worker(rank: int, args, deadline: float, queue) -> None:
     from torchloco.envs.locomotion import LocomotionEnv
 
     t0 = time.perf_counter()
-    cfg = EnvConfig(num_envs=args.num_envs, seed=args.seed + rank, terrain={"mix": MIX},
-                    episode_id_offset=rank, episode_id_stride=args.workers)
+    cfg = EnvConfig(
+        num_envs=args.num_envs,
+        seed=args.seed + rank,
+        terrain={"mix": MIX},
+        episode_id_offset=rank,
+        episode_id_stride=args.workers,
+    )
     env = LocomotionEnv(cfg)
     n, j = args.num_envs, env.num_joints
     gen = torch.Generator().manual_seed(1000 + args.seed + rank)
     td = env.reset()
-    stats = {"rank": rank, "env_build_s": time.perf_counter() - t0, "exploded": 0, "exploded_twice": 0, "non_finite_values": 0,
-             "terminated": 0, "overflow_robot_substeps": 0.0, "steps": 0, "mode_steps": {m: 0 for m in MODES}}
+    stats = {
+        "rank": rank,
+        "env_build_s": time.perf_counter() - t0,
+        "exploded": 0,
+        "exploded_twice": 0,
+        "non_finite_values": 0,
+        "terminated": 0,
+        "overflow_robot_substeps": 0.0,
+        "steps": 0,
+        "mode_steps": {m: 0 for m in MODES},
+    }
     mode = torch.zeros(n, dtype=torch.long)
     sign = torch.ones(n, j)
     per_worker = args.steps // (args.workers * n)
@@ -146,7 +162,9 @@ def main() -> None:
     p.add_argument("--steps", type=float, default=10_000_000, help="env steps in all (robot-steps, all workers)")
     p.add_argument("--workers", type=int, default=2, help="processes, one env each (one per core)")
     p.add_argument("--num-envs", type=int, default=512, help="robots per process")
-    p.add_argument("--max-minutes", type=float, default=None, help="stop the stepping after this long (then fewer steps)")
+    p.add_argument(
+        "--max-minutes", type=float, default=None, help="stop the stepping after this long (then fewer steps)"
+    )
     p.add_argument("--mode-every", type=int, default=50, help="control steps between two draws of the action modes")
     p.add_argument("--warmup", type=int, default=200, help="control steps before counting and the first memory reading")
     p.add_argument("--seed", type=int, default=0)
@@ -162,8 +180,10 @@ def main() -> None:
     results = sorted((queue.get() for _ in procs), key=lambda s: s["rank"])
     for proc in procs:
         proc.join()
-    total = {k: sum(r[k] for r in results) for k in ("steps", "exploded", "exploded_twice", "non_finite_values", "terminated",
-                                                    "overflow_robot_substeps")}
+    total = {
+        k: sum(r[k] for r in results)
+        for k in ("steps", "exploded", "exploded_twice", "non_finite_values", "terminated", "overflow_robot_substeps")
+    }
     seconds = max(r["seconds"] for r in results)
     summary = {
         "benchmark": "soak",
@@ -181,11 +201,17 @@ def main() -> None:
         "wall_s": time.time() - t0,
         "mode_steps": {m: sum(r["mode_steps"][m] for r in results) for m in MODES},
         "terrain_kinds": results[0]["terrain_kinds"],
-        "settings": {"workers": args.workers, "num_envs_per_worker": args.num_envs, "mix": MIX, "randomization": True,
-                     "mode_every": args.mode_every, "warmup_steps": args.warmup, "seed": args.seed,
-                     "max_minutes": args.max_minutes},
-        "machine": {"cpu_count": os.cpu_count(), "cpu": cpu_name(),
-                    "python": platform.python_version()},
+        "settings": {
+            "workers": args.workers,
+            "num_envs_per_worker": args.num_envs,
+            "mix": MIX,
+            "randomization": True,
+            "mode_every": args.mode_every,
+            "warmup_steps": args.warmup,
+            "seed": args.seed,
+            "max_minutes": args.max_minutes,
+        },
+        "machine": {"cpu_count": os.cpu_count(), "cpu": cpu_name(), "python": platform.python_version()},
     }
     ok = summary["non_finite_values"] == 0 and summary["exploded_twice"] == 0 and summary["rss_growth_max"] <= 0.05
     summary["passed"] = ok

@@ -55,7 +55,11 @@ def latency(width_mult: str, h: int, w: int, calls: int) -> dict:
         out["+jit"] = _median_ms(lambda: jit(x, hist), calls)
         ref = model(x, hist)
         err = max(float((m(x, hist) - ref).abs().max()) for m in (fused, cl, jit))
-    return {"params": count_parameters(model), "latency_ms": {k: round(v, 3) for k, v in out.items()}, "max_abs_diff": err}
+    return {
+        "params": count_parameters(model),
+        "latency_ms": {k: round(v, 3) for k, v in out.items()},
+        "max_abs_diff": err,
+    }
 
 
 def throughput(width_mult: str, h: int, w: int, batch: int, steps: int) -> dict:
@@ -79,7 +83,12 @@ def throughput(width_mult: str, h: int, w: int, batch: int, steps: int) -> dict:
         step()
     dt = time.perf_counter() - t
     sps = batch * steps / dt
-    return {"samples_per_s": round(sps, 1), "frames_per_s": round(3 * sps, 1), "batch": batch, "threads": torch.get_num_threads()}
+    return {
+        "samples_per_s": round(sps, 1),
+        "frames_per_s": round(3 * sps, 1),
+        "batch": batch,
+        "threads": torch.get_num_threads(),
+    }
 
 
 def main() -> None:
@@ -92,7 +101,12 @@ def main() -> None:
     ap.add_argument("--train-steps", type=int, default=10)
     args = ap.parse_args()
     threads = torch.get_num_threads()
-    result = {"resolution": [args.height, args.width], "calls": args.calls, "cpu_count": os.cpu_count(), "torch": torch.__version__}
+    result = {
+        "resolution": [args.height, args.width],
+        "calls": args.calls,
+        "cpu_count": os.cpu_count(),
+        "torch": torch.__version__,
+    }
     for wm in args.widths:
         torch.set_num_threads(1)
         lat = latency(wm, args.height, args.width, args.calls)

@@ -19,8 +19,13 @@ import sys
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True, nargs="+", help="two or more PPO checkpoints of one run")
-    p.add_argument("--weights", nargs="+", type=float, default=None,
-                   help="one positive weight per checkpoint (normalised to sum 1; default equal)")
+    p.add_argument(
+        "--weights",
+        nargs="+",
+        type=float,
+        default=None,
+        help="one positive weight per checkpoint (normalised to sum 1; default equal)",
+    )
     p.add_argument("--output", required=True, help="checkpoint file to write")
     p.add_argument("--force", action="store_true", help="replace an existing output")
     args = p.parse_args(argv)

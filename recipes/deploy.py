@@ -41,17 +41,32 @@ def _system(args) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", required=True, help="deployment.json, or a policy behind g_0 (export / pretrained:NAME / checkpoint)")
+    p.add_argument(
+        "--policy",
+        required=True,
+        help="deployment.json, or a policy behind g_0 (export / pretrained:NAME / checkpoint)",
+    )
     p.add_argument("--vision", help="g_i: a CMS checkpoint or vision export (for a lookahead policy)")
     p.add_argument("--backend", choices=("sim", "replay"), default="sim")
     p.add_argument("--log", help="replay: the run folder to replay (native or authors' format)")
     p.add_argument("--seconds", type=float, default=10.0, help="sim: simulated seconds to run")
     p.add_argument("--pace", choices=("realtime", "fast"), help="default: realtime for sim, fast for replay")
-    p.add_argument("--command", type=float, nargs=3, default=(0.4, 0.0, 0.0), metavar=("VX", "VY", "WZ"),
-                   help="sim: velocity command [m/s, m/s, rad/s]")
+    p.add_argument(
+        "--command",
+        type=float,
+        nargs=3,
+        default=(0.4, 0.0, 0.0),
+        metavar=("VX", "VY", "WZ"),
+        help="sim: velocity command [m/s, m/s, rad/s]",
+    )
     p.add_argument("--terrain", default="flat", help="sim: terrain kind (flat, stairs_up, ...)")
-    p.add_argument("--camera", type=int, nargs=2, metavar=("W", "H"),
-                   help="sim: render frames of W x H (default: g_i's size with a vision module, else none)")
+    p.add_argument(
+        "--camera",
+        type=int,
+        nargs=2,
+        metavar=("W", "H"),
+        help="sim: render frames of W x H (default: g_i's size with a vision module, else none)",
+    )
     p.add_argument("--record", help="write the run here in both log formats")
     p.add_argument("--out", help="where the split export goes (default <record>/system or a temporary folder)")
     p.add_argument("--format", choices=("torchscript", "onnx"), default="torchscript", help="of the split export")
@@ -85,11 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     else:
         from torchloco.deploy.sim_backend import SimRobot
 
-        camera = ({"width": args.camera[0], "height": args.camera[1]} if args.camera else
-                  {"width": system.vision.width, "height": system.vision.height} if system.vision else None)
+        camera = (
+            {"width": args.camera[0], "height": args.camera[1]}
+            if args.camera
+            else {"width": system.vision.width, "height": system.vision.height}
+            if system.vision
+            else None
+        )
         rate = system.vision.camera_rate if system.vision else 15.0
-        robot = SimRobot(terrain={args.terrain: 1.0}, camera=camera, camera_rate=rate,
-                         latency_steps=system.actuation["action_delay"])
+        robot = SimRobot(
+            terrain={args.terrain: 1.0}, camera=camera, camera_rate=rate, latency_steps=system.actuation["action_delay"]
+        )
         duration = args.seconds
     pace = args.pace or ("realtime" if args.backend == "sim" else "fast")
     recorder = RunRecorder(args.record) if args.record else None

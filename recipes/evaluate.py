@@ -22,16 +22,29 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     terrains = sorted(p.stem for p in (CONF / "terrain").glob("*.yaml"))
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--checkpoint", required=True, help="PPO checkpoint (ckpt_*.pt) or exported policy (export/policy.pt)")
-    p.add_argument("--terrain", choices=terrains, default=None, help="terrain preset (conf/terrain); default: the env's (flat)")
-    p.add_argument("--kinds", nargs="+", default=None, metavar="KIND",
-                   help="keep only these terrain kinds of the preset (flat stairs_up stairs_down incline_up incline_down rough)")
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--checkpoint", required=True, help="PPO checkpoint (ckpt_*.pt) or exported policy (export/policy.pt)"
+    )
+    p.add_argument(
+        "--terrain", choices=terrains, default=None, help="terrain preset (conf/terrain); default: the env's (flat)"
+    )
+    p.add_argument(
+        "--kinds",
+        nargs="+",
+        default=None,
+        metavar="KIND",
+        help="keep only these terrain kinds of the preset (flat stairs_up stairs_down incline_up incline_down rough)",
+    )
     p.add_argument("--stair-height", nargs=2, type=float, default=None, metavar=("LOW", "HIGH"), help="riser range [m]")
     p.add_argument("--episodes", type=int, default=None, help="finished episodes to count (default 100)")
     p.add_argument("--num-envs", type=int, default=None, help="robots at once (default min(episodes, 128))")
     p.add_argument("--episode-length", type=int, default=None, help="control steps per episode (default 1200)")
-    p.add_argument("--command", nargs=2, type=float, default=None, metavar=("VX", "WZ"), help="fixed command [m/s, rad/s]")
+    p.add_argument(
+        "--command", nargs=2, type=float, default=None, metavar=("VX", "WZ"), help="fixed command [m/s, rad/s]"
+    )
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of taking the mean")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--device", default=None, help="cpu, cuda:0 or auto (default: auto)")
@@ -53,13 +66,23 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
     ov = ["+stage=eval", f"eval.checkpoint='{args.checkpoint}'"]
     if args.terrain:
         ov += [f"terrain@env.terrain={args.terrain}", f"eval.terrain_name={args.terrain}"]
-    simple = {"episodes": "eval.episodes", "num_envs": "eval.num_envs", "episode_length": "env.episode_length",
-              "seed": "seed", "device": "device", "record_steps": "eval.record_steps"}
+    simple = {
+        "episodes": "eval.episodes",
+        "num_envs": "eval.num_envs",
+        "episode_length": "env.episode_length",
+        "seed": "seed",
+        "device": "device",
+        "record_steps": "eval.record_steps",
+    }
     for name, key in simple.items():
         if getattr(args, name) is not None:
             ov.append(f"{key}={getattr(args, name)}")
-    for name, key in {"video": "eval.video", "strip": "eval.strip", "episodes_csv": "eval.episodes_csv",
-                      "output": "eval.output"}.items():
+    for name, key in {
+        "video": "eval.video",
+        "strip": "eval.strip",
+        "episodes_csv": "eval.episodes_csv",
+        "output": "eval.output",
+    }.items():
         if getattr(args, name):
             ov.append(f"{key}='{getattr(args, name)}'")
     if args.kinds:

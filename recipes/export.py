@@ -35,8 +35,11 @@ def targets(checkpoints: list[str], output: str) -> list[tuple[Path, Path]]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True, nargs="+", help="PPO checkpoint(s) (ckpt_*.pt)")
-    p.add_argument("--output", required=True,
-                   help="TorchScript file to write (its layout goes next to it as .json); a folder for several checkpoints")
+    p.add_argument(
+        "--output",
+        required=True,
+        help="TorchScript file to write (its layout goes next to it as .json); a folder for several checkpoints",
+    )
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     args = p.parse_args(argv)
 

@@ -39,8 +39,10 @@ def main(argv: list[str] | None = None) -> None:
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=overrides_from(argv))
     if cfg.get("stage") != "table1":
-        sys.exit(f"table1.py: the composed config is of stage {cfg.get('stage')!r}; expected table1 "
-                 "(+stage=table1 or +experiment=table1)")
+        sys.exit(
+            f"table1.py: the composed config is of stage {cfg.get('stage')!r}; expected table1 "
+            "(+stage=table1 or +experiment=table1)"
+        )
     try:
         summary = run(cfg)
     except (CheckpointError, ValueError, KeyError) as err:

@@ -44,12 +44,16 @@ def _next_steps(cfg: DictConfig, summary: dict) -> list[str]:
         return []
     here = [_short(sys.executable), _short(os.path.join(os.path.dirname(os.path.abspath(__file__)), "evaluate.py"))]
     evaluate = shlex.join([*here, "--checkpoint", str(policy)])
-    lines = [f"[{cfg.stage}] policy: {policy}",
-             f"[{cfg.stage}] evaluate it on flat ground: {evaluate} --command 0.45 0"]
+    lines = [
+        f"[{cfg.stage}] policy: {policy}",
+        f"[{cfg.stage}] evaluate it on flat ground: {evaluate} --command 0.45 0",
+    ]
     mix = OmegaConf.select(cfg, "env.terrain.mix") or {}
     if any(mix.get(kind) for kind in ("stairs_up", "stairs_down")):
-        lines.append(f"[{cfg.stage}] and on stairs: {evaluate} --terrain stairs --kinds stairs_up stairs_down "
-                     "--stair-height 0.10 0.17")
+        lines.append(
+            f"[{cfg.stage}] and on stairs: {evaluate} --terrain stairs --kinds stairs_up stairs_down "
+            "--stair-height 0.10 0.17"
+        )
     return lines
 
 
@@ -57,8 +61,6 @@ def _short(path: str) -> str:
     """``path`` relative to the working directory when it lies under it, else absolute."""
     rel = os.path.relpath(path)
     return rel if not rel.startswith("..") else os.path.abspath(path)
-
-
 
 
 if __name__ == "__main__":

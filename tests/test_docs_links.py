@@ -14,8 +14,12 @@ HEADING = re.compile(r"^#+\s+(.*)")
 
 def pages() -> list[Path]:
     """The README, docs/ and the READMEs of experiments/ and tools/ (they link into docs/ and back)."""
-    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted((ROOT / "experiments").rglob("*.md")),
-            *sorted((ROOT / "tools").glob("*.md"))]
+    return [
+        ROOT / "README.md",
+        *sorted((ROOT / "docs").rglob("*.md")),
+        *sorted((ROOT / "experiments").rglob("*.md")),
+        *sorted((ROOT / "tools").glob("*.md")),
+    ]
 
 
 def slug(heading: str) -> str:
@@ -54,7 +58,10 @@ def broken_links(page: Path, root: Path = ROOT) -> list[str]:
 
 
 def test_slug_follows_githubs_rule():
-    assert slug("16 minutes on an H100 at (0.45, 0.8, 0.8) rad: it climbs") == "16-minutes-on-an-h100-at-045-08-08-rad-it-climbs"
+    assert (
+        slug("16 minutes on an H100 at (0.45, 0.8, 0.8) rad: it climbs")
+        == "16-minutes-on-an-h100-at-045-08-08-rad-it-climbs"
+    )
     assert slug("What an action means") == "what-an-action-means"
 
 

@@ -108,8 +108,13 @@ def test_no_import_cycles():
 
 @pytest.mark.parametrize("layer", sorted(FORBIDDEN))
 def test_layer_imports_nothing_above_it(layer):
-    bad = sorted(f"{m} -> {t}" for m, ts in GRAPH.items() if _layer(m) == layer for t in ts
-                 if _layer(t) in FORBIDDEN[layer] and not (m == SIM_BACKEND and _layer(t) in {"envs", "sim"}))
+    bad = sorted(
+        f"{m} -> {t}"
+        for m, ts in GRAPH.items()
+        if _layer(m) == layer
+        for t in ts
+        if _layer(t) in FORBIDDEN[layer] and not (m == SIM_BACKEND and _layer(t) in {"envs", "sim"})
+    )
     assert not bad, f"{layer}/ imports what it must not: {bad}"
 
 

@@ -14,7 +14,9 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "own_loop.md"
 
 def doc_blocks():
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
-    assert len(blocks) == 2, f"expected two python blocks in {DOC} (the loop, then its run on the real env), found {len(blocks)}"
+    assert len(blocks) == 2, (
+        f"expected two python blocks in {DOC} (the loop, then its run on the real env), found {len(blocks)}"
+    )
     return blocks
 
 

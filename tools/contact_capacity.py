@@ -23,8 +23,9 @@ import torch
 WARMUP = 20  # control steps before counting and timing (the drop onto the terrain, graph capture)
 
 
-def measure(policy, env_node: dict, kind: str, robots: int, steps: int, stair_height, njmax: int, nconmax: int,
-            seed: int) -> dict:
+def measure(
+    policy, env_node: dict, kind: str, robots: int, steps: int, stair_height, njmax: int, nconmax: int, seed: int
+) -> dict:
     from torchloco.envs.locomotion import LocomotionEnv
     from torchloco.eval.config import EvalConfig, eval_env_config
     from torchloco.sim.contacts import overflow_names
@@ -46,15 +47,26 @@ def measure(policy, env_node: dict, kind: str, robots: int, steps: int, stair_he
     bits = 0
     for b in sim.overflow_bits.tolist():
         bits |= int(b)
-    return {"kind": kind, "njmax": sim.solver.mjw_data.njmax, "nconmax": nconmax, "robots": robots, "steps": steps,
-            "dropped_share": sim.overflow_share(), "robots_affected": float((sim.overflow_substeps > 0).float().mean()),
-            "overflowed": overflow_names(bits), "steps_per_s": steps * robots / seconds, "device": str(sim.device)}
+    return {
+        "kind": kind,
+        "njmax": sim.solver.mjw_data.njmax,
+        "nconmax": nconmax,
+        "robots": robots,
+        "steps": steps,
+        "dropped_share": sim.overflow_share(),
+        "robots_affected": float((sim.overflow_substeps > 0).float().mean()),
+        "overflowed": overflow_names(bits),
+        "steps_per_s": steps * robots / seconds,
+        "device": str(sim.device),
+    }
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("policy", help="exported policy.pt or a checkpoint")
-    p.add_argument("--kind", default="stairs_up", help="terrain kind of the stairs preset (stairs_up, stairs_down, flat)")
+    p.add_argument(
+        "--kind", default="stairs_up", help="terrain kind of the stairs preset (stairs_up, stairs_down, flat)"
+    )
     p.add_argument("--robots", type=int, default=100)
     p.add_argument("--steps", type=int, default=400, help="control steps counted, after a warm-up")
     p.add_argument("--njmax", type=int, nargs="+", default=[64, 96, 128])
@@ -68,8 +80,10 @@ def main() -> None:
     torch.set_num_threads(1)
     policy, env_node = policy_and_env_node(a.policy, a.overrides)
     for njmax in a.njmax:
-        print(json.dumps(measure(policy, env_node, a.kind, a.robots, a.steps, a.stair_height, njmax, a.nconmax, a.seed)),
-              flush=True)
+        print(
+            json.dumps(measure(policy, env_node, a.kind, a.robots, a.steps, a.stair_height, njmax, a.nconmax, a.seed)),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

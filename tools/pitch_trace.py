@@ -40,9 +40,15 @@ def main() -> None:
     if a.steps <= SKIP:
         raise SystemExit(f"--steps {a.steps}; expected more than the {SKIP} start steps left out")
     policy = load_policy(a.policy)
-    cfg = EnvConfig.from_mapping(dict(
-        num_envs=a.robots, episode_length=a.steps + 1, **(policy.actuation or {}), terminations={"max_pitch_flat": 0.8, "min_height_flat": 0.10},
-        commands={"slow_prob": 0.0, "vx": [a.vx, a.vx], "wz": [0.0, 0.0]}))
+    cfg = EnvConfig.from_mapping(
+        dict(
+            num_envs=a.robots,
+            episode_length=a.steps + 1,
+            **(policy.actuation or {}),
+            terminations={"max_pitch_flat": 0.8, "min_height_flat": 0.10},
+            commands={"slow_prob": 0.0, "vx": [a.vx, a.vx], "wz": [0.0, 0.0]},
+        )
+    )
     env = LocomotionEnv(cfg)
     td, pitch, height, live = env.reset(), [], [], []
     ended = torch.zeros(a.robots, dtype=torch.bool)
@@ -62,19 +68,25 @@ def main() -> None:
         raise SystemExit(f"every robot's episode ended within the first {SKIP} steps: nothing to trace")
     live, pitch, height = live[:, kept], pitch[:, kept], height[:, kept]
     early = int((~live[-1]).sum()) + a.robots - int(kept.sum())
-    print(f"{early} of {a.robots} robots ended their episode early (body contact or roll: rules not relaxed); "
-          f"their steps after that are left out")
+    print(
+        f"{early} of {a.robots} robots ended their episode early (body contact or roll: rules not relaxed); "
+        f"their steps after that are left out"
+    )
     peak = torch.where(live, pitch.abs(), 0.0).max(0).values
     q = peak.quantile(torch.tensor([0.1, 0.5, 0.9, 1.0]))
-    print(f"vx {a.vx} m/s, {a.robots} robots, steps {SKIP}-{a.steps}: per-robot peak |pitch| "
-          f"p10 {q[0]:.3f} / median {q[1]:.3f} / p90 {q[2]:.3f} / max {q[3]:.3f} rad; pitch mean {pitch[live].mean():+.3f}, "
-          f"std {pitch[live].std():.3f} rad; {int((peak > a.limit).sum())} robots past {a.limit} rad "
-          f"({float((pitch[live].abs() > a.limit).float().mean()):.2%} of robot-steps)")
+    print(
+        f"vx {a.vx} m/s, {a.robots} robots, steps {SKIP}-{a.steps}: per-robot peak |pitch| "
+        f"p10 {q[0]:.3f} / median {q[1]:.3f} / p90 {q[2]:.3f} / max {q[3]:.3f} rad; pitch mean {pitch[live].mean():+.3f}, "
+        f"std {pitch[live].std():.3f} rad; {int((peak > a.limit).sum())} robots past {a.limit} rad "
+        f"({float((pitch[live].abs() > a.limit).float().mean()):.2%} of robot-steps)"
+    )
     low = torch.where(live, height, float("inf")).min(0).values
     q = low.quantile(torch.tensor([0.0, 0.1, 0.5, 0.9]))
-    print(f"trunk height: per-robot lowest min {q[0]:.3f} / p10 {q[1]:.3f} / median {q[2]:.3f} / p90 {q[3]:.3f} m; "
-          f"mean {height[live].mean():.3f}, std {height[live].std():.3f} m; {int((low < a.min_height).sum())} robots below "
-          f"{a.min_height} m ({float((height[live] < a.min_height).float().mean()):.2%} of robot-steps)")
+    print(
+        f"trunk height: per-robot lowest min {q[0]:.3f} / p10 {q[1]:.3f} / median {q[2]:.3f} / p90 {q[3]:.3f} m; "
+        f"mean {height[live].mean():.3f}, std {height[live].std():.3f} m; {int((low < a.min_height).sum())} robots below "
+        f"{a.min_height} m ({float((height[live] < a.min_height).float().mean()):.2%} of robot-steps)"
+    )
 
 
 if __name__ == "__main__":

@@ -34,9 +34,20 @@ def main() -> None:
     if not 0 < a.height < 0.3:
         raise SystemExit(f"--height {a.height}; expected a riser in (0, 0.3) m")
     policy = load_policy(a.policy)
-    cfg = EnvConfig.from_mapping(dict(
-        num_envs=a.robots, **(policy.actuation or {}), randomization={"enabled": False}, commands={"slow_prob": 0.0},
-        terrain={"mix": {"stairs_up": 1.0}, "step_height": [a.height, a.height], "step_lengths": [0.4], "chamfer": 0.0}))
+    cfg = EnvConfig.from_mapping(
+        dict(
+            num_envs=a.robots,
+            **(policy.actuation or {}),
+            randomization={"enabled": False},
+            commands={"slow_prob": 0.0},
+            terrain={
+                "mix": {"stairs_up": 1.0},
+                "step_height": [a.height, a.height],
+                "step_lengths": [0.4],
+                "chamfer": 0.0,
+            },
+        )
+    )
     env = LocomotionEnv(cfg)
     sim, td = env.sim, env.reset()
     trace = []
@@ -51,7 +62,9 @@ def main() -> None:
             td = env.step(td)
             ending = alive & td["next", "done"].squeeze(-1) & sim.body_contact
             ending_links += sim.body_contact_links[ending].long().sum(0).cpu()
-            trace.append((sim.foot_pos.clone(), sim.foot_contact.clone(), sim.rpy.clone(), sim.base_pos.clone(), alive.clone()))
+            trace.append(
+                (sim.foot_pos.clone(), sim.foot_contact.clone(), sim.rpy.clone(), sim.base_pos.clone(), alive.clone())
+            )
             alive &= ~td["next", "done"].squeeze(-1)
             td = td["next"]
     feet, contact, rpy, base, live = (torch.stack(x) for x in zip(*trace))
@@ -62,12 +75,16 @@ def main() -> None:
                 print(f"  episode over at step {t}")
                 break
             f = feet[t, w]
-            print(f"  t{t:4d} trunk x {base[t, w, 0]:.2f} z {base[t, w, 2]:.2f} yaw {rpy[t, w, 2]:+.2f} pitch {rpy[t, w, 1]:+.2f} | "
-                  + " ".join(f"{f[i, 0]:.2f},{f[i, 2]:.3f}{'*' if contact[t, w, i] else ' '}" for i in range(4)))
+            print(
+                f"  t{t:4d} trunk x {base[t, w, 0]:.2f} z {base[t, w, 2]:.2f} yaw {rpy[t, w, 2]:+.2f} pitch {rpy[t, w, 1]:+.2f} | "
+                + " ".join(f"{f[i, 0]:.2f},{f[i, 2]:.3f}{'*' if contact[t, w, i] else ' '}" for i in range(4))
+            )
     for w in range(a.robots):
         m = live[:, w]
-        print(f"robot {w:2d}: highest front foot {float(feet[m, w, :2, 2].max()):.3f} m, "
-              f"furthest trunk x {float(base[m, w, 0].max()):.2f} m, {int(m.sum())} steps alive")
+        print(
+            f"robot {w:2d}: highest front foot {float(feet[m, w, :2, 2].max()):.3f} m, "
+            f"furthest trunk x {float(base[m, w, 0].max()):.2f} m, {int(m.sum())} steps alive"
+        )
     touched = {n: int(c) for n, c in zip(sim.contact_link_names, ending_links) if c > 0}
     print(f"links touching when an episode ended on a body contact: {touched or 'none'}")
 

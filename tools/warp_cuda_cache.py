@@ -19,6 +19,7 @@ for the blind stage's ~57 modules. On an H100 the first training iteration takes
 this cache, 115 s without, and 2 s with a cache the GPU wrote itself (``tools/gpu_poll.sh`` brings
 that one back).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,8 +35,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # Small sizes: the run exists to load the modules, not to learn. The flat phase ends after 2,000
 # frames so the stairs' kernels load too.
-TINY = ["algo=ppo_gpu", "algo.num_envs=32", "algo.minibatches=2", "device=cpu", "train.num_workers=1",
-        "train.max_frames=20000", "env.curriculum.flat_steps=2000", "train.export=false"]
+TINY = [
+    "algo=ppo_gpu",
+    "algo.num_envs=32",
+    "algo.minibatches=2",
+    "device=cpu",
+    "train.num_workers=1",
+    "train.max_frames=20000",
+    "env.curriculum.flat_steps=2000",
+    "train.export=false",
+]
 BUILD_DIR = re.compile(r"_p\d+_t\d+$")  # Warp's per-process build dir, left behind by an interrupted compile
 
 
@@ -83,10 +92,12 @@ def main(argv: list[str] | None = None) -> None:
     overrides: list[str] = []
     if "--" in argv:
         cut = argv.index("--")
-        argv, overrides = argv[:cut], argv[cut + 1:]
+        argv, overrides = argv[:cut], argv[cut + 1 :]
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--arch", type=int, default=90, help="CUDA compute capability x10 (90: H100/H200)")
-    p.add_argument("--output", type=Path, required=True, help="the .tgz to write (unpack with tar xzf FILE -C ~/.cache)")
+    p.add_argument(
+        "--output", type=Path, required=True, help="the .tgz to write (unpack with tar xzf FILE -C ~/.cache)"
+    )
     args = p.parse_args(argv)
     if args.arch < 50:
         p.error(f"--arch {args.arch}: expected a compute capability x10, e.g. 90 for an H100")
@@ -103,8 +114,10 @@ def main(argv: list[str] | None = None) -> None:
     t = time.time()
     n = compile_loaded_modules(args.arch)  # the modules stay loaded after the run
     files = pack_cuda_cache(args.output)
-    print(f"warp_cuda_cache: {n} modules for sm_{args.arch} in {time.time() - t:.0f} s; "
-          f"{files} files in {args.output}", flush=True)
+    print(
+        f"warp_cuda_cache: {n} modules for sm_{args.arch} in {time.time() - t:.0f} s; {files} files in {args.output}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -81,34 +81,55 @@ def main() -> None:
             e = int(min(end[i], steps - 1))
             lo = max(0, e - sec)
             back = lambda s: float(yaw[max(0, e - s), i])  # noqa: E731
-            rows.append((e, float(x[e, i]), float(height[e, i] - height[0, i]), back(2 * sec), back(sec), back(sec // 2),
-                         float(yaw[e, i]), float(wz_cmd[lo:e + 1, i].mean()), float(wz[lo:e + 1, i].mean())))
+            rows.append(
+                (
+                    e,
+                    float(x[e, i]),
+                    float(height[e, i] - height[0, i]),
+                    back(2 * sec),
+                    back(sec),
+                    back(sec // 2),
+                    float(yaw[e, i]),
+                    float(wz_cmd[lo : e + 1, i].mean()),
+                    float(wz[lo : e + 1, i].mean()),
+                )
+            )
         r = torch.tensor(rows)
         m = r.mean(0)
-        print(f"{name}: {len(ids)} episodes; mean: step {m[0]:.0f}, trunk x {m[1]:.2f} m, height {m[2]:+.3f} m; "
-              f"yaw 2 s / 1 s / 0.5 s before the end and at it {m[3]:+.2f} / {m[4]:+.2f} / {m[5]:+.2f} / {m[6]:+.2f} rad "
-              f"(signed); over the last second: commanded yaw rate {m[7]:+.3f}, measured {m[8]:+.3f} rad/s")
+        print(
+            f"{name}: {len(ids)} episodes; mean: step {m[0]:.0f}, trunk x {m[1]:.2f} m, height {m[2]:+.3f} m; "
+            f"yaw 2 s / 1 s / 0.5 s before the end and at it {m[3]:+.2f} / {m[4]:+.2f} / {m[5]:+.2f} / {m[6]:+.2f} rad "
+            f"(signed); over the last second: commanded yaw rate {m[7]:+.3f}, measured {m[8]:+.3f} rad/s"
+        )
         s = torch.sign(r[:, 6]).clamp(min=-1, max=1)
         s[s == 0] = 1
-        print(f"  in the direction of the final yaw: |yaw| 1 s before {float((r[:, 4] * s).mean()):.2f} rad, at the end "
-              f"{float((r[:, 6] * s).mean()):.2f}; commanded {float((r[:, 7] * s).mean()):+.3f}, measured "
-              f"{float((r[:, 8] * s).mean()):+.3f} rad/s (a negative command steers back)")
+        print(
+            f"  in the direction of the final yaw: |yaw| 1 s before {float((r[:, 4] * s).mean()):.2f} rad, at the end "
+            f"{float((r[:, 6] * s).mean()):.2f}; commanded {float((r[:, 7] * s).mean()):+.3f}, measured "
+            f"{float((r[:, 8] * s).mean()):+.3f} rad/s (a negative command steers back)"
+        )
 
     if a.kind not in TERRAIN_KINDS or set(env.terrain_kinds()) != {a.kind}:
         raise SystemExit(f"--kind {a.kind!r}; expected one of {TERRAIN_KINDS}")
-    print(f"{n} robots, {a.kind} {a.stair_height[0]:.2f}-{a.stair_height[1]:.2f} m, heading gain "
-          f"{env_cfg.commands.stairs_heading_gain}, stairs_wz {env_cfg.commands.stairs_wz}")
-    print(f"ended by the yaw rule: {int(by_yaw.sum())}, by another rule: {int((fell & ~by_yaw).sum())}, "
-          f"survived: {int((~fell).sum())}")
+    print(
+        f"{n} robots, {a.kind} {a.stair_height[0]:.2f}-{a.stair_height[1]:.2f} m, heading gain "
+        f"{env_cfg.commands.stairs_heading_gain}, stairs_wz {env_cfg.commands.stairs_wz}"
+    )
+    print(
+        f"ended by the yaw rule: {int(by_yaw.sum())}, by another rule: {int((fell & ~by_yaw).sum())}, "
+        f"survived: {int((~fell).sum())}"
+    )
     report(by_yaw, "yaw rule")
     report(fell & ~by_yaw, "other falls")
     report(~fell, "survivors")
     # yaw-rate tracking on the stairs while alive: how well the policy follows the command
     live = torch.arange(steps)[:, None] <= end[None, :]
     err = (wz - wz_cmd)[live]
-    print(f"yaw-rate tracking while alive: mean |wz - wz_cmd| {float(err.abs().mean()):.3f} rad/s, "
-          f"mean |wz_cmd| {float(wz_cmd[live].abs().mean()):.3f}, share of steps with the command at its limit "
-          f"{float((wz_cmd[live].abs() >= max(abs(v) for v in env_cfg.commands.stairs_wz) - 1e-6).float().mean()):.2f}")
+    print(
+        f"yaw-rate tracking while alive: mean |wz - wz_cmd| {float(err.abs().mean()):.3f} rad/s, "
+        f"mean |wz_cmd| {float(wz_cmd[live].abs().mean()):.3f}, share of steps with the command at its limit "
+        f"{float((wz_cmd[live].abs() >= max(abs(v) for v in env_cfg.commands.stairs_wz) - 1e-6).float().mean()):.2f}"
+    )
 
 
 if __name__ == "__main__":

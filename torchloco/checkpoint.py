@@ -21,7 +21,19 @@ import torch
 
 FORMAT = "torchloco.ppo"
 VERSION = 1
-REQUIRED = ("format", "version", "stage", "policy", "value", "optimizer", "lr_schedule", "curriculum", "frames", "iteration", "rng")
+REQUIRED = (
+    "format",
+    "version",
+    "stage",
+    "policy",
+    "value",
+    "optimizer",
+    "lr_schedule",
+    "curriculum",
+    "frames",
+    "iteration",
+    "rng",
+)
 
 
 class CheckpointError(RuntimeError):
@@ -51,7 +63,9 @@ def set_rng_state(state: dict[str, Any]) -> None:
     """Restore what :func:`rng_state` returned."""
     torch.set_rng_state(state["torch"])
     n = state["numpy"]
-    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"]))
+    np.random.set_state(
+        (n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+    )
     random.setstate(_to_tuples(state["python"]))
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
@@ -97,16 +111,22 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if not p.is_file():
         raise CheckpointError(f"checkpoint {str(p)!r} is not a file")
     if is_torchscript(p):
-        raise CheckpointError(f"checkpoint {str(p)!r} is an exported (TorchScript) policy, not a checkpoint; "
-                              "expected a ckpt_*.pt of a training run")
+        raise CheckpointError(
+            f"checkpoint {str(p)!r} is an exported (TorchScript) policy, not a checkpoint; "
+            "expected a ckpt_*.pt of a training run"
+        )
     try:
         state = torch.load(p, map_location=map_location, weights_only=True)
     except Exception as err:  # torch raises several types for corrupt files
-        raise CheckpointError(f"checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})") from err
+        raise CheckpointError(
+            f"checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})"
+        ) from err
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {str(p)!r} is not a torchloco PPO checkpoint (expected format {FORMAT!r})")
     if state.get("version") != VERSION:
-        raise CheckpointError(f"checkpoint {str(p)!r} has version {state.get('version')!r}; this code reads version {VERSION}")
+        raise CheckpointError(
+            f"checkpoint {str(p)!r} has version {state.get('version')!r}; this code reads version {VERSION}"
+        )
     missing = [k for k in REQUIRED if k not in state]
     if missing:
         raise CheckpointError(f"checkpoint {str(p)!r} lacks entries {missing}")
@@ -148,7 +168,9 @@ another, so checkpoints and exported policies record them and evaluation adopts 
 def canonical_action_scale(value: Any) -> float | tuple[float, float, float]:
     """One positive number, or a (hip, thigh, calf) triple of them (a list or a one-element list is accepted)."""
     values = [value] if isinstance(value, (int, float)) else list(value) if isinstance(value, (list, tuple)) else None
-    if not (values is not None and len(values) in (1, 3) and all(isinstance(v, (int, float)) and v > 0 for v in values)):
+    if not (
+        values is not None and len(values) in (1, 3) and all(isinstance(v, (int, float)) and v > 0 for v in values)
+    ):
         raise ValueError(f"action_scale = {value!r}; expected a number > 0 [rad] or three of them (hip, thigh, calf)")
     return float(values[0]) if len(values) == 1 else tuple(float(v) for v in values)
 
@@ -174,8 +196,11 @@ under (unless the run overrode it): the old default ``env.action_scale`` was 0.3
 
 def warn_unrecorded_actuation(what: str, actuation: dict[str, Any]) -> None:
     """Warn that ``what`` (a checkpoint or exported policy) predates the recorded actuation."""
-    warnings.warn(f"{what} records no actuation (written before it was recorded; the default then was "
-                  f"{LEGACY_ACTUATION}): running it with {actuation}", stacklevel=3)
+    warnings.warn(
+        f"{what} records no actuation (written before it was recorded; the default then was "
+        f"{LEGACY_ACTUATION}): running it with {actuation}",
+        stacklevel=3,
+    )
 
 
 def check_actuation(state: dict[str, Any] | None, actuation: dict[str, Any], what: str) -> None:
@@ -190,7 +215,10 @@ def check_actuation(state: dict[str, Any] | None, actuation: dict[str, Any], wha
     saved, actuation = canonical_actuation(saved), canonical_actuation(actuation)
     diff = {k: (saved.get(k), v) for k, v in actuation.items() if k in saved and saved[k] != v}
     if diff:
-        raise CheckpointError(f"{what}: the checkpoint was trained with "
-                              + ", ".join(f"env.{k}={a}" for k, (a, _) in diff.items())
-                              + " but this run has " + ", ".join(f"env.{k}={b}" for k, (_, b) in diff.items())
-                              + ": set them to the checkpoint's values")
+        raise CheckpointError(
+            f"{what}: the checkpoint was trained with "
+            + ", ".join(f"env.{k}={a}" for k, (a, _) in diff.items())
+            + " but this run has "
+            + ", ".join(f"env.{k}={b}" for k, (_, b) in diff.items())
+            + ": set them to the checkpoint's values"
+        )

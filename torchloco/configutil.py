@@ -37,8 +37,9 @@ def strict_json(value: Any) -> Any:
     return value
 
 
-def dataclass_from(cls: type, values: Any, where: str | None = None, *, ignore: tuple[str, ...] = (),
-                   sequences: type | None = None) -> Any:
+def dataclass_from(
+    cls: type, values: Any, where: str | None = None, *, ignore: tuple[str, ...] = (), sequences: type | None = None
+) -> Any:
     """Build dataclass ``cls`` from a mapping or a Hydra/OmegaConf node; the one loader every config uses.
 
     An instance of ``cls`` comes back as it is and ``None`` gives the defaults. Unknown keys raise,
@@ -80,8 +81,10 @@ def resolve_device(device: Any = None):
         raise ValueError(f"device = {device!r}; expected 'cpu', 'cuda', 'cuda:N' or 'auto'") from err
     have = torch.cuda.device_count() if torch.cuda.is_available() else 0
     if dev.type == "cuda" and (dev.index or 0) >= have:
-        raise ValueError(f"device = {device!r}, but torch sees {have} CUDA device(s) here; expected 'cpu', 'auto'"
-                         + (f" or cuda:0..cuda:{have - 1}" if have else ""))
+        raise ValueError(
+            f"device = {device!r}, but torch sees {have} CUDA device(s) here; expected 'cpu', 'auto'"
+            + (f" or cuda:0..cuda:{have - 1}" if have else "")
+        )
     return dev
 
 

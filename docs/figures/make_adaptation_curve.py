@@ -23,7 +23,7 @@ def series(name: str) -> tuple[list[float], list[float]]:
 
 
 def smooth(y: list[float], k: int = 9) -> list[float]:
-    return [sum(y[max(0, i - k + 1):i + 1]) / len(y[max(0, i - k + 1):i + 1]) for i in range(len(y))]
+    return [sum(y[max(0, i - k + 1) : i + 1]) / len(y[max(0, i - k + 1) : i + 1]) for i in range(len(y))]
 
 
 fig, (a0, a1) = plt.subplots(2, 1, figsize=(6.4, 4.2), sharex=True, dpi=100)

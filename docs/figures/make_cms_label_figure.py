@@ -1,6 +1,6 @@
 """Draws docs/figures/cms_label.png: the distance-mode CMS label on a synthetic stop-and-go trajectory.
 
-    python docs/figures/make_cms_label_figure.py
+python docs/figures/make_cms_label_figure.py
 """
 
 from pathlib import Path

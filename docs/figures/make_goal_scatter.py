@@ -49,8 +49,15 @@ def main() -> None:
     p.add_argument("--title", default="One policy for both goals")
     a = p.parse_args()
     fig, ax = plt.subplots(figsize=(7.2, 5.0))
-    ax.fill_between([95, 101], 60, 82, color="tab:green", alpha=0.12, zorder=0,
-                    label="goal: flat ≥ 95% at every speed, stairs ≥ 60% on every seed")
+    ax.fill_between(
+        [95, 101],
+        60,
+        82,
+        color="tab:green",
+        alpha=0.12,
+        zorder=0,
+        label="goal: flat ≥ 95% at every speed, stairs ≥ 60% on every seed",
+    )
     ax.axvline(95, color="0.5", lw=0.8, ls="--")
     ax.axhline(60, color="0.5", lw=0.8, ls="--")
     drawn, xs = 0, []
@@ -66,8 +73,14 @@ def main() -> None:
             ax.vlines(x, min(seeds), max(seeds), color=color, lw=1.2, alpha=0.6)
         ax.scatter(x, y, marker="s" if label.startswith("avg") else "o", s=46, color=color, zorder=3)
         left = x > 97.5  # labels near the right edge go to the left of their point, below it
-        ax.annotate(label + (" (goal met)" if e.met else ""), (x, y), textcoords="offset points",
-                    xytext=(-6, -10) if left else (5, 3), ha="right" if left else "left", fontsize=7)
+        ax.annotate(
+            label + (" (goal met)" if e.met else ""),
+            (x, y),
+            textcoords="offset points",
+            xytext=(-6, -10) if left else (5, 3),
+            ha="right" if left else "left",
+            fontsize=7,
+        )
         drawn += 1
     if not drawn:
         raise SystemExit(f"{a.evals}: no policy with flat evaluations at {SPEEDS} m/s and a stairs one on seed 0")

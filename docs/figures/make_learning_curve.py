@@ -32,14 +32,18 @@ def read(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
-PROGRESS = re.compile(r"it (\d+) \| ([\d.]+)M frames \|.*?\| return ([-\d.]+|-) \| ep len ([\d.]+|-) \| "
-                      r"vx ([-\d.]+)/([-\d.]+) m/s \| fall ([\d.]+|-)%")
+PROGRESS = re.compile(
+    r"it (\d+) \| ([\d.]+)M frames \|.*?\| return ([-\d.]+|-) \| ep len ([\d.]+|-) \| "
+    r"vx ([-\d.]+)/([-\d.]+) m/s \| fall ([\d.]+|-)%"
+)
 LEVEL = re.compile(r"curriculum level (\d+):.*risers \(([\d.]+), ([\d.]+)\)")
 
 
 def read_log(path: Path) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], list[tuple[float, str]]]:
     """Series from the trainer's progress lines (``[blind] it N | ...``) and the curriculum changes."""
-    cols: dict[str, list[tuple[float, float]]] = {k: [] for k in ("vx", "vx_cmd", "fall_rate", "episode_length", "return")}
+    cols: dict[str, list[tuple[float, float]]] = {
+        k: [] for k in ("vx", "vx_cmd", "fall_rate", "episode_length", "return")
+    }
     levels, frames = [], 0.0
     for line in path.open(errors="replace"):
         m = PROGRESS.search(line)
@@ -91,9 +95,14 @@ def main() -> None:
     axes[0].set_ylabel("[m/s]")
     axes[0].legend()
     last = "episode return" if args.from_log else "reward per step"
-    for ax, (name, label) in zip(axes[1:], [("fall_rate", "fall rate (finished episodes)"),
-                                            ("episode_length", "episode length [steps]"),
-                                            ("reward_per_step", last)]):
+    for ax, (name, label) in zip(
+        axes[1:],
+        [
+            ("fall_rate", "fall rate (finished episodes)"),
+            ("episode_length", "episode length [steps]"),
+            ("reward_per_step", last),
+        ],
+    ):
         xs, ys = read_series(name)
         ax.plot(xs / 1e6, smooth(ys))
         ax.set_title(label)

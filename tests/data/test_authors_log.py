@@ -8,8 +8,16 @@ import pytest
 import torch
 
 from torchloco import keys as K
-from torchloco.data import (CMSBuffer, LogFormatError, SampleConfig, detect_format, find_runs, read_authors, read_run,
-                            write_authors)
+from torchloco.data import (
+    CMSBuffer,
+    LogFormatError,
+    SampleConfig,
+    detect_format,
+    find_runs,
+    read_authors,
+    read_run,
+    write_authors,
+)
 from torchloco.data.authors import CSV_NAME, LOG_EXTRA
 from torchloco.data.synthetic import make_synthetic_log
 
@@ -43,7 +51,9 @@ def log_like_the_robot(run, n=300, z_dim=10, n_g1=1, first_image_row=5, columns=
                 counters[c] += 1
                 v = counters[c]
                 if c == "frame_counter":
-                    cv2.imwrite(str(run / "img" / f"frame_{v:08d}.jpg"), np.full((H, W, 3), (v * 10 % 250, 0, 0), np.uint8))
+                    cv2.imwrite(
+                        str(run / "img" / f"frame_{v:08d}.jpg"), np.full((H, W, 3), (v * 10 % 250, 0, 0), np.uint8)
+                    )
                 elif c == "depth_frame_counter":
                     cv2.imwrite(str(run / "img" / f"depth_{v:08d}.tiff"), np.full((H, W), 100 * v, np.uint16))
                 else:
@@ -155,7 +165,9 @@ def test_latent_columns_of_another_configuration_are_read_by_name(tmp_path, z_di
     rows = list(csv.DictReader(open(run / CSV_NAME)))
     prop = torch.tensor([[float(r[f"prop_latent_{i}"]) for i in range(z_dim)] for r in rows])
     assert torch.allclose(log.steps[(*LOG_EXTRA, "prop_latent")], prop)
-    assert torch.allclose(log.steps[K.LATENT_Z], prop[:, :8]) and torch.allclose(log.steps[K.LATENT_GAMMA_NOW], prop[:, 8:9])
+    assert torch.allclose(log.steps[K.LATENT_Z], prop[:, :8]) and torch.allclose(
+        log.steps[K.LATENT_GAMMA_NOW], prop[:, 8:9]
+    )
     assert (K.LATENT_GAMMA_AHEAD in log.steps.keys(True, True)) == (z_dim >= 10)
     out = write_authors(log, tmp_path / "again")  # the run's own configuration is written back
     assert _lines(out)[0] == ",".join(header)

@@ -32,7 +32,11 @@ def constructed_log(v, episode=None, hz=100.0, with_velocity=True, cmd_vx=None, 
         vel[:, 0] = v
         steps[K.BASE_LIN_VEL] = torch.from_numpy(vel)
     frames = TensorDict(
-        {K.RUN_TIME: torch.from_numpy(t), K.CAMERA_COUNTER: torch.arange(n), K.CAMERA_GRAY: torch.zeros(n, 4, 4, dtype=torch.uint8)},
+        {
+            K.RUN_TIME: torch.from_numpy(t),
+            K.CAMERA_COUNTER: torch.arange(n),
+            K.CAMERA_GRAY: torch.zeros(n, 4, 4, dtype=torch.uint8),
+        },
         batch_size=[n],
     )
     return RolloutLog(TensorDict(steps, batch_size=[n]), frames, name=name)
@@ -93,7 +97,9 @@ def test_without_velocity_falls_back_to_time_or_uses_the_command(caplog):
 
 def test_samples_carry_the_shifted_estimate_and_drop_invalid():
     log = constructed_log(np.full(300, 0.5))
-    cfg = SampleConfig(height=4, width=4, frame_spacing=2, history=20, targets=("gamma_t", "gamma_ahead"), smooth_window=1)
+    cfg = SampleConfig(
+        height=4, width=4, frame_spacing=2, history=20, targets=("gamma_t", "gamma_ahead"), smooth_window=1
+    )
     td, info = make_samples(log, cfg)
     # first valid frame needs 19 history steps, last valid needs 30 steps of lookahead
     assert info["samples"] == 300 - 19 - 30 == td.batch_size[0]

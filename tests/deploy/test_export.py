@@ -21,15 +21,27 @@ TRAINED = {"action_scale": [0.45, 0.8, 0.8], "action_clip": 1.0, "action_delay":
 
 def _checkpoint(tmp_path):
     torch.manual_seed(0)
-    return save_small_checkpoint(tmp_path / "ckpt_000000004096.pt", make_models(SMALL), SMALL, frames=4096,
-                                 iteration=2, actuation=TRAINED,
-                                 commands={"stairs_wz": [-0.4, 0.4]})
+    return save_small_checkpoint(
+        tmp_path / "ckpt_000000004096.pt",
+        make_models(SMALL),
+        SMALL,
+        frames=4096,
+        iteration=2,
+        actuation=TRAINED,
+        commands={"stairs_wz": [-0.4, 0.4]},
+    )
 
 
 def _obs(n=4):
     g = torch.Generator().manual_seed(1)
-    return TensorDict({keys.PROPRIO: torch.randn(n, 42, generator=g), keys.EXTRINSICS: torch.randn(n, 23, generator=g),
-                       keys.TERRAIN_NOW: torch.randn(n, 2, generator=g)}, batch_size=[n])
+    return TensorDict(
+        {
+            keys.PROPRIO: torch.randn(n, 42, generator=g),
+            keys.EXTRINSICS: torch.randn(n, 23, generator=g),
+            keys.TERRAIN_NOW: torch.randn(n, 2, generator=g),
+        },
+        batch_size=[n],
+    )
 
 
 def test_exported_checkpoint_acts_as_the_checkpoint(tmp_path):

@@ -35,8 +35,14 @@ class G0Shaped(nn.Module):
     def __init__(self):
         super().__init__()
         self.embed = nn.Linear(42, 32)
-        self.convs = nn.Sequential(nn.Conv1d(32, 32, 8, 4), nn.LeakyReLU(), nn.Conv1d(32, 32, 5), nn.LeakyReLU(),
-                                   nn.Conv1d(32, 32, 5), nn.LeakyReLU())
+        self.convs = nn.Sequential(
+            nn.Conv1d(32, 32, 8, 4),
+            nn.LeakyReLU(),
+            nn.Conv1d(32, 32, 5),
+            nn.LeakyReLU(),
+            nn.Conv1d(32, 32, 5),
+            nn.LeakyReLU(),
+        )
         self.out = nn.Linear(96, 9)
 
     def forward(self, proprio_history: torch.Tensor) -> torch.Tensor:
@@ -80,7 +86,9 @@ def vision_files(vision, tmp_path_factory):
 
 def test_policy_torchscript_and_onnx_act_as_the_policy(policy, tmp_path):
     layout = export_policy(policy, tmp_path / "policy.pt", actuation={"action_scale": 0.45})
-    ts, ts_record = load_torchscript(tmp_path / "policy.pt", expect="policy")  # export_policy's files read as a policy's
+    ts, ts_record = load_torchscript(
+        tmp_path / "policy.pt", expect="policy"
+    )  # export_policy's files read as a policy's
     assert ts_record == layout
     obs = _randn(5, layout["obs_dim"])
     with torch.no_grad():
@@ -88,8 +96,9 @@ def test_policy_torchscript_and_onnx_act_as_the_policy(policy, tmp_path):
         assert _max_diff(ts(obs), ref) <= TOL
     record = export_policy_onnx(policy, tmp_path / "policy.onnx", actuation={"action_scale": 0.45})
     assert json.loads((tmp_path / "policy.onnx.json").read_text()) == record
-    assert {k: v for k, v in record.items() if k not in ("format", "kind", "graph")} == \
-        {k: v for k, v in layout.items() if k != "format"}  # export_policy's layout, format "onnx"
+    assert {k: v for k, v in record.items() if k not in ("format", "kind", "graph")} == {
+        k: v for k, v in layout.items() if k != "format"
+    }  # export_policy's layout, format "onnx"
     assert record["format"] == "onnx" and record["kind"] == "policy"
     assert json.loads((tmp_path / "policy.json").read_text())["format"] == "torchscript"  # the .pt's record kept
     onnx_policy = OnnxPolicy(tmp_path / "policy.onnx")
@@ -166,7 +175,9 @@ def test_torchscript_of_another_kind_or_a_checkpoint_is_refused(vision_files, po
     with pytest.raises(ExportError, match=r"vision.pt' is a 'vision' export, expected a 'policy' export"):
         load_torchscript(d / "vision.pt", expect="policy")
     ckpt = save_small_checkpoint(tmp_path / "ckpt_000000000123.pt", make_models(SMALL), SMALL)
-    with pytest.raises(ExportError, match=r"ckpt_000000000123.pt' is a PyTorch checkpoint .*not a 'policy' TorchScript export"):
+    with pytest.raises(
+        ExportError, match=r"ckpt_000000000123.pt' is a PyTorch checkpoint .*not a 'policy' TorchScript export"
+    ):
         load_torchscript(ckpt, expect="policy")
     export_policy(policy, tmp_path / "policy.pt")
     damaged = tmp_path / "damaged.pt"
@@ -185,15 +196,21 @@ def test_onnx_of_another_kind_a_checkpoint_or_a_damaged_file_is_refused(vision_f
     d, _, _ = vision_files
     with pytest.raises(ExportError, match=r"vision.onnx' is a 'vision' export, expected a 'policy' export"):
         OnnxPolicy(d / "vision.onnx")
-    with pytest.raises(ExportError, match=r"vision.pt' is a TorchScript export, not ONNX; expected a 'vision' ONNX export"):
+    with pytest.raises(
+        ExportError, match=r"vision.pt' is a TorchScript export, not ONNX; expected a 'vision' ONNX export"
+    ):
         OnnxModule(d / "vision.pt", expect="vision")
     ckpt = save_small_checkpoint(tmp_path / "ckpt_000000000123.pt", make_models(SMALL), SMALL)
-    with pytest.raises(ExportError, match=r"ckpt_000000000123.pt' is a PyTorch checkpoint .*not a 'policy' ONNX export"):
+    with pytest.raises(
+        ExportError, match=r"ckpt_000000000123.pt' is a PyTorch checkpoint .*not a 'policy' ONNX export"
+    ):
         OnnxPolicy(ckpt)
     corrupt = tmp_path / "corrupt.onnx"
     corrupt.write_bytes((d / "vision.onnx").read_bytes()[:5000])
     record_path(corrupt, "onnx").write_text((d / "vision.onnx.json").read_text())
-    with pytest.raises(ExportError, match=r"corrupt.onnx' is corrupted or not an ONNX model .*expected a 'vision' ONNX export"):
+    with pytest.raises(
+        ExportError, match=r"corrupt.onnx' is corrupted or not an ONNX model .*expected a 'vision' ONNX export"
+    ):
         OnnxModule(corrupt, expect="vision")
     record_path(corrupt, "onnx").unlink()
     with pytest.raises(ExportError, match=r"corrupt.onnx': its export record .*corrupt.onnx.json' is missing"):

@@ -27,9 +27,11 @@ H, W = 32, 48
 
 
 def test_runtime_core_imports_no_simulator_or_trainer():
-    code = ("import sys\nfrom torchloco.deploy import Runtime, RuntimeConfig, load_deployment, RobotInterface\n"
-            "import torchloco.deploy.runtime, torchloco.deploy.vision_loop, torchloco.deploy.networks\n"
-            "print(sorted({m.split('.')[0] for m in sys.modules} & {'newton', 'warp', 'torchrl', 'tensordict', 'hydra'}))")
+    code = (
+        "import sys\nfrom torchloco.deploy import Runtime, RuntimeConfig, load_deployment, RobotInterface\n"
+        "import torchloco.deploy.runtime, torchloco.deploy.vision_loop, torchloco.deploy.networks\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'newton', 'warp', 'torchrl', 'tensordict', 'hydra'}))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -41,14 +43,29 @@ def lookahead_system(tmp_path_factory):
     head = with_latent_producer(make_models(SMALL, lookahead=True).policy, None)
     export_policy(head, d / "policy.pt", actuation=ACTUATION)
     g0 = AdaptationNet()
-    export_torchscript(LatentsOfG0(g0), torch.zeros(1, 50, 42), d / "adaptation.pt", kind="adaptation",
-                       layout={"z_dim": 8, "gamma_dim": 1}, input_names=["proprio_history"], output_name="latent")
+    export_torchscript(
+        LatentsOfG0(g0),
+        torch.zeros(1, 50, 42),
+        d / "adaptation.pt",
+        kind="adaptation",
+        layout={"z_dim": 8, "gamma_dim": 1},
+        input_names=["proprio_history"],
+        output_name="latent",
+    )
     vision = make_vision_predictor("0.5", H, W, 50, ["gamma_ahead"])
     vision.set_target_stats(torch.tensor([0.3]), torch.tensor([2.0]))
     export_vision_torchscript(vision, d / "vision.pt")
-    (d / "deployment.json").write_text(json.dumps({
-        "format": MANIFEST_FORMAT, "version": 1, "policy": "policy.pt", "adaptation": "adaptation.pt",
-        "vision": {"path": "vision.pt", "frame_spacing": 2, "camera_rate": 15.0}}))
+    (d / "deployment.json").write_text(
+        json.dumps(
+            {
+                "format": MANIFEST_FORMAT,
+                "version": 1,
+                "policy": "policy.pt",
+                "adaptation": "adaptation.pt",
+                "vision": {"path": "vision.pt", "frame_spacing": 2, "camera_rate": 15.0},
+            }
+        )
+    )
     return d, vision
 
 
@@ -59,8 +76,15 @@ class FakeRobot:
         self.rng = np.random.default_rng(seed)
         self.ticks, self.dt, self.i = ticks, dt, 0
         self.frames = [self.rng.integers(0, 256, (H * 2, W * 2, 3), dtype=np.uint8) for _ in range(ticks // 6 + 2)]
-        self.states = [RobotState(i * dt, self.rng.normal(0, 0.05, 2), np.array((0.0, 0.8, -1.5) * 4) +
-                                  self.rng.normal(0, 0.05, 12), self.rng.normal(0, 0.5, 12)) for i in range(ticks)]
+        self.states = [
+            RobotState(
+                i * dt,
+                self.rng.normal(0, 0.05, 2),
+                np.array((0.0, 0.8, -1.5) * 4) + self.rng.normal(0, 0.05, 12),
+                self.rng.normal(0, 0.5, 12),
+            )
+            for i in range(ticks)
+        ]
 
     def read_state(self):
         if self.i >= self.ticks:
@@ -91,16 +115,24 @@ def test_inline_vision_gives_what_the_training_producer_gives(lookahead_system):
     step = rt.controller.step
     rt.controller.step = lambda s, c, g: seen.append(g.copy()) or step(s, c, g)
     report = rt.run()
-    assert report.ticks == 60 and report.vision["mode"] == "inline" and report.vision["iterations"] == 9  # counters 0..8
+    assert (
+        report.ticks == 60 and report.vision["mode"] == "inline" and report.vision["iterations"] == 9
+    )  # counters 0..8
 
     producer = VisionProducer(fused_for_inference(vision), frame_spacing=2)
     ref, last = [], -1
     for i, s in enumerate(robot.states):
         c = int(i * 0.01 * 15.0 + 1e-9)
         gray = fit_frame(to_gray(robot.frames[c]), H, W)
-        td = TensorDict({keys.CAMERA_GRAY: torch.from_numpy(gray)[None], keys.CAMERA_IS_NEW: torch.tensor([[c != last]]),
-                         keys.ROLL_PITCH: torch.tensor(s.roll_pitch, dtype=torch.float32)[None],
-                         keys.COMMAND: torch.tensor([[0.3, 0.0, 0.1, 0.0]])}, batch_size=[1])
+        td = TensorDict(
+            {
+                keys.CAMERA_GRAY: torch.from_numpy(gray)[None],
+                keys.CAMERA_IS_NEW: torch.tensor([[c != last]]),
+                keys.ROLL_PITCH: torch.tensor(s.roll_pitch, dtype=torch.float32)[None],
+                keys.COMMAND: torch.tensor([[0.3, 0.0, 0.1, 0.0]]),
+            },
+            batch_size=[1],
+        )
         last = c
         ref.append(producer(td).get(keys.LATENT_GAMMA_AHEAD)[0].numpy())
     np.testing.assert_allclose(np.stack(seen), np.stack(ref), atol=1e-5)

@@ -29,8 +29,9 @@ def walked(tmp_path_factory):
     export_deployment("pretrained:blind_stairs_g0", d / "system")
     system = load_deployment(d / "system" / "deployment.json")
     # a small camera: the recording then holds frames, as a collection for CMS needs
-    robot = SimRobot(terrain={"flat": 1.0}, camera={"width": 32, "height": 24},
-                     latency_steps=system.actuation["action_delay"])
+    robot = SimRobot(
+        terrain={"flat": 1.0}, camera={"width": 32, "height": 24}, latency_steps=system.actuation["action_delay"]
+    )
     start = robot.base_position()
     # real-time priority as on a robot: on a shared 2-core machine other processes otherwise delay
     # wake-ups by tens of ms (measured at load 3-4: 44-73 missed deadlines in 5 s; with it, none)
@@ -63,7 +64,9 @@ def test_recording_in_both_formats(walked):
     assert len(native) == len(authors) == 1000
     assert len(list((d / "run" / "native").glob("chunk_*"))) == 4  # 300-step chunks, the last one partial
     assert len(native.frames) == len(authors.frames) == report.recording["frames"] >= 140  # 15 Hz
-    np.testing.assert_array_equal(native.steps.get(("camera", "counter")).numpy(), authors.steps.get(("camera", "counter")).numpy())
+    np.testing.assert_array_equal(
+        native.steps.get(("camera", "counter")).numpy(), authors.steps.get(("camera", "counter")).numpy()
+    )
     z = native.steps.get(("latent", "z")).numpy()
     assert np.isfinite(z).all() and z.std(0).max() > 0
     np.testing.assert_array_equal(z, authors.steps.get(("latent", "z")).numpy())
@@ -77,7 +80,9 @@ def test_replay_reproduces_the_latents(walked, fmt):
     out = d / f"replay_{fmt}"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        report = Runtime(system, robot, RuntimeConfig(pace="fast"), recorder=RunRecorder(out, formats=("native",))).run()
+        report = Runtime(
+            system, robot, RuntimeConfig(pace="fast"), recorder=RunRecorder(out, formats=("native",))
+        ).run()
     assert report.ticks == len(logged) and report.stopped.startswith("end of the log")
     diff = compare_latents(read_run(out / "native"), logged)
     assert diff["rows"] == 1000 and diff["z"]["rows"] == 1000

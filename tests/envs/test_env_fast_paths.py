@@ -45,15 +45,33 @@ def test_fast_maybe_reset_matches_torchrl():
 def test_state_tensors_keep_their_storage():
     # A CUDA graph reads fixed addresses: state must be updated in place, never rebound.
     env = _env(seed=2, curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10})
-    tensors = {**env._state, "timers": env.events.timers, "domain": env._domain_in_force, "kind": env._kind,
-               "on_stairs": env._on_stairs, "exploded": env._exploded_seen, "targets": env.sim.joint_targets,
-               "kp": env.sim.kp, "strength": env.sim.motor_strength, "corners": env.sim.heights.corners}
+    tensors = {
+        **env._state,
+        "timers": env.events.timers,
+        "domain": env._domain_in_force,
+        "kind": env._kind,
+        "on_stairs": env._on_stairs,
+        "exploded": env._exploded_seen,
+        "targets": env.sim.joint_targets,
+        "kp": env.sim.kp,
+        "strength": env.sim.motor_strength,
+        "corners": env.sim.heights.corners,
+    }
     ptrs = {k: v.data_ptr() for k, v in tensors.items()}
     env.curriculum_update(1000)  # terrain changes as worlds reset
     _rollout(env, steps=40)
-    now = {**env._state, "timers": env.events.timers, "domain": env._domain_in_force, "kind": env._kind,
-           "on_stairs": env._on_stairs, "exploded": env._exploded_seen, "targets": env.sim.joint_targets,
-           "kp": env.sim.kp, "strength": env.sim.motor_strength, "corners": env.sim.heights.corners}
+    now = {
+        **env._state,
+        "timers": env.events.timers,
+        "domain": env._domain_in_force,
+        "kind": env._kind,
+        "on_stairs": env._on_stairs,
+        "exploded": env._exploded_seen,
+        "targets": env.sim.joint_targets,
+        "kp": env.sim.kp,
+        "strength": env.sim.motor_strength,
+        "corners": env.sim.heights.corners,
+    }
     assert {k: v.data_ptr() for k, v in now.items()} == ptrs
 
 
@@ -91,7 +109,11 @@ def test_packed_merge_takes_new_values_only_in_masked_worlds():
     from torchloco.envs.graphed import GraphedPass
 
     def outputs(scale):
-        return {"a": scale * torch.ones(4, 3), ("n", "b"): torch.full((4, 1), scale > 1), "c": scale * torch.ones(4, 2, 2)}
+        return {
+            "a": scale * torch.ones(4, 3),
+            ("n", "b"): torch.full((4, 1), scale > 1),
+            "c": scale * torch.ones(4, 2, 2),
+        }
 
     p = GraphedPass(lambda: outputs(1.0), [], enabled=False)
     p.pack_eagerly = True

@@ -10,17 +10,24 @@ from torchloco.envs.finite import EXPLODED_BIT, contain_non_finite
 
 
 def _non_finite_keys(td) -> dict:
-    return {k: (~torch.isfinite(v)).reshape(v.shape[0], -1).any(-1).nonzero().flatten().tolist()
-            for k, v in td.items(True, True) if v.is_floating_point() and not bool(torch.isfinite(v).all())}
+    return {
+        k: (~torch.isfinite(v)).reshape(v.shape[0], -1).any(-1).nonzero().flatten().tolist()
+        for k, v in td.items(True, True)
+        if v.is_floating_point() and not bool(torch.isfinite(v).all())
+    }
 
 
 def test_contain_non_finite_flags_zeroes_and_terminates():
     n = 3
-    out = {keys.PROPRIO: torch.tensor([[1.0, 2.0], [float("nan"), 0.0], [3.0, float("-inf")]]),
-           keys.REWARD: torch.tensor([[0.5], [0.5], [float("inf")]]),
-           keys.EXPLODED: torch.zeros(n, 1, dtype=torch.bool), keys.TERMINATED: torch.zeros(n, 1, dtype=torch.bool),
-           keys.TRUNCATED: torch.tensor([[True], [True], [False]]), keys.DONE: torch.tensor([[True], [True], [False]]),
-           keys.TERMINATION_CAUSE: torch.zeros(n, 1, dtype=torch.long)}
+    out = {
+        keys.PROPRIO: torch.tensor([[1.0, 2.0], [float("nan"), 0.0], [3.0, float("-inf")]]),
+        keys.REWARD: torch.tensor([[0.5], [0.5], [float("inf")]]),
+        keys.EXPLODED: torch.zeros(n, 1, dtype=torch.bool),
+        keys.TERMINATED: torch.zeros(n, 1, dtype=torch.bool),
+        keys.TRUNCATED: torch.tensor([[True], [True], [False]]),
+        keys.DONE: torch.tensor([[True], [True], [False]]),
+        keys.TERMINATION_CAUSE: torch.zeros(n, 1, dtype=torch.long),
+    }
     ret = torch.tensor([[1.0], [float("nan")], [2.0]])
     bad = contain_non_finite(out, n, ret)
     assert bad.tolist() == [False, True, True]
@@ -42,8 +49,13 @@ def env():
 
 
 # (state, columns, value): the last is finite and slow but absurd, which only the output check catches
-BLOW_UPS = [("qd", slice(None), float("nan")), ("q", slice(0, 3), float("inf")), ("q", slice(3, 7), float("nan")),
-            ("qd", slice(None), 3e38), ("q", slice(7, None), 1e30)]
+BLOW_UPS = [
+    ("qd", slice(None), float("nan")),
+    ("q", slice(0, 3), float("inf")),
+    ("q", slice(3, 7), float("nan")),
+    ("qd", slice(None), 3e38),
+    ("q", slice(7, None), 1e30),
+]
 
 
 @pytest.mark.parametrize("state,cols,value", BLOW_UPS, ids=[f"{s}-{v:g}" for s, _, v in BLOW_UPS])

@@ -20,8 +20,10 @@ def _env(**kw):
     return LocomotionEnv(EnvConfig(**{**SMALL, **kw}))
 
 
-@pytest.mark.parametrize("mix", [{"flat": 1.0}, {"stairs_up": 0.5, "stairs_down": 0.5},
-                                 {"flat": 1, "stairs_up": 1, "incline_up": 1, "rough": 1}])
+@pytest.mark.parametrize(
+    "mix",
+    [{"flat": 1.0}, {"stairs_up": 0.5, "stairs_down": 0.5}, {"flat": 1, "stairs_up": 1, "incline_up": 1, "rough": 1}],
+)
 def test_check_env_specs(mix):
     env = _env(terrain={"mix": mix, "rough_samples": 40})
     check_env_specs(env, seed=0)
@@ -60,11 +62,18 @@ def test_forward_term_matches_hand_computed_value():
         command=torch.tensor([[0.5, 0, 0.2, 0], [0.5, 0, 0, 0], [0.1, 0, -0.3, 0]]),
         lin_vel=torch.tensor([[0.3, 0.1, 0], [0.8, -0.2, 0], [0.1, 0, 0]]),
         ang_vel=torch.tensor([[0, 0, 0.1], [0, 0, 0.0], [0, 0, 0.3]]),
-        joint_q=torch.zeros(n, 12), prev_joint_q=torch.zeros(n, 12), joint_qd=torch.ones(n, 12),
-        default_joint_q=torch.zeros(12), torque=torch.full((n, 12), 2.0), foot_vel=torch.zeros(n, 4, 3),
-        foot_contact=torch.ones(n, 4, dtype=torch.bool), on_stairs=torch.tensor([False, True, False]),
-        downstairs=torch.zeros(n, dtype=torch.bool), roll_pitch=torch.tensor([[0.1, 0.2], [0.3, 0.4], [0.0, -0.1]]),
-        trunk_height=torch.tensor([0.25, 0.20, 0.30]))
+        joint_q=torch.zeros(n, 12),
+        prev_joint_q=torch.zeros(n, 12),
+        joint_qd=torch.ones(n, 12),
+        default_joint_q=torch.zeros(12),
+        torque=torch.full((n, 12), 2.0),
+        foot_vel=torch.zeros(n, 4, 3),
+        foot_contact=torch.ones(n, 4, dtype=torch.bool),
+        on_stairs=torch.tensor([False, True, False]),
+        downstairs=torch.zeros(n, dtype=torch.bool),
+        roll_pitch=torch.tensor([[0.1, 0.2], [0.3, 0.4], [0.0, -0.1]]),
+        trunk_height=torch.tensor([0.25, 0.20, 0.30]),
+    )
     fn = RewardFunction("released", total_scale=1.0)
     total, terms = fn(ctx)
     assert torch.allclose(terms["forward"], 60.0 * torch.tensor([0.3, 0.5, 0.1]))
@@ -179,8 +188,11 @@ def test_same_seed_gives_same_first_observations():
 def test_lookahead_sign_in_front_of_up_step_and_down_step():
     from torchloco.sim.terrain import sample_terrain
 
-    env = _env(num_envs=2, terrain={"mix": {"stairs_up": 1, "stairs_down": 1}, "first_step": 1.0},
-               randomization={"enabled": False})
+    env = _env(
+        num_envs=2,
+        terrain={"mix": {"stairs_up": 1, "stairs_down": 1}, "first_step": 1.0},
+        randomization={"enabled": False},
+    )
     params = sample_terrain(env.cfg.terrain, 2, torch.Generator(), kinds=["stairs_up", "stairs_down"])
     params.step_height[:] = 0.15
     params.chamfered[:] = False
@@ -237,8 +249,11 @@ def test_flat_fraction_that_contradicts_the_mix_is_an_error():
 
 
 def test_env_curriculum_gives_new_terrain_on_reset():
-    env = _env(num_envs=4, terrain={"mix": {"flat": 0.25, "stairs_up": 0.75}},
-               curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10, "flat_fraction": 0.25})
+    env = _env(
+        num_envs=4,
+        terrain={"mix": {"flat": 0.25, "stairs_up": 0.75}},
+        curriculum={"enabled": True, "flat_steps": 10, "level_steps": 10, "flat_fraction": 0.25},
+    )
     env.reset()
     assert env.terrain_kinds() == ["flat"] * 4
     assert env.curriculum_update(15)
@@ -247,19 +262,22 @@ def test_env_curriculum_gives_new_terrain_on_reset():
     assert env.curriculum_state() == {"frames": 15, "level": 0}
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"num_envs": 0}, "num_envs"),
-    ({"episode_length": 1}, "episode_length"),
-    ({"action_delay": -1}, "action_delay"),
-    ({"action_scale": (0.4, 0.8)}, r"action_scale = \(0.4, 0.8\); expected a number > 0 \[rad\] or three of them"),
-    ({"action_scale": 0.0}, "action_scale = 0.0"),
-    ({"lookahead": 0.01}, "lookahead"),
-    ({"terrain": {"mix": {"moon": 1.0}}}, "unknown terrain kind 'moon'"),
-    ({"commands": {"vx": (0.5, 0.1)}}, "commands.vx"),
-    ({"curriculum": {"flat_fraction": 2.0}}, "flat_fraction"),
-    ({"terrain": {"colour": "red"}}, r"TerrainConfig: unknown keys \['colour'\]"),
-    ({"imitation_kinds": ["stairs"]}, "imitation_kinds"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"episode_length": 1}, "episode_length"),
+        ({"action_delay": -1}, "action_delay"),
+        ({"action_scale": (0.4, 0.8)}, r"action_scale = \(0.4, 0.8\); expected a number > 0 \[rad\] or three of them"),
+        ({"action_scale": 0.0}, "action_scale = 0.0"),
+        ({"lookahead": 0.01}, "lookahead"),
+        ({"terrain": {"mix": {"moon": 1.0}}}, "unknown terrain kind 'moon'"),
+        ({"commands": {"vx": (0.5, 0.1)}}, "commands.vx"),
+        ({"curriculum": {"flat_fraction": 2.0}}, "flat_fraction"),
+        ({"terrain": {"colour": "red"}}, r"TerrainConfig: unknown keys \['colour'\]"),
+        ({"imitation_kinds": ["stairs"]}, "imitation_kinds"),
+    ],
+)
 def test_bad_config_values_get_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         EnvConfig(**kwargs)

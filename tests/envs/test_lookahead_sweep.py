@@ -32,9 +32,15 @@ def stepped():
     """Two robots in front of a riser (up, down) after one control step, with the sweep's observation."""
     from torchloco.envs.locomotion import LocomotionEnv
 
-    cfg = EnvConfig(num_envs=2, episode_length=60, push_force=(0.0, 0.0), randomization={"enabled": False},
-                    lookahead=0.15, lookahead_sweep=SWEEP,
-                    terrain={"mix": {"stairs_up": 1, "stairs_down": 1}, "first_step": FIRST, "num_steps": STEPS})
+    cfg = EnvConfig(
+        num_envs=2,
+        episode_length=60,
+        push_force=(0.0, 0.0),
+        randomization={"enabled": False},
+        lookahead=0.15,
+        lookahead_sweep=SWEEP,
+        terrain={"mix": {"stairs_up": 1, "stairs_down": 1}, "first_step": FIRST, "num_steps": STEPS},
+    )
     env = LocomotionEnv(cfg)
     kinds = ["stairs_up", "stairs_down"]
     env.sim.set_terrain(env.sim.all_worlds, stairs_terrain(env.cfg.terrain, kinds, height=RISER, length=TREAD))
@@ -92,11 +98,14 @@ def test_sweep_matches_the_stairs_geometry(stepped):
     assert torch.all(sweep[0, 1] > 0.1) and torch.all(sweep[1, 3] < -0.1)  # up: higher ahead; down: lower
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"lookahead": 0.01}, r"lookahead = 0.01; expected >= 0.05 \[m\]"),
-    ({"lookahead": 0.0}, r"lookahead = 0.0; expected >= 0.05 \[m\]"),
-    ({"lookahead_sweep": (0.05, 0.15, 0.02)}, r"lookahead_sweep = \[0.05, 0.15, 0.02\]: \[0.02\] below 0.05 \[m\]"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"lookahead": 0.01}, r"lookahead = 0.01; expected >= 0.05 \[m\]"),
+        ({"lookahead": 0.0}, r"lookahead = 0.0; expected >= 0.05 \[m\]"),
+        ({"lookahead_sweep": (0.05, 0.15, 0.02)}, r"lookahead_sweep = \[0.05, 0.15, 0.02\]: \[0.02\] below 0.05 \[m\]"),
+    ],
+)
 def test_a_lookahead_the_env_cannot_measure_is_a_clear_error(kwargs, message):
     with pytest.raises(ValueError, match=message):
         EnvConfig(**kwargs)

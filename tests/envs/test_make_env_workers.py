@@ -4,19 +4,35 @@ dropped-contact share is read from every worker; reward scales reach every worke
 import torch
 
 from torchloco import keys
-from torchloco.envs import (EnvConfig, curriculum_state, load_curriculum_state, make_env, physics_overflow,
-                            set_reward_scales)
+from torchloco.envs import (
+    EnvConfig,
+    curriculum_state,
+    load_curriculum_state,
+    make_env,
+    physics_overflow,
+    set_reward_scales,
+)
 
 
 def test_curriculum_state_round_trips_through_workers_before_any_reset():
     # A resume restores the curriculum before the collector's first reset: the workers are not started yet.
-    cfg = EnvConfig(num_envs=4, episode_length=30, push_force=(0.0, 0.0), terrain={"mix": {"stairs_up": 1.0}},
-                    curriculum={"enabled": True, "mode": "performance", "flat_steps": 10, "levels": [0.10, 0.13, 0.16]})
+    cfg = EnvConfig(
+        num_envs=4,
+        episode_length=30,
+        push_force=(0.0, 0.0),
+        terrain={"mix": {"stairs_up": 1.0}},
+        curriculum={"enabled": True, "mode": "performance", "flat_steps": 10, "levels": [0.10, 0.13, 0.16]},
+    )
     env = make_env(cfg, num_workers=2)
     try:
         load_curriculum_state(env, {"frames": 20, "level": 0, "world_levels": [2, 1, 0, 1]})
         state = curriculum_state(env)
-        assert state["level"] == 0 and state["world_levels"] == [2, 1, 0, 1]  # worker 0 holds worlds 0-1, worker 1 worlds 2-3
+        assert state["level"] == 0 and state["world_levels"] == [
+            2,
+            1,
+            0,
+            1,
+        ]  # worker 0 holds worlds 0-1, worker 1 worlds 2-3
         td = env.reset()
         assert td["log", "terrain_kind"].shape == (2, 2, 1)  # [workers, envs per worker, 1]
         assert curriculum_state(env)["world_levels"] == [2, 1, 0, 1]  # a reset keeps the restored levels

@@ -33,7 +33,9 @@ def test_levels_move_up_down_and_stay_in_range():
     assert cur.world_levels.tolist() == [2, 2, 2, 2]  # capped at the top level
     cur.report(torch.tensor([1]), torch.tensor([0.2]), torch.tensor([5.0]))
     lo, hi = cur.world_height_range(ids)
-    assert hi.tolist() == pytest.approx([0.16, 0.13, 0.16, 0.16]) and lo.tolist() == pytest.approx([0.13, 0.10, 0.13, 0.13])
+    assert hi.tolist() == pytest.approx([0.16, 0.13, 0.16, 0.16]) and lo.tolist() == pytest.approx(
+        [0.13, 0.10, 0.13, 0.13]
+    )
 
 
 def test_world_levels_checkpoint_and_resume():
@@ -58,8 +60,10 @@ def test_resume_under_another_flat_phase_warns_and_names_both_levels(caplog):
     with caplog.at_level("WARNING"):
         _cur().load_state_dict(state)
     assert not caplog.text
-    longer = Curriculum(CurriculumConfig(enabled=True, mode="performance", flat_steps=1000, levels=LEVELS),
-                        {"flat": 0.1, "stairs_up": 0.9})
+    longer = Curriculum(
+        CurriculumConfig(enabled=True, mode="performance", flat_steps=1000, levels=LEVELS),
+        {"flat": 0.1, "stairs_up": 0.9},
+    )
     longer.init_worlds(4)
     with caplog.at_level("WARNING"):
         longer.load_state_dict(state)
@@ -96,9 +100,14 @@ def test_worlds_can_start_the_stairs_spread_over_levels():
 def test_env_built_in_the_stairs_phase_uses_each_worlds_level():
     from torchloco.envs.locomotion import LocomotionEnv
 
-    env = LocomotionEnv(EnvConfig(num_envs=6, episode_length=60, terrain={"mix": {"stairs_up": 1.0}},
-                                  curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
-                                              "levels": LEVELS, "init_max_level": 2}))
+    env = LocomotionEnv(
+        EnvConfig(
+            num_envs=6,
+            episode_length=60,
+            terrain={"mix": {"stairs_up": 1.0}},
+            curriculum={"enabled": True, "mode": "performance", "flat_steps": 0, "levels": LEVELS, "init_max_level": 2},
+        )
+    )
     levels = env.curriculum.world_levels
     riser = env.sim.terrain.step_height  # per world [m]
     hi = torch.tensor(LEVELS)[levels]
@@ -114,10 +123,21 @@ def test_bad_mode_is_rejected():
 def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs(caplog):
     from torchloco.envs.locomotion import LocomotionEnv
 
-    env = LocomotionEnv(EnvConfig(num_envs=4, episode_length=60, push_force=(0.0, 0.0),
-                                  terrain={"mix": {"stairs_up": 1.0}},
-                                  curriculum={"enabled": True, "mode": "performance", "flat_steps": 10,
-                                              "levels": list(LEVELS), "flat_fraction": 0.0}))
+    env = LocomotionEnv(
+        EnvConfig(
+            num_envs=4,
+            episode_length=60,
+            push_force=(0.0, 0.0),
+            terrain={"mix": {"stairs_up": 1.0}},
+            curriculum={
+                "enabled": True,
+                "mode": "performance",
+                "flat_steps": 10,
+                "levels": list(LEVELS),
+                "flat_fraction": 0.0,
+            },
+        )
+    )
     env.reset()
     env.curriculum_update(20)
     env.reset()  # the stairs phase starts: every world on level 0 (10 cm risers)
@@ -149,9 +169,20 @@ def test_env_promotes_a_robot_that_walked_far_and_gives_it_higher_stairs(caplog)
 def test_level_summary_splits_the_kinds():
     from torchloco.envs.locomotion import LocomotionEnv
 
-    env = LocomotionEnv(EnvConfig(num_envs=4, episode_length=60, terrain={"mix": {"stairs_up": 0.5, "stairs_down": 0.5}},
-                                  curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
-                                              "levels": list(LEVELS), "flat_fraction": 0.0}))
+    env = LocomotionEnv(
+        EnvConfig(
+            num_envs=4,
+            episode_length=60,
+            terrain={"mix": {"stairs_up": 0.5, "stairs_down": 0.5}},
+            curriculum={
+                "enabled": True,
+                "mode": "performance",
+                "flat_steps": 0,
+                "levels": list(LEVELS),
+                "flat_fraction": 0.0,
+            },
+        )
+    )
     kinds = env.sim.terrain.kind
     env.curriculum.world_levels[:] = torch.where(kinds == KIND_INDEX["stairs_down"], 2, 0)  # down at the top
     text = env.terrain_curriculum.level_summary()
@@ -162,10 +193,21 @@ def test_level_summary_splits_the_kinds():
 def _up_down_env(n=8):
     from torchloco.envs.locomotion import LocomotionEnv
 
-    return LocomotionEnv(EnvConfig(num_envs=n, episode_length=60, push_force=(0.0, 0.0),
-                                   terrain={"mix": {"stairs_up": 0.5, "stairs_down": 0.5}},
-                                   curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
-                                               "levels": list(LEVELS), "flat_fraction": 0.0}))
+    return LocomotionEnv(
+        EnvConfig(
+            num_envs=n,
+            episode_length=60,
+            push_force=(0.0, 0.0),
+            terrain={"mix": {"stairs_up": 0.5, "stairs_down": 0.5}},
+            curriculum={
+                "enabled": True,
+                "mode": "performance",
+                "flat_steps": 0,
+                "levels": list(LEVELS),
+                "flat_fraction": 0.0,
+            },
+        )
+    )
 
 
 def test_a_world_keeps_its_kind_when_its_level_moves():
@@ -218,10 +260,15 @@ def test_resume_under_another_flat_share_warns_that_the_saved_kinds_stay(caplog)
     assert "saved terrain kinds" not in caplog.text
     from torchloco.envs.locomotion import LocomotionEnv
 
-    other = LocomotionEnv(EnvConfig(num_envs=64, episode_length=60, push_force=(0.0, 0.0),
-                                    terrain={"mix": {"flat": 0.5, "stairs_up": 0.25, "stairs_down": 0.25}},
-                                    curriculum={"enabled": True, "mode": "performance", "flat_steps": 0,
-                                                "levels": list(LEVELS)}))
+    other = LocomotionEnv(
+        EnvConfig(
+            num_envs=64,
+            episode_length=60,
+            push_force=(0.0, 0.0),
+            terrain={"mix": {"flat": 0.5, "stairs_up": 0.25, "stairs_down": 0.25}},
+            curriculum={"enabled": True, "mode": "performance", "flat_steps": 0, "levels": list(LEVELS)},
+        )
+    )
     with caplog.at_level("WARNING"):
         other.load_curriculum_state(state)
     assert "keep their saved terrain kinds: 0% flat, not the 50%" in caplog.text

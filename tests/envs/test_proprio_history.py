@@ -13,8 +13,11 @@ L = 5
 def _env(**kw):
     from torchloco.envs.locomotion import LocomotionEnv
 
-    return LocomotionEnv(EnvConfig(**{"num_envs": 4, "episode_length": 30, "proprio_history": L,
-                                      "terrain": {"mix": {"flat": 1.0}}, **kw}))
+    return LocomotionEnv(
+        EnvConfig(
+            **{"num_envs": 4, "episode_length": 30, "proprio_history": L, "terrain": {"mix": {"flat": 1.0}}, **kw}
+        )
+    )
 
 
 def test_history_is_the_last_observations_and_restarts_at_each_episode():

@@ -46,8 +46,13 @@ def test_evaluate_counts_exactly_each_envs_share():
     assert sorted(per["env"].tolist()) == [0, 0, 0, 1, 1, 2, 2]  # shares 3, 2, 2; later episodes not counted
     assert steps == 30  # env 0's three full episodes; envs 1 and 2 kept stepping, uncounted
     length = {0: 10, 1: 4, 2: 2}
-    for e, n, s, f, ttf in zip(per["env"].tolist(), per["episode_length"].tolist(), per["success"].tolist(),
-                               per["fell"].tolist(), per["time_to_fall"].tolist()):
+    for e, n, s, f, ttf in zip(
+        per["env"].tolist(),
+        per["episode_length"].tolist(),
+        per["success"].tolist(),
+        per["fell"].tolist(),
+        per["time_to_fall"].tolist(),
+    ):
         assert n == length[e]
         assert s == (e == 0) and f == (e != 0)
         assert ttf == pytest.approx(1.0 if e == 0 else length[e] / 10)
@@ -73,18 +78,27 @@ def _checkpoint(tmp_path, models):
 
 def _obs(n=5):
     g = torch.Generator().manual_seed(0)
-    return TensorDict({keys.PROPRIO: torch.randn(n, 42, generator=g), keys.EXTRINSICS: torch.randn(n, 23, generator=g),
-                       keys.TERRAIN_NOW: torch.randn(n, 2, generator=g), keys.TERRAIN_AHEAD: torch.randn(n, 2, generator=g)},
-                      batch_size=[n])
+    return TensorDict(
+        {
+            keys.PROPRIO: torch.randn(n, 42, generator=g),
+            keys.EXTRINSICS: torch.randn(n, 23, generator=g),
+            keys.TERRAIN_NOW: torch.randn(n, 2, generator=g),
+            keys.TERRAIN_AHEAD: torch.randn(n, 2, generator=g),
+        },
+        batch_size=[n],
+    )
 
 
 def test_standing_at_the_first_riser_is_no_climbing_success():
     # A blind policy that walks up to the first riser and stands there survives: success says 1.
     kind = {k: TERRAIN_KINDS.index(k) for k in ("flat", "stairs_up", "stairs_down")}
-    per = {"terrain_kind": torch.tensor([kind["stairs_up"]] * 3 + [kind["stairs_down"], kind["flat"]]),
-           "success": torch.tensor([1.0, 1.0, 0.0, 1.0, 1.0]),
-           "height_change": torch.tensor([0.0, 0.4, 0.3, -0.8, 0.0]),
-           "time_to_fall": torch.ones(5), "distance": torch.ones(5)}
+    per = {
+        "terrain_kind": torch.tensor([kind["stairs_up"]] * 3 + [kind["stairs_down"], kind["flat"]]),
+        "success": torch.tensor([1.0, 1.0, 0.0, 1.0, 1.0]),
+        "height_change": torch.tensor([0.0, 0.4, 0.3, -0.8, 0.0]),
+        "time_to_fall": torch.ones(5),
+        "distance": torch.ones(5),
+    }
     assert climbing_success(per).tolist() == [0.0, 1.0, 0.0, 1.0, 1.0]  # down-stairs and flat as before
     up = by_kind(per)["stairs_up"]
     assert up["success_rate"] == pytest.approx(2 / 3)
@@ -174,8 +188,12 @@ def test_eval_config_errors_name_the_value():
 
 def test_eval_env_config_applies_the_restrictions():
     ev = EvalConfig(kinds=["stairs_up", "stairs_down"], stair_height=[0.10, 0.17], command=[0.45, 0.0])
-    env = {"num_envs": 7, "episode_length": 50, "curriculum": {"enabled": True},
-           "terrain": {"mix": {"flat": 0.1, "stairs_up": 0.3, "stairs_down": 0.6}, "step_height": [0.10, 0.23]}}
+    env = {
+        "num_envs": 7,
+        "episode_length": 50,
+        "curriculum": {"enabled": True},
+        "terrain": {"mix": {"flat": 0.1, "stairs_up": 0.3, "stairs_down": 0.6}, "step_height": [0.10, 0.23]},
+    }
     c = eval_env_config(env, ev, num_envs=3)
     assert c.num_envs == 3 and c.episode_length == 50
     assert not c.curriculum.enabled
@@ -194,9 +212,20 @@ def _trace(steps=60, frames=True):
     contact = (np.arange(steps)[:, None] // 10 + np.arange(4)[None]) % 2 == 0
     px = np.linspace(-0.3, 3.0, 100)
     imgs = [np.full((120, 160), 20 * i % 255, np.uint8) for i in range(steps // 7)] if frames else []
-    return Trace(trunk=trunk, feet=feet, contact=contact, vx=np.full(steps, 0.4), vx_cmd=np.full(steps, 0.45), dt=0.01,
-                 profile_x=px, profile_z=np.where(px > 1.0, 0.15, 0.0), height_map=np.zeros((30, 160)),
-                 map_extent=(-0.3, 3.0, -0.3, 0.3), frames=imgs, frame_steps=list(range(0, steps, 7))[: len(imgs)])
+    return Trace(
+        trunk=trunk,
+        feet=feet,
+        contact=contact,
+        vx=np.full(steps, 0.4),
+        vx_cmd=np.full(steps, 0.45),
+        dt=0.01,
+        profile_x=px,
+        profile_z=np.where(px > 1.0, 0.15, 0.0),
+        height_map=np.zeros((30, 160)),
+        map_extent=(-0.3, 3.0, -0.3, 0.3),
+        frames=imgs,
+        frame_steps=list(range(0, steps, 7))[: len(imgs)],
+    )
 
 
 def test_pictures_are_small_and_readable(tmp_path):
@@ -220,5 +249,13 @@ def test_pictures_are_small_and_readable(tmp_path):
 def test_trace_checks_shapes():
     tr = _trace()
     with pytest.raises(ValueError, match="Trace.feet"):
-        Trace(trunk=tr.trunk, feet=tr.feet[:, :3], contact=tr.contact, vx=tr.vx, vx_cmd=tr.vx_cmd, dt=0.01,
-              profile_x=tr.profile_x, profile_z=tr.profile_z)
+        Trace(
+            trunk=tr.trunk,
+            feet=tr.feet[:, :3],
+            contact=tr.contact,
+            vx=tr.vx,
+            vx_cmd=tr.vx_cmd,
+            dt=0.01,
+            profile_x=tr.profile_x,
+            profile_z=tr.profile_z,
+        )

@@ -6,14 +6,24 @@ from torchloco.eval.goal import goal_verdict
 
 
 def flat(v, seed, success, error=0.07):
-    return {"checkpoint": "p.pt", "success_rate": success, "vx_error": error,
-            "settings": {"seed": seed, "command": [v, 0.0]}, "terrain": {"name": None, "mix": {"flat": 1.0}}}
+    return {
+        "checkpoint": "p.pt",
+        "success_rate": success,
+        "vx_error": error,
+        "settings": {"seed": seed, "command": [v, 0.0]},
+        "terrain": {"name": None, "mix": {"flat": 1.0}},
+    }
 
 
 def stairs(seed, climbing, success=0.9, risers=(0.10, 0.17), kinds=("stairs_up", "stairs_down")):
-    return {"checkpoint": "p.pt", "success_rate": success, "success_rate_climbing": climbing, "vx_error": 0.2,
-            "settings": {"seed": seed, "command": None},
-            "terrain": {"name": "stairs", "mix": {k: 1.0 for k in kinds}, "step_height": list(risers)}}
+    return {
+        "checkpoint": "p.pt",
+        "success_rate": success,
+        "success_rate_climbing": climbing,
+        "vx_error": 0.2,
+        "settings": {"seed": seed, "command": None},
+        "terrain": {"name": "stairs", "mix": {k: 1.0 for k in kinds}, "step_height": list(risers)},
+    }
 
 
 def passing():
@@ -46,8 +56,10 @@ def test_flat_needs_both_success_and_tracking():
 
 def test_rates_exactly_on_the_line_pass_as_float32_reads_them():
     # 95 of 100 and 60 of 100 episodes, as evaluate.py writes them (float32 -> JSON)
-    verdict = goal_verdict([flat(v, 0, 0.949999988079071) for v in (0.35, 0.45, 0.55)]
-                           + [stairs(s, 0.6000000238418579 if s else 0.5999999940395355) for s in range(5)])
+    verdict = goal_verdict(
+        [flat(v, 0, 0.949999988079071) for v in (0.35, 0.45, 0.55)]
+        + [stairs(s, 0.6000000238418579 if s else 0.5999999940395355) for s in range(5)]
+    )
     assert verdict.met, verdict.misses()
 
 
@@ -68,8 +80,16 @@ def test_other_evaluations_are_refused():
     with pytest.raises(ValueError, match="both stairs_up and stairs_down"):
         goal_verdict([stairs(0, 0.9, kinds=("stairs_down",))])
     with pytest.raises(ValueError, match="neither"):
-        goal_verdict([{"checkpoint": "p.pt", "settings": {"seed": 0, "command": None},
-                       "terrain": {"name": None, "mix": {"flat": 1.0}}, "success_rate": 1.0}])
+        goal_verdict(
+            [
+                {
+                    "checkpoint": "p.pt",
+                    "settings": {"seed": 0, "command": None},
+                    "terrain": {"name": None, "mix": {"flat": 1.0}},
+                    "success_rate": 1.0,
+                }
+            ]
+        )
 
 
 def test_a_second_evaluation_of_the_same_speed_and_seed_is_refused():

@@ -13,22 +13,43 @@ from torchloco.eval.table1_report import aggregate, markdown, spread
 from torchloco.checkpoint import CheckpointError, load_checkpoint
 from torchloco.trainers.ppo import PPOTrainer
 
-SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "lookahead_actor_hidden": [32],
-               "critic_hidden": [32]}
+SMALL_MODEL = {
+    "mu_hidden": [16],
+    "delta_hidden": [8],
+    "actor_hidden": [32],
+    "lookahead_actor_hidden": [32],
+    "critic_hidden": [32],
+}
 N, T = 8, 8  # robots, steps per iteration
 
 
 def base_cfg(out, blind, iterations=3, **train):
     return {
-        "seed": 0, "device": "cpu", "model": dict(SMALL_MODEL),
+        "seed": 0,
+        "device": "cpu",
+        "model": dict(SMALL_MODEL),
         "env": {"num_envs": N, "max_steps": 6},
         "algo": {"num_envs": N, "steps_per_env": T, "epochs": 1, "minibatches": 2, "lr": 1e-3},
-        "train": {"max_frames": N * T * iterations, "checkpoint_every": 1, "keep_last": 0, "num_workers": 1,
-                  "loggers": [], "export": False, "env_module": "helpers.point_env", "init_from": str(blind), **train},
-        "table1": {"distances": [0.15, 0.05], "eval_seeds": [0, 1], "episodes": 4, "out_dir": str(out / "table"),
-                   "tests": {"stairs": {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}, "flat": {}},
-                   "terrains": {"stairs": {"mix": {"stairs_up": 1.0, "stairs_down": 1.0}}, "flat": {"mix": {"flat": 1.0}}},
-                   "figure": True},
+        "train": {
+            "max_frames": N * T * iterations,
+            "checkpoint_every": 1,
+            "keep_last": 0,
+            "num_workers": 1,
+            "loggers": [],
+            "export": False,
+            "env_module": "helpers.point_env",
+            "init_from": str(blind),
+            **train,
+        },
+        "table1": {
+            "distances": [0.15, 0.05],
+            "eval_seeds": [0, 1],
+            "episodes": 4,
+            "out_dir": str(out / "table"),
+            "tests": {"stairs": {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}, "flat": {}},
+            "terrains": {"stairs": {"mix": {"stairs_up": 1.0, "stairs_down": 1.0}}, "flat": {"mix": {"flat": 1.0}}},
+            "figure": True,
+        },
     }
 
 
@@ -43,8 +64,14 @@ class FakeEval:
         blind = "lookahead" not in cfg["eval"]["checkpoint"]
         d = 0.0 if blind else cfg["env"]["lookahead"]
         s = cfg["seed"]
-        return {"episodes": cfg["eval"]["episodes"], "success_rate": 0.5 + d + 0.01 * s, "time_to_fall": 0.8 + d,
-                "distance": 4.0 + d, "smoothness": 30.0 - 10 * d, "checkpoint": cfg["eval"]["checkpoint"]}
+        return {
+            "episodes": cfg["eval"]["episodes"],
+            "success_rate": 0.5 + d + 0.01 * s,
+            "time_to_fall": 0.8 + d,
+            "distance": 4.0 + d,
+            "smoothness": 30.0 - 10 * d,
+            "checkpoint": cfg["eval"]["checkpoint"],
+        }
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +92,11 @@ def test_sweep_resumes_in_segments_and_reuses_finished_runs_and_evaluations(blin
     # a GPU slice of ~0 minutes: the first run stops after two iterations (the clock starts after the
     # first), unfinished; the call ends there without evaluating
     s1 = run(base_cfg(tmp_path, blind, max_minutes=1e-5), eval_fn=ev, log=logs.append)
-    assert not s1["complete"] and s1["unfinished"]["run"] == "lookahead_5cm_seed0" and s1["trained"] == ["lookahead_5cm_seed0"]
+    assert (
+        not s1["complete"]
+        and s1["unfinished"]["run"] == "lookahead_5cm_seed0"
+        and s1["trained"] == ["lookahead_5cm_seed0"]
+    )
     assert s1["unfinished"]["frames"] == 2 * N * T and not ev.calls
     table = json.loads(open(s1["json"]).read())
     assert table["complete"] is False and "lookahead_5cm_seed0 on stairs" in table["missing"]
@@ -75,7 +106,9 @@ def test_sweep_resumes_in_segments_and_reuses_finished_runs_and_evaluations(blin
     assert s2["complete"] and s2["trained"] == ["lookahead_5cm_seed0", "lookahead_15cm_seed0"]
     assert any("lookahead_5cm_seed0: resuming from ckpt_" in line for line in logs)
     assert s2["evaluations"] == 3 * 2 * 2 and s2["evaluations_reused"] == 0  # rows x tests x seeds
-    ckpt5 = load_checkpoint(sorted((tmp_path / "table" / "train" / "lookahead_5cm_seed0" / "checkpoints").glob("*.pt"))[-1])
+    ckpt5 = load_checkpoint(
+        sorted((tmp_path / "table" / "train" / "lookahead_5cm_seed0" / "checkpoints").glob("*.pt"))[-1]
+    )
     assert ckpt5["frames"] == 3 * N * T and ckpt5["init_from"]["actor"] is True
     lookahead_cfgs = [c for c in ev.calls if "lookahead_15cm" in c["eval"]["checkpoint"]]
     assert {c["env"]["lookahead"] for c in lookahead_cfgs} == {0.15}  # evaluated at its own distance
@@ -95,8 +128,12 @@ def test_sweep_resumes_in_segments_and_reuses_finished_runs_and_evaluations(blin
 
     # a third call trains nothing and evaluates nothing
     calls = len(ev.calls)
-    s3 = run(base_cfg(tmp_path, blind), eval_fn=ev, log=logs.append,
-             train_fn=lambda cfg: pytest.fail(f"trained {cfg['run_dir']} again"))
+    s3 = run(
+        base_cfg(tmp_path, blind),
+        eval_fn=ev,
+        log=logs.append,
+        train_fn=lambda cfg: pytest.fail(f"trained {cfg['run_dir']} again"),
+    )
     assert s3["complete"] and s3["trained"] == [] and s3["evaluations"] == 0 and s3["evaluations_reused"] == 12
     assert len(ev.calls) == calls
     # another evaluation setting is a new evaluation; a larger budget resumes the runs
@@ -110,12 +147,21 @@ def test_bad_input_is_refused_before_anything_is_trained(blind, tmp_path):
     never = dict(train_fn=lambda cfg: pytest.fail("trained"), eval_fn=lambda cfg: pytest.fail("evaluated"), log=print)
     cfg = base_cfg(tmp_path, blind)
     cfg["table1"]["distances"] = [0.15, 0.01]
-    with pytest.raises(ValueError, match=r"table1.distances: 0.01 m cannot be a lookahead distance \(lookahead = 0.01; "
-                                         r"expected >= 0.05 \[m\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"table1.distances: 0.01 m cannot be a lookahead distance \(lookahead = 0.01; "
+        r"expected >= 0.05 \[m\]",
+    ):
         run(cfg, **never)
     # the init_from of a lookahead run must be a blind policy
-    la = PPOTrainer({**{k: v for k, v in base_cfg(tmp_path, blind, iterations=1).items() if k != "table1"},
-                     "stage": "lookahead", "run_dir": str(tmp_path / "la")}, log_fn=lambda s: None)
+    la = PPOTrainer(
+        {
+            **{k: v for k, v in base_cfg(tmp_path, blind, iterations=1).items() if k != "table1"},
+            "stage": "lookahead",
+            "run_dir": str(tmp_path / "la"),
+        },
+        log_fn=lambda s: None,
+    )
     la.train()
     la.close()
     with pytest.raises(CheckpointError, match=r"train.init_from='.*la/checkpoints/ckpt_\d+.pt' is a lookahead policy"):
@@ -140,16 +186,36 @@ def test_bad_input_is_refused_before_anything_is_trained(blind, tmp_path):
 
 
 def test_spread_and_the_table_of_a_partial_sweep():
-    assert spread([0.5, 0.7]) == {"mean": pytest.approx(0.6), "std": pytest.approx(math.sqrt(0.02)), "min": 0.5,
-                                  "max": 0.7, "n": 2, "values": [0.5, 0.7]}
+    assert spread([0.5, 0.7]) == {
+        "mean": pytest.approx(0.6),
+        "std": pytest.approx(math.sqrt(0.02)),
+        "min": 0.5,
+        "max": 0.7,
+        "n": 2,
+        "values": [0.5, 0.7],
+    }
     assert spread([0.4])["std"] == 0.0 and spread([])["mean"] is None
-    agg = aggregate([{"success_rate": 1.0, "time_to_fall": 1.0, "distance": 2.0, "smoothness": 9.0, "episodes": 4,
-                      "success_rate_climbing": 0.5}])
+    agg = aggregate(
+        [
+            {
+                "success_rate": 1.0,
+                "time_to_fall": 1.0,
+                "distance": 2.0,
+                "smoothness": 9.0,
+                "episodes": 4,
+                "success_rate_climbing": 0.5,
+            }
+        ]
+    )
     assert agg["episodes"] == 4 and agg["success_rate_climbing"]["mean"] == 0.5 and "energy" not in agg
-    tc = table1_config({"blind": "pretrained:blind_stairs", "terrains": {"stairs": {"mix": {"stairs_up": 1.0}}, "mixed": {}}})
-    table = {"settings": {"max_frames": 1000, "max_total_minutes": 10, "start": "fresh"},
-             "rows": [{"lookahead_cm": 0, "results": {"stairs": agg}}, {"lookahead_cm": 35, "results": {}}],
-             "missing": ["lookahead_35cm_seed0 on stairs"]}
+    tc = table1_config(
+        {"blind": "pretrained:blind_stairs", "terrains": {"stairs": {"mix": {"stairs_up": 1.0}}, "mixed": {}}}
+    )
+    table = {
+        "settings": {"max_frames": 1000, "max_total_minutes": 10, "start": "fresh"},
+        "rows": [{"lookahead_cm": 0, "results": {"stairs": agg}}, {"lookahead_cm": 35, "results": {}}],
+        "missing": ["lookahead_35cm_seed0 on stairs"],
+    }
     md = markdown(table, tc)
     assert "| 0 cm (blind) | 100.0 ± 0.0 | 58 | 1.000 ± 0.000 | 0.83 | 2.00 ± 0.00 | 4.11 | 9.00 ± 0.00 | 34.19 |" in md
     assert "| 35 cm | — | 74 | — | 0.94 | — | 4.66 | — | 31.43 |" in md
@@ -168,12 +234,20 @@ def test_table1_presets_compose():
         stage = compose("config", overrides=["+stage=table1", "train.init_from=pretrained:blind_flat_cpu"])
         single = compose("config", overrides=["+experiment=lookahead_15cm"])
     tc = table1_config(OmegaConf.to_container(paper.table1, resolve=True))
-    assert paper.stage == "table1" and tc.blind == "pretrained:blind_stairs" and tc.distances == [0.05, 0.15, 0.25, 0.35]
+    assert (
+        paper.stage == "table1" and tc.blind == "pretrained:blind_stairs" and tc.distances == [0.05, 0.15, 0.25, 0.35]
+    )
     assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed"}
     assert tc.tests["stairs"] == {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}
     assert tc.terrains["mixed"]["mix"]["rough"] == 0.2 and tc.out_dir == "runs/table1_lookahead"
     # every run trains as +experiment=lookahead_15cm does, at its own distance
     for key in ("model", "algo", "train"):
         assert paper[key] == single[key], key
-    assert {k: v for k, v in paper.env.items() if k != "lookahead"} == {k: v for k, v in single.env.items() if k != "lookahead"}
-    assert stage.stage == "table1" and stage.table1.blind == "pretrained:blind_flat_cpu" and stage.algo.name == "ppo_released"
+    assert {k: v for k, v in paper.env.items() if k != "lookahead"} == {
+        k: v for k, v in single.env.items() if k != "lookahead"
+    }
+    assert (
+        stage.stage == "table1"
+        and stage.table1.blind == "pretrained:blind_flat_cpu"
+        and stage.algo.name == "ppo_released"
+    )

@@ -23,15 +23,24 @@ def parts(tmp_path_factory):
     teacher = lookahead_teacher(d / "lookahead.pt")
     g0 = train_g0(d / "adaptation", teacher=str(teacher), iterations=1)
     vision = vision_checkpoint(d / "vision_best.pt", H, W, mean=0.5, std=2.0)
-    system = write_system(d / "system.json", "adaptation/checkpoints/" + g0["checkpoint"].split("/")[-1], "vision_best.pt")
+    system = write_system(
+        d / "system.json", "adaptation/checkpoints/" + g0["checkpoint"].split("/")[-1], "vision_best.pt"
+    )
     return {"dir": d, "teacher": teacher, "policy": g0["checkpoint"], "vision": vision, "system": system}
 
 
 def test_a_system_file_loads_as_a_policy_that_reads_no_privileged_input(parts):
     loaded = load_policy(parts["system"])
     assert loaded.kind == "vision_system" and loaded.stage == "adaptation" and not loaded.privileged_inputs
-    assert [k for k, _ in loaded.inputs] == [K.PROPRIO, K.PROPRIO_HISTORY, K.CAMERA_GRAY, K.CAMERA_IS_NEW,
-                                             K.ROLL_PITCH, K.COMMAND, K.EPISODE_ID]
+    assert [k for k, _ in loaded.inputs] == [
+        K.PROPRIO,
+        K.PROPRIO_HISTORY,
+        K.CAMERA_GRAY,
+        K.CAMERA_IS_NEW,
+        K.ROLL_PITCH,
+        K.COMMAND,
+        K.EPISODE_ID,
+    ]
     assert loaded.camera["width"] == W and loaded.camera["height"] == H and loaded.camera["rate"] == 15.0
     assert with_policy_camera({}, loaded)["camera"] == {"width": W, "height": H}
     producer = vision_producer(loaded.module)
@@ -41,8 +50,9 @@ def test_a_system_file_loads_as_a_policy_that_reads_no_privileged_input(parts):
 def test_evaluate_runs_the_system_with_the_camera_on_into_the_same_json(parts, tmp_path):
     base = {"seed": 0, "device": "cpu", "env": dict(ENV)}
     plain = evaluate({**base, "eval": {"checkpoint": parts["policy"], "episodes": 4}})
-    seen = evaluate({**base, "eval": {"checkpoint": str(parts["system"]), "episodes": 4,
-                                      "output": str(tmp_path / "eval.json")}})
+    seen = evaluate(
+        {**base, "eval": {"checkpoint": str(parts["system"]), "episodes": 4, "output": str(tmp_path / "eval.json")}}
+    )
     assert plain["privileged_inputs"] is True and seen["privileged_inputs"] is False
     assert set(plain) - set(seen) == set() and set(seen) - set(plain) == {"camera"}
     assert seen["episodes"] == 4 and 0 <= seen["success_rate"] <= 1
@@ -66,10 +76,14 @@ def test_the_system_is_reset_safe_in_a_batched_env_with_a_partial_reset(parts):
                     td = env.reset(td.set(K.RESET, torch.tensor([[False], [True], [False]]))).exclude(K.RESET)
                 td = loaded.module(td)
                 for r in range(3):
-                    one = solo[r](td[r:r + 1].clone().exclude(K.LATENT, K.ACTION, K.LOC, K.SCALE, K.SAMPLE_LOG_PROB,
-                                                              K.CMS_PREDICTION))
-                    assert torch.allclose(one.get(K.LATENT_GAMMA_AHEAD), td.get(K.LATENT_GAMMA_AHEAD)[r:r + 1],
-                                          atol=1e-5), (t, r)
+                    one = solo[r](
+                        td[r : r + 1]
+                        .clone()
+                        .exclude(K.LATENT, K.ACTION, K.LOC, K.SCALE, K.SAMPLE_LOG_PROB, K.CMS_PREDICTION)
+                    )
+                    assert torch.allclose(
+                        one.get(K.LATENT_GAMMA_AHEAD), td.get(K.LATENT_GAMMA_AHEAD)[r : r + 1], atol=1e-5
+                    ), (t, r)
                 td = env.step(td)
                 td = td.get(K.NEXT)
         count = vision_producer(loaded.module)._state["count"]
@@ -79,7 +93,9 @@ def test_the_system_is_reset_safe_in_a_batched_env_with_a_partial_reset(parts):
 
 
 def test_bad_compositions_are_named(parts, tmp_path):
-    with pytest.raises(ValueError, match=r"has no lookahead input: its head reads \['proprio', 'latent/z', 'latent/gamma_t'\]"):
+    with pytest.raises(
+        ValueError, match=r"has no lookahead input: its head reads \['proprio', 'latent/z', 'latent/gamma_t'\]"
+    ):
         compose("pretrained:blind_stairs", parts["vision"])
     with pytest.raises(ValueError, match="has no adaptation module g_0"):
         compose(parts["teacher"], parts["vision"])
@@ -109,9 +125,20 @@ def test_collecting_with_the_system_logs_g_i_beside_g_0(parts, tmp_path):
     from torchloco.data import find_runs, read_run
     from torchloco.trainers.collect import run as collect
 
-    summary = collect({"seed": 0, "device": "cpu", "env": dict(ENV),
-                       "collect": {"policy": str(parts["system"]), "out_dir": str(tmp_path), "seconds": 0.3,
-                                   "name_prefix": "v_", "num_workers": 1}})
+    summary = collect(
+        {
+            "seed": 0,
+            "device": "cpu",
+            "env": dict(ENV),
+            "collect": {
+                "policy": str(parts["system"]),
+                "out_dir": str(tmp_path),
+                "seconds": 0.3,
+                "name_prefix": "v_",
+                "num_workers": 1,
+            },
+        }
+    )
     assert summary["policy_kind"] == "vision_system" and summary["latent_source"] == "g_0"
     assert summary["camera"]["width"] == W and summary["privileged_inputs"] == []
     log = read_run(find_runs(tmp_path)[0])

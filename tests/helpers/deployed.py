@@ -15,10 +15,22 @@ def train_g0(run_dir: Path, teacher: str = "pretrained:blind_stairs", iterations
     """The summary of an adaptation run (``checkpoint``, ``export``) of ``iterations`` DAgger iterations."""
     from torchloco.trainers.adaptation import AdaptationTrainer
 
-    cfg = {"stage": "adaptation", "seed": 0, "device": "cpu", "run_dir": str(run_dir), "env": dict(ENV),
-           "adaptation": {"steps_per_env": 8, "minibatches": 2, "heldout_steps": 0},
-           "train": {"init_from": teacher, "max_frames": 16 * 8 * iterations, "checkpoint_every": 0, "keep_last": 1,
-                     "num_workers": 1, "loggers": ["csv"]}}
+    cfg = {
+        "stage": "adaptation",
+        "seed": 0,
+        "device": "cpu",
+        "run_dir": str(run_dir),
+        "env": dict(ENV),
+        "adaptation": {"steps_per_env": 8, "minibatches": 2, "heldout_steps": 0},
+        "train": {
+            "init_from": teacher,
+            "max_frames": 16 * 8 * iterations,
+            "checkpoint_every": 0,
+            "keep_last": 1,
+            "num_workers": 1,
+            "loggers": ["csv"],
+        },
+    }
     trainer = AdaptationTrainer(cfg, log_fn=lambda _: None)
     try:
         return trainer.train()
@@ -37,8 +49,16 @@ def lookahead_teacher(path: Path) -> Path:
     return save_small_checkpoint(path, make_models(cfg, lookahead=True), cfg, stage="lookahead", actuation=ACTUATION)
 
 
-def vision_checkpoint(path: Path, height: int, width: int, targets=("gamma_ahead",), frame_spacing: int = 4,
-                      camera_rate: float | None = 15.0, mean: float = 0.0, std: float = 1.0) -> Path:
+def vision_checkpoint(
+    path: Path,
+    height: int,
+    width: int,
+    targets=("gamma_ahead",),
+    frame_spacing: int = 4,
+    camera_rate: float | None = 15.0,
+    mean: float = 0.0,
+    std: float = 1.0,
+) -> Path:
     """An untrained ShuffleNetV2 x0.5 g_i checkpoint as ``+stage=cms`` writes it."""
     from torchloco.data import SampleConfig, target_names
     from torchloco.modules.vision import make_vision_predictor

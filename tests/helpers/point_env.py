@@ -65,13 +65,20 @@ class PointEnv(EnvBase):
                 keys.PROPRIO: f(42),
                 keys.COMMAND: f(4),
                 keys.PRIV: Composite(
-                    {"extrinsics": f(23), "h_t": f(2), "h_ahead": f(2), "imitation_mask": Categorical(2, (*n, 1), dtype=torch.bool, device=device)},
+                    {
+                        "extrinsics": f(23),
+                        "h_t": f(2),
+                        "h_ahead": f(2),
+                        "imitation_mask": Categorical(2, (*n, 1), dtype=torch.bool, device=device),
+                    },
                     shape=n,
                 ),
                 keys.SENSORS: Composite(
                     {"base_lin_vel": f(3), "odometry": f(1), "joint_torque": f(12), "foot_contact": f(4)}, shape=n
                 ),
-                keys.LOG: Composite({"reward_terms": Composite({k: f(1) for k in REWARD_TERM_NAMES}, shape=n)}, shape=n),
+                keys.LOG: Composite(
+                    {"reward_terms": Composite({k: f(1) for k in REWARD_TERM_NAMES}, shape=n)}, shape=n
+                ),
             },
             shape=n,
         )
@@ -163,8 +170,9 @@ class PointEnv(EnvBase):
         """As ``LocomotionEnv.set_reward_scales``: the terms' scales (``{}``: none); returns those in force."""
         unknown = sorted(set(scales) - set(self.reward_scales))
         if unknown:
-            raise ValueError(f"reward terms {unknown} are not computed here; its terms are "
-                             f"{sorted(self.reward_scales)}")
+            raise ValueError(
+                f"reward terms {unknown} are not computed here; its terms are {sorted(self.reward_scales)}"
+            )
         self.reward_scales.update({k: float(v) for k, v in scales.items()})
         return dict(self.reward_scales)
 

@@ -7,8 +7,13 @@ from tensordict import TensorDict
 from torchloco import keys
 from torchloco.deploy.export import FlatPolicy
 from torchloco.modules import make_models, with_latent_producer
-from torchloco.modules.adaptation import (AdaptationConfig, conv_length, copy_proprio_stats, deployable_policy,
-                                          make_adaptation_module)
+from torchloco.modules.adaptation import (
+    AdaptationConfig,
+    conv_length,
+    copy_proprio_stats,
+    deployable_policy,
+    make_adaptation_module,
+)
 
 
 def test_released_shapes():
@@ -33,7 +38,9 @@ def test_the_same_module_serves_the_lookahead_head():
     with pytest.raises(ValueError, match="gamma_ahead"):  # g_0 alone does not write gamma_{t+dt}
         with_latent_producer(models.policy, g0)
     policy = deployable_policy(models.policy, g0, models.delta)
-    assert sorted(map(str, policy.in_keys)) == sorted(map(str, [keys.PROPRIO, keys.PROPRIO_HISTORY, keys.TERRAIN_AHEAD]))
+    assert sorted(map(str, policy.in_keys)) == sorted(
+        map(str, [keys.PROPRIO, keys.PROPRIO_HISTORY, keys.TERRAIN_AHEAD])
+    )
 
 
 def test_normaliser_is_the_teachers_and_frozen():

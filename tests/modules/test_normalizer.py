@@ -50,7 +50,11 @@ def test_state_dict_round_trip():
 
 
 def test_update_normalizers_on_models():
-    m = make_models({"mu_hidden": [8], "delta_hidden": [4], "actor_hidden": [8], "critic_hidden": [8]}, lookahead=True, freeze_encoders=False)
+    m = make_models(
+        {"mu_hidden": [8], "delta_hidden": [4], "actor_hidden": [8], "critic_hidden": [8]},
+        lookahead=True,
+        freeze_encoders=False,
+    )
     td_data = {
         keys.PROPRIO: torch.randn(200, 42) + 1.0,
         keys.EXTRINSICS: torch.randn(200, 23) - 2.0,

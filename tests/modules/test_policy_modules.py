@@ -20,7 +20,13 @@ from torchloco.modules import (
     with_latent_producer,
 )
 
-SMALL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [16], "lookahead_actor_hidden": [16], "critic_hidden": [16]}
+SMALL = {
+    "mu_hidden": [16],
+    "delta_hidden": [8],
+    "actor_hidden": [16],
+    "lookahead_actor_hidden": [16],
+    "critic_hidden": [16],
+}
 
 
 def obs(b=5):
@@ -69,7 +75,10 @@ def test_lookahead_layout():
 def test_delta_is_one_set_of_weights():
     m = make_models(SMALL, lookahead=True)
     deltas = [t for t in m.encoder.module if isinstance(t, TensorDictModule) and t.module is m.delta]
-    assert len(deltas) == 2 and {tuple(d.out_keys) for d in deltas} == {(keys.LATENT_GAMMA_NOW,), (keys.LATENT_GAMMA_AHEAD,)}
+    assert len(deltas) == 2 and {tuple(d.out_keys) for d in deltas} == {
+        (keys.LATENT_GAMMA_NOW,),
+        (keys.LATENT_GAMMA_AHEAD,),
+    }
     td = obs()
     td[keys.TERRAIN_AHEAD] = td[keys.TERRAIN_NOW].clone()
     out = m.policy(td)
@@ -148,12 +157,19 @@ def test_swap_latent_producer():
         def forward(self, proprio):
             return proprio[..., :8] * 0.0 + 1.0, proprio[..., :1] * 0.0 - 1.0
 
-    producer = TensorDictModule(FakeAdaptation(), in_keys=[keys.PROPRIO], out_keys=[keys.LATENT_Z, keys.LATENT_GAMMA_NOW])
+    producer = TensorDictModule(
+        FakeAdaptation(), in_keys=[keys.PROPRIO], out_keys=[keys.LATENT_Z, keys.LATENT_GAMMA_NOW]
+    )
     deployed = with_latent_producer(m.policy, producer)
     td = TensorDict({keys.PROPRIO: torch.randn(4, 42)}, [4])
     out = deployed(td)
     assert keys.EXTRINSICS not in deployed.in_keys
-    ref = m.head(TensorDict({keys.PROPRIO: td[keys.PROPRIO], keys.LATENT_Z: torch.ones(4, 8), keys.LATENT_GAMMA_NOW: -torch.ones(4, 1)}, [4]))
+    ref = m.head(
+        TensorDict(
+            {keys.PROPRIO: td[keys.PROPRIO], keys.LATENT_Z: torch.ones(4, 8), keys.LATENT_GAMMA_NOW: -torch.ones(4, 1)},
+            [4],
+        )
+    )
     torch.testing.assert_close(out[keys.ACTION], ref[keys.LOC])
     head_params = {id(p) for p in m.head.parameters()}
     assert head_params <= {id(p) for p in deployed.parameters()}  # same weights, not a copy

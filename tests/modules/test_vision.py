@@ -51,7 +51,9 @@ def test_feature_size_and_head_input_follow_the_resolution():
 def test_tensordict_module_and_inference_copy_agree():
     torch.manual_seed(0)
     mod = make_vision_module(width_mult="0.5", height=64, width=64, history=50, target_names=["z"] * 8 + ["g", "h"])
-    td = TensorDict({K.FRAMES: torch.randint(0, 256, (3, 3, 64, 64), dtype=torch.uint8), K.IMU_HISTORY: torch.randn(3, 50, 6)}, [3])
+    td = TensorDict(
+        {K.FRAMES: torch.randint(0, 256, (3, 3, 64, 64), dtype=torch.uint8), K.IMU_HISTORY: torch.randn(3, 50, 6)}, [3]
+    )
     mod.eval()
     out = mod(td)[K.CMS_PREDICTION]
     assert out.shape == (3, 10)

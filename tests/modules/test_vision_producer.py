@@ -31,9 +31,15 @@ def step_inputs(log):
     for i in range(len(log)):
         c = int(counter[i])
         new = c >= 0 and (i == 0 or c != int(counter[i - 1]))
-        rows.append({K.CAMERA_GRAY: pix[by_counter[c]] if c >= 0 else torch.zeros(H, W, dtype=torch.uint8),
-                     K.CAMERA_IS_NEW: torch.tensor([new]), K.ROLL_PITCH: s.get(K.ROLL_PITCH)[i],
-                     K.COMMAND: s.get(K.COMMAND)[i], K.EPISODE_ID: s.get(K.EPISODE_ID)[i].reshape(1)})
+        rows.append(
+            {
+                K.CAMERA_GRAY: pix[by_counter[c]] if c >= 0 else torch.zeros(H, W, dtype=torch.uint8),
+                K.CAMERA_IS_NEW: torch.tensor([new]),
+                K.ROLL_PITCH: s.get(K.ROLL_PITCH)[i],
+                K.COMMAND: s.get(K.COMMAND)[i],
+                K.EPISODE_ID: s.get(K.EPISODE_ID)[i].reshape(1),
+            }
+        )
     return rows
 
 
@@ -73,8 +79,9 @@ def test_output_is_the_denormalised_gamma_ahead_held_between_frames():
     outs = []
     for row in rows:
         td = prod(batch([row]))
-        outs.append((td.get(K.LATENT_GAMMA_AHEAD)[0, 0].item(), td.get(K.CMS_PREDICTION)[0].clone(),
-                     bool(row[K.CAMERA_IS_NEW])))
+        outs.append(
+            (td.get(K.LATENT_GAMMA_AHEAD)[0, 0].item(), td.get(K.CMS_PREDICTION)[0].clone(), bool(row[K.CAMERA_IS_NEW]))
+        )
     # before the first frame: the target mean (z-score 0); then std * prediction + mean of the gamma_ahead column
     first = next(i for i, o in enumerate(outs) if o[2])
     assert all(o[0] == 2.0 for o in outs[:first])

@@ -66,7 +66,10 @@ def test_gae_bootstraps_on_truncation_not_on_termination():
     done[0, 0] = True  # step 0: truncated
     done[0, 2] = term[0, 2] = True  # step 2: terminated
     td = TensorDict(
-        {"obs": torch.zeros(1, 3, 1), "next": {"obs": torch.zeros(1, 3, 1), "reward": torch.zeros(1, 3, 1), "done": done, "terminated": term}},
+        {
+            "obs": torch.zeros(1, 3, 1),
+            "next": {"obs": torch.zeros(1, 3, 1), "reward": torch.zeros(1, 3, 1), "done": done, "terminated": term},
+        },
         [1, 3],
     )
     compute_advantages(gae, td, normalize=False)

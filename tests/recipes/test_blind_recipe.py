@@ -34,8 +34,19 @@ def last_json(stdout: str) -> dict:
 @pytest.fixture(scope="module")
 def blind_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("blind")
-    proc = run(["recipes/train.py", "+stage=blind", "device=cpu", "algo.num_envs=4", "algo.steps_per_env=16",
-                "train.max_frames=128", "train.num_workers=1", "env.action_scale=0.4", f"hydra.run.dir={out}"])
+    proc = run(
+        [
+            "recipes/train.py",
+            "+stage=blind",
+            "device=cpu",
+            "algo.num_envs=4",
+            "algo.steps_per_env=16",
+            "train.max_frames=128",
+            "train.num_workers=1",
+            "env.action_scale=0.4",
+            f"hydra.run.dir={out}",
+        ]
+    )
     return out, proc
 
 
@@ -63,8 +74,18 @@ def test_blind_recipe_trains_checkpoints_and_exports(blind_run):
 def test_eval_stage_on_the_checkpoint(blind_run):
     out, proc = blind_run
     ckpt = last_json(proc.stdout)["checkpoint"]
-    res = run(["recipes/train.py", "+stage=eval", "device=cpu", f"eval.checkpoint={ckpt}", "eval.episodes=2",
-               "env.episode_length=50", "+env.commands.stairs_wz=[-0.4,0.4]", f"hydra.run.dir={out / 'eval'}"])
+    res = run(
+        [
+            "recipes/train.py",
+            "+stage=eval",
+            "device=cpu",
+            f"eval.checkpoint={ckpt}",
+            "eval.episodes=2",
+            "env.episode_length=50",
+            "+env.commands.stairs_wz=[-0.4,0.4]",
+            f"hydra.run.dir={out / 'eval'}",
+        ]
+    )
     s = last_json(res.stdout)
     # another command rule than in training: evaluated as asked, with a note and a record of it
     assert "env.commands.stairs_wz=[-0.2, 0.2] (here: [-0.4, 0.4])" in res.stderr
@@ -84,9 +105,32 @@ def test_evaluate_recipe_on_the_export_with_pictures(blind_run):
     out, proc = blind_run
     export = last_json(proc.stdout)["export"]
     video, strip, rows = out / "fig" / "stairs.mp4", out / "fig" / "stairs.png", out / "episodes.csv"
-    res = run(["recipes/evaluate.py", "--checkpoint", export, "--device", "cpu", "--terrain", "stairs",
-               "--kinds", "stairs_up", "--stair-height", "0.10", "0.17", "--episodes", "2", "--episode-length", "50",
-               "--video", str(video), "--strip", str(strip), "--episodes-csv", str(rows)])
+    res = run(
+        [
+            "recipes/evaluate.py",
+            "--checkpoint",
+            export,
+            "--device",
+            "cpu",
+            "--terrain",
+            "stairs",
+            "--kinds",
+            "stairs_up",
+            "--stair-height",
+            "0.10",
+            "0.17",
+            "--episodes",
+            "2",
+            "--episode-length",
+            "50",
+            "--video",
+            str(video),
+            "--strip",
+            str(strip),
+            "--episodes-csv",
+            str(rows),
+        ]
+    )
     s = last_json(res.stdout)
     assert s["policy"] == "exported" and s["episodes"] == 2
     assert s["terrain"] == {"name": "stairs", "mix": {"stairs_up": 1.0}, "step_height": [0.10, 0.17]}
@@ -107,7 +151,9 @@ def test_corrupted_checkpoint_gets_a_clear_error(tmp_path):
     assert res.returncode != 0
     assert f"checkpoint {str(bad)!r} is corrupted or not a torch file" in res.stderr
     assert "Traceback" not in res.stderr
-    res = run(["recipes/train.py", "+stage=eval", f"eval.checkpoint={bad}", f"hydra.run.dir={tmp_path / 'h'}"], check=False)
+    res = run(
+        ["recipes/train.py", "+stage=eval", f"eval.checkpoint={bad}", f"hydra.run.dir={tmp_path / 'h'}"], check=False
+    )
     assert res.returncode != 0 and "is corrupted or not a torch file" in res.stderr
 
 
@@ -119,4 +165,7 @@ def test_summary_line_is_strict_json():
 
     line = json.dumps(strict_json({"fall_rate": math.nan, "nested": [math.inf, 1.0], "ok": 2}))
     assert json.loads(line, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c))) == {
-        "fall_rate": None, "nested": [None, 1.0], "ok": 2}
+        "fall_rate": None,
+        "nested": [None, 1.0],
+        "ok": 2,
+    }

@@ -13,16 +13,29 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 TIMEOUT = 300  # [s] per subprocess
-TINY = ["train.init_from=pretrained:blind_stairs", "device=cpu", "env.action_scale=[0.45,0.8,0.8]",
-        "algo.num_envs=4", "algo.steps_per_env=16", "algo.epochs=1", "algo.minibatches=2", "train.max_frames=64",
-        "train.num_workers=1", "train.loggers=[csv]", "env.episode_length=30", "table1.distances=[0.05,0.15]",
-        "table1.eval_seeds=[0,1]", "table1.episodes=2"]
+TINY = [
+    "train.init_from=pretrained:blind_stairs",
+    "device=cpu",
+    "env.action_scale=[0.45,0.8,0.8]",
+    "algo.num_envs=4",
+    "algo.steps_per_env=16",
+    "algo.epochs=1",
+    "algo.minibatches=2",
+    "train.max_frames=64",
+    "train.num_workers=1",
+    "train.loggers=[csv]",
+    "env.episode_length=30",
+    "table1.distances=[0.05,0.15]",
+    "table1.eval_seeds=[0,1]",
+    "table1.episodes=2",
+]
 
 
 def run(args, check=True):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run([sys.executable, "recipes/table1.py", *args], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=TIMEOUT)
+    proc = subprocess.run(
+        [sys.executable, "recipes/table1.py", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=TIMEOUT
+    )
     if check and proc.returncode != 0:
         raise AssertionError(f"table1.py failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
     return proc
@@ -55,7 +68,10 @@ def test_the_sweep_trains_evaluates_and_writes_the_table(sweep):
             assert cell["smoothness"]["mean"] > 0
     assert table["settings"]["start"] == "the blind actor, gamma_ahead weights at zero"
     ev = json.loads((out / "eval" / "lookahead_15cm_seed0_stairs_seed1.json").read_text())
-    assert ev["terrain"]["mix"] == {"stairs_up": 1.0, "stairs_down": 1.0} and ev["terrain"]["step_height"] == [0.10, 0.17]
+    assert ev["terrain"]["mix"] == {"stairs_up": 1.0, "stairs_down": 1.0} and ev["terrain"]["step_height"] == [
+        0.10,
+        0.17,
+    ]
     assert ev["settings"]["seed"] == 1 and ev["trained_stage"] == "lookahead" and ev["episodes"] == 2
     assert "priv/h_ahead" in ev["inputs"]
     md = (out / "table1.md").read_text()
@@ -78,5 +94,7 @@ def test_a_second_call_reuses_every_run_and_evaluation(sweep):
 def test_a_distance_the_env_cannot_measure_is_a_clear_error(tmp_path):
     proc = run([*TINY, "table1.distances=[0.15,0.02]", f"table1.out_dir={tmp_path}"], check=False)
     assert proc.returncode != 0
-    assert "table1.distances: 0.02 m cannot be a lookahead distance (lookahead = 0.02; expected >= 0.05 [m]" in proc.stderr
+    assert (
+        "table1.distances: 0.02 m cannot be a lookahead distance (lookahead = 0.02; expected >= 0.05 [m]" in proc.stderr
+    )
     assert "Traceback" not in proc.stderr and not (tmp_path / "train").exists()

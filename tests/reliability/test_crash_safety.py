@@ -95,11 +95,24 @@ SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "cr
 
 def _ppo_cfg(run_dir: Path, resume: str | None, iterations: int) -> dict:
     n, t = 16, 8
-    return {"stage": "blind", "seed": 0, "device": "cpu", "run_dir": str(run_dir),
-            "env": {"num_envs": n, "max_steps": 6}, "model": dict(SMALL_MODEL),
-            "algo": {"num_envs": n, "steps_per_env": t, "epochs": 2, "minibatches": 2, "lr": 1e-3},
-            "train": {"max_frames": n * t * iterations, "checkpoint_every": 1, "keep_last": 3, "num_workers": 1,
-                      "loggers": [], "export": False, "resume": resume}}
+    return {
+        "stage": "blind",
+        "seed": 0,
+        "device": "cpu",
+        "run_dir": str(run_dir),
+        "env": {"num_envs": n, "max_steps": 6},
+        "model": dict(SMALL_MODEL),
+        "algo": {"num_envs": n, "steps_per_env": t, "epochs": 2, "minibatches": 2, "lr": 1e-3},
+        "train": {
+            "max_frames": n * t * iterations,
+            "checkpoint_every": 1,
+            "keep_last": 3,
+            "num_workers": 1,
+            "loggers": [],
+            "export": False,
+            "resume": resume,
+        },
+    }
 
 
 def _newest(folder: Path, pattern: str) -> Path | None:
@@ -110,8 +123,9 @@ def _newest(folder: Path, pattern: str) -> Path | None:
 def _ppo_writer(run_dir: Path) -> None:
     from torchloco.trainers.ppo import EnvFns, PPOTrainer
 
-    fns = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state,
-                 point_env.load_curriculum_state)
+    fns = EnvFns(
+        point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state
+    )
     newest = _newest(run_dir / "checkpoints", "ckpt_*.pt")
     trainer = PPOTrainer(_ppo_cfg(run_dir, str(newest) if newest else None, 10**6), env_fns=fns, log_fn=lambda s: None)
     trainer.train()
@@ -132,8 +146,9 @@ def test_ppo_checkpoints_survive_kills(tmp_path):
     kill_loop("ppo checkpoint", _ppo_writer, (tmp_path,), tmp_path, check, (0.3, 1.5), seed=1)
     assert progress == sorted(progress) and progress[-1] >= 10, f"the resumed runs did not get on: {progress}"
     newest = _newest(tmp_path / "checkpoints", "ckpt_*.pt")
-    fns = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state,
-                 point_env.load_curriculum_state)
+    fns = EnvFns(
+        point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state
+    )
     it = load_checkpoint(newest)["iteration"]
     trainer = PPOTrainer(_ppo_cfg(tmp_path, str(newest), it + 1), env_fns=fns, log_fn=lambda s: None)
     try:
@@ -202,12 +217,27 @@ def _rows(start: int, stop: int):
 
     i = torch.arange(start, stop)
     f = i.float()[:, None]
-    steps = TensorDict({K.RUN_TIME: i.double() * 0.01, K.EPISODE_ID: i // 500, K.CAMERA_COUNTER: i // 7,
-                        K.ROLL_PITCH: f.repeat(1, 2), K.COMMAND: f.repeat(1, 4), K.LATENT_Z: f.repeat(1, 8),
-                        K.LATENT_GAMMA_NOW: f}, [len(i)])
+    steps = TensorDict(
+        {
+            K.RUN_TIME: i.double() * 0.01,
+            K.EPISODE_ID: i // 500,
+            K.CAMERA_COUNTER: i // 7,
+            K.ROLL_PITCH: f.repeat(1, 2),
+            K.COMMAND: f.repeat(1, 4),
+            K.LATENT_Z: f.repeat(1, 8),
+            K.LATENT_GAMMA_NOW: f,
+        },
+        [len(i)],
+    )
     c = torch.arange((start + 6) // 7, (stop + 6) // 7)  # the frames first named by these rows
-    frames = TensorDict({K.RUN_TIME: c.double() * 0.07 - 1e-3, K.CAMERA_COUNTER: c,
-                         K.CAMERA_GRAY: (c % 256).to(torch.uint8)[:, None, None].expand(-1, 12, 16).clone()}, [len(c)])
+    frames = TensorDict(
+        {
+            K.RUN_TIME: c.double() * 0.07 - 1e-3,
+            K.CAMERA_COUNTER: c,
+            K.CAMERA_GRAY: (c % 256).to(torch.uint8)[:, None, None].expand(-1, 12, 16).clone(),
+        },
+        [len(c)],
+    )
     return steps, frames
 
 
@@ -303,16 +333,22 @@ def test_cms_buffer_dump_survives_kills(tmp_path, cms_logs):
         runs.append(len(buf.runs))
         del buf
 
-    kill_loop("cms buffer dump", _buffer_writer, (dump, tmp_path / "scratch", cfg, logs), tmp_path, check,
-              (0.1, 0.8), seed=4)
+    kill_loop(
+        "cms buffer dump", _buffer_writer, (dump, tmp_path / "scratch", cfg, logs), tmp_path, check, (0.1, 0.8), seed=4
+    )
     assert runs == sorted(runs) and runs[-1] >= 5, runs
 
 
 # --- evaluation summaries (eval.output / evaluate.py --output) ----------------------------------------
 def _summary(i: int) -> dict:
-    return {"stage": "eval", "i": i, "episodes": 100, "success_rate": i / 1e4,
-            "by_kind": {f"kind{k}": {"episodes": k, "success_rate": 0.5, "distance": float(i)} for k in range(50)},
-            "per_episode": [float(i)] * 2000}
+    return {
+        "stage": "eval",
+        "i": i,
+        "episodes": 100,
+        "success_rate": i / 1e4,
+        "by_kind": {f"kind{k}": {"episodes": k, "success_rate": 0.5, "distance": float(i)} for k in range(50)},
+        "per_episode": [float(i)] * 2000,
+    }
 
 
 def _eval_writer(folder: Path) -> None:

@@ -17,8 +17,13 @@ from torchloco import keys
 from torchloco.envs.config import EnvConfig
 
 MIX = {"flat": 1.0, "stairs_up": 1.0, "stairs_down": 1.0, "incline_up": 1.0, "rough": 1.0}
-ENV = {"num_envs": 5, "episode_length": 25, "terrain": {"mix": MIX, "rough_samples": 40}, "push_every": 20,
-       "randomize_every": 10}
+ENV = {
+    "num_envs": 5,
+    "episode_length": 25,
+    "terrain": {"mix": MIX, "rough_samples": 40},
+    "push_every": 20,
+    "randomize_every": 10,
+}
 
 
 def _rollout(seed: int, steps: int = 60):
@@ -51,11 +56,24 @@ N, ENVS, STEPS = 2, 4, 8
 def _train(run_dir, iterations: int, resume=None, checkpoint_every: int = 0):
     from torchloco.trainers.ppo import PPOTrainer
 
-    cfg = {"stage": "blind", "seed": 7, "device": "cpu", "run_dir": str(run_dir),
-           "env": {**ENV, "num_envs": ENVS}, "model": dict(SMALL_MODEL),
-           "algo": {"num_envs": ENVS, "steps_per_env": STEPS, "epochs": 2, "minibatches": 2, "lr": 1e-3},
-           "train": {"max_frames": ENVS * STEPS * iterations, "checkpoint_every": checkpoint_every, "keep_last": 0,
-                     "num_workers": 1, "loggers": [], "export": False, "resume": resume}}
+    cfg = {
+        "stage": "blind",
+        "seed": 7,
+        "device": "cpu",
+        "run_dir": str(run_dir),
+        "env": {**ENV, "num_envs": ENVS},
+        "model": dict(SMALL_MODEL),
+        "algo": {"num_envs": ENVS, "steps_per_env": STEPS, "epochs": 2, "minibatches": 2, "lr": 1e-3},
+        "train": {
+            "max_frames": ENVS * STEPS * iterations,
+            "checkpoint_every": checkpoint_every,
+            "keep_last": 0,
+            "num_workers": 1,
+            "loggers": [],
+            "export": False,
+            "resume": resume,
+        },
+    }
     trainer = PPOTrainer(cfg, log_fn=lambda s: None)
     try:
         start = copy.deepcopy(trainer.state_dict())  # its tensors are the live ones: copy before training

@@ -24,34 +24,57 @@ def _world_by_world(cfg, spec, params, layout, hfield, origin):
     hf = None
     if hfield is not None:
         half = cfg.terrain.rough_size / 2
-        hf = newton.Heightfield(data=hfield, nrow=hfield.shape[0], ncol=hfield.shape[1], hx=half, hy=half,
-                                min_z=0.0, max_z=float(max(hfield.max(), 1e-3)))
+        hf = newton.Heightfield(
+            data=hfield,
+            nrow=hfield.shape[0],
+            ncol=hfield.shape[1],
+            hx=half,
+            hy=half,
+            min_z=0.0,
+            max_z=float(max(hfield.max(), 1e-3)),
+        )
     for w in range(cfg.num_worlds):
         scene.begin_world()
         scene.add_builder(robot_builder)
         for j in range(k):
-            scene.add_shape_box(-1, xform=box_xform(layout.center[w, j], float(layout.pitch[w, j])),
-                                hx=float(layout.half[w, j, 0]), hy=float(layout.half[w, j, 1]),
-                                hz=float(layout.half[w, j, 2]), cfg=terrain_cfg)
+            scene.add_shape_box(
+                -1,
+                xform=box_xform(layout.center[w, j], float(layout.pitch[w, j])),
+                hx=float(layout.half[w, j, 0]),
+                hy=float(layout.half[w, j, 1]),
+                hz=float(layout.half[w, j, 2]),
+                cfg=terrain_cfg,
+            )
         if hf is not None:
             o = origin[w]
-            scene.add_shape_heightfield(xform=wp.transform((float(o[0]), float(o[1]), float(o[2])), wp.quat_identity()),
-                                        heightfield=hf, cfg=terrain_cfg, custom_attributes={"mujoco:hfield_base": 0.5})
+            scene.add_shape_heightfield(
+                xform=wp.transform((float(o[0]), float(o[1]), float(o[2])), wp.quat_identity()),
+                heightfield=hf,
+                cfg=terrain_cfg,
+                custom_attributes={"mujoco:hfield_base": 0.5},
+            )
         scene.end_world()
     scene.add_ground_plane(cfg=terrain_cfg)
     return scene.finalize(device="cpu")
 
 
-COSMETIC = {"shape_color": "the viewer's palette, by shape index",
-            "shape_source_ptr": "the address of the heightfield object: the reference builds its own"}
+COSMETIC = {
+    "shape_color": "the viewer's palette, by shape index",
+    "shape_source_ptr": "the address of the heightfield object: the reference builds its own",
+}
 
 
 def _arrays(model):
-    return {name: value.numpy() for name, value in vars(model).items() if isinstance(value, wp.array) and name not in COSMETIC}
+    return {
+        name: value.numpy()
+        for name, value in vars(model).items()
+        if isinstance(value, wp.array) and name not in COSMETIC
+    }
 
 
-@pytest.mark.parametrize("mix", [{"flat": 0.2, "stairs_up": 0.4, "stairs_down": 0.4},
-                                 {"rough": 0.5, "incline_up": 0.5}])
+@pytest.mark.parametrize(
+    "mix", [{"flat": 0.2, "stairs_up": 0.4, "stairs_down": 0.4}, {"rough": 0.5, "incline_up": 0.5}]
+)
 def test_replicated_worlds_are_the_worlds_built_one_by_one(mix):
     cfg = SimConfig(num_worlds=6, terrain=TerrainConfig(mix=mix, num_steps=4, rough_samples=40))
     spec = get_robot("a1")

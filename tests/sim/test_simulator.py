@@ -152,8 +152,10 @@ def test_camera_sees_a_step_edge():
 
     tc = TerrainConfig(mix={"flat": 1.0, "stairs_up": 1.0}, first_step=0.6)
     params = stairs_terrain(tc, ["flat", "stairs_up"], height=0.2, length=0.4)
-    sim = Simulator(SimConfig(num_worlds=2, terrain=tc, camera=CameraConfig(width=32, height=24), contact_sensors=False),
-                    terrain=params)
+    sim = Simulator(
+        SimConfig(num_worlds=2, terrain=tc, camera=CameraConfig(width=32, height=24), contact_sensors=False),
+        terrain=params,
+    )
     sim.reset(sim.all_worlds)
     sim.step()
     frames = sim.camera.render()
@@ -188,7 +190,9 @@ def test_missing_joint_names_the_joint():
     from torchloco.robots import get_robot
     from torchloco.sim.scene import build_robot
 
-    spec = get_robot({"base": "a1", "joint_names": ["FR_hip_joint"] * 11 + ["FR_knee_joint"], "default_joint_q": [0.0] * 12})
+    spec = get_robot(
+        {"base": "a1", "joint_names": ["FR_hip_joint"] * 11 + ["FR_knee_joint"], "default_joint_q": [0.0] * 12}
+    )
     with pytest.raises(ValueError, match="FR_knee_joint"):
         build_robot(spec)
 

@@ -1,14 +1,12 @@
 """Terrain geometry: the height query agrees with the collision shapes (a dropped sphere rests on it)."""
 
-
 import numpy as np
 import pytest
 import torch
 import warp as wp
 
 from torchloco.sim.config import TerrainConfig
-from torchloco.sim.terrain import (HeightMap, box_layout, fractal_heightfield, num_boxes, sample_terrain,
-                                   split_mix)
+from torchloco.sim.terrain import HeightMap, box_layout, fractal_heightfield, num_boxes, sample_terrain, split_mix
 
 RADIUS = 0.02  # [m]
 
@@ -61,22 +59,37 @@ def _sphere_scene(cfg, params, xy, hfield, origin):
     scene = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
     scene.rigid_gap = RIGID_GAP
-    hf = newton.Heightfield(data=hfield, nrow=hfield.shape[0], ncol=hfield.shape[1], hx=cfg.rough_size / 2,
-                            hy=cfg.rough_size / 2, min_z=0.0, max_z=float(hfield.max()))
+    hf = newton.Heightfield(
+        data=hfield,
+        nrow=hfield.shape[0],
+        ncol=hfield.shape[1],
+        hx=cfg.rough_size / 2,
+        hy=cfg.rough_size / 2,
+        min_z=0.0,
+        max_z=float(hfield.max()),
+    )
     hm = _heightmap(cfg, params, hfield, origin)
     start_z = hm.height(torch.arange(len(params)), xy) + 0.1
     for w in range(len(params)):
         scene.begin_world()
-        body = scene.add_body(xform=wp.transform((float(xy[w, 0]), float(xy[w, 1]), float(start_z[w])),
-                                                 wp.quat_identity()))
+        body = scene.add_body(
+            xform=wp.transform((float(xy[w, 0]), float(xy[w, 1]), float(start_z[w])), wp.quat_identity())
+        )
         scene.add_shape_sphere(body, radius=RADIUS, cfg=newton.ModelBuilder.ShapeConfig(mu=1.0, density=1000.0))
         for j in range(layout.center.shape[1]):
-            scene.add_shape_box(-1, xform=box_xform(layout.center[w, j], float(layout.pitch[w, j])),
-                                hx=float(layout.half[w, j, 0]), hy=float(layout.half[w, j, 1]),
-                                hz=float(layout.half[w, j, 2]))
+            scene.add_shape_box(
+                -1,
+                xform=box_xform(layout.center[w, j], float(layout.pitch[w, j])),
+                hx=float(layout.half[w, j, 0]),
+                hy=float(layout.half[w, j, 1]),
+                hz=float(layout.half[w, j, 2]),
+            )
         o = origin[w]
-        scene.add_shape_heightfield(xform=wp.transform(tuple(float(v) for v in o), wp.quat_identity()), heightfield=hf,
-                                    custom_attributes={"mujoco:hfield_base": 0.5})
+        scene.add_shape_heightfield(
+            xform=wp.transform(tuple(float(v) for v in o), wp.quat_identity()),
+            heightfield=hf,
+            custom_attributes={"mujoco:hfield_base": 0.5},
+        )
         scene.end_world()
     scene.add_ground_plane()
     return scene.finalize(), hm
@@ -85,8 +98,12 @@ def _sphere_scene(cfg, params, xy, hfield, origin):
 def test_height_query_agrees_with_where_a_dropped_sphere_rests():
     import newton
 
-    cfg = TerrainConfig(mix={"stairs_up": 1, "stairs_down": 1, "incline_up": 1, "rough": 1}, num_steps=4,
-                        first_step=1.0, rough_samples=60)
+    cfg = TerrainConfig(
+        mix={"stairs_up": 1, "stairs_down": 1, "incline_up": 1, "rough": 1},
+        num_steps=4,
+        first_step=1.0,
+        rough_samples=60,
+    )
     kinds = ["stairs_up", "stairs_down", "incline_up", "rough"]
     params = _params(cfg, kinds, incline=0.2)
     hfield = fractal_heightfield(cfg, seed=3)

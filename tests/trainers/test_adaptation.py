@@ -20,11 +20,20 @@ ENV = {"num_envs": 16, "episode_length": 200, "terrain": {"mix": {"flat": 1.0}},
 
 def make_cfg(run_dir, frames=16 * 8 * 3, **adaptation):
     return {
-        "stage": "adaptation", "seed": 0, "device": "cpu", "run_dir": str(run_dir),
+        "stage": "adaptation",
+        "seed": 0,
+        "device": "cpu",
+        "run_dir": str(run_dir),
         "env": dict(ENV),
         "adaptation": {"steps_per_env": 8, "minibatches": 2, "heldout_steps": 0, **adaptation},
-        "train": {"init_from": "pretrained:blind_stairs", "max_frames": frames, "checkpoint_every": 1, "keep_last": 2,
-                  "num_workers": 1, "loggers": ["csv"]},
+        "train": {
+            "init_from": "pretrained:blind_stairs",
+            "max_frames": frames,
+            "checkpoint_every": 1,
+            "keep_last": 2,
+            "num_workers": 1,
+            "loggers": ["csv"],
+        },
     }
 
 
@@ -59,8 +68,16 @@ def test_dagger_lowers_the_latent_error(tmp_path):
 
 def test_action_loss_fits_the_heads_actions(tmp_path):
     """With only the action term, g_0 learns latents on which the frozen head acts as on the teacher's."""
-    cfg = make_cfg(tmp_path, frames=16 * 8 * 30, teacher_share=[1.0, 1.0], lr_step=1000, epochs=4,
-                   latent_loss=0.0, action_loss=1.0, heldout_steps=4)
+    cfg = make_cfg(
+        tmp_path,
+        frames=16 * 8 * 30,
+        teacher_share=[1.0, 1.0],
+        lr_step=1000,
+        epochs=4,
+        latent_loss=0.0,
+        action_loss=1.0,
+        heldout_steps=4,
+    )
     cfg["train"]["checkpoint_every"] = 0
     trainer = AdaptationTrainer(cfg, log_fn=quiet)
     try:
@@ -113,8 +130,10 @@ def test_checkpoint_resume_and_deployable_export(tmp_path):
     from tensordict import TensorDict
 
     gen = torch.Generator().manual_seed(0)
-    td = TensorDict({keys.PROPRIO: torch.randn(5, 42, generator=gen),
-                     keys.PROPRIO_HISTORY: torch.randn(5, 50, 42, generator=gen)}, [5])
+    td = TensorDict(
+        {keys.PROPRIO: torch.randn(5, 42, generator=gen), keys.PROPRIO_HISTORY: torch.randn(5, 50, 42, generator=gen)},
+        [5],
+    )
     want = loaded.module(td.clone()).get(keys.ACTION)
     obs = torch.cat([td[keys.PROPRIO], td[keys.PROPRIO_HISTORY].reshape(5, -1)], -1)
     assert torch.allclose(exported(obs), want, atol=1e-5)
@@ -143,9 +162,13 @@ def test_bad_teachers_and_histories_are_named(tmp_path):
     with pytest.raises(ValueError, match="needs a teacher"):
         AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": None}})
     with pytest.raises(CheckpointError, match="does not exist"):
-        AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": str(tmp_path / "no.pt")}})
+        AdaptationTrainer(
+            {**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": str(tmp_path / "no.pt")}}
+        )
     with pytest.raises(KeyError, match="available: .*blind_stairs"):
-        AdaptationTrainer({**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": "pretrained:nope"}})
+        AdaptationTrainer(
+            {**make_cfg(tmp_path), "train": {**make_cfg(tmp_path)["train"], "init_from": "pretrained:nope"}}
+        )
     # a checkpoint of the wrong stage
     models = make_models({})
     wrong = save_small_checkpoint(tmp_path / "other.pt", models, {})

@@ -25,9 +25,18 @@ def _checkpoints(tmp_path, n=3, model_cfg=SMALL):
     for i in range(n):
         torch.manual_seed(i)
         frames = 4096 * (i + 1)
-        paths.append(save_small_checkpoint(tmp_path / f"ckpt_{frames:012d}.pt", make_models(model_cfg), model_cfg,
-                                           frames=frames, iteration=i + 1, actuation=ACTUATION,
-                                           train_seconds=10.0 * (i + 1), curriculum={"level": i}))
+        paths.append(
+            save_small_checkpoint(
+                tmp_path / f"ckpt_{frames:012d}.pt",
+                make_models(model_cfg),
+                model_cfg,
+                frames=frames,
+                iteration=i + 1,
+                actuation=ACTUATION,
+                train_seconds=10.0 * (i + 1),
+                curriculum={"level": i},
+            )
+        )
     return paths
 
 
@@ -99,6 +108,7 @@ def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, c
     # the average loads as a policy and exports with its inputs on record
     from torchloco.deploy.export import export_checkpoint
     from torchloco.eval.system import load_policy
+
     assert [a["frames"] for a in load_policy(str(out)).averaged_from] == [4096, 8192, 12288]
     layout = export_checkpoint(out, tmp_path / "policy.pt")
     assert layout["source"]["averaged_from"][2] == {"checkpoint": str(paths[2]), "frames": 12288, "weight": 1 / 3}

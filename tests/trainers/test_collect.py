@@ -15,16 +15,38 @@ from torchloco.data.authors import read_authors
 from torchloco.trainers.collect import run
 
 CAMERA = {"width": 32, "height": 24}
-ENV = {"num_envs": 4, "episode_length": 150, "terrain": {"mix": {"stairs_up": 1.0}, "step_height": [0.10, 0.12], "first_step": 0.4},
-       "camera": CAMERA, "camera_rate": 15.0, "randomization": {"enabled": False}}
-SAMPLES = SampleConfig(height=24, width=32, targets=("z", "gamma_t", "gamma_ahead"), smooth_window=1,
-                       labels=LabelConfig(mode="time", shift=0.3))
+ENV = {
+    "num_envs": 4,
+    "episode_length": 150,
+    "terrain": {"mix": {"stairs_up": 1.0}, "step_height": [0.10, 0.12], "first_step": 0.4},
+    "camera": CAMERA,
+    "camera_rate": 15.0,
+    "randomization": {"enabled": False},
+}
+SAMPLES = SampleConfig(
+    height=24,
+    width=32,
+    targets=("z", "gamma_t", "gamma_ahead"),
+    smooth_window=1,
+    labels=LabelConfig(mode="time", shift=0.3),
+)
 
 
 def cfg(out, policy, env=None, **collect):
-    return {"stage": "collect", "seed": 0, "device": "cpu", "env": {**ENV, **(env or {})},
-            "collect": {"policy": str(policy), "out_dir": str(out), "seconds": 2.0, "name_prefix": "t_",
-                        "num_workers": 1, **collect}}
+    return {
+        "stage": "collect",
+        "seed": 0,
+        "device": "cpu",
+        "env": {**ENV, **(env or {})},
+        "collect": {
+            "policy": str(policy),
+            "out_dir": str(out),
+            "seconds": 2.0,
+            "name_prefix": "t_",
+            "num_workers": 1,
+            **collect,
+        },
+    }
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +123,7 @@ def test_labels_come_from_g0s_latent_column_never_the_privileged_terrain(g0_run,
     # history with copies of the episode's first observation)
     proprio = s.get(K.PROPRIO)
     hist = torch.cat([proprio[:1].expand(49, -1), proprio])
-    hist = torch.stack([hist[i:i + 50] for i in range(len(log))])
+    hist = torch.stack([hist[i : i + 50] for i in range(len(log))])
     with torch.no_grad():
         z, gamma = g0.module(hist)
     assert torch.allclose(s.get(K.LATENT_Z), z, atol=1e-5)
@@ -135,7 +157,9 @@ def test_an_export_is_rebuilt_and_logs_the_same_latents(g0_run, collected, tmp_p
 
 
 def test_privileged_policies_are_refused_unless_allowed(tmp_path):
-    with pytest.raises(ValueError, match=r"reads privileged inputs \['priv/extrinsics', 'priv/h_t'\].*allow_privileged"):
+    with pytest.raises(
+        ValueError, match=r"reads privileged inputs \['priv/extrinsics', 'priv/h_t'\].*allow_privileged"
+    ):
         run(cfg(tmp_path, "pretrained:blind_stairs"))
     summary = run(cfg(tmp_path, "pretrained:blind_stairs", seconds=0.2, allow_privileged=True))
     assert summary["latent_source"] == "privileged (mu, delta)"
@@ -146,8 +170,11 @@ def test_privileged_policies_are_refused_unless_allowed(tmp_path):
 def test_a_missing_camera_and_an_empty_collection_are_named(g0_run, tmp_path):
     with pytest.raises(ValueError, match="env.camera is null"):
         run(cfg(tmp_path, g0_run["checkpoint"], env={"camera": None}))
-    with pytest.raises(ValueError, match=r"wrote no log: no episode ended with a camera frame in 5 control steps of 4 "
-                                         r"robots.*collect.keep_partial=true"):
+    with pytest.raises(
+        ValueError,
+        match=r"wrote no log: no episode ended with a camera frame in 5 control steps of 4 "
+        r"robots.*collect.keep_partial=true",
+    ):
         run(cfg(tmp_path, g0_run["checkpoint"], seconds=0.05, keep_partial=False))
     with pytest.raises(ValueError, match="collect.seconds = 0"):
         run(cfg(tmp_path, g0_run["checkpoint"], seconds=0))
@@ -169,15 +196,30 @@ def test_cms_trains_on_collected_logs_and_the_vision_system_takes_its_camera(col
     logs = [str(r) for r in sorted(find_runs(out)) if r.name != "authors"]
     conf = str(__import__("pathlib").Path(__file__).resolve().parents[2] / "conf")
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
-        cfg = hydra_compose("config", overrides=[
-            "+stage=cms", f"run_dir={tmp_path / 'cms'}", f"data.logs=[{','.join(logs)}]", "cms.epochs=1",
-            "cms.vision.width_mult=0.5", "cms.vision.height=24", "cms.vision.width=32", "cms.vision.targets=[gamma_ahead]",
-            "data.labels.mode=time", "data.labels.shift=0.3", "data.val_fraction=0", "device=cpu"])
+        cfg = hydra_compose(
+            "config",
+            overrides=[
+                "+stage=cms",
+                f"run_dir={tmp_path / 'cms'}",
+                f"data.logs=[{','.join(logs)}]",
+                "cms.epochs=1",
+                "cms.vision.width_mult=0.5",
+                "cms.vision.height=24",
+                "cms.vision.width=32",
+                "cms.vision.targets=[gamma_ahead]",
+                "data.labels.mode=time",
+                "data.labels.shift=0.3",
+                "data.val_fraction=0",
+                "device=cpu",
+            ],
+        )
     summary = cms(cfg)
     assert summary["camera_rate"] == 15.0 and summary["samples"]["train"] >= 20
     _, sample_cfg, state = load_vision_checkpoint(summary["checkpoint"])
     assert state["camera_rate"] == 15.0 and sample_cfg.frame_spacing == 4
-    policy = train(tmp_path / "g0", teacher=str(lookahead_teacher(tmp_path / "lookahead.pt")), iterations=1)["checkpoint"]
+    policy = train(tmp_path / "g0", teacher=str(lookahead_teacher(tmp_path / "lookahead.pt")), iterations=1)[
+        "checkpoint"
+    ]
     system = compose(policy, summary["checkpoint"])
     assert with_policy_camera({"camera_rate": 15.0}, system)["camera"] == {"width": 32, "height": 24}
     with pytest.raises(ValueError, match="env.camera_rate=15"):

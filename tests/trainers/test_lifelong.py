@@ -13,11 +13,24 @@ from torchloco.trainers import lifelong
 from torchloco.trainers.lifelong import run
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-TINY = ["device=cpu", "env.num_envs=4", "env.episode_length=100", "env.camera.width=32", "env.camera.height=24",
-        "env.randomization.enabled=false", "+env.terrain.first_step=0.4", "lifelong.collect.seconds=1.5",
-        "lifelong.collect.num_workers=1", "lifelong.heldout.episodes=4", "lifelong.heldout.num_envs=4",
-        "lifelong.heldout.num_workers=1", "cms.epochs=1", "cms.optim.batch_size=16", "data.labels.mode=time",
-        "data.labels.shift=0.3"]
+TINY = [
+    "device=cpu",
+    "env.num_envs=4",
+    "env.episode_length=100",
+    "env.camera.width=32",
+    "env.camera.height=24",
+    "env.randomization.enabled=false",
+    "+env.terrain.first_step=0.4",
+    "lifelong.collect.seconds=1.5",
+    "lifelong.collect.num_workers=1",
+    "lifelong.heldout.episodes=4",
+    "lifelong.heldout.num_envs=4",
+    "lifelong.heldout.num_workers=1",
+    "cms.epochs=1",
+    "cms.optim.batch_size=16",
+    "data.labels.mode=time",
+    "data.labels.shift=0.3",
+]
 
 
 def compose(run_dir, *overrides):
@@ -35,12 +48,16 @@ def test_two_days_collect_with_the_latest_system_and_train_on_everything(lookahe
     for d in (0, 1):
         day = tmp_path / f"day_{d:02d}"
         assert {"DONE.json", "collect.json", "cms.json", "eval.json", "system.json", "vision_best.pt"} <= {
-            p.name for p in day.iterdir()}
+            p.name for p in day.iterdir()
+        }
     # day 0 walked without vision, day 1 with day 0's system: its logs carry g_i's gamma_ahead
     col1 = json.loads((tmp_path / "day_01" / "collect.json").read_text())
     assert col1["policy"].endswith("day_00/system.json") and col1["policy_kind"] == "vision_system"
-    has_gamma = {d: K.LATENT_GAMMA_AHEAD in set(read_run(find_runs(tmp_path / f"day_{d:02d}" / "logs")[0])
-                                                 .steps.keys(True, True)) for d in (0, 1)}
+    has_gamma = {
+        d: K.LATENT_GAMMA_AHEAD
+        in set(read_run(find_runs(tmp_path / f"day_{d:02d}" / "logs")[0]).steps.keys(True, True))
+        for d in (0, 1)
+    }
     assert has_gamma == {0: False, 1: True}
     # g_2 is trained on both days' runs, through the persistent buffer
     cms1 = json.loads((tmp_path / "day_01" / "cms.json").read_text())
@@ -94,8 +111,13 @@ class StandIns:
         out = Path(cfg.cms.out_dir)
         self._step("train", int(out.name[4:]))
         (out / "vision_best.pt").write_text("weights")
-        return {"runs": {"train": list(cfg.data.logs), "val": []}, "samples": {"train": 2, "val": 0},
-                "val_cms_error": None, "train_cms_error": 0.5, "buffer_dir": cfg.data.buffer_dir}
+        return {
+            "runs": {"train": list(cfg.data.logs), "val": []},
+            "samples": {"train": 2, "val": 0},
+            "val_cms_error": None,
+            "train_cms_error": 0.5,
+            "buffer_dir": cfg.data.buffer_dir,
+        }
 
     def evaluate(self, cfg):
         policy = Path(cfg["eval"]["checkpoint"])
@@ -110,7 +132,14 @@ def test_an_interrupted_run_resumes_at_the_day_and_step_it_reached(monkeypatch, 
     steps.crash = ("train", 1)
     with pytest.raises(RuntimeError, match="lifelong day 1 \\(train g_i\\): crash in train of day 1"):
         run(cfg(3))
-    assert steps.calls == [("evaluate", -1), ("collect", 0), ("train", 0), ("evaluate", 0), ("collect", 1), ("train", 1)]
+    assert steps.calls == [
+        ("evaluate", -1),
+        ("collect", 0),
+        ("train", 0),
+        ("evaluate", 0),
+        ("collect", 1),
+        ("train", 1),
+    ]
     # day 1 is not done (its marker is written last), but its collection is
     assert (tmp_path / "day_00" / "DONE.json").is_file() and not (tmp_path / "day_01" / "DONE.json").exists()
     assert (tmp_path / "day_01" / "collect.json").is_file() and lifelong.days_done(tmp_path) == 1
@@ -138,8 +167,15 @@ def test_resuming_with_other_settings_or_a_gap_in_the_days_is_named(monkeypatch,
     StandIns(monkeypatch)
     run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=1", "lifelong.baseline=false"))
     with pytest.raises(ValueError, match=r"was started with other settings \(lifelong.heldout.seed: 1000 -> 7\)"):
-        run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=1", "lifelong.baseline=false",
-                    "lifelong.heldout.seed=7"))
+        run(
+            compose(
+                tmp_path,
+                "lifelong.vision_policy=vision.pt",
+                "lifelong.days=1",
+                "lifelong.baseline=false",
+                "lifelong.heldout.seed=7",
+            )
+        )
     (tmp_path / "day_02").mkdir()
     (tmp_path / "day_02" / "DONE.json").write_text("{}")
     with pytest.raises(ValueError, match=r"days \[0, 2\] are marked done but day 1 is not"):
@@ -155,14 +191,24 @@ def test_bad_input_is_named_before_anything_runs(lookahead_g0, tmp_path):
     vp = f"lifelong.vision_policy={lookahead_g0}"
     fails("lifelong.vision_policy is not set")
     # a policy without a lookahead input cannot take a vision module
-    fails(r"'pretrained:blind_stairs_g0' has no lookahead input: its head reads \['proprio', 'latent/z', "
-          r"'latent/gamma_t'\]", "lifelong.vision_policy=pretrained:blind_stairs_g0")
+    fails(
+        r"'pretrained:blind_stairs_g0' has no lookahead input: its head reads \['proprio', 'latent/z', "
+        r"'latent/gamma_t'\]",
+        "lifelong.vision_policy=pretrained:blind_stairs_g0",
+    )
     # g_i must be trained at the camera's size, or the next day's system cannot read the frames
-    fails(r"cms.vision is 36 x 48 \(height x width\) but env.camera renders 24 x 32", vp, "cms.vision.height=36",
-          "cms.vision.width=48")
+    fails(
+        r"cms.vision is 36 x 48 \(height x width\) but env.camera renders 24 x 32",
+        vp,
+        "cms.vision.height=36",
+        "cms.vision.width=48",
+    )
     fails("env.camera is null", vp, "env.camera=null")
-    fails(r"heldout.step_lengths \[0.3, 0.45\] share \[0.3\] with the collection's treads", vp,
-          "lifelong.heldout.step_lengths=[0.3,0.45]")
+    fails(
+        r"heldout.step_lengths \[0.3, 0.45\] share \[0.3\] with the collection's treads",
+        vp,
+        "lifelong.heldout.step_lengths=[0.3,0.45]",
+    )
     fails(r"heldout.seed = 2 is also a collection seed \(collections use seeds 0..2\)", vp, "lifelong.heldout.seed=2")
     fails(r"lifelong.collect sets \['out_dir'\], which the stage sets", vp, "+lifelong.collect.out_dir=x")
     fails(r"collect config: unknown keys \['secs'\]", vp, "+lifelong.collect.secs=3")
@@ -170,10 +216,20 @@ def test_bad_input_is_named_before_anything_runs(lookahead_g0, tmp_path):
 
 
 def test_an_empty_collection_is_named_with_its_day(lookahead_g0, tmp_path):
-    with pytest.raises(ValueError, match=r"lifelong day 0 \(collect\): the collection wrote no log: no episode ended "
-                                         r"with a camera frame in 5 control steps of 4 robots"):
-        run(compose(tmp_path, f"lifelong.vision_policy={lookahead_g0}", "lifelong.baseline=false",
-                    "lifelong.collect.seconds=0.05", "+lifelong.collect.keep_partial=false"))
+    with pytest.raises(
+        ValueError,
+        match=r"lifelong day 0 \(collect\): the collection wrote no log: no episode ended "
+        r"with a camera frame in 5 control steps of 4 robots",
+    ):
+        run(
+            compose(
+                tmp_path,
+                f"lifelong.vision_policy={lookahead_g0}",
+                "lifelong.baseline=false",
+                "lifelong.collect.seconds=0.05",
+                "+lifelong.collect.keep_partial=false",
+            )
+        )
     assert not (tmp_path / "day_00" / "collect.json").exists() and lifelong.days_done(tmp_path) == 0
 
 
@@ -187,12 +243,28 @@ def test_runs_whose_frames_all_lack_a_label_are_named_with_why(tmp_path):
     from torchloco.trainers.cms import run as cms
 
     for r in range(2):  # SYNTHETIC TEST DATA
-        write_native(make_synthetic_log(f"r{r}", seed=r, n_episodes=1, episode_s=2.0, height=24, width=32),
-                     tmp_path / "logs" / f"r{r}")
+        write_native(
+            make_synthetic_log(f"r{r}", seed=r, n_episodes=1, episode_s=2.0, height=24, width=32),
+            tmp_path / "logs" / f"r{r}",
+        )
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = hydra_compose("config", overrides=["+stage=cms", f"run_dir={tmp_path}", f"data.logs=[{tmp_path / 'logs'}]",
-                                                 "data.labels.distance=100", "data.val_fraction=0", "cms.vision.height=24",
-                                                 "cms.vision.width=32", "cms.vision.width_mult=0.5", "device=cpu"])
-    with pytest.raises(ValueError, match=r"only 0 training samples in runs \['r0', 'r1'\]: nothing to train on; frames "
-                                         r"dropped: \{.*'no_label': [1-9].*robots that stand still give none"):
+        cfg = hydra_compose(
+            "config",
+            overrides=[
+                "+stage=cms",
+                f"run_dir={tmp_path}",
+                f"data.logs=[{tmp_path / 'logs'}]",
+                "data.labels.distance=100",
+                "data.val_fraction=0",
+                "cms.vision.height=24",
+                "cms.vision.width=32",
+                "cms.vision.width_mult=0.5",
+                "device=cpu",
+            ],
+        )
+    with pytest.raises(
+        ValueError,
+        match=r"only 0 training samples in runs \['r0', 'r1'\]: nothing to train on; frames "
+        r"dropped: \{.*'no_label': [1-9].*robots that stand still give none",
+    ):
         cms(cfg)

@@ -16,16 +16,26 @@ from torchloco.modules.policy import init_lookahead_actor_from_blind
 from torchloco.checkpoint import CheckpointError, load_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer
 
-FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
-SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32, 16], "lookahead_actor_hidden": [32, 16],
-               "critic_hidden": [32]}
+FNS = EnvFns(
+    point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state
+)
+SMALL_MODEL = {
+    "mu_hidden": [16],
+    "delta_hidden": [8],
+    "actor_hidden": [32, 16],
+    "lookahead_actor_hidden": [32, 16],
+    "critic_hidden": [32],
+}
 STAIRS_SCALE = [0.45, 0.8, 0.8]  # pretrained:blind_stairs was trained with it
 
 
 def make_cfg(run_dir, stage="blind", iterations=1, model=None, env=None, **train):
     n, t = 8, 8
     return {
-        "stage": stage, "seed": 0, "device": "cpu", "run_dir": str(run_dir),
+        "stage": stage,
+        "seed": 0,
+        "device": "cpu",
+        "run_dir": str(run_dir),
         "env": {"num_envs": n, "max_steps": 6, **(env or {})},
         "model": dict(SMALL_MODEL if model is None else model),
         "algo": {"num_envs": n, "steps_per_env": t, "epochs": 1, "minibatches": 2, "lr": 1e-3},
@@ -35,9 +45,15 @@ def make_cfg(run_dir, stage="blind", iterations=1, model=None, env=None, **train
 
 def random_obs(n=64, seed=7):
     g = torch.Generator().manual_seed(seed)
-    return TensorDict({keys.PROPRIO: 3 * torch.randn(n, 42, generator=g), keys.EXTRINSICS: torch.randn(n, 23, generator=g),
-                       keys.TERRAIN_NOW: 0.2 * torch.randn(n, 2, generator=g),
-                       keys.TERRAIN_AHEAD: 0.3 * torch.randn(n, 2, generator=g)}, [n])
+    return TensorDict(
+        {
+            keys.PROPRIO: 3 * torch.randn(n, 42, generator=g),
+            keys.EXTRINSICS: torch.randn(n, 23, generator=g),
+            keys.TERRAIN_NOW: 0.2 * torch.randn(n, 2, generator=g),
+            keys.TERRAIN_AHEAD: 0.3 * torch.randn(n, 2, generator=g),
+        },
+        [n],
+    )
 
 
 def act(policy, obs):
@@ -57,7 +73,9 @@ def blind(tmp_path_factory):
 
 
 def lookahead(run_dir, init_from, **kw):
-    return PPOTrainer(make_cfg(run_dir, stage="lookahead", init_from=str(init_from), **kw), env_fns=FNS, log_fn=lambda s: None)
+    return PPOTrainer(
+        make_cfg(run_dir, stage="lookahead", init_from=str(init_from), **kw), env_fns=FNS, log_fn=lambda s: None
+    )
 
 
 def test_lookahead_actor_from_a_blind_checkpoint_acts_as_the_blind_policy(blind, tmp_path):
@@ -78,8 +96,9 @@ def test_lookahead_actor_from_a_blind_checkpoint_acts_as_the_blind_policy(blind,
         assert float(body.norm.count) > 0
         # the critic fits (the same privileged inputs) and was trained: copied too
         with torch.no_grad():
-            torch.testing.assert_close(la.models.value(obs.clone())[keys.STATE_VALUE],
-                                       trainer.models.value(obs.clone())[keys.STATE_VALUE])
+            torch.testing.assert_close(
+                la.models.value(obs.clone())[keys.STATE_VALUE], trainer.models.value(obs.clone())[keys.STATE_VALUE]
+            )
         assert is_frozen(la.models.mu) and is_frozen(la.models.delta)
         result = la.train()
     finally:
@@ -96,11 +115,19 @@ def test_lookahead_actor_from_a_blind_export_and_a_fresh_actor(blind, tmp_path):
     try:
         obs = random_obs()
         torch.testing.assert_close(act(la.models.policy, obs)[0], act(trainer.models.policy, obs)[0], rtol=0, atol=1e-6)
-        assert la._init_record == {"source": summary["export"], "actor": True, "critic": False}  # an export has no critic
+        assert la._init_record == {
+            "source": summary["export"],
+            "actor": True,
+            "critic": False,
+        }  # an export has no critic
     finally:
         la.close()
-    fresh = lookahead(tmp_path / "fresh", summary["checkpoint"], init_actor_from_blind=False,
-                      model={**SMALL_MODEL, "lookahead_actor_hidden": [64]})
+    fresh = lookahead(
+        tmp_path / "fresh",
+        summary["checkpoint"],
+        init_actor_from_blind=False,
+        model={**SMALL_MODEL, "lookahead_actor_hidden": [64]},
+    )
     try:
         assert fresh._init_record == {"source": summary["checkpoint"], "actor": False, "critic": False}
         assert fresh.models.head.module.body.mlp[0].weight.shape == (64, 52)
@@ -142,15 +169,21 @@ def test_init_from_that_is_not_a_blind_policy_is_a_clear_error(blind, tmp_path):
     la = lookahead(tmp_path / "la", summary["checkpoint"])
     la.train()
     la.close()
-    with pytest.raises(CheckpointError, match=r"train.init_from='.*ckpt_\d+.pt' is a lookahead policy; expected a blind"):
+    with pytest.raises(
+        CheckpointError, match=r"train.init_from='.*ckpt_\d+.pt' is a lookahead policy; expected a blind"
+    ):
         lookahead(tmp_path / "x1", la.checkpoints[-1])
     models = make_models(SMALL_MODEL)
     adapt = save_small_checkpoint(tmp_path / "adaptation.pt", models, SMALL_MODEL, stage="adaptation")
-    with pytest.raises(CheckpointError, match=r"train.init_from='.*adaptation.pt': expected a blind policy.*stage 'adaptation'"):
+    with pytest.raises(
+        CheckpointError, match=r"train.init_from='.*adaptation.pt': expected a blind policy.*stage 'adaptation'"
+    ):
         lookahead(tmp_path / "x2", adapt)
     vision = tmp_path / "vision_best.pt"
     torch.save({"format": "torchloco.cms", "model": {}}, vision)
-    with pytest.raises(CheckpointError, match=r"train.init_from='.*vision_best.pt': expected a blind policy.*not a torchloco PPO"):
+    with pytest.raises(
+        CheckpointError, match=r"train.init_from='.*vision_best.pt': expected a blind policy.*not a torchloco PPO"
+    ):
         lookahead(tmp_path / "x3", vision)
     with pytest.raises(CheckpointError, match=r"train.init_from='.*nope.pt'.*does not exist"):
         lookahead(tmp_path / "x4", tmp_path / "nope.pt")

@@ -18,8 +18,16 @@ from torchloco.modules import is_frozen
 from torchloco.checkpoint import CheckpointError, checkpoint_name, load_checkpoint, save_checkpoint
 from torchloco.trainers.ppo import EnvFns, PPOTrainer, run, train_config
 
-FNS = EnvFns(point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state)
-SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "lookahead_actor_hidden": [32], "critic_hidden": [32]}
+FNS = EnvFns(
+    point_env.make_env, point_env.curriculum_update, point_env.curriculum_state, point_env.load_curriculum_state
+)
+SMALL_MODEL = {
+    "mu_hidden": [16],
+    "delta_hidden": [8],
+    "actor_hidden": [32],
+    "lookahead_actor_hidden": [32],
+    "critic_hidden": [32],
+}
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -32,7 +40,14 @@ def make_cfg(run_dir, iterations=2, num_envs=16, steps=8, stage="blind", **train
         "env": {"num_envs": num_envs, "max_steps": 6},
         "model": dict(SMALL_MODEL),
         "algo": {"num_envs": num_envs, "steps_per_env": steps, "epochs": 2, "minibatches": 2, "lr": 1e-3},
-        "train": {"max_frames": num_envs * steps * iterations, "checkpoint_every": 1, "keep_last": 2, "num_workers": 1, "loggers": ["csv"], **train},
+        "train": {
+            "max_frames": num_envs * steps * iterations,
+            "checkpoint_every": 1,
+            "keep_last": 2,
+            "num_workers": 1,
+            "loggers": ["csv"],
+            **train,
+        },
     }
 
 
@@ -54,7 +69,15 @@ def test_ppo_improves_the_return(tmp_path):
     cfg = make_cfg(tmp_path, iterations=its, num_envs=n, steps=t, checkpoint_every=0, loggers=[], export=False)
     cfg["env"] = {"num_envs": n, "max_steps": 20, "frames_per_level": 10**9, "start_level": 3}
     cfg["model"] = {"mu_hidden": [32], "delta_hidden": [8], "actor_hidden": [64, 64], "critic_hidden": [64, 64]}
-    cfg["algo"] = {"num_envs": n, "steps_per_env": t, "epochs": 4, "minibatches": 4, "lr": 3e-3, "gamma": 0.9, "max_grad_norm": 1.0}
+    cfg["algo"] = {
+        "num_envs": n,
+        "steps_per_env": t,
+        "epochs": 4,
+        "minibatches": 4,
+        "lr": 3e-3,
+        "gamma": 0.9,
+        "max_grad_norm": 1.0,
+    }
     trainer = PPOTrainer(cfg, env_fns=FNS, log_fn=lambda s: None)
     try:
         summary = trainer.train()
@@ -83,7 +106,9 @@ def test_checkpoint_resume_restores_everything(tmp_path):
     norm_a = a.models.head.module.body.norm.state_dict()
     a.close()
 
-    b = PPOTrainer(make_cfg(tmp_path / "b", iterations=3, resume=str(ckpt), export=False), env_fns=FNS, log_fn=lambda s: None)
+    b = PPOTrainer(
+        make_cfg(tmp_path / "b", iterations=3, resume=str(ckpt), export=False), env_fns=FNS, log_fn=lambda s: None
+    )
     assert b.frames == a.frames == 2 * 16 * 8 and b.iteration == 2
     assert point_env.curriculum_state(b.env) == point_env.curriculum_state(a.env)
     assert b.lr_schedule.lr == a.lr_schedule.lr
@@ -134,7 +159,9 @@ def test_resume_under_other_action_settings_is_refused(tmp_path):
     assert state["model"]["min_std"] == pytest.approx([0.2] * 12)  # the released floor at the released scale
     # the same scale as a one-element list resumes (one canonical form)
     state["actuation"] = dict(state["actuation"], action_scale=[0.45])
-    PPOTrainer(make_cfg(tmp_path / "same", resume=str(save_checkpoint(tmp_path / "same.pt", state))), env_fns=FNS).close()
+    PPOTrainer(
+        make_cfg(tmp_path / "same", resume=str(save_checkpoint(tmp_path / "same.pt", state))), env_fns=FNS
+    ).close()
     state["actuation"] = dict(state["actuation"], action_scale=0.3)  # as if trained under another scale
     ckpt = save_checkpoint(tmp_path / "old_scale.pt", state)
     with pytest.raises(CheckpointError, match=r"env.action_scale=0.3 but this run has env.action_scale=0.45"):
@@ -151,7 +178,16 @@ def test_checkpoints_keep_last_and_logs(tmp_path):
     assert not list((tmp_path / "checkpoints").glob(".*tmp*"))
     csv_dir = tmp_path / "logs" / "csv" / "scalars"
     names = {str(p.relative_to(csv_dir).with_suffix("")) for p in csv_dir.rglob("*.csv")}
-    assert {"mean_return", "fall_rate", "episode_length", "steps_per_s", "vx", "vx_cmd", "train/loss_objective", "train/lr"} <= names
+    assert {
+        "mean_return",
+        "fall_rate",
+        "episode_length",
+        "steps_per_s",
+        "vx",
+        "vx_cmd",
+        "train/loss_objective",
+        "train/lr",
+    } <= names
     assert {"reward_terms/tracking", "reward_terms/lateral"} <= names
     rows = (csv_dir / "mean_return.csv").read_text().strip().splitlines()
     assert len(rows) == 4
@@ -161,7 +197,9 @@ def test_result_lists_this_runs_checkpoints_only(tmp_path):
     # A run in a reused run_dir must name its own kept checkpoints, not an earlier run's beside them
     # (the GPU script exports what the result lists; a glob shipped an earlier, longer run's too).
     for iterations in (4, 2):
-        tr = PPOTrainer(make_cfg(tmp_path, iterations=iterations, keep_last=2, export=False), env_fns=FNS, log_fn=lambda s: None)
+        tr = PPOTrainer(
+            make_cfg(tmp_path, iterations=iterations, keep_last=2, export=False), env_fns=FNS, log_fn=lambda s: None
+        )
         result = tr.train()
         tr.close()
     assert [Path(p).name for p in result["checkpoints"]] == ["ckpt_000000000128.pt", "ckpt_000000000256.pt"]
@@ -172,8 +210,11 @@ def test_result_lists_this_runs_checkpoints_only(tmp_path):
 def test_time_budget_starts_after_the_first_iteration(tmp_path):
     # The first iteration holds Warp's compile and the graph recording on a fresh GPU machine: not
     # training time. With a budget of a microsecond the run still trains a second iteration.
-    tr = PPOTrainer(make_cfg(tmp_path, iterations=10, max_minutes=1e-8, export=False, checkpoint_every=0),
-                    env_fns=FNS, log_fn=lambda s: None)
+    tr = PPOTrainer(
+        make_cfg(tmp_path, iterations=10, max_minutes=1e-8, export=False, checkpoint_every=0),
+        env_fns=FNS,
+        log_fn=lambda s: None,
+    )
     summary = tr.train()
     tr.close()
     assert summary["stopped_by"] == "max_minutes" and summary["iterations"] == 2
@@ -189,18 +230,31 @@ def test_training_time_adds_up_over_resumed_segments(tmp_path):
     ckpt = load_checkpoint(first["checkpoint"])
     assert 0 < ckpt["train_seconds"] <= first["minutes"] * 60
     time.sleep(0.3)  # a checkpoint written after training does not count the idle time since
-    assert load_checkpoint(tr.save(tmp_path / "later.pt"))["train_seconds"] == pytest.approx(first["total_minutes"] * 60)
+    assert load_checkpoint(tr.save(tmp_path / "later.pt"))["train_seconds"] == pytest.approx(
+        first["total_minutes"] * 60
+    )
     tr.close()
     assert first["total_minutes"] == pytest.approx(first["minutes"])
     ckpt["train_seconds"] = 600.0  # as if the first segment had trained for 10 minutes
     save_checkpoint(tmp_path / "ten_minutes.pt", ckpt)
-    tr = PPOTrainer(make_cfg(tmp_path / "b", iterations=10, export=False, resume=str(tmp_path / "ten_minutes.pt"),
-                             max_total_minutes=10.0 + 1e-8), env_fns=FNS, log_fn=lambda s: None)
+    tr = PPOTrainer(
+        make_cfg(
+            tmp_path / "b",
+            iterations=10,
+            export=False,
+            resume=str(tmp_path / "ten_minutes.pt"),
+            max_total_minutes=10.0 + 1e-8,
+        ),
+        env_fns=FNS,
+        log_fn=lambda s: None,
+    )
     second = tr.train()
     tr.close()
     assert second["stopped_by"] == "max_total_minutes" and second["iterations"] == 4  # 3 + the one it always trains
     assert second["total_minutes"] == pytest.approx(10.0 + second["minutes"])
-    assert load_checkpoint(second["checkpoint"])["train_seconds"] == pytest.approx(600.0 + second["minutes"] * 60, abs=1.0)
+    assert load_checkpoint(second["checkpoint"])["train_seconds"] == pytest.approx(
+        600.0 + second["minutes"] * 60, abs=1.0
+    )
 
 
 def test_total_budget_needs_a_known_and_unspent_training_time(tmp_path):
@@ -215,8 +269,11 @@ def test_total_budget_needs_a_known_and_unspent_training_time(tmp_path):
     save_checkpoint(tmp_path / "old.pt", ckpt)
     with pytest.raises(CheckpointError, match="train_seconds"):
         PPOTrainer(make_cfg(tmp_path / "c", resume=str(tmp_path / "old.pt"), max_total_minutes=20), env_fns=FNS)
-    tr = PPOTrainer(make_cfg(tmp_path / "d", iterations=2, export=False, resume=str(tmp_path / "old.pt")),
-                    env_fns=FNS, log_fn=lambda s: None)  # without a total budget it resumes
+    tr = PPOTrainer(
+        make_cfg(tmp_path / "d", iterations=2, export=False, resume=str(tmp_path / "old.pt")),
+        env_fns=FNS,
+        log_fn=lambda s: None,
+    )  # without a total budget it resumes
     result = tr.train()
     tr.close()
     assert result["total_minutes"] is None and "train_seconds" not in load_checkpoint(result["checkpoint"])
@@ -265,8 +322,9 @@ def test_export_of_the_last_checkpoints_mean(tmp_path):
         assert not torch.allclose(exported(flat), final(obs.clone())[keys.ACTION])
 
 
-@pytest.mark.parametrize("train, match", [({"export_average": -1}, "export_average"),
-                                          ({"export_average": 5, "keep_last": 3}, "keep_last")])
+@pytest.mark.parametrize(
+    "train, match", [({"export_average": -1}, "export_average"), ({"export_average": 5, "keep_last": 3}, "keep_last")]
+)
 def test_export_average_settings_are_checked(train, match):
     with pytest.raises(ValueError, match=match):
         train_config({"max_frames": 100, **train})
@@ -314,7 +372,11 @@ def test_lookahead_stage_inherits_frozen_encoders(tmp_path):
     ckpt = blind.checkpoints[-1]
     with pytest.raises(ValueError, match="train.init_from"):
         PPOTrainer(make_cfg(tmp_path / "la0", stage="lookahead"), env_fns=FNS)
-    la = PPOTrainer(make_cfg(tmp_path / "la", iterations=2, stage="lookahead", init_from=str(ckpt)), env_fns=FNS, log_fn=lambda s: None)
+    la = PPOTrainer(
+        make_cfg(tmp_path / "la", iterations=2, stage="lookahead", init_from=str(ckpt)),
+        env_fns=FNS,
+        log_fn=lambda s: None,
+    )
     mu_before = {k: v.clone() for k, v in la.models.mu.state_dict().items()}
     for k, v in blind.models.mu.state_dict().items():
         torch.testing.assert_close(mu_before[k], v)
@@ -367,7 +429,9 @@ def test_flat_phase_reference_is_the_policy_when_the_flat_phase_ends(tmp_path):
         torch.testing.assert_close(v, at_end_of_flat["policy"][k])
     assert all(not p.requires_grad for p in tr.reference.parameters())
 
-    resumed = PPOTrainer({**cfg, "train": {**cfg["train"], "resume": str(tr.checkpoints[-2])}}, env_fns=FNS, log_fn=lambda s: None)
+    resumed = PPOTrainer(
+        {**cfg, "train": {**cfg["train"], "resume": str(tr.checkpoints[-2])}}, env_fns=FNS, log_fn=lambda s: None
+    )
     for k, v in resumed.reference.state_dict().items():
         torch.testing.assert_close(v, at_end_of_flat["policy"][k])
     resumed.close()
@@ -380,7 +444,10 @@ def test_flat_phase_reference_is_the_policy_when_the_flat_phase_ends(tmp_path):
 def _parallel_env(cfg_env, device="cpu", num_workers=2, seed=0):
     from torchrl.envs import ParallelEnv
 
-    return ParallelEnv(num_workers, [lambda i=i: point_env.PointEnv(num_envs=4, max_steps=6, seed=seed + i) for i in range(num_workers)])
+    return ParallelEnv(
+        num_workers,
+        [lambda i=i: point_env.PointEnv(num_envs=4, max_steps=6, seed=seed + i) for i in range(num_workers)],
+    )
 
 
 def test_parallel_env_of_batched_envs(tmp_path):
@@ -400,9 +467,17 @@ def test_parallel_env_of_batched_envs(tmp_path):
 def test_curriculum_metrics_split_the_levels_by_terrain_kind():
     from torchloco.trainers.ppo import curriculum_metrics
 
-    state = {"frames": 5, "level": 0, "world_levels": [4, 2, 0, 0, 1],
-             "world_kinds": ["stairs_down", "stairs_down", "stairs_up", "flat", None]}
+    state = {
+        "frames": 5,
+        "level": 0,
+        "world_levels": [4, 2, 0, 0, 1],
+        "world_kinds": ["stairs_down", "stairs_down", "stairs_up", "flat", None],
+    }
     m = curriculum_metrics(state)
-    assert m == {"curriculum_level": 0.0, "curriculum_mean_world_level": 1.4,
-                 "curriculum_mean_world_level_stairs_down": 3.0, "curriculum_mean_world_level_stairs_up": 0.0}
+    assert m == {
+        "curriculum_level": 0.0,
+        "curriculum_mean_world_level": 1.4,
+        "curriculum_mean_world_level_stairs_down": 3.0,
+        "curriculum_mean_world_level_stairs_up": 0.0,
+    }
     assert curriculum_metrics({"frames": 0, "level": -1}) == {"curriculum_level": -1.0}

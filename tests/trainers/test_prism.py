@@ -14,10 +14,21 @@ from torchloco.trainers.prism import run
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 H, W = 24, 32
-TINY = ["device=cpu", "env.num_envs=4", "env.episode_length=100", "env.randomization.enabled=false",
-        "+env.terrain.first_step=0.4", "prism.trials=1", "prism.collect.seconds=1.5", "prism.collect.num_workers=1",
-        "prism.heldout.episodes=2", "prism.heldout.num_envs=2", "prism.heldout.num_workers=1", "prism.finetune.epochs=2",
-        "cms.optim.batch_size=8"]
+TINY = [
+    "device=cpu",
+    "env.num_envs=4",
+    "env.episode_length=100",
+    "env.randomization.enabled=false",
+    "+env.terrain.first_step=0.4",
+    "prism.trials=1",
+    "prism.collect.seconds=1.5",
+    "prism.collect.num_workers=1",
+    "prism.heldout.episodes=2",
+    "prism.heldout.num_envs=2",
+    "prism.heldout.num_workers=1",
+    "prism.finetune.epochs=2",
+    "cms.optim.batch_size=8",
+]
 
 
 def compose(run_dir, *overrides):
@@ -36,8 +47,9 @@ def system(lookahead_g0, tmp_path_factory):
 
     d = tmp_path_factory.mktemp("prism_system")
     torch.manual_seed(0)
-    cfg = SampleConfig(height=H, width=W, targets=("gamma_ahead",), smooth_window=1,
-                       labels=LabelConfig(mode="time", shift=0.3))
+    cfg = SampleConfig(
+        height=H, width=W, targets=("gamma_ahead",), smooth_window=1, labels=LabelConfig(mode="time", shift=0.3)
+    )
     model = make_vision_predictor("0.5", H, W, 50, target_names=target_names(cfg.targets))
     model.set_target_stats(torch.zeros(1), torch.full((1,), 0.1))
     torch.save(checkpoint_state(model, cfg, camera_rate=15.0), d / "vision_best.pt")
@@ -51,14 +63,21 @@ def _state(path):
 def test_the_turned_camera_is_adapted_to_by_the_last_3_layers_only(system, tmp_path, capsys):
     summary = run(compose(tmp_path, f"prism.system={system}"))
     assert summary["camera_yaw"] == {"reference": 0.0, "rotated": 0.52, "restored": 0.0}
-    assert [len(v) for v in summary["success"].values()] == [2, 2] and summary["trained_layers"] == ["fc1", "fc2", "fc3"]
+    assert [len(v) for v in summary["success"].values()] == [2, 2] and summary["trained_layers"] == [
+        "fc1",
+        "fc2",
+        "fc3",
+    ]
     # the collections saw the camera turned, then turned back
     for phase, yaw in (("rotated", 0.52), ("restored", 0.0)):
         log = read_run(find_runs(tmp_path / phase / "trial_01" / "logs")[0])
         assert log.meta["camera"]["yaw"] == pytest.approx(yaw)
     # each fine-tune starts from the g_i before it and changes only the head's three Linears
-    chain = [system.parent / "vision_best.pt", tmp_path / "rotated" / "trial_01" / "vision_best.pt",
-             tmp_path / "restored" / "trial_01" / "vision_best.pt"]
+    chain = [
+        system.parent / "vision_best.pt",
+        tmp_path / "rotated" / "trial_01" / "vision_best.pt",
+        tmp_path / "restored" / "trial_01" / "vision_best.pt",
+    ]
     for before, after in zip(chain, chain[1:]):
         a, b = _state(before), _state(after)
         changed = {k for k in a if not torch.equal(a[k], b[k])}
@@ -85,9 +104,17 @@ def test_bad_input_is_named_before_anything_runs(system, lookahead_g0, tmp_path)
     fails("prism.system is not set")
     fails(r"prism.system = .*ckpt_.*is not a vision system file", f"prism.system={lookahead_g0}")
     # a camera of another size, or of another rate than g_i's frame spacing was trained at
-    fails(r"reads 24 x 32 frames \(height x width\); the camera renders 36 x 48", f"prism.system={system}",
-          "env.camera={width: 48, height: 36}")
-    fails(r"stacks frames 4 apart at 15 Hz \(0.267 s\); the camera runs at 30 Hz", f"prism.system={system}",
-          "env.camera_rate=30")
-    fails(r"prism.finetune = \{'last_k': 0, 'epochs': 2\}; expected", f"prism.system={system}", "prism.finetune.last_k=0")
+    fails(
+        r"reads 24 x 32 frames \(height x width\); the camera renders 36 x 48",
+        f"prism.system={system}",
+        "env.camera={width: 48, height: 36}",
+    )
+    fails(
+        r"stacks frames 4 apart at 15 Hz \(0.267 s\); the camera runs at 30 Hz",
+        f"prism.system={system}",
+        "env.camera_rate=30",
+    )
+    fails(
+        r"prism.finetune = \{'last_k': 0, 'epochs': 2\}; expected", f"prism.system={system}", "prism.finetune.last_k=0"
+    )
     fails(r"heldout.seed = 101 is also a collection seed", f"prism.system={system}", "prism.heldout.seed=101")

@@ -21,5 +21,11 @@ def test_fall_causes_are_shares_of_the_episodes_that_ended():
     assert shares["fall_causes/yaw"] == pytest.approx(0.5)
     assert shares["fall_causes/pitch"] == pytest.approx(0.25)
     assert shares["fall_causes/roll"] == 0.0
-    assert fall_causes(TensorDict({"next": {keys.DONE: torch.zeros(2, 5, 1, dtype=torch.bool),
-                                            keys.TERMINATION_CAUSE: cause}}, [2, 5])) == {}
+    assert (
+        fall_causes(
+            TensorDict(
+                {"next": {keys.DONE: torch.zeros(2, 5, 1, dtype=torch.bool), keys.TERMINATION_CAUSE: cause}}, [2, 5]
+            )
+        )
+        == {}
+    )

@@ -15,13 +15,22 @@ ray = pytest.importorskip("ray")  # make test installs the ray extra; a bare ins
 
 from torchloco.checkpoint import load_checkpoint  # noqa: E402
 from torchloco.trainers.ppo import PPOTrainer  # noqa: E402
-from torchloco.trainers.ray_collection import (CollectorLost, merge_curriculum_states, ray_config,  # noqa: E402
-                                               split_curriculum_state)
+from torchloco.trainers.ray_collection import (  # noqa: E402
+    CollectorLost,
+    merge_curriculum_states,
+    ray_config,
+    split_curriculum_state,
+)
 
 TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
-SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "lookahead_actor_hidden": [32],
-               "critic_hidden": [32]}
+SMALL_MODEL = {
+    "mu_hidden": [16],
+    "delta_hidden": [8],
+    "actor_hidden": [32],
+    "lookahead_actor_hidden": [32],
+    "critic_hidden": [32],
+}
 ENVS, STEPS = 8, 8
 pytestmark = pytest.mark.timeout(120)
 
@@ -30,8 +39,7 @@ pytestmark = pytest.mark.timeout(120)
 def local_ray():
     """One 2-CPU Ray instance for the module, its workers able to import the test helpers."""
     path = os.pathsep.join([str(TESTS), str(REPO), os.environ.get("PYTHONPATH", "")])
-    ray.init(num_cpus=2, include_dashboard=False, runtime_env={"env_vars": {"PYTHONPATH": path}},
-             log_to_driver=False)
+    ray.init(num_cpus=2, include_dashboard=False, runtime_env={"env_vars": {"PYTHONPATH": path}}, log_to_driver=False)
     yield
     ray.shutdown()
 
@@ -45,9 +53,17 @@ def make_cfg(run_dir, iterations=2, **train):
         "env": {"num_envs": ENVS, "max_steps": 6},
         "model": dict(SMALL_MODEL),
         "algo": {"num_envs": ENVS, "steps_per_env": STEPS, "epochs": 1, "minibatches": 2, "lr": 1e-3},
-        "train": {"max_frames": ENVS * STEPS * iterations, "checkpoint_every": 1, "keep_last": 10, "loggers": [],
-                  "export": False, "env_module": "helpers.world_levels_env", "collector": "ray",
-                  "ray": {"num_collectors": 2}, **train},
+        "train": {
+            "max_frames": ENVS * STEPS * iterations,
+            "checkpoint_every": 1,
+            "keep_last": 10,
+            "loggers": [],
+            "export": False,
+            "env_module": "helpers.world_levels_env",
+            "collector": "ray",
+            "ray": {"num_collectors": 2},
+            **train,
+        },
     }
 
 
@@ -104,7 +120,9 @@ def test_a_killed_collector_stops_the_run_with_its_state_saved(local_ray, tmp_pa
 
     tr.log_fn = log
     try:
-        with pytest.raises(CollectorLost, match=rf"collector 1 of 2 \(pid {victim} .*died while .*train.resume=") as info:
+        with pytest.raises(
+            CollectorLost, match=rf"collector 1 of 2 \(pid {victim} .*died while .*train.resume="
+        ) as info:
             tr.train()
     finally:
         tr.close()
@@ -117,12 +135,15 @@ def test_a_killed_collector_stops_the_run_with_its_state_saved(local_ray, tmp_pa
     assert ckpt["frames"] == tr.iteration * ENVS * STEPS  # a complete checkpoint (resuming one: the test above)
 
 
-@pytest.mark.parametrize("train, match", [
-    ({"ray": {"num_collectors": 3}}, r"num_collectors = 3: .*2 CPUs.*room for 2"),
-    ({"ray": {"cpus_per_collectr": 1}}, r"unknown keys \['cpus_per_collectr'\]"),
-    ({"ray": {"num_collectors": 0}}, r"num_collectors = 0.*expected an integer >= 1"),
-    ({"collector": "dask"}, r"train.collector = 'dask'; expected one of"),
-])
+@pytest.mark.parametrize(
+    "train, match",
+    [
+        ({"ray": {"num_collectors": 3}}, r"num_collectors = 3: .*2 CPUs.*room for 2"),
+        ({"ray": {"cpus_per_collectr": 1}}, r"unknown keys \['cpus_per_collectr'\]"),
+        ({"ray": {"num_collectors": 0}}, r"num_collectors = 0.*expected an integer >= 1"),
+        ({"collector": "dask"}, r"train.collector = 'dask'; expected one of"),
+    ],
+)
 def test_bad_settings_are_clear_errors(local_ray, tmp_path, train, match):
     cfg = make_cfg(tmp_path, iterations=1)
     cfg["train"].update(train)
@@ -162,13 +183,21 @@ def test_envs_must_split_over_the_collectors(local_ray, tmp_path):
 
 
 def test_curriculum_states_merge_and_split():
-    states = [{"level": 1, "frames": 5, "world_levels": [0, 1], "world_kinds": ["flat", "stairs_up"]},
-              {"level": 1, "frames": 5, "world_levels": [2, 3], "world_kinds": ["stairs_down", None]}]
+    states = [
+        {"level": 1, "frames": 5, "world_levels": [0, 1], "world_kinds": ["flat", "stairs_up"]},
+        {"level": 1, "frames": 5, "world_levels": [2, 3], "world_kinds": ["stairs_down", None]},
+    ]
     merged = merge_curriculum_states(states)
-    assert merged == {"level": 1, "frames": 5, "world_levels": [0, 1, 2, 3],
-                      "world_kinds": ["flat", "stairs_up", "stairs_down", None]}
+    assert merged == {
+        "level": 1,
+        "frames": 5,
+        "world_levels": [0, 1, 2, 3],
+        "world_kinds": ["flat", "stairs_up", "stairs_down", None],
+    }
     assert split_curriculum_state(merged, 2, 2) == states
-    with pytest.raises(RuntimeError, match=r"disagree on the curriculum's 'level': collector 0 has 1, collector 1 has 2"):
+    with pytest.raises(
+        RuntimeError, match=r"disagree on the curriculum's 'level': collector 0 has 1, collector 1 has 2"
+    ):
         merge_curriculum_states([{"level": 1}, {"level": 2}])
     with pytest.raises(ValueError, match=r"6 world_levels but this run has 4 worlds \(2 Ray collectors x 2\)"):
         split_curriculum_state({"world_levels": [0] * 6}, 2, 2)
@@ -180,12 +209,30 @@ def test_the_recipe_trains_the_blind_stage_on_ray(local_ray, tmp_path):
     """The real env through the recipe, joining the running Ray instance as a cluster (train.ray.address=HOST:PORT)."""
     run = tmp_path / "run"
     address = ray.get_runtime_context().gcs_address
-    args = ["+stage=blind", "train.collector=ray", f"train.ray.address={address}", "device=cpu", f"run_dir={run}",
-            "algo.num_envs=8", "algo.steps_per_env=8", "algo.epochs=1", "algo.minibatches=2", "train.max_frames=128",
-            "train.checkpoint_every=1", "train.loggers=[]", "env.curriculum.enabled=true",
-            "env.curriculum.mode=performance", "env.curriculum.flat_steps=0"]
-    out = subprocess.run([sys.executable, str(REPO / "recipes" / "train.py"), *args], cwd=REPO, capture_output=True,
-                         text=True, timeout=230)
+    args = [
+        "+stage=blind",
+        "train.collector=ray",
+        f"train.ray.address={address}",
+        "device=cpu",
+        f"run_dir={run}",
+        "algo.num_envs=8",
+        "algo.steps_per_env=8",
+        "algo.epochs=1",
+        "algo.minibatches=2",
+        "train.max_frames=128",
+        "train.checkpoint_every=1",
+        "train.loggers=[]",
+        "env.curriculum.enabled=true",
+        "env.curriculum.mode=performance",
+        "env.curriculum.flat_steps=0",
+    ]
+    out = subprocess.run(
+        [sys.executable, str(REPO / "recipes" / "train.py"), *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=230,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "2 Ray collectors x 4 envs" in out.stdout
     ckpt = load_checkpoint(next((run / "checkpoints").glob("ckpt_*128.pt")))

@@ -10,13 +10,25 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "read_authors": "authors", "write_authors": "authors",
+    "read_authors": "authors",
+    "write_authors": "authors",
     "CMSBuffer": "buffer",
-    "detect_format": "io", "find_runs": "io", "read_run": "io",
-    "LabelConfig": "labels", "label_indices": "labels", "travelled_distance": "labels",
-    "LogFormatError": "log", "RolloutLog": "log", "validate_log": "log",
-    "RolloutWriter": "native", "read_native": "native", "write_native": "native",
-    "TARGETS": "samples", "SampleConfig": "samples", "make_samples": "samples", "target_names": "samples",
+    "detect_format": "io",
+    "find_runs": "io",
+    "read_run": "io",
+    "LabelConfig": "labels",
+    "label_indices": "labels",
+    "travelled_distance": "labels",
+    "LogFormatError": "log",
+    "RolloutLog": "log",
+    "validate_log": "log",
+    "RolloutWriter": "native",
+    "read_native": "native",
+    "write_native": "native",
+    "TARGETS": "samples",
+    "SampleConfig": "samples",
+    "make_samples": "samples",
+    "target_names": "samples",
     "savgol_filter": "savgol",
 }
 

@@ -188,7 +188,9 @@ def read_authors(run_dir, frame_time: str = "counter", camera: str = "color", de
         back = np.nonzero(np.diff(c) < 0)[0]
         if back.size:
             i = int(back[0]) + 1
-            raise LogFormatError(f"{csv_path}: line {lines[i]}, column {g!r} goes back: {int(c[i])} after {int(c[i - 1])}")
+            raise LogFormatError(
+                f"{csv_path}: line {lines[i]}, column {g!r} goes back: {int(c[i])} after {int(c[i - 1])}"
+            )
         raw[g] = c.astype(np.int64)
 
     counter_col, pattern = CAMERAS[camera]
@@ -228,7 +230,9 @@ def read_authors(run_dir, frame_time: str = "counter", camera: str = "color", de
     rows = np.nonzero(new & (counter >= 0))[0]
     counters = counter[rows]
     if not rows.size:
-        raise LogFormatError(f"{csv_path}: column {counter_col!r} names no image (it stays at {int(raw[counter_col][-1])})")
+        raise LogFormatError(
+            f"{csv_path}: column {counter_col!r} names no image (it stays at {int(raw[counter_col][-1])})"
+        )
     images, missing = [], []
     for k in counters:
         p = img_dir / pattern.format(int(k) + offset)
@@ -295,7 +299,9 @@ def _fit(a: np.ndarray | None, n: int, width: int) -> np.ndarray:
     return out
 
 
-def write_authors(log: RolloutLog, run_dir, jpeg_quality: int = 95, z_dim: int | None = None, n_g1: int | None = None) -> Path:
+def write_authors(
+    log: RolloutLog, run_dir, jpeg_quality: int = 95, z_dim: int | None = None, n_g1: int | None = None
+) -> Path:
     """Write a :class:`RolloutLog` as the released logger does (one episode per run folder).
 
     The header is :func:`released_header` of ``z_dim`` and ``n_g1`` (by default the widths of the

@@ -61,8 +61,14 @@ class CMSBuffer:
             itself). For a working copy next to other outputs, e.g. a dir the caller just created.
     """
 
-    def __init__(self, capacity: int, sample_cfg: SampleConfig | None = None, scratch_dir=None, batch_size: int = 32,
-                 remove_scratch: bool | None = None):
+    def __init__(
+        self,
+        capacity: int,
+        sample_cfg: SampleConfig | None = None,
+        scratch_dir=None,
+        batch_size: int = 32,
+        remove_scratch: bool | None = None,
+    ):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = int(capacity)
@@ -174,8 +180,14 @@ class CMSBuffer:
         return path
 
     @classmethod
-    def loads(cls, path, scratch_dir=None, capacity: int | None = None, batch_size: int = 32,
-              remove_scratch: bool | None = None) -> "CMSBuffer":
+    def loads(
+        cls,
+        path,
+        scratch_dir=None,
+        capacity: int | None = None,
+        batch_size: int = 32,
+        remove_scratch: bool | None = None,
+    ) -> "CMSBuffer":
         """Load a buffer written by :meth:`dumps` (optionally with a larger capacity); ``scratch_dir`` and
         ``remove_scratch`` as in the constructor."""
         path = Path(path)
@@ -185,8 +197,13 @@ class CMSBuffer:
             raise FileNotFoundError(f"{path} is not a CMS buffer dump (no {RUNS_JSON})")
         meta = json.loads(meta_path.read_text())
         cap = max(int(capacity or 0), int(meta["capacity"]))
-        buf = cls(cap, SampleConfig(**meta["sample_cfg"]), scratch_dir=scratch_dir, batch_size=batch_size,
-                  remove_scratch=remove_scratch)
+        buf = cls(
+            cap,
+            SampleConfig(**meta["sample_cfg"]),
+            scratch_dir=scratch_dir,
+            batch_size=batch_size,
+            remove_scratch=remove_scratch,
+        )
         if meta["size"]:
             if cap == int(meta["capacity"]):
                 buf.rb.loads(path / "rb")

@@ -48,7 +48,9 @@ def find_runs(paths) -> list[Path]:
             continue
         inner = sorted(q for q in p.iterdir() if q.is_dir() and detect_format(q)) if p.is_dir() else []
         if not inner:
-            raise LogFormatError(f"{p} holds no rollout log (no log.json or proprioception.csv in it or its sub-folders)")
+            raise LogFormatError(
+                f"{p} holds no rollout log (no log.json or proprioception.csv in it or its sub-folders)"
+            )
         runs += inner
     names = [r.name for r in runs]
     dup = sorted({n for n in names if names.count(n) > 1})

@@ -109,7 +109,9 @@ def validate_log(log: RolloutLog) -> RolloutLog:
     if log.frame_kind not in FRAME_KEYS:
         raise LogFormatError(f"{where}: frame_kind {log.frame_kind!r}, expected one of {sorted(FRAME_KEYS)}")
     if log.steps.batch_dims != 1 or log.frames.batch_dims != 1:
-        raise LogFormatError(f"{where}: streams must have one batch dim, got {log.steps.batch_size}, {log.frames.batch_size}")
+        raise LogFormatError(
+            f"{where}: streams must have one batch dim, got {log.steps.batch_size}, {log.frames.batch_size}"
+        )
     have = set(log.steps.keys(include_nested=True, leaves_only=True))
     missing = [_name(k) for k in STEP_REQUIRED if k not in have]
     if missing:
@@ -127,7 +129,9 @@ def validate_log(log: RolloutLog) -> RolloutLog:
     _check_column(log.frames, K.CAMERA_COUNTER, (), torch.int64, where + " frames")
     pix = log.frames.get(log.frame_key)
     if pix.dim() != 3 or pix.dtype != torch.uint8:
-        raise LogFormatError(f"{where}: frames {_name(log.frame_key)!r} are {pix.dtype} {tuple(pix.shape)}, expected uint8 [F, H, W]")
+        raise LogFormatError(
+            f"{where}: frames {_name(log.frame_key)!r} are {pix.dtype} {tuple(pix.shape)}, expected uint8 [F, H, W]"
+        )
     check_strictly_increasing(log.steps.get(K.RUN_TIME), f"{where}: step time")
     check_strictly_increasing(log.frames.get(K.RUN_TIME), f"{where}: frame time")
     check_strictly_increasing(log.frames.get(K.CAMERA_COUNTER), f"{where}: frame counter")
@@ -136,5 +140,7 @@ def validate_log(log: RolloutLog) -> RolloutLog:
         raise LogFormatError(f"{where}: step frame counter has {int(counter.min())}, expected >= -1")
     if counter.numel() > 1 and bool((counter[1:] < counter[:-1]).any()):
         i = int(torch.nonzero(counter[1:] < counter[:-1])[0, 0]) + 1
-        raise LogFormatError(f"{where}: step frame counter goes back at row {i}: {int(counter[i])} after {int(counter[i - 1])}")
+        raise LogFormatError(
+            f"{where}: step frame counter goes back at row {i}: {int(counter[i])} after {int(counter[i - 1])}"
+        )
     return log

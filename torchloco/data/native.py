@@ -70,9 +70,7 @@ def is_native_run(path) -> bool:
 
 def _file_sizes(root: Path) -> dict[str, int]:
     return {
-        str(p.relative_to(root)): p.stat().st_size
-        for p in sorted(root.rglob("*"))
-        if p.is_file() and p.name != COMMIT
+        str(p.relative_to(root)): p.stat().st_size for p in sorted(root.rglob("*")) if p.is_file() and p.name != COMMIT
     }
 
 

@@ -155,7 +155,11 @@ def make_samples(log: RolloutLog, cfg: SampleConfig, run_index: int = 0) -> tupl
     gamma = steps.get(K.LATENT_GAMMA_NOW).numpy().astype(np.float64)
     for t in cfg.targets:
         if t == "z":
-            cols.append(_smooth(steps.get(K.LATENT_Z).numpy().astype(np.float64), segs, cfg.smooth_window, cfg.smooth_order)[i_sel])
+            cols.append(
+                _smooth(steps.get(K.LATENT_Z).numpy().astype(np.float64), segs, cfg.smooth_window, cfg.smooth_order)[
+                    i_sel
+                ]
+            )
         elif t == "gamma_t":
             cols.append(_smooth(gamma, segs, cfg.smooth_window, cfg.smooth_order)[i_sel])
         elif t == "gamma_ahead":

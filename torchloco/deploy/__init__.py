@@ -10,10 +10,18 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "Frame": "interface", "RobotInterface": "interface", "RobotState": "interface", "RobotStopped": "interface",
-    "DeployedSystem": "networks", "load_deployment": "networks",
-    "Runtime": "runtime", "RuntimeConfig": "runtime", "RunReport": "runtime",
-    "RunRecorder": "recorder", "ReplayRobot": "replay", "compare_latents": "replay",
+    "Frame": "interface",
+    "RobotInterface": "interface",
+    "RobotState": "interface",
+    "RobotStopped": "interface",
+    "DeployedSystem": "networks",
+    "load_deployment": "networks",
+    "Runtime": "runtime",
+    "RuntimeConfig": "runtime",
+    "RunReport": "runtime",
+    "RunRecorder": "recorder",
+    "ReplayRobot": "replay",
+    "compare_latents": "replay",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -73,8 +73,15 @@ class Controller:
 
     def proprio(self, state: RobotState, command: np.ndarray) -> np.ndarray:
         last = self.prev_action if state.last_action is None else np.asarray(state.last_action, np.float32)
-        return np.concatenate([np.asarray(state.roll_pitch, np.float32), np.asarray(state.joint_q, np.float32) - self.q0,
-                               np.asarray(state.joint_qd, np.float32), last, np.asarray(command, np.float32)])
+        return np.concatenate(
+            [
+                np.asarray(state.roll_pitch, np.float32),
+                np.asarray(state.joint_q, np.float32) - self.q0,
+                np.asarray(state.joint_qd, np.float32),
+                last,
+                np.asarray(command, np.float32),
+            ]
+        )
 
     def _push(self, proprio: np.ndarray) -> None:
         if self._fresh:
@@ -91,7 +98,7 @@ class Controller:
         z, gamma = self._no_latent
         if s.adaptation is not None:
             latent = s.adaptation(self.history[None])[0]
-            z, gamma = latent[: s.z_dim], latent[s.z_dim: s.z_dim + s.gamma_dim]
+            z, gamma = latent[: s.z_dim], latent[s.z_dim : s.z_dim + s.gamma_dim]
         values = {PROPRIO: proprio, HISTORY: self.history, Z: z, GAMMA_NOW: gamma, GAMMA_AHEAD: gamma_ahead}
         for key, start, stop, _ in s.inputs:
             self._obs[0, start:stop] = np.reshape(values[key], -1)

@@ -123,9 +123,14 @@ class FlatPolicy(nn.Module):
         return values[self.output_key]
 
 
-def export_policy(policy: nn.Module, path: str | os.PathLike, batch: int = 1,
-                  actuation: dict[str, Any] | None = None, commands: dict[str, Any] | None = None,
-                  source: dict[str, Any] | None = None) -> dict[str, Any]:
+def export_policy(
+    policy: nn.Module,
+    path: str | os.PathLike,
+    batch: int = 1,
+    actuation: dict[str, Any] | None = None,
+    commands: dict[str, Any] | None = None,
+    source: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Trace ``policy`` into TorchScript at ``path`` (atomically) and write ``path``'s ``.json`` layout.
 
     Returns the layout dict: ``{"format", "obs_dim", "inputs": [{key, start, stop}], "output"}``, plus
@@ -183,7 +188,9 @@ def load_exported(path: str | os.PathLike, map_location: str | torch.device = "c
     return torch.jit.load(str(path), map_location=map_location)
 
 
-def export_checkpoint(checkpoint: str | os.PathLike, path: str | os.PathLike, overwrite: bool = False) -> dict[str, Any]:
+def export_checkpoint(
+    checkpoint: str | os.PathLike, path: str | os.PathLike, overwrite: bool = False
+) -> dict[str, Any]:
     """Export the policy of a PPO checkpoint (any ``ckpt_*.pt``, not only a run's last) to ``path``.
 
     The layout gets the actuation the checkpoint was trained under and, for the record, the

@@ -51,8 +51,10 @@ class Network:
     def __init__(self, path: str | os.PathLike, expect: str) -> None:
         self.path = _resolve(path)
         if self.path.suffix == ".json":
-            raise ExportError(f"{str(self.path)!r} is a JSON file; expected a {expect!r} export (.pt or .onnx); "
-                              "a deployment manifest is given as the system, not as one of its networks")
+            raise ExportError(
+                f"{str(self.path)!r} is a JSON file; expected a {expect!r} export (.pt or .onnx); "
+                "a deployment manifest is given as the system, not as one of its networks"
+            )
         if self.path.suffix == ".onnx":
             self._onnx = OnnxModule(self.path, expect=expect, threads=1)
             self.record, self.format, self._ts = self._onnx.record, "onnx", None
@@ -112,32 +114,45 @@ class DeployedSystem:
         return [k for k, *_ in self.inputs]
 
     def describe(self) -> dict[str, Any]:
-        return {"policy": str(self.policy.path), "format": self.policy.format, "inputs": self.input_keys,
-                "adaptation": None if self.adaptation is None else str(self.adaptation.path),
-                "vision": None if self.vision is None else str(self.vision.net.path), "history": self.history,
-                "actuation": self.actuation}
+        return {
+            "policy": str(self.policy.path),
+            "format": self.policy.format,
+            "inputs": self.input_keys,
+            "adaptation": None if self.adaptation is None else str(self.adaptation.path),
+            "vision": None if self.vision is None else str(self.vision.net.path),
+            "history": self.history,
+            "actuation": self.actuation,
+        }
 
 
 def _policy_inputs(net: Network) -> list[tuple[str, int, int, tuple[int, ...] | None]]:
     try:
-        inputs = [(str(s["key"]), int(s["start"]), int(s["stop"]), tuple(s["shape"]) if s.get("shape") else None)
-                  for s in net.record["inputs"]]
+        inputs = [
+            (str(s["key"]), int(s["start"]), int(s["stop"]), tuple(s["shape"]) if s.get("shape") else None)
+            for s in net.record["inputs"]
+        ]
     except (KeyError, TypeError, ValueError) as err:
-        raise ExportError(f"{str(net.path)!r}: its record has no usable 'inputs' layout ({type(err).__name__}: {err}); "
-                          "expected a policy exported by torchloco.deploy") from err
+        raise ExportError(
+            f"{str(net.path)!r}: its record has no usable 'inputs' layout ({type(err).__name__}: {err}); "
+            "expected a policy exported by torchloco.deploy"
+        ) from err
     foreign = [k for k, *_ in inputs if k not in ROBOT_INPUTS]
     if foreign:
-        raise ExportError(f"{str(net.path)!r} reads {foreign}, which a robot does not have (privileged simulator "
-                          f"inputs); expected a deployable policy reading only {list(ROBOT_INPUTS)} "
-                          "(a policy behind g_0: stage adaptation)")
+        raise ExportError(
+            f"{str(net.path)!r} reads {foreign}, which a robot does not have (privileged simulator "
+            f"inputs); expected a deployable policy reading only {list(ROBOT_INPUTS)} "
+            "(a policy behind g_0: stage adaptation)"
+        )
     return inputs
 
 
 def _actuation(net: Network) -> dict[str, Any]:
     act = net.record.get("actuation")
     if not act:
-        raise ExportError(f"{str(net.path)!r} records no actuation (action_scale, action_clip, action_delay): the "
-                          "runtime cannot turn its actions into joint targets; re-export it from its checkpoint")
+        raise ExportError(
+            f"{str(net.path)!r} records no actuation (action_scale, action_clip, action_delay): the "
+            "runtime cannot turn its actions into joint targets; re-export it from its checkpoint"
+        )
     scale = act["action_scale"]
     scale = [float(scale)] * 12 if isinstance(scale, (int, float)) else [float(v) for v in scale] * (12 // len(scale))
     return {"action_scale": scale, "action_clip": float(act["action_clip"]), "action_delay": int(act["action_delay"])}
@@ -154,9 +169,17 @@ def _vision(spec: Any, base: Path | None) -> VisionSpec:
     names = list(net.record.get("output", {}).get("names") or [])
     if "gamma_ahead" not in names:
         raise ExportError(f"{str(net.path)!r} predicts {names}; the lookahead policy needs 'gamma_ahead' among them")
-    return VisionSpec(net, int(spec.get("frame_spacing", 4)), float(spec.get("camera_rate", 15.0)), int(cfg["height"]),
-                      int(cfg["width"]), int(cfg["history"]), names, np.asarray(den["mean"], np.float32),
-                      np.asarray(den["std"], np.float32))
+    return VisionSpec(
+        net,
+        int(spec.get("frame_spacing", 4)),
+        float(spec.get("camera_rate", 15.0)),
+        int(cfg["height"]),
+        int(cfg["width"]),
+        int(cfg["history"]),
+        names,
+        np.asarray(den["mean"], np.float32),
+        np.asarray(den["std"], np.float32),
+    )
 
 
 def _read_manifest(path: Path) -> dict[str, Any]:
@@ -166,8 +189,10 @@ def _read_manifest(path: Path) -> dict[str, Any]:
         raise ExportError(f"deployment manifest {str(path)!r} is unreadable ({type(err).__name__}: {err})") from err
     if not isinstance(spec, dict) or spec.get("format") != MANIFEST_FORMAT:
         got = spec.get("format") if isinstance(spec, dict) else type(spec).__name__
-        raise ExportError(f"{str(path)!r} has format {got!r}; expected a deployment manifest ({MANIFEST_FORMAT!r}) "
-                          "or a policy export (.pt / .onnx)")
+        raise ExportError(
+            f"{str(path)!r} has format {got!r}; expected a deployment manifest ({MANIFEST_FORMAT!r}) "
+            "or a policy export (.pt / .onnx)"
+        )
     if spec.get("version") != MANIFEST_VERSION:
         raise ExportError(f"{str(path)!r} has version {spec.get('version')!r}; this code reads {MANIFEST_VERSION}")
     if not spec.get("policy"):
@@ -175,8 +200,9 @@ def _read_manifest(path: Path) -> dict[str, Any]:
     return spec
 
 
-def load_deployment(source: str | os.PathLike, adaptation: str | os.PathLike | None = None,
-                    vision: Any = None) -> DeployedSystem:
+def load_deployment(
+    source: str | os.PathLike, adaptation: str | os.PathLike | None = None, vision: Any = None
+) -> DeployedSystem:
     """A :class:`DeployedSystem` from a manifest or a policy export (plus optional ``g_0`` / ``g_i`` exports).
 
     Raises:
@@ -197,8 +223,9 @@ def load_deployment(source: str | os.PathLike, adaptation: str | os.PathLike | N
     policy = Network(path, "policy")
     inputs = _policy_inputs(policy)
     keys = [k for k, *_ in inputs]
-    system = DeployedSystem(policy, inputs, int(policy.record["obs_dim"]), _actuation(policy),
-                            source={"policy": str(policy.path)})
+    system = DeployedSystem(
+        policy, inputs, int(policy.record["obs_dim"]), _actuation(policy), source={"policy": str(policy.path)}
+    )
     if HISTORY in keys:
         system.history = int(next(s for k, *_, s in inputs if k == HISTORY)[0])
     if adaptation is not None:
@@ -207,14 +234,20 @@ def load_deployment(source: str | os.PathLike, adaptation: str | os.PathLike | N
         system.history = max(system.history, int(shape[1]))
         system.z_dim, system.gamma_dim = int(g0.record.get("z_dim", 8)), int(g0.record.get("gamma_dim", 1))
     if Z in keys and system.adaptation is None:
-        raise ExportError(f"policy {str(policy.path)!r} reads {Z!r} and {GAMMA_NOW!r}, which g_0 estimates: give its "
-                          "adaptation export (manifest 'adaptation' or --adaptation)")
+        raise ExportError(
+            f"policy {str(policy.path)!r} reads {Z!r} and {GAMMA_NOW!r}, which g_0 estimates: give its "
+            "adaptation export (manifest 'adaptation' or --adaptation)"
+        )
     if GAMMA_AHEAD in keys:
         if vision is None:
-            raise ExportError(f"policy {str(policy.path)!r} is a lookahead policy (reads {GAMMA_AHEAD!r}): give the "
-                              "vision module g_i that estimates it (manifest 'vision' or --vision)")
+            raise ExportError(
+                f"policy {str(policy.path)!r} is a lookahead policy (reads {GAMMA_AHEAD!r}): give the "
+                "vision module g_i that estimates it (manifest 'vision' or --vision)"
+            )
         system.vision = _vision(vision, base)
     elif vision is not None:
-        raise ExportError(f"policy {str(policy.path)!r} does not read {GAMMA_AHEAD!r}: a vision module has nothing to "
-                          "feed; expected a lookahead policy with a vision module")
+        raise ExportError(
+            f"policy {str(policy.path)!r} does not read {GAMMA_AHEAD!r}: a vision module has nothing to "
+            "feed; expected a lookahead policy with a vision module"
+        )
     return system

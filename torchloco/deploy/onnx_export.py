@@ -99,8 +99,11 @@ def _input_names(module: nn.Module, n: int, names: Sequence[str] | None) -> list
             raise ValueError(f"{len(names)} input names for {n} example inputs")
         return list(names)
     try:  # the forward's own argument names, when it has a Python signature
-        params = [p.name for p in inspect.signature(module.forward).parameters.values()
-                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        params = [
+            p.name
+            for p in inspect.signature(module.forward).parameters.values()
+            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+        ]
     except (TypeError, ValueError):
         params = []
     return params[:n] if len(params) >= n else [f"input_{i}" for i in range(n)]
@@ -125,10 +128,14 @@ def _probe_inputs(example: Sequence[torch.Tensor], dynamic_batch: bool) -> tuple
     return tuple(out)
 
 
-def _graph_record(names: list[str], output_name: str, example: Sequence[torch.Tensor], out: torch.Tensor,
-                  dynamic_batch: bool) -> dict[str, Any]:
+def _graph_record(
+    names: list[str], output_name: str, example: Sequence[torch.Tensor], out: torch.Tensor, dynamic_batch: bool
+) -> dict[str, Any]:
     return {
-        "inputs": [{"name": n, "shape": _shape(t, dynamic_batch), "dtype": _dtype_name(t.dtype)} for n, t in zip(names, example)],
+        "inputs": [
+            {"name": n, "shape": _shape(t, dynamic_batch), "dtype": _dtype_name(t.dtype)}
+            for n, t in zip(names, example)
+        ],
         "outputs": [{"name": output_name, "shape": _shape(out, dynamic_batch), "dtype": _dtype_name(out.dtype)}],
         "torch": torch.__version__,
     }
@@ -165,9 +172,18 @@ class _EvalMode:
 # --- TorchScript ----------------------------------------------------------------------------------
 
 
-def export_torchscript(module: nn.Module, example_inputs: torch.Tensor | Sequence[torch.Tensor], path: str | os.PathLike,
-                       *, kind: str, layout: dict[str, Any] | None = None, input_names: Sequence[str] | None = None,
-                       output_name: str = "output", freeze: bool = True, tolerance: float = TOLERANCE) -> dict[str, Any]:
+def export_torchscript(
+    module: nn.Module,
+    example_inputs: torch.Tensor | Sequence[torch.Tensor],
+    path: str | os.PathLike,
+    *,
+    kind: str,
+    layout: dict[str, Any] | None = None,
+    input_names: Sequence[str] | None = None,
+    output_name: str = "output",
+    freeze: bool = True,
+    tolerance: float = TOLERANCE,
+) -> dict[str, Any]:
     """Trace ``module`` (in eval mode) at ``example_inputs`` into TorchScript at ``path``, atomically.
 
     ``freeze`` inlines the weights as constants (``torch.jit.freeze``), which lets TorchScript fold
@@ -194,8 +210,10 @@ def export_torchscript(module: nn.Module, example_inputs: torch.Tensor | Sequenc
         probe = _probe_inputs(inputs, dynamic_batch=True)
         diff = float((traced(*probe) - _reference(module, probe)).abs().max())
     if not diff <= tolerance:
-        raise ExportError(f"TorchScript export of {type(module).__name__} differs from the module by {diff:.3g} "
-                          f"(> {tolerance:g}); nothing written to {str(path)!r}")
+        raise ExportError(
+            f"TorchScript export of {type(module).__name__} differs from the module by {diff:.3g} "
+            f"(> {tolerance:g}); nothing written to {str(path)!r}"
+        )
     tmp = _tmp_beside(path)
     try:
         traced.save(str(tmp))
@@ -229,35 +247,48 @@ def _read_record(path: Path, fmt: str, expect: str | None) -> dict[str, Any]:
     if not json_path.is_file():
         other_fmt = "onnx" if fmt == "torchscript" else "torchscript"
         other = record_path(path, other_fmt)
-        hint = f" ({str(other)!r} exists: is this {_A_FORMAT[other_fmt]} export?)" if other.is_file() and other != json_path else ""
-        raise ExportError(f"{str(path)!r}: its export record {str(json_path)!r} is missing{hint}; "
-                          f"expected {_A_FORMAT[fmt]} export written by torchloco.deploy")
+        hint = (
+            f" ({str(other)!r} exists: is this {_A_FORMAT[other_fmt]} export?)"
+            if other.is_file() and other != json_path
+            else ""
+        )
+        raise ExportError(
+            f"{str(path)!r}: its export record {str(json_path)!r} is missing{hint}; "
+            f"expected {_A_FORMAT[fmt]} export written by torchloco.deploy"
+        )
     try:
         record = json.loads(json_path.read_text())
         if not isinstance(record, dict):
             raise TypeError(f"a JSON {type(record).__name__}, not an object")
     except (ValueError, TypeError) as err:
-        raise ExportError(f"export record {str(json_path)!r} of {str(path)!r} is unreadable "
-                          f"({type(err).__name__}: {err})") from err
+        raise ExportError(
+            f"export record {str(json_path)!r} of {str(path)!r} is unreadable ({type(err).__name__}: {err})"
+        ) from err
     got_fmt = record.get("format")
     if got_fmt != fmt:
-        raise ExportError(f"{str(path)!r}: its record {str(json_path)!r} says format {got_fmt!r}, "
-                          f"expected {_A_FORMAT[fmt]} export")
+        raise ExportError(
+            f"{str(path)!r}: its record {str(json_path)!r} says format {got_fmt!r}, expected {_A_FORMAT[fmt]} export"
+        )
     kind = record_kind(record)
     if expect is not None and kind != expect:
-        raise ExportError(f"{str(path)!r} is {'a ' + repr(kind) if kind else 'an unnamed'} export, "
-                          f"expected a {expect!r} export (kind in {str(json_path)!r})")
+        raise ExportError(
+            f"{str(path)!r} is {'a ' + repr(kind) if kind else 'an unnamed'} export, "
+            f"expected a {expect!r} export (kind in {str(json_path)!r})"
+        )
     return record
 
 
 def _not_a_checkpoint(path: Path, zip_kind: str | None, what: str) -> None:
     if zip_kind == "checkpoint":
-        raise ExportError(f"{str(path)!r} is a PyTorch checkpoint (torch.save archive), not {what}: export it first "
-                          "(recipes/export.py or torchloco.deploy.export.export_checkpoint for a PPO checkpoint)")
+        raise ExportError(
+            f"{str(path)!r} is a PyTorch checkpoint (torch.save archive), not {what}: export it first "
+            "(recipes/export.py or torchloco.deploy.export.export_checkpoint for a PPO checkpoint)"
+        )
 
 
-def load_torchscript(path: str | os.PathLike, expect: str | None, map_location: str | torch.device = "cpu"
-                     ) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
+def load_torchscript(
+    path: str | os.PathLike, expect: str | None, map_location: str | torch.device = "cpu"
+) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
     """Load a TorchScript export and its record, checking it is an export of kind ``expect``.
 
     Also reads the policies :func:`torchloco.deploy.export.export_policy` writes (kind ``"policy"``).
@@ -274,16 +305,19 @@ def load_torchscript(path: str | os.PathLike, expect: str | None, map_location: 
     _not_a_checkpoint(path, zkind, what)
     if zkind is None:
         onnx_hint = " (it has an ONNX record: load it with OnnxModule)" if record_path(path, "onnx").is_file() else ""
-        raise ExportError(f"{str(path)!r} is not a TorchScript archive (not a readable zip file: damaged, or another "
-                          f"format){onnx_hint}; expected {what}")
+        raise ExportError(
+            f"{str(path)!r} is not a TorchScript archive (not a readable zip file: damaged, or another "
+            f"format){onnx_hint}; expected {what}"
+        )
     record = _read_record(path, "torchscript", expect)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             module = torch.jit.load(str(path), map_location=map_location).eval()
     except Exception as err:  # torch raises several types for damaged archives
-        raise ExportError(f"TorchScript export {str(path)!r} is corrupted ({type(err).__name__}: {err}); "
-                          f"expected {what}") from err
+        raise ExportError(
+            f"TorchScript export {str(path)!r} is corrupted ({type(err).__name__}: {err}); expected {what}"
+        ) from err
     return module, record
 
 
@@ -314,10 +348,19 @@ def _session(path: Path, threads: int):
     return ort.InferenceSession(str(path), sess_options=session_options(threads), providers=["CPUExecutionProvider"])
 
 
-def export_onnx(module: nn.Module, example_inputs: torch.Tensor | Sequence[torch.Tensor], path: str | os.PathLike,
-                *, kind: str, layout: dict[str, Any] | None = None, input_names: Sequence[str] | None = None,
-                output_name: str = "output", dynamic_batch: bool = True, opset: int = OPSET,
-                tolerance: float = TOLERANCE) -> dict[str, Any]:
+def export_onnx(
+    module: nn.Module,
+    example_inputs: torch.Tensor | Sequence[torch.Tensor],
+    path: str | os.PathLike,
+    *,
+    kind: str,
+    layout: dict[str, Any] | None = None,
+    input_names: Sequence[str] | None = None,
+    output_name: str = "output",
+    dynamic_batch: bool = True,
+    opset: int = OPSET,
+    tolerance: float = TOLERANCE,
+) -> dict[str, Any]:
     """Export ``module`` (in eval mode) at ``example_inputs`` to ONNX at ``path``, atomically.
 
     The batch axis of every input and of the output is dynamic unless ``dynamic_batch`` is off.
@@ -347,28 +390,44 @@ def export_onnx(module: nn.Module, example_inputs: torch.Tensor | Sequence[torch
                 warnings.simplefilter("ignore", DeprecationWarning)
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
                 warnings.filterwarnings("ignore", category=UserWarning, module=r"torch\.onnx")
-                torch.onnx.export(module, inputs, str(tmp), dynamo=False, input_names=names, output_names=[output_name],
-                                  dynamic_axes=axes, opset_version=opset)
+                torch.onnx.export(
+                    module,
+                    inputs,
+                    str(tmp),
+                    dynamo=False,
+                    input_names=names,
+                    output_names=[output_name],
+                    dynamic_axes=axes,
+                    opset_version=opset,
+                )
             onnx.checker.check_model(str(tmp))
             probe = _probe_inputs(inputs, dynamic_batch)
             got = _session(tmp, threads=1).run([output_name], {n: t.numpy() for n, t in zip(names, probe)})[0]
             diff = float(np.abs(got - _reference(module, probe).numpy()).max())
         if not diff <= tolerance:
-            raise ExportError(f"ONNX export of {type(module).__name__} differs from the module by {diff:.3g} (> {tolerance:g}) "
-                              f"under onnxruntime; nothing written to {str(path)!r}")
+            raise ExportError(
+                f"ONNX export of {type(module).__name__} differs from the module by {diff:.3g} (> {tolerance:g}) "
+                f"under onnxruntime; nothing written to {str(path)!r}"
+            )
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     record = dict(layout or {})
     record.update(format="onnx", kind=kind)
-    record["graph"] = {**_graph_record(names, output_name, inputs, out, dynamic_batch), "opset": opset,
-                       "exporter": "torch.onnx.export(dynamo=False)", "onnx": onnx.__version__, "max_abs_diff": diff}
+    record["graph"] = {
+        **_graph_record(names, output_name, inputs, out, dynamic_batch),
+        "opset": opset,
+        "exporter": "torch.onnx.export(dynamo=False)",
+        "onnx": onnx.__version__,
+        "max_abs_diff": diff,
+    }
     _write_json(record_path(path, "onnx"), record)
     return record
 
 
-def export_policy_onnx(policy: nn.Module, path: str | os.PathLike, batch: int = 1, *, opset: int = OPSET,
-                       **record: Any) -> dict[str, Any]:
+def export_policy_onnx(
+    policy: nn.Module, path: str | os.PathLike, batch: int = 1, *, opset: int = OPSET, **record: Any
+) -> dict[str, Any]:
     """Export a policy as :func:`torchloco.deploy.export.export_policy` does, to ONNX at ``path``.
 
     ``policy`` is what ``export_policy`` takes (the TensorDict policy); ``record`` its keyword
@@ -387,8 +446,16 @@ def export_policy_onnx(policy: nn.Module, path: str | os.PathLike, batch: int = 
         policy = copy.deepcopy(policy).cpu()  # onnxruntime checks the export on the CPU; the caller's stays put
     with _EvalMode(policy):
         flat = FlatPolicy(policy).eval()
-        return export_onnx(flat, torch.zeros(batch, flat.obs_dim), path, kind="policy", layout=layout,
-                           input_names=["obs"], output_name="action", opset=opset)
+        return export_onnx(
+            flat,
+            torch.zeros(batch, flat.obs_dim),
+            path,
+            kind="policy",
+            layout=layout,
+            input_names=["obs"],
+            output_name="action",
+            opset=opset,
+        )
 
 
 class OnnxModule:
@@ -416,8 +483,10 @@ class OnnxModule:
         zkind = _zip_kind(path)
         _not_a_checkpoint(path, zkind, what)
         if zkind == "torchscript":
-            raise ExportError(f"{str(path)!r} is a TorchScript export, not ONNX; expected {what} "
-                              "(load TorchScript with torchloco.deploy.onnx_export.load_torchscript)")
+            raise ExportError(
+                f"{str(path)!r} is a TorchScript export, not ONNX; expected {what} "
+                "(load TorchScript with torchloco.deploy.onnx_export.load_torchscript)"
+            )
         self.path, self.record = path, _read_record(path, "onnx", expect)
         self.kind = record_kind(self.record)
         try:
@@ -425,20 +494,26 @@ class OnnxModule:
         except ImportError:
             raise
         except Exception as err:  # onnxruntime raises its own types for a damaged model
-            raise ExportError(f"ONNX export {str(path)!r} is corrupted or not an ONNX model ({type(err).__name__}: {err}); "
-                              f"expected {what}") from err
+            raise ExportError(
+                f"ONNX export {str(path)!r} is corrupted or not an ONNX model ({type(err).__name__}: {err}); "
+                f"expected {what}"
+            ) from err
         self.inputs = list(self.session.get_inputs())
         self.input_names = [i.name for i in self.inputs]
         self.output_name = self.session.get_outputs()[0].name
         recorded = [i["name"] for i in self.record.get("graph", {}).get("inputs", [])]
         if recorded and recorded != self.input_names:
-            raise ExportError(f"{str(path)!r} takes inputs {self.input_names}, its record {str(record_path(path, 'onnx'))!r} "
-                              f"says {recorded}: the two do not belong together")
+            raise ExportError(
+                f"{str(path)!r} takes inputs {self.input_names}, its record {str(record_path(path, 'onnx'))!r} "
+                f"says {recorded}: the two do not belong together"
+            )
         self._dtypes = [_ORT_DTYPES.get(i.type) for i in self.inputs]
 
     def _feed(self, values: Sequence[Any]) -> dict[str, np.ndarray]:
         if len(values) != len(self.inputs):
-            raise ValueError(f"{str(self.path)!r} takes {len(self.inputs)} inputs {self.input_names}, got {len(values)}")
+            raise ValueError(
+                f"{str(self.path)!r} takes {len(self.inputs)} inputs {self.input_names}, got {len(values)}"
+            )
         feed = {}
         for spec, dtype, v in zip(self.inputs, self._dtypes, values):
             a = v.detach().cpu().numpy() if isinstance(v, torch.Tensor) else np.asarray(v)
@@ -446,8 +521,9 @@ class OnnxModule:
                 if np.issubdtype(a.dtype, np.floating) and np.issubdtype(dtype, np.floating):
                     a = a.astype(dtype)
                 else:
-                    raise ValueError(f"{str(self.path)!r}: input {spec.name!r} must be {np.dtype(dtype).name}, "
-                                     f"got {a.dtype.name}")
+                    raise ValueError(
+                        f"{str(self.path)!r}: input {spec.name!r} must be {np.dtype(dtype).name}, got {a.dtype.name}"
+                    )
             want = list(spec.shape)
             if a.ndim != len(want) or any(isinstance(w, int) and w != s for w, s in zip(want, a.shape)):
                 shown = [w if isinstance(w, int) else BATCH for w in want]
@@ -481,8 +557,13 @@ class OnnxPolicy(OnnxModule):
 
 
 _ORT_DTYPES = {
-    "tensor(float)": np.float32, "tensor(double)": np.float64, "tensor(float16)": np.float16,
-    "tensor(uint8)": np.uint8, "tensor(int8)": np.int8, "tensor(int32)": np.int32, "tensor(int64)": np.int64,
+    "tensor(float)": np.float32,
+    "tensor(double)": np.float64,
+    "tensor(float16)": np.float16,
+    "tensor(uint8)": np.uint8,
+    "tensor(int8)": np.int8,
+    "tensor(int32)": np.int32,
+    "tensor(int64)": np.int64,
     "tensor(bool)": np.bool_,
 }
 """onnxruntime's input type names -> numpy dtypes."""

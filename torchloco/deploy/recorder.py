@@ -52,8 +52,15 @@ class RunRecorder:
         meta: free-form metadata for the native log (rates, the system, the robot).
     """
 
-    def __init__(self, out_dir, formats=FORMATS, chunk_steps: int = 500, flush_rows: int = 100,
-                 meta: dict | None = None, queue_size: int = 10_000) -> None:
+    def __init__(
+        self,
+        out_dir,
+        formats=FORMATS,
+        chunk_steps: int = 500,
+        flush_rows: int = 100,
+        meta: dict | None = None,
+        queue_size: int = 10_000,
+    ) -> None:
         bad = [f for f in formats if f not in FORMATS]
         if bad or not formats:
             raise ValueError(f"formats = {list(formats)}; expected some of {list(FORMATS)}")
@@ -62,9 +69,14 @@ class RunRecorder:
         if taken:
             raise FileExistsError(f"{str(self.out_dir)!r} already holds a recording ({taken}); pick a new folder")
         self.formats = tuple(formats)
-        self.native = RolloutWriter(self.out_dir / "native", "gray", {"source": "torchloco.deploy", **(meta or {})},
-                                    chunk_steps) if "native" in formats else None
-        self.authors = AuthorsRunWriter(self.out_dir / "authors", flush_rows=flush_rows) if "authors" in formats else None
+        self.native = (
+            RolloutWriter(self.out_dir / "native", "gray", {"source": "torchloco.deploy", **(meta or {})}, chunk_steps)
+            if "native" in formats
+            else None
+        )
+        self.authors = (
+            AuthorsRunWriter(self.out_dir / "authors", flush_rows=flush_rows) if "authors" in formats else None
+        )
         self.chunk_steps = int(chunk_steps)
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._steps: list[dict] = []
@@ -92,14 +104,30 @@ class RunRecorder:
     def add_step(self, state: RobotState, out: TickResult, command: np.ndarray, frame_counter: int) -> None:
         last = out.proprio[26:38]
         gamma_ahead = None if out.gamma_ahead is None else np.array(out.gamma_ahead, np.float32).reshape(1)
-        self._put(("step", {
-            "time": float(state.time), "counter": int(frame_counter), "rpy": np.array(state.roll_pitch, np.float32),
-            "command": np.array(command, np.float32), "z": np.array(out.z, np.float32),
-            "gamma_t": np.array(out.gamma_now, np.float32), "gamma_ahead": gamma_ahead,
-            "proprio": out.proprio.copy(), "action": out.action.copy(), "targets": out.joint_targets.astype(np.float32),
-            "q": np.array(state.joint_q, np.float32), "qd": np.array(state.joint_qd, np.float32), "last_action": last,
-            "torque": _zeros_if_none(state.joint_torque, 12), "foot_force": _zeros_if_none(state.foot_force, 4),
-            "imu_g": _zeros_if_none(state.imu_gyro, 3), "imu_a": _zeros_if_none(state.imu_acc, 3)}))
+        self._put(
+            (
+                "step",
+                {
+                    "time": float(state.time),
+                    "counter": int(frame_counter),
+                    "rpy": np.array(state.roll_pitch, np.float32),
+                    "command": np.array(command, np.float32),
+                    "z": np.array(out.z, np.float32),
+                    "gamma_t": np.array(out.gamma_now, np.float32),
+                    "gamma_ahead": gamma_ahead,
+                    "proprio": out.proprio.copy(),
+                    "action": out.action.copy(),
+                    "targets": out.joint_targets.astype(np.float32),
+                    "q": np.array(state.joint_q, np.float32),
+                    "qd": np.array(state.joint_qd, np.float32),
+                    "last_action": last,
+                    "torque": _zeros_if_none(state.joint_torque, 12),
+                    "foot_force": _zeros_if_none(state.foot_force, 4),
+                    "imu_g": _zeros_if_none(state.imu_gyro, 3),
+                    "imu_a": _zeros_if_none(state.imu_acc, 3),
+                },
+            )
+        )
 
     # --- the writer thread ------------------------------------------------------------------------------
     def _run(self) -> None:
@@ -131,12 +159,26 @@ class RunRecorder:
     def _step(self, r: dict) -> None:
         self.rows += 1
         if self.authors is not None:
-            latent = np.concatenate([r["z"], r["gamma_t"], r["gamma_ahead"] if r["gamma_ahead"] is not None
-                                     else np.zeros(1, np.float32)])
-            self.authors.add_row({"time_from_start": r["time"], "rpy": r["rpy"], "joint_angles": r["q"],
-                                  "joint_vel": r["qd"], "torque": r["torque"], "last_action": r["last_action"],
-                                  "foot_force": r["foot_force"], "command": r["command"], "prop_latent": latent,
-                                  "control_latent": latent, "imu_g": r["imu_g"], "imu_a": r["imu_a"]}, r["counter"])
+            latent = np.concatenate(
+                [r["z"], r["gamma_t"], r["gamma_ahead"] if r["gamma_ahead"] is not None else np.zeros(1, np.float32)]
+            )
+            self.authors.add_row(
+                {
+                    "time_from_start": r["time"],
+                    "rpy": r["rpy"],
+                    "joint_angles": r["q"],
+                    "joint_vel": r["qd"],
+                    "torque": r["torque"],
+                    "last_action": r["last_action"],
+                    "foot_force": r["foot_force"],
+                    "command": r["command"],
+                    "prop_latent": latent,
+                    "control_latent": latent,
+                    "imu_g": r["imu_g"],
+                    "imu_a": r["imu_a"],
+                },
+                r["counter"],
+            )
         if self.native is not None:
             self._steps.append(r)
             if len(self._steps) >= self.chunk_steps:
@@ -147,21 +189,33 @@ class RunRecorder:
             return
         s, n = self._steps, len(self._steps)
         stack = lambda k: torch.from_numpy(np.stack([r[k] for r in s]))  # noqa: E731
-        cols = {K.RUN_TIME: torch.tensor([r["time"] for r in s], dtype=torch.float64),
-                K.EPISODE_ID: torch.zeros(n, dtype=torch.int64),
-                K.CAMERA_COUNTER: torch.tensor([r["counter"] for r in s], dtype=torch.int64),
-                K.ROLL_PITCH: stack("rpy"), K.COMMAND: stack("command"), K.LATENT_Z: stack("z"),
-                K.LATENT_GAMMA_NOW: stack("gamma_t"), K.PROPRIO: stack("proprio"), K.ACTION: stack("action"),
-                (K.LOG, "joint_targets"): stack("targets")}
+        cols = {
+            K.RUN_TIME: torch.tensor([r["time"] for r in s], dtype=torch.float64),
+            K.EPISODE_ID: torch.zeros(n, dtype=torch.int64),
+            K.CAMERA_COUNTER: torch.tensor([r["counter"] for r in s], dtype=torch.int64),
+            K.ROLL_PITCH: stack("rpy"),
+            K.COMMAND: stack("command"),
+            K.LATENT_Z: stack("z"),
+            K.LATENT_GAMMA_NOW: stack("gamma_t"),
+            K.PROPRIO: stack("proprio"),
+            K.ACTION: stack("action"),
+            (K.LOG, "joint_targets"): stack("targets"),
+        }
         if s[0]["gamma_ahead"] is not None:
             cols[K.LATENT_GAMMA_AHEAD] = stack("gamma_ahead")
         # frames first: append_steps commits the chunk once it is full, frames and steps together
         if self._frames:
             f = self._frames
-            self.native.append_frames(TensorDict({
-                K.RUN_TIME: torch.tensor([x["t"] for x in f], dtype=torch.float64),
-                K.CAMERA_COUNTER: torch.tensor([x["counter"] for x in f], dtype=torch.int64),
-                K.CAMERA_GRAY: torch.from_numpy(np.stack([x["gray"] for x in f]))}, batch_size=[len(f)]))
+            self.native.append_frames(
+                TensorDict(
+                    {
+                        K.RUN_TIME: torch.tensor([x["t"] for x in f], dtype=torch.float64),
+                        K.CAMERA_COUNTER: torch.tensor([x["counter"] for x in f], dtype=torch.int64),
+                        K.CAMERA_GRAY: torch.from_numpy(np.stack([x["gray"] for x in f])),
+                    },
+                    batch_size=[len(f)],
+                )
+            )
         self.native.append_steps(TensorDict(cols, batch_size=[n]))
         self.native.flush()
         self._steps, self._frames = [], []
@@ -175,9 +229,17 @@ class RunRecorder:
             if self.authors is not None:
                 self.authors.close()
             if self.rows and not self.frames:
-                warnings.warn(f"{self.out_dir}: the run recorded no camera frames; the log readers (and the CMS stage) "
-                              "need frames, so these logs hold steps only", stacklevel=2)
+                warnings.warn(
+                    f"{self.out_dir}: the run recorded no camera frames; the log readers (and the CMS stage) "
+                    "need frames, so these logs hold steps only",
+                    stacklevel=2,
+                )
         if self.error is not None:
             raise RuntimeError(f"the recorder failed: {type(self.error).__name__}: {self.error}") from self.error
-        return {"dir": str(self.out_dir), "formats": list(self.formats), "rows": self.rows, "frames": self.frames,
-                "dropped": self.dropped}
+        return {
+            "dir": str(self.out_dir),
+            "formats": list(self.formats),
+            "rows": self.rows,
+            "frames": self.frames,
+            "dropped": self.dropped,
+        }

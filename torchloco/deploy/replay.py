@@ -61,12 +61,18 @@ class ReplayRobot:
             self.qd = _np(lg, (*LOG_EXTRA, "joint_vel")).astype(np.float32)
             self.last_action = _np(lg, (*LOG_EXTRA, "last_action")).astype(np.float32)
         else:
-            raise LogFormatError(f"{name} has neither 'proprio' (native) nor the authors' joint columns: the runtime "
-                                 "cannot rebuild the policy's input from it")
+            raise LogFormatError(
+                f"{name} has neither 'proprio' (native) nor the authors' joint columns: the runtime "
+                "cannot rebuild the policy's input from it"
+            )
         self.counter = _np(lg, K.CAMERA_COUNTER)
         pix = lg.frames.get(lg.frame_key).numpy()
-        self._frames = {int(c): (pix[i], float(t)) for i, (c, t) in
-                        enumerate(zip(lg.frames.get(K.CAMERA_COUNTER).tolist(), lg.frames.get(K.RUN_TIME).tolist()))}
+        self._frames = {
+            int(c): (pix[i], float(t))
+            for i, (c, t) in enumerate(
+                zip(lg.frames.get(K.CAMERA_COUNTER).tolist(), lg.frames.get(K.RUN_TIME).tolist())
+            )
+        }
         self.i = 0
         self.targets: list[np.ndarray] = []
 
@@ -77,8 +83,14 @@ class ReplayRobot:
         i = self.i
         if i >= len(self):
             raise RobotStopped(f"end of the log {self.log.name!r} after {len(self)} rows")
-        return RobotState(time=float(self.time[i]), roll_pitch=self.roll_pitch[i], joint_q=self.q[i],
-                          joint_qd=self.qd[i], command=self.command[i], last_action=self.last_action[i])
+        return RobotState(
+            time=float(self.time[i]),
+            roll_pitch=self.roll_pitch[i],
+            joint_q=self.q[i],
+            joint_qd=self.qd[i],
+            command=self.command[i],
+            last_action=self.last_action[i],
+        )
 
     def send_joint_targets(self, joint_q: np.ndarray) -> None:
         self.targets.append(np.asarray(joint_q, np.float32).copy())
@@ -113,6 +125,9 @@ def compare_latents(replayed: RolloutLog, logged: RolloutLog) -> dict[str, Any]:
         a, b = _np(replayed, key).astype(np.float64), _np(logged, key).astype(np.float64)
         ok = np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
         d = np.abs(a[ok] - b[ok])
-        out[name] = {"rows": int(ok.sum()), "max_abs": float(d.max()) if d.size else float("nan"),
-                     "mean_abs": float(d.mean()) if d.size else float("nan")}
+        out[name] = {
+            "rows": int(ok.sum()),
+            "max_abs": float(d.max()) if d.size else float("nan"),
+            "mean_abs": float(d.mean()) if d.size else float("nan"),
+        }
     return out

@@ -101,9 +101,16 @@ class RunReport:
         return int(self.control["missed_deadlines"])
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ticks": self.ticks, "stopped": self.stopped, "wall_s": round(self.wall_s, 3),
-                "robot_time_s": round(self.robot_time_s, 4), "control": self.control, "vision": self.vision,
-                "recording": self.recording, "system": self.system}
+        return {
+            "ticks": self.ticks,
+            "stopped": self.stopped,
+            "wall_s": round(self.wall_s, 3),
+            "robot_time_s": round(self.robot_time_s, 4),
+            "control": self.control,
+            "vision": self.vision,
+            "recording": self.recording,
+            "system": self.system,
+        }
 
 
 class Runtime:
@@ -116,12 +123,22 @@ class Runtime:
             None: the config's constant command.
     """
 
-    def __init__(self, system: DeployedSystem, robot: RobotInterface, config: RuntimeConfig | None = None,
-                 recorder: Any = None, command_fn: Callable[[float], Any] | None = None) -> None:
-        missing = [m for m in ("read_state", "send_joint_targets", "latest_frame") if not callable(getattr(robot, m, None))]
+    def __init__(
+        self,
+        system: DeployedSystem,
+        robot: RobotInterface,
+        config: RuntimeConfig | None = None,
+        recorder: Any = None,
+        command_fn: Callable[[float], Any] | None = None,
+    ) -> None:
+        missing = [
+            m for m in ("read_state", "send_joint_targets", "latest_frame") if not callable(getattr(robot, m, None))
+        ]
         if missing:
-            raise TypeError(f"{type(robot).__name__} lacks {missing}: a robot implements RobotInterface "
-                            "(read_state, send_joint_targets, latest_frame)")
+            raise TypeError(
+                f"{type(robot).__name__} lacks {missing}: a robot implements RobotInterface "
+                "(read_state, send_joint_targets, latest_frame)"
+            )
         self.system, self.robot = system, robot
         self.cfg = config or RuntimeConfig()
         self.recorder = recorder
@@ -239,5 +256,13 @@ class Runtime:
         vision = self.vision.timer.summary() if self.vision is not None else None
         if vision is not None:
             vision["mode"] = mode
-        return RunReport(done, stopped, self.timer.summary(), vision, time.perf_counter() - start, robot_time,
-                         recording, {**self.system.describe(), "pace": cfg.pace})
+        return RunReport(
+            done,
+            stopped,
+            self.timer.summary(),
+            vision,
+            time.perf_counter() - start,
+            robot_time,
+            recording,
+            {**self.system.describe(), "pace": cfg.pace},
+        )

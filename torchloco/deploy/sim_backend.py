@@ -39,12 +39,28 @@ class SimRobot:
         env: other :class:`~torchloco.envs.config.EnvConfig` fields.
     """
 
-    def __init__(self, terrain: dict[str, float] | None = None, camera: dict[str, Any] | None = None,
-                 camera_rate: float = 15.0, latency_steps: int | None = None, seed: int = 0, stop_on_fall: bool = True,
-                 settle_steps: int = 50, **env: Any) -> None:
-        fields: dict[str, Any] = {"num_envs": 1, "seed": seed, "proprio_history": 0, "push_force": (0.0, 0.0),
-                                  "randomization": {"enabled": False}, "camera": camera, "camera_rate": camera_rate,
-                                  "episode_length": 10**9, "cuda_graph": False}
+    def __init__(
+        self,
+        terrain: dict[str, float] | None = None,
+        camera: dict[str, Any] | None = None,
+        camera_rate: float = 15.0,
+        latency_steps: int | None = None,
+        seed: int = 0,
+        stop_on_fall: bool = True,
+        settle_steps: int = 50,
+        **env: Any,
+    ) -> None:
+        fields: dict[str, Any] = {
+            "num_envs": 1,
+            "seed": seed,
+            "proprio_history": 0,
+            "push_force": (0.0, 0.0),
+            "randomization": {"enabled": False},
+            "camera": camera,
+            "camera_rate": camera_rate,
+            "episode_length": 10**9,
+            "cuda_graph": False,
+        }
         if terrain is not None:
             fields["terrain"] = {"mix": dict(terrain)}
         fields.update(env)
@@ -95,10 +111,15 @@ class SimRobot:
         sim = self.sim
         rpy = torch.nan_to_num(sim.rpy[0]).numpy()
         force = sim.foot_force[0].norm(dim=-1).numpy() if self.cfg.contact_sensors else None
-        return RobotState(time=self.time, roll_pitch=rpy[:2].copy(), joint_q=torch.nan_to_num(sim.joint_q[0]).numpy().copy(),
-                          joint_qd=torch.nan_to_num(sim.joint_qd[0]).numpy().copy(),
-                          joint_torque=sim.joint_torque[0].numpy().copy(), foot_force=force,
-                          imu_gyro=torch.nan_to_num(sim.base_ang_vel_b[0]).numpy().copy())
+        return RobotState(
+            time=self.time,
+            roll_pitch=rpy[:2].copy(),
+            joint_q=torch.nan_to_num(sim.joint_q[0]).numpy().copy(),
+            joint_qd=torch.nan_to_num(sim.joint_qd[0]).numpy().copy(),
+            joint_torque=sim.joint_torque[0].numpy().copy(),
+            foot_force=force,
+            imu_gyro=torch.nan_to_num(sim.base_ang_vel_b[0]).numpy().copy(),
+        )
 
     def send_joint_targets(self, joint_q: np.ndarray) -> None:
         q = np.asarray(joint_q, np.float32).reshape(-1)

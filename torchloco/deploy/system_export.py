@@ -48,8 +48,10 @@ def _tensordict_policy(source: str | os.PathLike):
     loaded = tensordict_policy(source)
     g0 = adaptation_module(loaded.module)
     if g0 is None:
-        raise ExportError(f"policy {str(source)!r} has no adaptation module g_0 (stage {loaded.stage!r}); a robot "
-                          "needs a policy behind g_0: an adaptation checkpoint or its export")
+        raise ExportError(
+            f"policy {str(source)!r} has no adaptation module g_0 (stage {loaded.stage!r}); a robot "
+            "needs a policy behind g_0: an adaptation checkpoint or its export"
+        )
     return loaded, g0
 
 
@@ -60,8 +62,9 @@ def _write_manifest(path: Path, manifest: dict[str, Any]) -> None:
 
 
 @torch.no_grad()
-def _check_split(loaded, head_module: nn.Module, out_dir: Path, files: dict[str, Path], history: int,
-                 tolerance: float) -> float:
+def _check_split(
+    loaded, head_module: nn.Module, out_dir: Path, files: dict[str, Path], history: int, tolerance: float
+) -> float:
     """Largest difference of the exported head from its module, and (blind policies) of the exported
     head behind the exported ``g_0`` from the whole policy."""
     from torchloco.deploy.export import FlatPolicy
@@ -75,7 +78,7 @@ def _check_split(loaded, head_module: nn.Module, out_dir: Path, files: dict[str,
     if "latent/gamma_ahead" not in names:  # a lookahead whole reads h_ahead through delta: nothing to compare
         whole = FlatPolicy(loaded.module.eval()).eval()
         obs = torch.randn(8, whole.obs_dim, generator=g)
-        latent = g0(obs[:, 42: 42 + history * 42].reshape(8, history, 42).numpy())
+        latent = g0(obs[:, 42 : 42 + history * 42].reshape(8, history, 42).numpy())
         parts = {"proprio": obs[:, :42].numpy(), "latent/z": latent[:, :-1], "latent/gamma_t": latent[:, -1:]}
         flat = torch.cat([torch.from_numpy(parts[k]).reshape(8, -1) for k in names], -1)
         diffs["split"] = float((torch.from_numpy(head(flat.numpy())) - whole(obs)).abs().max())
@@ -85,14 +88,19 @@ def _check_split(loaded, head_module: nn.Module, out_dir: Path, files: dict[str,
     return worst
 
 
-def _export_vision(vision: Any, out_dir: Path, fmt: str, frame_spacing: int | None,
-                   camera_rate: float | None) -> dict[str, Any]:
+def _export_vision(
+    vision: Any, out_dir: Path, fmt: str, frame_spacing: int | None, camera_rate: float | None
+) -> dict[str, Any]:
     from torchloco.deploy.vision_export import export_vision_onnx, export_vision_torchscript
 
     path = Path(str(vision))
     if path.suffix == ".onnx" or _is_export(path):  # already exported: checked, then referred to
         Network(path, "vision")
-        return {"path": str(path.resolve()), "frame_spacing": int(frame_spacing or 4), "camera_rate": float(camera_rate or 15.0)}
+        return {
+            "path": str(path.resolve()),
+            "frame_spacing": int(frame_spacing or 4),
+            "camera_rate": float(camera_rate or 15.0),
+        }
     from torchloco.modules.vision import load_vision_checkpoint
 
     try:
@@ -102,8 +110,11 @@ def _export_vision(vision: Any, out_dir: Path, fmt: str, frame_spacing: int | No
     target = out_dir / f"vision{SUFFIX[fmt]}"
     source = {"checkpoint": str(path)}
     (export_vision_onnx if fmt == "onnx" else export_vision_torchscript)(predictor, target, source=source)
-    return {"path": target.name, "frame_spacing": int(frame_spacing or sample_cfg.frame_spacing),
-            "camera_rate": float(camera_rate or state.get("camera_rate") or 15.0)}
+    return {
+        "path": target.name,
+        "frame_spacing": int(frame_spacing or sample_cfg.frame_spacing),
+        "camera_rate": float(camera_rate or state.get("camera_rate") or 15.0),
+    }
 
 
 def _is_export(path: Path) -> bool:
@@ -112,9 +123,16 @@ def _is_export(path: Path) -> bool:
     return path.is_file() and _zip_kind(path) == "torchscript"
 
 
-def export_deployment(policy: str | os.PathLike, out_dir: str | os.PathLike, fmt: str = "torchscript",
-                      vision: str | os.PathLike | None = None, frame_spacing: int | None = None,
-                      camera_rate: float | None = None, overwrite: bool = False, tolerance: float = 1e-5) -> dict[str, Any]:
+def export_deployment(
+    policy: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    fmt: str = "torchscript",
+    vision: str | os.PathLike | None = None,
+    frame_spacing: int | None = None,
+    camera_rate: float | None = None,
+    overwrite: bool = False,
+    tolerance: float = 1e-5,
+) -> dict[str, Any]:
     """Export ``policy`` (a policy behind ``g_0``: adaptation checkpoint or export) split for the runtime.
 
     Returns the manifest (also written as ``out_dir/deployment.json``).
@@ -144,17 +162,35 @@ def export_deployment(policy: str | os.PathLike, out_dir: str | os.PathLike, fmt
         from torchloco.deploy.export import export_policy
 
         export_policy(head, files["policy"], **record)
-    layout = {"z_dim": c.z_dim, "gamma_dim": c.gamma_dim, "history": c.history,
-              "output": {"names": [f"z_{i}" for i in range(c.z_dim)] + ["gamma_t"] * c.gamma_dim,
-                         "meaning": "g_0's latents [z, gamma_t], in the units the policy head reads"},
-              "source": {"policy": str(policy)}}
+    layout = {
+        "z_dim": c.z_dim,
+        "gamma_dim": c.gamma_dim,
+        "history": c.history,
+        "output": {
+            "names": [f"z_{i}" for i in range(c.z_dim)] + ["gamma_t"] * c.gamma_dim,
+            "meaning": "g_0's latents [z, gamma_t], in the units the policy head reads",
+        },
+        "source": {"policy": str(policy)},
+    }
     example = torch.zeros(1, c.history, c.obs_dim)
-    (export_onnx if fmt == "onnx" else export_torchscript)(LatentsOfG0(net), example, files["adaptation"],
-                                                             kind="adaptation", layout=layout,
-                                                             input_names=["proprio_history"], output_name="latent")
+    (export_onnx if fmt == "onnx" else export_torchscript)(
+        LatentsOfG0(net),
+        example,
+        files["adaptation"],
+        kind="adaptation",
+        layout=layout,
+        input_names=["proprio_history"],
+        output_name="latent",
+    )
     diff = _check_split(loaded, head, out, files, c.history, tolerance)
-    manifest: dict[str, Any] = {"format": MANIFEST_FORMAT, "version": MANIFEST_VERSION, "policy": files["policy"].name,
-                                "adaptation": files["adaptation"].name, "source": str(policy), "split_max_abs_diff": diff}
+    manifest: dict[str, Any] = {
+        "format": MANIFEST_FORMAT,
+        "version": MANIFEST_VERSION,
+        "policy": files["policy"].name,
+        "adaptation": files["adaptation"].name,
+        "source": str(policy),
+        "split_max_abs_diff": diff,
+    }
     if vision is not None:
         manifest["vision"] = _export_vision(vision, out, fmt, frame_spacing, camera_rate)
     _write_manifest(manifest_path, manifest)

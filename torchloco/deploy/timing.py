@@ -15,8 +15,12 @@ def percentiles(values_s: list[float]) -> dict[str, float]:
         return {k: float("nan") for k in ("p50", "p90", "p99", "max")}
     a = np.asarray(values_s) * 1e3
     p50, p90, p99 = np.percentile(a, [50, 90, 99])
-    return {"p50": round(float(p50), 4), "p90": round(float(p90), 4), "p99": round(float(p99), 4),
-            "max": round(float(a.max()), 4)}
+    return {
+        "p50": round(float(p50), 4),
+        "p90": round(float(p90), 4),
+        "p99": round(float(p99), 4),
+        "max": round(float(a.max()), 4),
+    }
 
 
 class LoopTimer:
@@ -57,10 +61,16 @@ class LoopTimer:
         self.skipped += int(n)
 
     def summary(self) -> dict:
-        return {"iterations": len(self.total), "period_ms": round(self.period * 1e3, 4),
-                "missed_deadlines": self.missed, "skipped": self.skipped, "first_missed": self.first_missed,
-                "work_ms": percentiles(self.work), "total_ms": percentiles(self.total),
-                "late_ms": percentiles(self.late)}
+        return {
+            "iterations": len(self.total),
+            "period_ms": round(self.period * 1e3, 4),
+            "missed_deadlines": self.missed,
+            "skipped": self.skipped,
+            "first_missed": self.first_missed,
+            "work_ms": percentiles(self.work),
+            "total_ms": percentiles(self.total),
+            "late_ms": percentiles(self.late),
+        }
 
 
 def set_priority(priority: int | None, warn: bool = True) -> Callable[[], None]:
@@ -75,14 +85,19 @@ def set_priority(priority: int | None, warn: bool = True) -> Callable[[], None]:
         raise ValueError(f"priority = {priority!r}; expected an integer in [1, 99] (SCHED_FIFO) or None")
     if not hasattr(os, "sched_setscheduler"):
         if warn:
-            warnings.warn("real-time priority is not available on this system; running at normal priority", stacklevel=3)
+            warnings.warn(
+                "real-time priority is not available on this system; running at normal priority", stacklevel=3
+            )
         return noop
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except PermissionError:
         if warn:
-            warnings.warn(f"no right to real-time priority {priority} (SCHED_FIFO needs root or CAP_SYS_NICE); running "
-                          "at normal priority", stacklevel=3)
+            warnings.warn(
+                f"no right to real-time priority {priority} (SCHED_FIFO needs root or CAP_SYS_NICE); running "
+                "at normal priority",
+                stacklevel=3,
+            )
         return noop
     return lambda: os.sched_setscheduler(0, policy, param)

@@ -38,17 +38,22 @@ def _predictor(module: nn.Module) -> VisionPredictor:
 def example_inputs(predictor: VisionPredictor, batch: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
     """Zero ``frames`` (uint8) and ``imu_history`` shaped for ``predictor``."""
     c = predictor.config
-    return (torch.zeros(batch, 3, c["height"], c["width"], dtype=torch.uint8),
-            torch.zeros(batch, c["history"], c["imu_dim"]))
+    return (
+        torch.zeros(batch, 3, c["height"], c["width"], dtype=torch.uint8),
+        torch.zeros(batch, c["history"], c["imu_dim"]),
+    )
 
 
 def vision_layout(predictor: VisionPredictor, source: dict[str, Any] | None = None) -> dict[str, Any]:
     """The record's description of ``predictor`` (its config, outputs and target statistics)."""
     layout: dict[str, Any] = {
         "config": dict(predictor.config),
-        "output": {"key": keys.CMS_PREDICTION, "dim": int(predictor.config["out_dim"]),
-                   "names": predictor.config["target_names"],
-                   "meaning": "z-scored targets: latent = prediction * denormalize.std + denormalize.mean"},
+        "output": {
+            "key": keys.CMS_PREDICTION,
+            "dim": int(predictor.config["out_dim"]),
+            "names": predictor.config["target_names"],
+            "meaning": "z-scored targets: latent = prediction * denormalize.std + denormalize.mean",
+        },
         "denormalize": {"mean": predictor.target_mean.tolist(), "std": predictor.target_std.tolist()},
         "batchnorm_folded": True,
     }
@@ -65,8 +70,13 @@ def _deployable(module: nn.Module, channels_last: bool = False) -> tuple[VisionP
     return predictor, model
 
 
-def export_vision_torchscript(module: nn.Module, path: str | os.PathLike, batch: int = 1, channels_last: bool = True,
-                              source: dict[str, Any] | None = None) -> dict[str, Any]:
+def export_vision_torchscript(
+    module: nn.Module,
+    path: str | os.PathLike,
+    batch: int = 1,
+    channels_last: bool = True,
+    source: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """``g_i`` as frozen TorchScript at ``path`` (record ``path`` with ``.json``); returns the record.
 
     ``channels_last`` stores the convolutions' weights channels-last, the faster layout for the
@@ -74,13 +84,29 @@ def export_vision_torchscript(module: nn.Module, path: str | os.PathLike, batch:
     """
     predictor, model = _deployable(module, channels_last)
     layout = {**vision_layout(predictor, source), "channels_last": channels_last}
-    return export_torchscript(model, example_inputs(predictor, batch), path, kind=KIND, layout=layout,
-                              input_names=INPUT_NAMES, output_name=OUTPUT_NAME)
+    return export_torchscript(
+        model,
+        example_inputs(predictor, batch),
+        path,
+        kind=KIND,
+        layout=layout,
+        input_names=INPUT_NAMES,
+        output_name=OUTPUT_NAME,
+    )
 
 
-def export_vision_onnx(module: nn.Module, path: str | os.PathLike, batch: int = 1, opset: int = OPSET,
-                       source: dict[str, Any] | None = None) -> dict[str, Any]:
+def export_vision_onnx(
+    module: nn.Module, path: str | os.PathLike, batch: int = 1, opset: int = OPSET, source: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """``g_i`` as ONNX at ``path`` (record ``path`` + ``.json``, batch axis dynamic); returns the record."""
     predictor, model = _deployable(module)
-    return export_onnx(model, example_inputs(predictor, batch), path, kind=KIND, layout=vision_layout(predictor, source),
-                       input_names=INPUT_NAMES, output_name=OUTPUT_NAME, opset=opset)
+    return export_onnx(
+        model,
+        example_inputs(predictor, batch),
+        path,
+        kind=KIND,
+        layout=vision_layout(predictor, source),
+        input_names=INPUT_NAMES,
+        output_name=OUTPUT_NAME,
+        opset=opset,
+    )

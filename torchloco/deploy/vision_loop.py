@@ -65,7 +65,7 @@ class VisionLoop:
         self._imu_fresh = True
         self._imu_lock = threading.Lock()  # held only to copy 6 values in, or the history out
         self._last_counter: int | None = None
-        mean_gamma = spec.mean[spec.gamma_column: spec.gamma_column + 1].copy()
+        mean_gamma = spec.mean[spec.gamma_column : spec.gamma_column + 1].copy()
         self.latest: tuple[np.ndarray, np.ndarray, int] = (mean_gamma, np.zeros_like(spec.mean), -1)
         """``(gamma_ahead [1], z-scored prediction [D], frame counter)``: replaced whole, never mutated."""
         self.timer = LoopTimer("vision", 1.0 / spec.camera_rate)
@@ -128,7 +128,7 @@ class VisionLoop:
             imu = self._imu[None].copy()
         pred = self.spec.net(stack, imu)[0].astype(np.float32)
         c = self.spec.gamma_column
-        gamma = pred[c: c + 1] * self.spec.std[c: c + 1] + self.spec.mean[c: c + 1]
+        gamma = pred[c : c + 1] * self.spec.std[c : c + 1] + self.spec.mean[c : c + 1]
         self.latest = (gamma, pred, int(frame.counter))
 
     # --- thread mode ---------------------------------------------------------------------------------

@@ -44,15 +44,19 @@ class CommandConfig:
     it ended 30% of the down-stairs episodes of a GPU policy. [1/s]"""
 
     def __post_init__(self) -> None:
-        _check(self.stairs_heading_gain >= 0,
-               f"commands.stairs_heading_gain = {self.stairs_heading_gain}; expected >= 0 (0: the released random yaw rates)")
+        _check(
+            self.stairs_heading_gain >= 0,
+            f"commands.stairs_heading_gain = {self.stairs_heading_gain}; expected >= 0 (0: the released random yaw rates)",
+        )
         _check(0 <= self.slow_prob <= 1, f"commands.slow_prob = {self.slow_prob}; expected a probability in [0, 1]")
         for name in ("slow_vx", "vx", "wz", "stairs_vx", "stairs_wz"):
             lo, hi = (float(v) for v in getattr(self, name))
             _check(lo <= hi, f"commands.{name} = {(lo, hi)}; expected low <= high")
             setattr(self, name, (lo, hi))
-        _check(self.resample_every >= 1 and self.resample_jitter >= 0,
-               f"commands.resample_every = {self.resample_every}, resample_jitter = {self.resample_jitter}; expected >= 1, >= 0")
+        _check(
+            self.resample_every >= 1 and self.resample_jitter >= 0,
+            f"commands.resample_every = {self.resample_every}, resample_jitter = {self.resample_jitter}; expected >= 1, >= 0",
+        )
 
     @classmethod
     def paper(cls) -> "CommandConfig":
@@ -106,23 +110,42 @@ class CurriculumConfig:
     cannot manage them step down after a short (fallen) episode."""
 
     def __post_init__(self) -> None:
-        _check(0 <= self.init_max_level < len(self.levels),
-               f"curriculum.init_max_level = {self.init_max_level}; expected 0 <= level < {len(self.levels)} (levels {tuple(self.levels)})")
-        _check(self.mode in ("frames", "performance"), f"curriculum.mode = {self.mode!r}; expected 'frames' or 'performance'")
-        _check(self.promote_distance > 0 and 0 <= self.demote_fraction <= 1,
-               f"curriculum.promote_distance = {self.promote_distance}, demote_fraction = {self.demote_fraction}; "
-               "expected > 0 [m] and in [0, 1]")
-        _check(self.flat_steps >= 0 and self.level_steps >= 1,
-               f"curriculum.flat_steps = {self.flat_steps}, level_steps = {self.level_steps}; expected >= 0 and >= 1")
+        _check(
+            0 <= self.init_max_level < len(self.levels),
+            f"curriculum.init_max_level = {self.init_max_level}; expected 0 <= level < {len(self.levels)} (levels {tuple(self.levels)})",
+        )
+        _check(
+            self.mode in ("frames", "performance"),
+            f"curriculum.mode = {self.mode!r}; expected 'frames' or 'performance'",
+        )
+        _check(
+            self.promote_distance > 0 and 0 <= self.demote_fraction <= 1,
+            f"curriculum.promote_distance = {self.promote_distance}, demote_fraction = {self.demote_fraction}; "
+            "expected > 0 [m] and in [0, 1]",
+        )
+        _check(
+            self.flat_steps >= 0 and self.level_steps >= 1,
+            f"curriculum.flat_steps = {self.flat_steps}, level_steps = {self.level_steps}; expected >= 0 and >= 1",
+        )
         self.levels = tuple(float(v) for v in self.levels)
-        _check(len(self.levels) >= 1 and all(v >= self.min_height for v in self.levels),
-               f"curriculum.levels = {self.levels}; expected heights >= min_height = {self.min_height}")
-        _check(self.flat_fraction is None or 0 <= self.flat_fraction <= 1,
-               f"curriculum.flat_fraction = {self.flat_fraction}; expected in [0, 1] or None (the flat share of terrain.mix)")
+        _check(
+            len(self.levels) >= 1 and all(v >= self.min_height for v in self.levels),
+            f"curriculum.levels = {self.levels}; expected heights >= min_height = {self.min_height}",
+        )
+        _check(
+            self.flat_fraction is None or 0 <= self.flat_fraction <= 1,
+            f"curriculum.flat_fraction = {self.flat_fraction}; expected in [0, 1] or None (the flat share of terrain.mix)",
+        )
 
 
-_NESTED = {"terrain": TerrainConfig, "commands": CommandConfig, "terminations": TerminationConfig,
-           "curriculum": CurriculumConfig, "randomization": RandomizationConfig, "camera": CameraConfig}
+_NESTED = {
+    "terrain": TerrainConfig,
+    "commands": CommandConfig,
+    "terminations": TerminationConfig,
+    "curriculum": CurriculumConfig,
+    "randomization": RandomizationConfig,
+    "camera": CameraConfig,
+}
 
 
 @dataclass
@@ -199,29 +222,45 @@ class EnvConfig:
                 setattr(self, key, presets[(key, value)]())
             elif value is not None and not isinstance(value, sub):
                 setattr(self, key, dataclass_from(sub, value, sequences=tuple))
-        _check(isinstance(self.num_envs, int) and self.num_envs >= 1, f"num_envs = {self.num_envs!r}; expected an integer >= 1")
+        _check(
+            isinstance(self.num_envs, int) and self.num_envs >= 1,
+            f"num_envs = {self.num_envs!r}; expected an integer >= 1",
+        )
         _check(self.episode_length >= 2, f"episode_length = {self.episode_length}; expected >= 2")
         _check(self.rewards in ("released", "paper"), f"rewards = {self.rewards!r}; expected 'released' or 'paper'")
         self.action_scale = canonical_action_scale(self.action_scale)
         _check(self.action_clip > 0, f"action_clip = {self.action_clip}; expected > 0")
-        _check(isinstance(self.action_delay, int) and 0 <= self.action_delay <= 10,
-               f"action_delay = {self.action_delay!r}; expected an integer in [0, 10]")
-        _check(self.lookahead >= 0.05, f"lookahead = {self.lookahead}; expected >= 0.05 [m] (the point 5 cm behind must lie ahead)")
+        _check(
+            isinstance(self.action_delay, int) and 0 <= self.action_delay <= 10,
+            f"action_delay = {self.action_delay!r}; expected an integer in [0, 10]",
+        )
+        _check(
+            self.lookahead >= 0.05,
+            f"lookahead = {self.lookahead}; expected >= 0.05 [m] (the point 5 cm behind must lie ahead)",
+        )
         self.lookahead_sweep = tuple(float(v) for v in self.lookahead_sweep)
         short = [v for v in self.lookahead_sweep if not v >= 0.05]
-        _check(not short, f"lookahead_sweep = {list(self.lookahead_sweep)}: {short} below 0.05 [m]; every distance must be "
-                          ">= 0.05 (the point 5 cm behind must lie ahead)")
+        _check(
+            not short,
+            f"lookahead_sweep = {list(self.lookahead_sweep)}: {short} below 0.05 [m]; every distance must be "
+            ">= 0.05 (the point 5 cm behind must lie ahead)",
+        )
         _check(self.randomize_every >= 1, f"randomize_every = {self.randomize_every}; expected >= 1")
         _check(0 < self.velocity_filter <= 1, f"velocity_filter = {self.velocity_filter}; expected in (0, 1]")
-        _check(isinstance(self.proprio_history, int) and not isinstance(self.proprio_history, bool)
-               and 0 <= self.proprio_history <= 1000,
-               f"proprio_history = {self.proprio_history!r}; expected an integer in [0, 1000] (0: no history)")
+        _check(
+            isinstance(self.proprio_history, int)
+            and not isinstance(self.proprio_history, bool)
+            and 0 <= self.proprio_history <= 1000,
+            f"proprio_history = {self.proprio_history!r}; expected an integer in [0, 1000] (0: no history)",
+        )
         _check(self.camera_rate > 0, f"camera_rate = {self.camera_rate}; expected > 0 [Hz]")
         self.push_force = tuple(float(v) for v in self.push_force)
         self._check_flat_share()
         self.imitation_kinds = tuple(str(k) for k in self.imitation_kinds)
-        _check(all(k in TERRAIN_KINDS for k in self.imitation_kinds),
-               f"imitation_kinds = {list(self.imitation_kinds)}; expected terrain kinds out of {list(TERRAIN_KINDS)}")
+        _check(
+            all(k in TERRAIN_KINDS for k in self.imitation_kinds),
+            f"imitation_kinds = {list(self.imitation_kinds)}; expected terrain kinds out of {list(TERRAIN_KINDS)}",
+        )
 
     def _check_flat_share(self) -> None:
         # Two places set the flat share; were they to disagree, one would be silently dropped
@@ -230,15 +269,27 @@ class EnvConfig:
         if not cur.enabled or cur.flat_fraction is None or "flat" not in mix:
             return
         share = flat_share(mix)
-        _check(abs(share - cur.flat_fraction) < 1e-6,
-               f"curriculum.flat_fraction = {cur.flat_fraction} but terrain.mix = {dict(mix)} gives flat ground "
-               f"{share:.3g} of the worlds; expected them to agree (set the share in one place: drop "
-               "curriculum.flat_fraction to use the mix's)")
+        _check(
+            abs(share - cur.flat_fraction) < 1e-6,
+            f"curriculum.flat_fraction = {cur.flat_fraction} but terrain.mix = {dict(mix)} gives flat ground "
+            f"{share:.3g} of the worlds; expected them to agree (set the share in one place: drop "
+            "curriculum.flat_fraction to use the mix's)",
+        )
 
     def sim_config(self) -> SimConfig:
-        return SimConfig(num_worlds=self.num_envs, device=self.device, robot=self.robot, physics_dt=self.physics_dt,
-                         substeps=self.substeps, terrain=self.terrain, camera=self.camera,
-                         contact_sensors=self.contact_sensors, njmax=self.njmax, nconmax=self.nconmax, seed=self.seed)
+        return SimConfig(
+            num_worlds=self.num_envs,
+            device=self.device,
+            robot=self.robot,
+            physics_dt=self.physics_dt,
+            substeps=self.substeps,
+            terrain=self.terrain,
+            camera=self.camera,
+            contact_sensors=self.contact_sensors,
+            njmax=self.njmax,
+            nconmax=self.nconmax,
+            seed=self.seed,
+        )
 
     def actuation(self) -> dict[str, Any]:
         """What an action means: the settings a trained policy is tied to (saved with checkpoints and
@@ -258,8 +309,11 @@ def joint_action_scale(action_scale: Any, num_joints: int) -> list[float]:
     scale = canonical_action_scale(action_scale)
     if isinstance(scale, float):
         return [scale] * num_joints
-    _check(num_joints % 3 == 0, f"action_scale = {list(scale)} gives (hip, thigh, calf) per leg, "
-                                f"but the robot has {num_joints} joints; expected a multiple of 3 (or one number)")
+    _check(
+        num_joints % 3 == 0,
+        f"action_scale = {list(scale)} gives (hip, thigh, calf) per leg, "
+        f"but the robot has {num_joints} joints; expected a multiple of 3 (or one number)",
+    )
     return list(scale) * (num_joints // 3)
 
 

@@ -79,7 +79,11 @@ class Curriculum:
 
     def mean_height(self) -> float:
         """Mean top riser over all worlds' levels [m] (``performance`` mode), for progress logs."""
-        return float(torch.tensor(self.cfg.levels)[self.world_levels].mean()) if self.world_levels is not None else float("nan")
+        return (
+            float(torch.tensor(self.cfg.levels)[self.world_levels].mean())
+            if self.world_levels is not None
+            else float("nan")
+        )
 
     def _level_for(self, frames: int) -> int:
         """-1 during the flat phase, else the stair level index."""
@@ -140,12 +144,20 @@ class Curriculum:
             # A resume with another flat_steps / level_steps rewrites the run's curriculum history
             # without failing: a checkpoint saved on stairs goes back to flat ground (and its worlds'
             # levels start again when the stairs come back), or the reverse.
-            log.warning("resumed curriculum was at level %d after %d frames; this config (flat_steps=%d, "
-                        "level_steps=%d) puts those frames at level %d, where the run continues "
-                        "(-1: the flat phase)", self.level, self.frames, self.cfg.flat_steps,
-                        self.cfg.level_steps, expected)
+            log.warning(
+                "resumed curriculum was at level %d after %d frames; this config (flat_steps=%d, "
+                "level_steps=%d) puts those frames at level %d, where the run continues "
+                "(-1: the flat phase)",
+                self.level,
+                self.frames,
+                self.cfg.flat_steps,
+                self.cfg.level_steps,
+                expected,
+            )
         if self.world_levels is not None and "world_levels" in state:
             levels = torch.as_tensor(state["world_levels"], dtype=torch.long)
             if levels.shape != self.world_levels.shape:
-                raise ValueError(f"curriculum state has {levels.numel()} world levels; this env has {self.world_levels.numel()} worlds")
+                raise ValueError(
+                    f"curriculum state has {levels.numel()} world levels; this env has {self.world_levels.numel()} worlds"
+                )
             self.world_levels.copy_(levels.clamp(0, len(self.cfg.levels) - 1))

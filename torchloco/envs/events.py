@@ -58,8 +58,14 @@ class IntervalEvents:
         """
         env = self.env
         st, cfg, timers = env._state, env.cfg, self.timers
-        due = torch.cat([timers <= 0, (timers[2:3] <= 0) & (st["command"][None, :, 0] < 0.15),
-                         env._exploded_seen[None], env._reset_since[None]])
+        due = torch.cat(
+            [
+                timers <= 0,
+                (timers[2:3] <= 0) & (st["command"][None, :, 0] < 0.15),
+                env._exploded_seen[None],
+                env._reset_since[None],
+            ]
+        )
         rows, ids = due.nonzero().cpu().unbind(-1)  # the one host synchronisation of this step
         cmd_ids, rand_ids, timer_ids, push_ids, boom, were_reset = (ids[rows == r] for r in range(6))
         if len(were_reset):
@@ -70,8 +76,9 @@ class IntervalEvents:
             dev_ids = rand_ids.to(env.device)
             if cfg.randomization.enabled:
                 self.randomize(rand_ids)
-            st["rand_timer"][dev_ids] += randomisation_period(cfg.randomize_every, len(rand_ids),
-                                                              env._generator).to(env.device)
+            st["rand_timer"][dev_ids] += randomisation_period(cfg.randomize_every, len(rand_ids), env._generator).to(
+                env.device
+            )
         if len(timer_ids):
             st["push_timer"][timer_ids.to(env.device)] += cfg.push_every
         if len(push_ids) and cfg.push_force[1] > 0:
@@ -111,8 +118,9 @@ class IntervalEvents:
     def randomize(self, ids: torch.Tensor) -> None:
         """Draw new physics for worlds ``ids``: gains apply now, friction and masses in batches."""
         env = self.env
-        params = sample_domain(env.cfg.randomization, len(ids), env.num_joints, env._generator,
-                               env.sim.spec.kp, env.sim.spec.kd)
+        params = sample_domain(
+            env.cfg.randomization, len(ids), env.num_joints, env._generator, env.sim.spec.kp, env.sim.spec.kd
+        )
         env.sim.set_gains(ids, params.kp, params.kd, params.motor_strength)
         self.queue_physics(ids, params)
 

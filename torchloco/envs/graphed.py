@@ -102,7 +102,7 @@ class GraphedPass:
         return [torch.cat(groups[d]) for d in self._dtypes]
 
     def _unpack(self, bufs: list[torch.Tensor]) -> Outputs:
-        return {key: bufs[g][o:o + shape.numel()].view(shape) for key, _d, shape, g, o in self._layout}
+        return {key: bufs[g][o : o + shape.numel()].view(shape) for key, _d, shape, g, o in self._layout}
 
     def _plan(self, out: Outputs) -> None:
         self._dtypes = list(dict.fromkeys(v.dtype for v in out.values()))
@@ -135,7 +135,9 @@ class GraphedPass:
             graph.replay()
             replayed = self._unpack([b.clone() for b in static])
             captured = True
-            ok = all(_same(eager[k], replayed[k]) for k in eager) and all(_same(a, t) for a, t in zip(after, self.state))
+            ok = all(_same(eager[k], replayed[k]) for k in eager) and all(
+                _same(a, t) for a, t in zip(after, self.state)
+            )
         except Exception as exc:  # a pass that cannot be captured still works eagerly
             log.warning("%s: CUDA graph capture failed (%s: %s); running eagerly", self.name, type(exc).__name__, exc)
             ok = False

@@ -114,11 +114,22 @@ class LocomotionEnv(EnvBase):
         # The per-step passes read and write the tensors above in place: on a GPU each is one CUDA graph.
         use_graph = cfg.cuda_graph and self.device.type == "cuda"
         self._step_pass_graph = GraphedPass(
-            self._step_pass, [st["filtered_vel"], st["odometry"], st["cmd_odometry"], st["episode_return"],
-                              self._exploded_seen, st["command"], *history_state],
-            use_graph, name="env step pass")
-        self._reset_pass_graph = GraphedPass(self._reset_pass, [st["episode_return"], *history_state], use_graph,
-                                             name="env reset pass")
+            self._step_pass,
+            [
+                st["filtered_vel"],
+                st["odometry"],
+                st["cmd_odometry"],
+                st["episode_return"],
+                self._exploded_seen,
+                st["command"],
+                *history_state,
+            ],
+            use_graph,
+            name="env step pass",
+        )
+        self._reset_pass_graph = GraphedPass(
+            self._reset_pass, [st["episode_return"], *history_state], use_graph, name="env reset pass"
+        )
         self._handed_out: dict = {}  # the step pass's outputs, as last handed out
         self.resets = Resets(self)
         self._camera_frames = CameraFrames(self) if cfg.camera is not None else None
@@ -139,22 +150,40 @@ class LocomotionEnv(EnvBase):
             **({keys.PROPRIO_HISTORY: unb(self.cfg.proprio_history, PROPRIO_DIM)} if self.cfg.proprio_history else {}),
             keys.COMMAND: unb(4),
             keys.PRIV: Composite(
-                extrinsics=unb(EXTRINSICS_DIM), h_t=unb(2), h_ahead=unb(2),
+                extrinsics=unb(EXTRINSICS_DIM),
+                h_t=unb(2),
+                h_ahead=unb(2),
                 imitation_mask=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
                 **({"h_ahead_sweep": unb(len(self.cfg.lookahead_sweep), 2)} if self.cfg.lookahead_sweep else {}),
-                shape=B, device=dev),
+                shape=B,
+                device=dev,
+            ),
             keys.SENSORS: Composite(
-                roll_pitch=unb(2), base_lin_vel=unb(3), base_ang_vel=unb(3), base_pos=unb(3), odometry=unb(1),
-                joint_torque=unb(J), foot_contact=Binary(n=4, shape=(*B, 4), device=dev, dtype=torch.bool),
-                time=unb(1), episode_id=unb(1, dtype=torch.int64), terrain_height=unb(1),
-                shape=B, device=dev),
+                roll_pitch=unb(2),
+                base_lin_vel=unb(3),
+                base_ang_vel=unb(3),
+                base_pos=unb(3),
+                odometry=unb(1),
+                joint_torque=unb(J),
+                foot_contact=Binary(n=4, shape=(*B, 4), device=dev, dtype=torch.bool),
+                time=unb(1),
+                episode_id=unb(1, dtype=torch.int64),
+                terrain_height=unb(1),
+                shape=B,
+                device=dev,
+            ),
             keys.LOG: Composite(
                 reward_terms=Composite({name: unb(1) for name in self.reward_fn.names}, shape=B, device=dev),
                 exploded=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-                termination_cause=Bounded(0, 2 ** len(keys.TERMINATION_CAUSES) - 1, shape=(*B, 1), dtype=torch.int64,
-                                          device=dev),
-                episode_return=unb(1), episode_length=unb(1, dtype=torch.int64), terrain_kind=unb(1, dtype=torch.int64),
-                shape=B, device=dev),
+                termination_cause=Bounded(
+                    0, 2 ** len(keys.TERMINATION_CAUSES) - 1, shape=(*B, 1), dtype=torch.int64, device=dev
+                ),
+                episode_return=unb(1),
+                episode_length=unb(1, dtype=torch.int64),
+                terrain_kind=unb(1, dtype=torch.int64),
+                shape=B,
+                device=dev,
+            ),
         }
         if self.cfg.camera is not None:
             h, w = self.cfg.camera.height, self.cfg.camera.width
@@ -162,7 +191,9 @@ class LocomotionEnv(EnvBase):
                 gray=Bounded(0, 255, shape=(*B, h, w), dtype=torch.uint8, device=dev),
                 depth=unb(h, w),
                 is_new=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-                shape=B, device=dev)
+                shape=B,
+                device=dev,
+            )
         self.observation_spec = Composite(obs, shape=B, device=dev)
         self.action_spec = Bounded(-self.cfg.action_clip, self.cfg.action_clip, shape=(*B, J), device=dev)
         self.reward_spec = Unbounded(shape=(*B, 1), device=dev)
@@ -170,7 +201,9 @@ class LocomotionEnv(EnvBase):
             done=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
             terminated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
             truncated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            shape=B, device=dev)
+            shape=B,
+            device=dev,
+        )
 
     # ------------------------------------------------------------------------------------------
     # what trainers call between iterations (through torchloco.envs.make, in every worker)

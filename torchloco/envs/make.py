@@ -52,8 +52,13 @@ class _EnvFactory:
         return LocomotionEnv(self.cfg)
 
 
-def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None = None, seed: int | None = None,
-             step_counter: bool = False) -> EnvBase:
+def make_env(
+    cfg: Any,
+    device: str | None = None,
+    num_workers: int | str | None = None,
+    seed: int | None = None,
+    step_counter: bool = False,
+) -> EnvBase:
     """Build the locomotion env from an :class:`EnvConfig` or a Hydra/dict node.
 
     ``device`` / ``num_workers`` / ``seed`` override the config ("auto" picks CUDA when present, else
@@ -65,8 +70,9 @@ def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None 
     dev = str(resolve_device(device if device is not None else cfg.device))
     workers = resolve_workers(num_workers, dev)
     if cfg.num_envs % workers:
-        raise ValueError(f"num_envs = {cfg.num_envs} does not split over {workers} workers; "
-                         f"choose a multiple of {workers}")
+        raise ValueError(
+            f"num_envs = {cfg.num_envs} does not split over {workers} workers; choose a multiple of {workers}"
+        )
     base_seed = cfg.seed if seed is None else int(seed)
     from dataclasses import replace
 
@@ -76,8 +82,14 @@ def make_env(cfg: Any, device: str | None = None, num_workers: int | str | None 
         env: EnvBase = LocomotionEnv(replace(cfg, device=dev, seed=base_seed))
     else:
         per = cfg.num_envs // workers
-        factories = [_EnvFactory(replace(cfg, num_envs=per, device=dev, seed=base_seed + r, episode_id_offset=r,
-                                         episode_id_stride=workers)) for r in range(workers)]
+        factories = [
+            _EnvFactory(
+                replace(
+                    cfg, num_envs=per, device=dev, seed=base_seed + r, episode_id_offset=r, episode_id_stride=workers
+                )
+            )
+            for r in range(workers)
+        ]
         cls = PoliteParallelEnv if dev == "cpu" else ParallelEnv
         env = cls(workers, factories, mp_start_method="spawn", device=dev)
     if step_counter:

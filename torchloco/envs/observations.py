@@ -9,14 +9,21 @@ EXTRINSICS_DIM = 23
 FRONT, REAR = slice(0, 2), slice(2, 4)  # FR, FL / RR, RL (slices: no index tensor to copy to the GPU)
 
 
-def proprioception(rp: torch.Tensor, q_rel: torch.Tensor, qd: torch.Tensor, prev_action: torch.Tensor,
-                   command: torch.Tensor) -> torch.Tensor:
+def proprioception(
+    rp: torch.Tensor, q_rel: torch.Tensor, qd: torch.Tensor, prev_action: torch.Tensor, command: torch.Tensor
+) -> torch.Tensor:
     """``[roll, pitch, q - q0, qd, a_{t-1}, command]``: the released 42-value layout."""
     return torch.cat([rp, q_rel, qd, prev_action, command], dim=-1)
 
 
-def extrinsics(contact: torch.Tensor, payload: torch.Tensor, com_xy: torch.Tensor, motor_strength: torch.Tensor,
-               friction: torch.Tensor, filtered_vel: torch.Tensor) -> torch.Tensor:
+def extrinsics(
+    contact: torch.Tensor,
+    payload: torch.Tensor,
+    com_xy: torch.Tensor,
+    motor_strength: torch.Tensor,
+    friction: torch.Tensor,
+    filtered_vel: torch.Tensor,
+) -> torch.Tensor:
     """``e_t``: contacts (4), payload and COM x/y (3), motor strength (12), friction (1), filtered vx, vy, wz (3)."""
     return torch.cat([contact.float(), payload[:, None], com_xy, motor_strength, friction[:, None], filtered_vel], -1)
 

@@ -48,8 +48,10 @@ def observe(env: EnvBase, exploded: torch.Tensor, reset: bool = False, kin=None)
     heights = sim.height(env._world_ids[:, None], torch.cat(pts, 1))
     ground = heights[:, 0:1]
     foot_ground = heights[:, 1:5]
-    ahead = [terrain_ahead(heights[:, 5 + 4 * i: 9 + 4 * i].reshape(n, 2, 2), cfg.terrain_dead_band)
-             for i in range(len(distances))]
+    ahead = [
+        terrain_ahead(heights[:, 5 + 4 * i : 9 + 4 * i].reshape(n, 2, 2), cfg.terrain_dead_band)
+        for i in range(len(distances))
+    ]
 
     dom = env._domain_in_force  # payload, COM x/y, friction
     ext = extrinsics(contact, dom[:, 0], dom[:, 1:3], sim.motor_strength, dom[:, 3], st["filtered_vel"])
@@ -62,15 +64,32 @@ def observe(env: EnvBase, exploded: torch.Tensor, reset: bool = False, kin=None)
         terminated = torch.zeros(n, dtype=torch.bool, device=dev)
         cause = torch.zeros(n, dtype=torch.long, device=dev)
     else:
-        ctx = RewardContext(command=st["command"], lin_vel=lin_vel, ang_vel=ang_vel, joint_q=q,
-                            prev_joint_q=st["prev_joint_q"], joint_qd=qd, default_joint_q=sim.default_joint_q,
-                            torque=sim.joint_torque, foot_vel=torch.nan_to_num(sim.foot_vel),
-                            foot_contact=contact, on_stairs=on_stairs, downstairs=env._downstairs,
-                            roll_pitch=rpy[:, :2], trunk_height=base_pos[:, 2] - ground[:, 0])
+        ctx = RewardContext(
+            command=st["command"],
+            lin_vel=lin_vel,
+            ang_vel=ang_vel,
+            joint_q=q,
+            prev_joint_q=st["prev_joint_q"],
+            joint_qd=qd,
+            default_joint_q=sim.default_joint_q,
+            torque=sim.joint_torque,
+            foot_vel=torch.nan_to_num(sim.foot_vel),
+            foot_contact=contact,
+            on_stairs=on_stairs,
+            downstairs=env._downstairs,
+            roll_pitch=rpy[:, :2],
+            trunk_height=base_pos[:, 2] - ground[:, 0],
+        )
         reward, terms = env.reward_fn(ctx)
-        cause = env.terminations(TerminationContext(
-            rpy=rpy, trunk_height=ctx.trunk_height, on_stairs=on_stairs, exploded=exploded,
-            body_contact=env.sim.body_contact if cfg.contact_sensors else None))
+        cause = env.terminations(
+            TerminationContext(
+                rpy=rpy,
+                trunk_height=ctx.trunk_height,
+                on_stairs=on_stairs,
+                exploded=exploded,
+                body_contact=env.sim.body_contact if cfg.contact_sensors else None,
+            )
+        )
         terminated = cause != 0
         reward = torch.where(exploded, torch.zeros_like(reward), reward)
     truncated = (st["step"] >= cfg.episode_length) & ~terminated
@@ -78,8 +97,11 @@ def observe(env: EnvBase, exploded: torch.Tensor, reset: bool = False, kin=None)
 
     out = {
         keys.PROPRIO: proprio,
-        **({keys.PROPRIO_HISTORY: env._history.observe_reset(proprio) if reset else env._history.push(proprio)}
-           if env._history is not None else {}),
+        **(
+            {keys.PROPRIO_HISTORY: env._history.observe_reset(proprio) if reset else env._history.push(proprio)}
+            if env._history is not None
+            else {}
+        ),
         keys.COMMAND: st["command"].clone(),
         keys.EXTRINSICS: ext,
         keys.TERRAIN_NOW: terrain_now(foot_ground, cfg.terrain_dead_band),
@@ -151,5 +173,8 @@ class CameraFrames:
             self._frames = {k: v.to(env.device) for k, v in frames.items()}
             self._clock = clock
         is_new = torch.full((env.cfg.num_envs,), fresh, dtype=torch.bool, device=env.device)
-        return {keys.CAMERA_GRAY: self._frames["gray"].clone(), keys.CAMERA_DEPTH: self._frames["depth"].clone(),
-                keys.CAMERA_IS_NEW: is_new[:, None]}
+        return {
+            keys.CAMERA_GRAY: self._frames["gray"].clone(),
+            keys.CAMERA_DEPTH: self._frames["depth"].clone(),
+            keys.CAMERA_IS_NEW: is_new[:, None],
+        }

@@ -28,8 +28,9 @@ def randomisation_period(every: int, m: int, generator: torch.Generator) -> torc
 class ResetDraws:
     """Per-world reset draws, ``[N, D]`` on the host (the record) and on the device (what resets read)."""
 
-    def __init__(self, cfg: EnvConfig, num_envs: int, num_joints: int, nominal_kp: float, nominal_kd: float,
-                 device: torch.device):
+    def __init__(
+        self, cfg: EnvConfig, num_envs: int, num_joints: int, nominal_kp: float, nominal_kd: float, device: torch.device
+    ):
         self.cfg, self.num_joints, self.device = cfg, num_joints, device
         self.nominal = (nominal_kp, nominal_kd)
         J = num_joints
@@ -37,8 +38,17 @@ class ResetDraws:
         # friction, payload, COM offset (3).
         self._cols: dict[str, slice] = {}
         start = 0
-        for name, width in (("command", 4), ("cmd_period", 1), ("rand_period", 1), ("kp", J), ("kd", J),
-                            ("motor_strength", J), ("friction", 1), ("payload", 1), ("com_offset", 3)):
+        for name, width in (
+            ("command", 4),
+            ("cmd_period", 1),
+            ("rand_period", 1),
+            ("kp", J),
+            ("kd", J),
+            ("motor_strength", J),
+            ("friction", 1),
+            ("payload", 1),
+            ("com_offset", 3),
+        ):
             self._cols[name] = slice(start, start + width)
             start += width
         self.host = torch.zeros(num_envs, start)
@@ -53,8 +63,20 @@ class ResetDraws:
         cmd_period = next_resample(cfg.commands, m, generator, "cpu")
         rand_period = randomisation_period(cfg.randomize_every, m, generator)
         dom = sample_domain(cfg.randomization, m, self.num_joints, generator, *self.nominal)
-        rows = torch.cat([cmd, cmd_period[:, None].float(), rand_period[:, None].float(), dom.kp, dom.kd,
-                          dom.motor_strength, dom.friction[:, None], dom.payload[:, None], dom.com_offset], -1)
+        rows = torch.cat(
+            [
+                cmd,
+                cmd_period[:, None].float(),
+                rand_period[:, None].float(),
+                dom.kp,
+                dom.kd,
+                dom.motor_strength,
+                dom.friction[:, None],
+                dom.payload[:, None],
+                dom.com_offset,
+            ],
+            -1,
+        )
         self.host[ids] = rows
         packed = torch.cat([ids[:, None].float(), rows], -1).to(self.device)  # one copy to the device
         self.table[packed[:, 0].long()] = packed[:, 1:]
@@ -67,6 +89,11 @@ class ResetDraws:
         """The physics drawn for worlds ``ids`` (host)."""
         rows = self.host[ids]
         c = self._cols
-        return DomainParams(friction=rows[:, c["friction"]][:, 0], payload=rows[:, c["payload"]][:, 0],
-                            com_offset=rows[:, c["com_offset"]], motor_strength=rows[:, c["motor_strength"]],
-                            kp=rows[:, c["kp"]], kd=rows[:, c["kd"]])
+        return DomainParams(
+            friction=rows[:, c["friction"]][:, 0],
+            payload=rows[:, c["payload"]][:, 0],
+            com_offset=rows[:, c["com_offset"]],
+            motor_strength=rows[:, c["motor_strength"]],
+            kp=rows[:, c["kp"]],
+            kd=rows[:, c["kd"]],
+        )

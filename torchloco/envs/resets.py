@@ -64,8 +64,12 @@ class Resets:
         """
         env = self.env
         step, reset = env._step_pass_graph, env._reset_pass_graph
-        if (step.last_packed is not None and reset.last_packed is not None and self._same_layouts()
-                and all(tensordict.get(k, None) is env._handed_out.get(k) for k in fresh)):
+        if (
+            step.last_packed is not None
+            and reset.last_packed is not None
+            and self._same_layouts()
+            and all(tensordict.get(k, None) is env._handed_out.get(k) for k in fresh)
+        ):
             merged = reset.merge_where(mask, reset.last_packed, step.last_packed)
             return {k: merged[k] for k in fresh}
         out = {}

@@ -155,10 +155,24 @@ def survival(ctx: RewardContext) -> torch.Tensor:
 
 
 PRESETS: dict[str, dict[str, float]] = {
-    "released": {"forward": 60.0, "lateral": -1.0, "angular_tracking": 35.0, "power": -0.05, "foot_slip_sq": -0.2,
-                 "hip": -0.03, "joint_speed": -0.0007, "survival": 9.0},
-    "paper": {"forward": 65.0, "lateral": -1.0, "angular_error": -40.0, "work": -0.05, "foot_slip": -0.2,
-              "survival": 9.0},
+    "released": {
+        "forward": 60.0,
+        "lateral": -1.0,
+        "angular_tracking": 35.0,
+        "power": -0.05,
+        "foot_slip_sq": -0.2,
+        "hip": -0.03,
+        "joint_speed": -0.0007,
+        "survival": 9.0,
+    },
+    "paper": {
+        "forward": 65.0,
+        "lateral": -1.0,
+        "angular_error": -40.0,
+        "work": -0.05,
+        "foot_slip": -0.2,
+        "survival": 9.0,
+    },
 }
 
 

@@ -40,8 +40,10 @@ def termination_rule(name: str):
         if name in TERMINATION_RULES:
             raise ValueError(f"termination rule {name!r} registered twice")
         if name not in keys.TERMINATION_CAUSES:
-            raise ValueError(f"termination rule {name!r} has no bit in keys.TERMINATION_CAUSES "
-                             f"{keys.TERMINATION_CAUSES}; add it there first")
+            raise ValueError(
+                f"termination rule {name!r} has no bit in keys.TERMINATION_CAUSES "
+                f"{keys.TERMINATION_CAUSES}; add it there first"
+            )
         TERMINATION_RULES[name] = fn
         return fn
 

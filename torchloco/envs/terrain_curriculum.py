@@ -46,8 +46,13 @@ class TerrainCurriculum:
     def initial_terrain(self):
         """Terrain for every world of a new env."""
         n = self.env.cfg.num_envs
-        return sample_terrain(self.env.cfg.terrain, n, self.env._generator, kinds=self.kinds(n),
-                              height_range=self.height_range(torch.arange(n)))
+        return sample_terrain(
+            self.env.cfg.terrain,
+            n,
+            self.env._generator,
+            kinds=self.kinds(n),
+            height_range=self.height_range(torch.arange(n)),
+        )
 
     def kinds(self, n: int) -> list[str]:
         """Kinds for ``n`` worlds: exact proportions for the whole batch, weighted draws for the few
@@ -75,16 +80,20 @@ class TerrainCurriculum:
         changed = cur.update(frames)
         if changed:
             self.renew_all()
-            risers = ("per world, from %.2f m" % cur.cfg.levels[0] if cur.per_world
-                      else cur.height_range(self.env.cfg.terrain.step_height))
+            risers = (
+                "per world, from %.2f m" % cur.cfg.levels[0]
+                if cur.per_world
+                else cur.height_range(self.env.cfg.terrain.step_height)
+            )
             log.info("curriculum level %d: mix %s, risers %s", cur.level, cur.mix(), risers)
         return changed
 
     def state_dict(self) -> dict:
         state = self.curriculum.state_dict()
         if "world_levels" in state:  # per-world levels belong to the worlds' kinds (None: terrain not yet renewed)
-            state["world_kinds"] = [None if stale else k
-                                    for k, stale in zip(self.env.terrain_kinds(), self.stale.tolist())]
+            state["world_kinds"] = [
+                None if stale else k for k, stale in zip(self.env.terrain_kinds(), self.stale.tolist())
+            ]
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -93,13 +102,16 @@ class TerrainCurriculum:
         levels, kinds = state.get("world_levels"), state.get("world_kinds")
         rank = self.env.cfg.episode_id_offset
         if levels is not None and len(levels) != n:
-            state = {**state, "world_levels": list(levels)[rank * n:(rank + 1) * n]}
+            state = {**state, "world_levels": list(levels)[rank * n : (rank + 1) * n]}
         if kinds is not None:
-            kinds = list(kinds)[rank * n:(rank + 1) * n] if len(kinds) != n else list(kinds)
+            kinds = list(kinds)[rank * n : (rank + 1) * n] if len(kinds) != n else list(kinds)
             unknown = sorted(set(kinds) - set(KIND_INDEX) - {None})
             if len(kinds) != n or unknown:
-                raise ValueError(f"curriculum state has {len(kinds)} terrain kinds for this env's {n} worlds"
-                                 + (f", unknown {unknown}" if unknown else "") + f"; expected some of {TERRAIN_KINDS}")
+                raise ValueError(
+                    f"curriculum state has {len(kinds)} terrain kinds for this env's {n} worlds"
+                    + (f", unknown {unknown}" if unknown else "")
+                    + f"; expected some of {TERRAIN_KINDS}"
+                )
         cur = self.curriculum
         old = cur.level
         cur.load_state_dict(state, warn=rank == 0)  # one warning per run, not per worker
@@ -119,9 +131,13 @@ class TerrainCurriculum:
         # the kinds were drawn from the mix a few worlds at a time: allow four standard deviations
         tolerance = 0.02 + 4 * (wanted * (1 - wanted) / len(known)) ** 0.5
         if abs(saved - wanted) > tolerance:
-            log.warning("resumed worlds keep their saved terrain kinds: %.0f%% flat, not the %.0f%% that this "
-                        "config's mix / curriculum.flat_fraction gives (kinds are drawn again only at a new "
-                        "curriculum phase); start a fresh run for another flat share", 100 * saved, 100 * wanted)
+            log.warning(
+                "resumed worlds keep their saved terrain kinds: %.0f%% flat, not the %.0f%% that this "
+                "config's mix / curriculum.flat_fraction gives (kinds are drawn again only at a new "
+                "curriculum phase); start a fresh run for another flat share",
+                100 * saved,
+                100 * wanted,
+            )
 
     def renew_all(self, kinds: list[str | None] | None = None) -> None:
         """Every world gets new terrain at its next reset: of ``kinds[i]`` (a resumed level keeps the
@@ -164,8 +180,9 @@ class TerrainCurriculum:
             # worlds would get the risers won going down.
             kinds = [TERRAIN_KINDS[c] if c >= 0 else k for c, k in zip(self.next_kind[stale].tolist(), kinds)]
             self.next_kind[stale] = -1
-            params = sample_terrain(env.cfg.terrain, len(stale), env._generator, kinds=kinds,
-                                    height_range=self.height_range(stale))
+            params = sample_terrain(
+                env.cfg.terrain, len(stale), env._generator, kinds=kinds, height_range=self.height_range(stale)
+            )
             env.sim.set_terrain(stale, params)
             self.stale[stale] = False
         return stale
@@ -180,7 +197,12 @@ class TerrainCurriculum:
         if not bool(graded.any()):
             return "no graded worlds"
         top = 100.0 * float((heights[graded] == levels[-1]).float().mean())
-        per_kind = ", ".join(f"{name} {float(heights[kind == KIND_INDEX[name]].mean()):.3f} m"
-                             for name in TERRAIN_KINDS if name != "flat" and bool((kind == KIND_INDEX[name]).any()))
-        return (f"top riser per world {float(heights[graded].mean()):.3f} m on average "
-                f"({top:.0f}% at the highest level; {per_kind})")
+        per_kind = ", ".join(
+            f"{name} {float(heights[kind == KIND_INDEX[name]].mean()):.3f} m"
+            for name in TERRAIN_KINDS
+            if name != "flat" and bool((kind == KIND_INDEX[name]).any())
+        )
+        return (
+            f"top riser per world {float(heights[graded].mean()):.3f} m on average "
+            f"({top:.0f}% at the highest level; {per_kind})"
+        )

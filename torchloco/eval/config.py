@@ -72,7 +72,9 @@ class EvalConfig:
         if self.stair_height is not None:
             sh = [float(v) for v in self.stair_height]
             if len(sh) != 2 or not 0 < sh[0] <= sh[1] <= 0.5:
-                raise ValueError(f"eval.stair_height = {self.stair_height}; expected [low, high] with 0 < low <= high <= 0.5 [m]")
+                raise ValueError(
+                    f"eval.stair_height = {self.stair_height}; expected [low, high] with 0 < low <= high <= 0.5 [m]"
+                )
             self.stair_height = sh
         if self.command is not None:
             c = [float(v) for v in self.command]
@@ -85,8 +87,6 @@ class EvalConfig:
             raise ValueError(f"eval.record_steps = {self.record_steps!r}; expected an integer >= 1 or null")
         if self.record_kind is not None and self.record_kind not in TERRAIN_KINDS:
             raise ValueError(f"eval.record_kind = {self.record_kind!r}; expected one of {TERRAIN_KINDS}")
-
-
 
 
 def eval_config(cfg: Any) -> EvalConfig:
@@ -106,8 +106,11 @@ def with_policy_actuation(env_node: dict | None, policy: LoadedPolicy) -> dict:
         return node
     changed = {k: v for k, v in canonical_actuation(policy.actuation).items() if k in current and current[k] != v}
     if changed:
-        print("evaluate: using the policy's " + ", ".join(f"env.{k}={v} (config: {current[k]})" for k, v in changed.items()),
-              file=sys.stderr)
+        print(
+            "evaluate: using the policy's "
+            + ", ".join(f"env.{k}={v} (config: {current[k]})" for k, v in changed.items()),
+            file=sys.stderr,
+        )
         node.update(changed)
     return node
 
@@ -129,18 +132,22 @@ def command_differences(policy: LoadedPolicy, env_cfg: Any, fixed_command: bool 
         return [round(float(x), 9) for x in v] if isinstance(v, (list, tuple)) else v
 
     skip = FIXED_BY_COMMAND if fixed_command else ()
-    return {k: (v, now[k]) for k, v in policy.commands.items()
-            if k in now and k not in skip and norm(v) != norm(now[k])}
+    return {
+        k: (v, now[k]) for k, v in policy.commands.items() if k in now and k not in skip and norm(v) != norm(now[k])
+    }
 
 
-def eval_env_config(env_cfg: Any, ev: EvalConfig, num_envs: int, camera: dict | None = None,
-                    record_kind: str | None = None):
+def eval_env_config(
+    env_cfg: Any, ev: EvalConfig, num_envs: int, camera: dict | None = None, record_kind: str | None = None
+):
     """The :class:`~torchloco.envs.EnvConfig` to evaluate on: ``env_cfg`` with the curriculum off,
     ``num_envs`` robots and the ``eval`` restrictions (kinds, riser range, fixed command)."""
     from torchloco.envs import EnvConfig
 
     base = EnvConfig.from_mapping(env_cfg if env_cfg is not None else {})
-    c = dataclasses.replace(base, num_envs=int(num_envs), curriculum=dataclasses.replace(base.curriculum, enabled=False))
+    c = dataclasses.replace(
+        base, num_envs=int(num_envs), curriculum=dataclasses.replace(base.curriculum, enabled=False)
+    )
     terrain = c.terrain
     if ev.kinds is not None:
         terrain = dataclasses.replace(terrain, mix={k: 1.0 for k in ev.kinds})
@@ -151,8 +158,12 @@ def eval_env_config(env_cfg: Any, ev: EvalConfig, num_envs: int, camera: dict | 
     c = dataclasses.replace(c, terrain=terrain)
     if ev.command is not None:
         vx, wz = ev.command
-        c = dataclasses.replace(c, commands=dataclasses.replace(
-            c.commands, slow_prob=0.0, vx=(vx, vx), wz=(wz, wz), stairs_vx=(vx, vx), stairs_wz=(wz, wz)))
+        c = dataclasses.replace(
+            c,
+            commands=dataclasses.replace(
+                c.commands, slow_prob=0.0, vx=(vx, vx), wz=(wz, wz), stairs_vx=(vx, vx), stairs_wz=(wz, wz)
+            ),
+        )
     if camera is not None:
         from torchloco.sim.config import CameraConfig
 

@@ -37,8 +37,11 @@ class GoalVerdict:
     @property
     def flat_met(self) -> bool:
         """Every flat evaluation over the line, and every seed evaluated at each of FLAT_SPEEDS."""
-        return (bool(self.flat) and not self.speeds_missing()
-                and all(_over(s, FLAT_SUCCESS) and e < FLAT_VX_ERROR for s, e in self.flat.values()))
+        return (
+            bool(self.flat)
+            and not self.speeds_missing()
+            and all(_over(s, FLAT_SUCCESS) and e < FLAT_VX_ERROR for s, e in self.flat.values())
+        )
 
     def speeds_missing(self) -> dict[int, list[float]]:
         """{seed: goal speeds not evaluated on that seed} for the flat seeds that lack some."""
@@ -56,11 +59,20 @@ class GoalVerdict:
 
     def misses(self) -> list[str]:
         """Each evaluation below its line, in words (empty when the goal is met)."""
-        out = [f"flat {v:.2f} m/s seed {seed}: {100 * s:.0f}% (error {e:.3f} m/s)"
-               for (v, seed), (s, e) in sorted(self.flat.items()) if not _over(s, FLAT_SUCCESS) or e >= FLAT_VX_ERROR]
-        out += [f"stairs seed {seed}: {100 * s:.0f}%" for seed, s in sorted(self.stairs.items()) if not _over(s, STAIRS_SUCCESS)]
-        out += [f"flat seed {seed}: {', '.join(f'{v:.2f}' for v in vs)} m/s not evaluated"
-                for seed, vs in self.speeds_missing().items()]
+        out = [
+            f"flat {v:.2f} m/s seed {seed}: {100 * s:.0f}% (error {e:.3f} m/s)"
+            for (v, seed), (s, e) in sorted(self.flat.items())
+            if not _over(s, FLAT_SUCCESS) or e >= FLAT_VX_ERROR
+        ]
+        out += [
+            f"stairs seed {seed}: {100 * s:.0f}%"
+            for seed, s in sorted(self.stairs.items())
+            if not _over(s, STAIRS_SUCCESS)
+        ]
+        out += [
+            f"flat seed {seed}: {', '.join(f'{v:.2f}' for v in vs)} m/s not evaluated"
+            for seed, vs in self.speeds_missing().items()
+        ]
         if not self.flat:
             out.append("no flat-ground evaluation")
         if not self.stairs:
@@ -68,11 +80,17 @@ class GoalVerdict:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        return {"met": self.met, "flat_met": self.flat_met, "stairs_met": self.stairs_met,
-                "flat": [{"command": v, "seed": seed, "success_rate": s, "vx_error": e}
-                         for (v, seed), (s, e) in sorted(self.flat.items())],
-                "stairs": [{"seed": seed, "success_rate_climbing": s} for seed, s in sorted(self.stairs.items())],
-                "misses": self.misses()}
+        return {
+            "met": self.met,
+            "flat_met": self.flat_met,
+            "stairs_met": self.stairs_met,
+            "flat": [
+                {"command": v, "seed": seed, "success_rate": s, "vx_error": e}
+                for (v, seed), (s, e) in sorted(self.flat.items())
+            ],
+            "stairs": [{"seed": seed, "success_rate_climbing": s} for seed, s in sorted(self.stairs.items())],
+            "misses": self.misses(),
+        }
 
 
 def goal_verdict(summaries: Iterable[dict[str, Any]]) -> GoalVerdict:
@@ -89,8 +107,10 @@ def goal_verdict(summaries: Iterable[dict[str, Any]]) -> GoalVerdict:
             if risers != STAIRS_HEIGHT:
                 raise ValueError(f"{where}: stairs with risers {risers} m; the goal's are {STAIRS_HEIGHT} m")
             if set(terrain.get("mix", {})) != {"stairs_up", "stairs_down"}:
-                raise ValueError(f"{where}: stairs kinds {sorted(terrain.get('mix', {}))}; the goal's evaluation "
-                                 "has both stairs_up and stairs_down")
+                raise ValueError(
+                    f"{where}: stairs kinds {sorted(terrain.get('mix', {}))}; the goal's evaluation "
+                    "has both stairs_up and stairs_down"
+                )
             if seed in verdict.stairs:
                 raise ValueError(f"{where}: a second stairs evaluation on seed {seed}")
             verdict.stairs[seed] = float(row.get("success_rate_climbing", row["success_rate"]))
@@ -100,6 +120,8 @@ def goal_verdict(summaries: Iterable[dict[str, Any]]) -> GoalVerdict:
                 raise ValueError(f"{where}: a second flat-ground evaluation at {key[0]} m/s on seed {seed}")
             verdict.flat[key] = (float(row["success_rate"]), float(row["vx_error"]))
         else:
-            raise ValueError(f"{where} (terrain {terrain}, command {settings.get('command')}) is neither "
-                             "fixed-command flat ground nor the stairs preset")
+            raise ValueError(
+                f"{where} (terrain {terrain}, command {settings.get('command')}) is neither "
+                "fixed-command flat ground nor the stairs preset"
+            )
     return verdict

@@ -94,7 +94,9 @@ class LoadedPolicy:
         return next((size // PROPRIO_DIM for k, size in self.inputs if k == keys.PROPRIO_HISTORY), 0)
 
 
-def load_policy_file(path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None) -> LoadedPolicy:
+def load_policy_file(
+    path: str | os.PathLike, device: str | torch.device = "cpu", model_cfg: Any = None
+) -> LoadedPolicy:
     """Load a PPO or adaptation checkpoint or an exported TorchScript policy as a TensorDict module
     (:func:`torchloco.eval.system.load_policy` reads vision system files too).
 
@@ -115,30 +117,44 @@ def load_policy_file(path: str | os.PathLike, device: str | torch.device = "cpu"
         except ExportError as err:
             raise CheckpointError(str(err)) from err
         ins = [(key_of(s["key"]), int(s["stop"]) - int(s["start"])) for s in onnx.layout["inputs"]]
-        return LoadedPolicy(ExportedPolicy(onnx, onnx.layout), ins, "exported", None, None, onnx.actuation,
-                            onnx.layout.get("commands"))
+        return LoadedPolicy(
+            ExportedPolicy(onnx, onnx.layout), ins, "exported", None, None, onnx.actuation, onnx.layout.get("commands")
+        )
     layout_path = p.with_suffix(".json")
     if is_torchscript(p):
         if not layout_path.is_file():
-            raise CheckpointError(f"{str(p)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing")
+            raise CheckpointError(
+                f"{str(p)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing"
+            )
         try:
             layout = json.loads(layout_path.read_text())
             ins = [(key_of(s["key"]), int(s["stop"]) - int(s["start"])) for s in layout["inputs"]]
         except (ValueError, KeyError, TypeError) as err:
-            raise CheckpointError(f"input layout {str(layout_path)!r} is unreadable ({type(err).__name__}: {err})") from err
+            raise CheckpointError(
+                f"input layout {str(layout_path)!r} is unreadable ({type(err).__name__}: {err})"
+            ) from err
         try:
             with warnings.catch_warnings():  # torch.jit is deprecated in favour of torch.export; export.py writes it
                 warnings.simplefilter("ignore", DeprecationWarning)
                 module = torch.jit.load(str(p), map_location=device).eval()
         except Exception as err:  # torch raises several types for corrupt archives
             raise CheckpointError(f"exported policy {str(p)!r} is corrupted ({type(err).__name__}: {err})") from err
-        return LoadedPolicy(ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"),
-                            layout.get("commands"))
+        return LoadedPolicy(
+            ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"), layout.get("commands")
+        )
 
     state = load_checkpoint(p, map_location=device)
     policy = policy_from_checkpoint(state, model_cfg, where=repr(str(p))).to(device).eval()
-    return LoadedPolicy(policy, inputs_of(policy), "checkpoint", str(state["stage"]), int(state["frames"]),
-                        state.get("actuation"), state.get("commands"), state.get("averaged_from"))
+    return LoadedPolicy(
+        policy,
+        inputs_of(policy),
+        "checkpoint",
+        str(state["stage"]),
+        int(state["frames"]),
+        state.get("actuation"),
+        state.get("commands"),
+        state.get("averaged_from"),
+    )
 
 
 def inputs_of(policy: torch.nn.Module) -> list[tuple[Any, int]]:
@@ -157,5 +173,6 @@ def check_inputs(env: Any, inputs: list[tuple[Any, int]]) -> None:
             raise ValueError(f"the env has no observation {k!r}, which the policy reads{hint}")
         size = spec[k].shape[nb:].numel()  # per robot, flattened (the history is [L, 42])
         if size != d:
-            raise ValueError(f"env observation {k!r} has {size} values per robot ({tuple(spec[k].shape[nb:])}), "
-                             f"the policy reads {d}")
+            raise ValueError(
+                f"env observation {k!r} has {size} values per robot ({tuple(spec[k].shape[nb:])}), the policy reads {d}"
+            )

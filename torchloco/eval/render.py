@@ -63,8 +63,12 @@ class Trace:
         t = len(self.trunk)
         if t < 1:
             raise ValueError("Trace: no steps recorded")
-        for name, arr, shape in (("feet", self.feet, (t, 4, 3)), ("contact", self.contact, (t, 4)),
-                                 ("vx", self.vx, (t,)), ("vx_cmd", self.vx_cmd, (t,))):
+        for name, arr, shape in (
+            ("feet", self.feet, (t, 4, 3)),
+            ("contact", self.contact, (t, 4)),
+            ("vx", self.vx, (t,)),
+            ("vx_cmd", self.vx_cmd, (t,)),
+        ):
             if tuple(arr.shape) != shape:
                 raise ValueError(f"Trace.{name} has shape {tuple(arr.shape)}; expected {shape}")
 
@@ -100,7 +104,7 @@ def _paste(img: np.ndarray, tile: np.ndarray, x: int, y: int) -> None:
     th, tw = tile.shape[:2]
     x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + tw, w), min(y + th, h)
     if x1 > x0 and y1 > y0:
-        img[y0:y1, x0:x1] = tile[y0 - y:y1 - y, x0 - x:x1 - x]
+        img[y0:y1, x0:x1] = tile[y0 - y : y1 - y, x0 - x : x1 - x]
 
 
 def side_view(trace: Trace, upto: int | None = None, size: tuple[int, int] = (480, 240)) -> np.ndarray:
@@ -213,8 +217,16 @@ def write_strip(trace: Trace, path: str | os.PathLike, num_frames: int = 6, fram
         cells = []
         for i in pick:
             c = _camera_bgr(trace.frames[i], cell)
-            cv2.putText(c, f"{trace.frame_steps[i] * trace.dt:.1f} s", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
-                        (0, 255, 255), 1, cv2.LINE_AA)
+            cv2.putText(
+                c,
+                f"{trace.frame_steps[i] * trace.dt:.1f} s",
+                (4, 12),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.35,
+                (0, 255, 255),
+                1,
+                cv2.LINE_AA,
+            )
             cells.append(c)
         rows.append(np.concatenate(cells, axis=1))
     rows.append(side_view(trace, None, (width, max(160, width // 5))))

@@ -14,7 +14,16 @@ import torch
 from torchloco.eval import metrics
 from torchloco.sim.config import TERRAIN_KINDS  # names of the ``log/terrain_kind`` values, in order
 
-METRICS = ("success_rate", "time_to_fall", "distance", "vx_error", "smoothness", "energy", "episode_length", "fall_rate")
+METRICS = (
+    "success_rate",
+    "time_to_fall",
+    "distance",
+    "vx_error",
+    "smoothness",
+    "energy",
+    "episode_length",
+    "fall_rate",
+)
 UP_KINDS = ("stairs_up", "incline_up")
 CLIMB_MIN = 0.05
 """[m] terrain height an up-hill episode must gain to count as climbing (the first tread of a riser of
@@ -47,8 +56,12 @@ def by_kind(per: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
     for k in per["terrain_kind"].unique().tolist():
         sel = per["terrain_kind"] == k
         name = TERRAIN_KINDS[k] if 0 <= k < len(TERRAIN_KINDS) else str(k)
-        out[name] = {"episodes": int(sel.sum()), "success_rate": float(per["success"][sel].mean()),
-                     "time_to_fall": float(per["time_to_fall"][sel].mean()), "distance": float(per["distance"][sel].mean())}
+        out[name] = {
+            "episodes": int(sel.sum()),
+            "success_rate": float(per["success"][sel].mean()),
+            "time_to_fall": float(per["time_to_fall"][sel].mean()),
+            "distance": float(per["distance"][sel].mean()),
+        }
         if "height_change" in per:
             out[name]["height_change"] = float(per["height_change"][sel].mean())
             if name in UP_KINDS:
@@ -63,18 +76,28 @@ def write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     numeric = ["time_to_fall", "distance", "vx_error", "smoothness", "energy"] + [
-        k for k in ("yaw_rate_error", "height_change") if k in per]
+        k for k in ("yaw_rate_error", "height_change") if k in per
+    ]
     cols = ["episode", "env", "terrain_kind", "success", "fell", "episode_length", *numeric] + (
-        ["fall_cause"] if "cause" in per else [])
+        ["fall_cause"] if "cause" in per else []
+    )
     with open(p, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for i in range(len(per["success"])):
             k = int(per["terrain_kind"][i])
-            w.writerow([i, int(per["env"][i]), TERRAIN_KINDS[k] if 0 <= k < len(TERRAIN_KINDS) else k,
-                        int(per["success"][i]), int(per["fell"][i]), int(per["episode_length"][i]),
-                        *(f"{float(per[c][i]):.6g}" for c in numeric),
-                        *([metrics.cause_names(int(per["cause"][i]))] if "cause" in per else [])])
+            w.writerow(
+                [
+                    i,
+                    int(per["env"][i]),
+                    TERRAIN_KINDS[k] if 0 <= k < len(TERRAIN_KINDS) else k,
+                    int(per["success"][i]),
+                    int(per["fell"][i]),
+                    int(per["episode_length"][i]),
+                    *(f"{float(per[c][i]):.6g}" for c in numeric),
+                    *([metrics.cause_names(int(per["cause"][i]))] if "cause" in per else []),
+                ]
+            )
 
 
 def write_summary(path: str | os.PathLike, summary: dict[str, Any]) -> Path:

@@ -30,7 +30,9 @@ def _slim(td: TensorDictBase) -> TensorDict:
     return out
 
 
-def episode_metrics(episodes: TensorDictBase, max_steps: int, dt: float, fraction: float = 0.99) -> dict[str, torch.Tensor]:
+def episode_metrics(
+    episodes: TensorDictBase, max_steps: int, dt: float, fraction: float = 0.99
+) -> dict[str, torch.Tensor]:
     """Per-episode metrics ``[E]`` of ``episodes`` (``[E, max_steps]``, each row one episode from its start)."""
     return {
         "success": metrics.success(episodes, max_steps, fraction).float(),
@@ -41,18 +43,34 @@ def episode_metrics(episodes: TensorDictBase, max_steps: int, dt: float, fractio
         "energy": metrics.energy(episodes, dt).float(),
         "episode_length": metrics.episode_length(episodes).float(),
         "fell": metrics.fell(episodes).float(),
-        **({"yaw_rate_error": metrics.yaw_rate_error(episodes).float()}
-           if episodes.get((keys.NEXT, *keys.BASE_ANG_VEL), None) is not None else {}),
-        **({"height_change": metrics.height_change(episodes).float()}
-           if episodes.get((keys.NEXT, *keys.TERRAIN_HEIGHT), None) is not None else {}),
-        **({"cause": metrics.termination_cause(episodes)}
-           if episodes.get((keys.NEXT, *keys.TERMINATION_CAUSE), None) is not None else {}),
+        **(
+            {"yaw_rate_error": metrics.yaw_rate_error(episodes).float()}
+            if episodes.get((keys.NEXT, *keys.BASE_ANG_VEL), None) is not None
+            else {}
+        ),
+        **(
+            {"height_change": metrics.height_change(episodes).float()}
+            if episodes.get((keys.NEXT, *keys.TERRAIN_HEIGHT), None) is not None
+            else {}
+        ),
+        **(
+            {"cause": metrics.termination_cause(episodes)}
+            if episodes.get((keys.NEXT, *keys.TERMINATION_CAUSE), None) is not None
+            else {}
+        ),
     }
 
 
 @torch.no_grad()
-def evaluate(env: Any, policy: torch.nn.Module, episodes: int, max_steps: int, dt: float, fraction: float = 0.99,
-             deterministic: bool = True) -> tuple[dict[str, torch.Tensor], int]:
+def evaluate(
+    env: Any,
+    policy: torch.nn.Module,
+    episodes: int,
+    max_steps: int,
+    dt: float,
+    fraction: float = 0.99,
+    deterministic: bool = True,
+) -> tuple[dict[str, torch.Tensor], int]:
     """Run ``policy`` on ``env`` until exactly ``episodes`` episodes have finished, shared between the envs.
 
     Env ``i`` of ``M`` counts its first ``episodes // M (+1 if i < episodes % M)`` episodes and then keeps
@@ -80,8 +98,10 @@ def evaluate(env: Any, policy: torch.nn.Module, episodes: int, max_steps: int, d
             if buf is None:
                 buf = slim.unsqueeze(1).expand(m, max_steps).clone().zero_()
             if bool((t_ep >= max_steps).any()):
-                raise RuntimeError(f"an episode ran past {max_steps} steps without a done: the env must truncate "
-                                   f"at env.episode_length ({max_steps})")
+                raise RuntimeError(
+                    f"an episode ran past {max_steps} steps without a done: the env must truncate "
+                    f"at env.episode_length ({max_steps})"
+                )
             buf[rows, t_ep] = slim
             t_ep += 1
             done = flat.get((keys.NEXT, keys.DONE)).reshape(m).cpu()
@@ -94,7 +114,7 @@ def evaluate(env: Any, policy: torch.nn.Module, episodes: int, max_steps: int, d
                 eps[pad] = 0  # the rest of the row holds older episodes' steps
                 part = episode_metrics(eps, max_steps, dt, fraction)
                 kind = flat.get((keys.NEXT, keys.LOG, "terrain_kind"), None)
-                part["terrain_kind"] = (kind.reshape(m).cpu()[ids] if kind is not None else torch.full_like(ids, -1))
+                part["terrain_kind"] = kind.reshape(m).cpu()[ids] if kind is not None else torch.full_like(ids, -1)
                 part["env"] = ids
                 parts.append(part)
             counted += done.long()
@@ -150,9 +170,22 @@ def record_episode(env: Any, policy: torch.nn.Module, steps: int, deterministic:
     gx = np.arange(x0, x1, res)
     gy = np.arange(y0, y1, res)
     grid = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
-    pts = torch.as_tensor(np.concatenate([np.stack([px, py], -1), grid]), dtype=torch.float32, device=sim.all_worlds.device)
+    pts = torch.as_tensor(
+        np.concatenate([np.stack([px, py], -1), grid]), dtype=torch.float32, device=sim.all_worlds.device
+    )
     heights = sim.height(sim.all_worlds[:1, None], pts[None]).reshape(-1).cpu().numpy()
-    return Trace(trunk=trunk_a, feet=feet_a, contact=np.stack(contact).astype(bool), vx=np.array(vx), vx_cmd=np.array(vx_cmd),
-                 dt=float(sim.control_dt), profile_x=px, profile_z=heights[: len(px)],
-                 height_map=heights[len(px):].reshape(len(gy), len(gx)), map_extent=(x0, x1, y0, y1),
-                 frames=frames, frame_steps=frame_steps, fell=fell)
+    return Trace(
+        trunk=trunk_a,
+        feet=feet_a,
+        contact=np.stack(contact).astype(bool),
+        vx=np.array(vx),
+        vx_cmd=np.array(vx_cmd),
+        dt=float(sim.control_dt),
+        profile_x=px,
+        profile_z=heights[: len(px)],
+        height_map=heights[len(px) :].reshape(len(gy), len(gx)),
+        map_extent=(x0, x1, y0, y1),
+        frames=frames,
+        frame_steps=frame_steps,
+        fell=fell,
+    )

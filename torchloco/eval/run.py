@@ -61,7 +61,9 @@ def run(cfg: Any) -> dict[str, Any]:
     t0 = time.time()
     ev = eval_config(cfg_get(cfg, "eval"))
     if not ev.checkpoint:
-        raise ValueError("eval.checkpoint is not set: pass eval.checkpoint=PATH (a PPO checkpoint or an exported policy.pt)")
+        raise ValueError(
+            "eval.checkpoint is not set: pass eval.checkpoint=PATH (a PPO checkpoint or an exported policy.pt)"
+        )
     seed = int(cfg_get(cfg, "seed", 0) or 0)
     torch.manual_seed(seed)
     device = str(resolve_device(cfg_get(cfg, "device", "auto") or "auto"))
@@ -77,15 +79,20 @@ def run(cfg: Any) -> dict[str, Any]:
     env_cfg = eval_env_config(env_node, ev, num_envs)
     diff = command_differences(policy, env_cfg, fixed_command=ev.command is not None)
     if diff:  # e.g. trained with another heading-hold limit on stairs: a different task, not an error
-        print("evaluate: note: the policy was trained with other commands: "
-              + ", ".join(f"env.commands.{k}={tr} (here: {now})" for k, (tr, now) in diff.items())
-              + "; pass +env.commands.FIELD=VALUE to evaluate it as trained", file=sys.stderr)
+        print(
+            "evaluate: note: the policy was trained with other commands: "
+            + ", ".join(f"env.commands.{k}={tr} (here: {now})" for k, (tr, now) in diff.items())
+            + "; pass +env.commands.FIELD=VALUE to evaluate it as trained",
+            file=sys.stderr,
+        )
     env = make_env(env_cfg, device=device, num_workers=ev.num_workers, seed=seed)
     try:
         check_inputs(env, policy.inputs)
         dt = env_cfg.physics_dt * env_cfg.substeps
         t_sim = time.time()
-        per, steps = evaluate(env, policy.module, ev.episodes, env_cfg.episode_length, dt, ev.success_fraction, ev.deterministic)
+        per, steps = evaluate(
+            env, policy.module, ev.episodes, env_cfg.episode_length, dt, ev.success_fraction, ev.deterministic
+        )
         sim_s = time.time() - t_sim
         overflow = physics_overflow(env)
     finally:
@@ -102,17 +109,33 @@ def run(cfg: Any) -> dict[str, Any]:
         **({"averaged_from": policy.averaged_from} if policy.averaged_from else {}),
         "episodes": int(len(per["success"])),
         **mean_metrics(per),
-        **({"success_rate_climbing": float(climbing_success(per).mean())}
-           if "height_change" in per and bool(up_hill(per).any()) else {}),
+        **(
+            {"success_rate_climbing": float(climbing_success(per).mean())}
+            if "height_change" in per and bool(up_hill(per).any())
+            else {}
+        ),
         **({"fall_causes": metrics.cause_shares(per["cause"])} if "cause" in per else {}),
         "by_kind": by_kind(per),
-        "terrain": {"name": ev.terrain_name or _terrain_choice(), "mix": env_cfg.terrain.mix,
-                    "step_height": list(env_cfg.terrain.step_height)},
-        "settings": {"num_envs": num_envs, "episode_length": env_cfg.episode_length, "success_fraction": ev.success_fraction,
-                     "deterministic": ev.deterministic, "command": ev.command, "curriculum": False,
-                     "randomization": env_cfg.randomization.enabled, "seed": seed, "device": str(device),
-                     "control_dt": dt, "actuation": env_cfg.actuation(), "commands": commands_of(env_cfg),
-                     **({"trained_commands_differ": {k: list(v) for k, v in diff.items()}} if diff else {})},
+        "terrain": {
+            "name": ev.terrain_name or _terrain_choice(),
+            "mix": env_cfg.terrain.mix,
+            "step_height": list(env_cfg.terrain.step_height),
+        },
+        "settings": {
+            "num_envs": num_envs,
+            "episode_length": env_cfg.episode_length,
+            "success_fraction": ev.success_fraction,
+            "deterministic": ev.deterministic,
+            "command": ev.command,
+            "curriculum": False,
+            "randomization": env_cfg.randomization.enabled,
+            "seed": seed,
+            "device": str(device),
+            "control_dt": dt,
+            "actuation": env_cfg.actuation(),
+            "commands": commands_of(env_cfg),
+            **({"trained_commands_differ": {k: list(v) for k, v in diff.items()}} if diff else {}),
+        },
         "steps": steps,
         "steps_per_s": steps * num_envs / max(sim_s, 1e-9),
         "physics_overflow": overflow,
@@ -143,8 +166,14 @@ def _record(env_node: Any, ev: EvalConfig, policy: LoadedPolicy, device: str, se
         recorded_kind = env.terrain_kinds()[0]
     finally:
         env.close()
-    out: dict[str, Any] = {"recording": {"terrain_kind": recorded_kind, "steps": trace.steps, "fell": trace.fell,
-                                         "frames": len(trace.frames)}}
+    out: dict[str, Any] = {
+        "recording": {
+            "terrain_kind": recorded_kind,
+            "steps": trace.steps,
+            "fell": trace.fell,
+            "frames": len(trace.frames),
+        }
+    }
     if ev.video:
         out["video"] = str(write_video(trace, ev.video, fps=rec_cfg.camera_rate))
     if ev.strip:

@@ -74,8 +74,12 @@ def write_system(path: str | os.PathLike, policy: str | os.PathLike, vision: str
         raise ValueError(f"a vision system file is JSON: {str(p)!r} should end in .json")
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")  # write, then rename: a crash leaves no half-written file
-    tmp.write_text(json.dumps({"format": SYSTEM_FORMAT, "version": SYSTEM_VERSION, "policy": str(policy),
-                               "vision": str(vision)}, indent=2) + "\n")
+    tmp.write_text(
+        json.dumps(
+            {"format": SYSTEM_FORMAT, "version": SYSTEM_VERSION, "policy": str(policy), "vision": str(vision)}, indent=2
+        )
+        + "\n"
+    )
     os.replace(tmp, p)
     return p
 
@@ -91,8 +95,10 @@ def _check_same_actions(policy: torch.nn.Module, scripted: torch.nn.Module, obs_
     obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
     diff = float((FlatPolicy(policy.eval())(obs) - scripted(obs)).abs().max())
     if diff > 1e-4:
-        raise CheckpointError(f"the networks rebuilt from {source!r} act differently from the export (max difference "
-                              f"{diff:.2e}); it was not trained with the released model layout")
+        raise CheckpointError(
+            f"the networks rebuilt from {source!r} act differently from the export (max difference "
+            f"{diff:.2e}); it was not trained with the released model layout"
+        )
 
 
 def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "cpu"):
@@ -154,13 +160,17 @@ def lookahead_behind_g0(policy_source: str | os.PathLike, device: str | torch.de
     base = tensordict_policy(policy_source, device)
     head = find_actor_head(base.module)
     if keys.LATENT_GAMMA_AHEAD not in head.in_keys:
-        raise ValueError(f"policy {str(policy_source)!r} has no lookahead input: its head reads "
-                         f"{[_name(k) for k in head.in_keys]}, not {_name(keys.LATENT_GAMMA_AHEAD)!r}, which the vision "
-                         "module writes; expected a lookahead policy (stage lookahead) behind g_0")
+        raise ValueError(
+            f"policy {str(policy_source)!r} has no lookahead input: its head reads "
+            f"{[_name(k) for k in head.in_keys]}, not {_name(keys.LATENT_GAMMA_AHEAD)!r}, which the vision "
+            "module writes; expected a lookahead policy (stage lookahead) behind g_0"
+        )
     if adaptation_module(base.module) is None:
-        raise ValueError(f"policy {str(policy_source)!r} has no adaptation module g_0 (it is of stage {base.stage!r}); "
-                         "the vision system reads z_t and gamma_t from g_0: expected an adaptation checkpoint or its "
-                         "export of a lookahead policy")
+        raise ValueError(
+            f"policy {str(policy_source)!r} has no adaptation module g_0 (it is of stage {base.stage!r}); "
+            "the vision system reads z_t and gamma_t from g_0: expected an adaptation checkpoint or its "
+            "export of a lookahead policy"
+        )
     return base
 
 
@@ -183,21 +193,48 @@ def compose(policy_source: str | os.PathLike, vision_source: str | os.PathLike, 
         predictor, sample_cfg, state = load_vision_checkpoint(resolve(vision_source))
     except (FileNotFoundError, ValueError) as err:
         raise CheckpointError(f"vision module {str(vision_source)!r}: {err}") from err
-    producer = VisionProducer(predictor, int(sample_cfg.frame_spacing), state.get("camera_rate"),
-                              source=f"vision checkpoint {str(vision_source)!r}")
+    producer = VisionProducer(
+        predictor,
+        int(sample_cfg.frame_spacing),
+        state.get("camera_rate"),
+        source=f"vision checkpoint {str(vision_source)!r}",
+    )
     if producer.camera_rate is None:
-        warnings.warn(f"vision checkpoint {str(vision_source)!r} records no camera rate (its logs did not say): its "
-                      f"frame spacing {producer.frame_spacing} is taken at the released 15 Hz", stacklevel=2)
+        warnings.warn(
+            f"vision checkpoint {str(vision_source)!r} records no camera rate (its logs did not say): its "
+            f"frame spacing {producer.frame_spacing} is taken at the released 15 Hz",
+            stacklevel=2,
+        )
     system = with_latent_producer(base.module, TensorDictSequential(g0, producer)).to(device).eval()
     net = g0.module
     proprio_dim = find_actor_head(system).module.body.norm.dim
-    inputs = [(keys.PROPRIO, proprio_dim), (keys.PROPRIO_HISTORY, net.cfg.history * net.cfg.obs_dim),
-              (keys.CAMERA_GRAY, producer.height * producer.width), (keys.CAMERA_IS_NEW, 1), (keys.ROLL_PITCH, 2),
-              (keys.COMMAND, 4), (keys.EPISODE_ID, 1)]
-    camera = {"width": producer.width, "height": producer.height, "rate": producer.camera_rate,
-              "frame_spacing": producer.frame_spacing, "vision": str(vision_source)}
-    return LoadedPolicy(system, inputs, "vision_system", base.stage, base.frames, base.actuation, base.commands,
-                        base.averaged_from, camera=camera)
+    inputs = [
+        (keys.PROPRIO, proprio_dim),
+        (keys.PROPRIO_HISTORY, net.cfg.history * net.cfg.obs_dim),
+        (keys.CAMERA_GRAY, producer.height * producer.width),
+        (keys.CAMERA_IS_NEW, 1),
+        (keys.ROLL_PITCH, 2),
+        (keys.COMMAND, 4),
+        (keys.EPISODE_ID, 1),
+    ]
+    camera = {
+        "width": producer.width,
+        "height": producer.height,
+        "rate": producer.camera_rate,
+        "frame_spacing": producer.frame_spacing,
+        "vision": str(vision_source),
+    }
+    return LoadedPolicy(
+        system,
+        inputs,
+        "vision_system",
+        base.stage,
+        base.frames,
+        base.actuation,
+        base.commands,
+        base.averaged_from,
+        camera=camera,
+    )
 
 
 def load_system(path: str | os.PathLike, device: str | torch.device = "cpu"):
@@ -215,11 +252,15 @@ def system_parts(path: str | os.PathLike) -> tuple[str, str]:
     except (OSError, ValueError) as err:
         raise CheckpointError(f"vision system {str(p)!r} is unreadable ({type(err).__name__}: {err})") from err
     if spec.get("version") != SYSTEM_VERSION:
-        raise CheckpointError(f"vision system {str(p)!r} has version {spec.get('version')!r}; this code reads {SYSTEM_VERSION}")
+        raise CheckpointError(
+            f"vision system {str(p)!r} has version {spec.get('version')!r}; this code reads {SYSTEM_VERSION}"
+        )
     missing = [k for k in ("policy", "vision") if not spec.get(k)]
     if missing:
-        raise CheckpointError(f"vision system {str(p)!r} lacks {missing}; expected 'policy' (a lookahead policy behind "
-                              "g_0) and 'vision' (a CMS checkpoint)")
+        raise CheckpointError(
+            f"vision system {str(p)!r} lacks {missing}; expected 'policy' (a lookahead policy behind "
+            "g_0) and 'vision' (a CMS checkpoint)"
+        )
 
     def ref(value: str) -> str:
         value = str(value)

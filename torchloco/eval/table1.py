@@ -57,8 +57,12 @@ def base_training_config(cfg: Any) -> dict:
     return out
 
 
-def run(cfg: Any, train_fn: Callable[[dict], dict] | None = None, eval_fn: Callable[[dict], dict] | None = None,
-        log: Callable[[str], None] = _log) -> dict[str, Any]:
+def run(
+    cfg: Any,
+    train_fn: Callable[[dict], dict] | None = None,
+    eval_fn: Callable[[dict], dict] | None = None,
+    log: Callable[[str], None] = _log,
+) -> dict[str, Any]:
     """Train what is missing, evaluate what is missing, write the table; returns the summary."""
     from torchloco.trainers.ppo import check_blind_actor_fits, load_blind_policy, train_config
 
@@ -72,11 +76,18 @@ def run(cfg: Any, train_fn: Callable[[dict], dict] | None = None, eval_fn: Calla
     if tc.distances and tcfg.init_actor_from_blind:
         check_blind_actor_fits(blind, base["model"], tc.blind)
     rows = plan(tc)
-    settings = {"blind": tc.blind, "distances": tc.distances, "train_seeds": tc.train_seeds, "eval_seeds": tc.eval_seeds,
-                "episodes": tc.episodes, "tests": {t: {"terrain": tc.terrains[t], **tc.tests[t]} for t in tc.tests},
-                "max_frames": int(tcfg.max_frames), "max_total_minutes": tcfg.max_total_minutes,
-                "start": "the blind actor, gamma_ahead weights at zero" if tcfg.init_actor_from_blind else "fresh",
-                "lookahead_actor_hidden": (base["model"] or {}).get("lookahead_actor_hidden")}
+    settings = {
+        "blind": tc.blind,
+        "distances": tc.distances,
+        "train_seeds": tc.train_seeds,
+        "eval_seeds": tc.eval_seeds,
+        "episodes": tc.episodes,
+        "tests": {t: {"terrain": tc.terrains[t], **tc.tests[t]} for t in tc.tests},
+        "max_frames": int(tcfg.max_frames),
+        "max_total_minutes": tcfg.max_total_minutes,
+        "start": "the blind actor, gamma_ahead weights at zero" if tcfg.init_actor_from_blind else "fresh",
+        "lookahead_actor_hidden": (base["model"] or {}).get("lookahead_actor_hidden"),
+    }
     trained, unfinished = [], None
     for row in rows:
         if row.distance is None:
@@ -93,15 +104,30 @@ def run(cfg: Any, train_fn: Callable[[dict], dict] | None = None, eval_fn: Calla
     new = reused = 0
     for row in rows:
         if row.policy is not None:
-            results[row.run_name], n, r = evaluate_row(base["env"], base["model"], base["device"], tc, row, log, eval_fn,
-                                                       run_missing=unfinished is None)
+            results[row.run_name], n, r = evaluate_row(
+                base["env"], base["model"], base["device"], tc, row, log, eval_fn, run_missing=unfinished is None
+            )
             new, reused = new + n, reused + r
-    missing = [f"{r.run_name} on {t}" for r in rows for t in tc.tests
-               if len(results.get(r.run_name, {}).get(t, [])) < len(tc.eval_seeds)]
+    missing = [
+        f"{r.run_name} on {t}"
+        for r in rows
+        for t in tc.tests
+        if len(results.get(r.run_name, {}).get(t, [])) < len(tc.eval_seeds)
+    ]
     written = write_outputs(rows, results, tc, settings, missing, log)
-    summary = {"stage": "table1", "complete": not missing, "out_dir": tc.out_dir,
-               "rows": [r.run_name for r in rows], "trained": trained, "evaluations": new, "evaluations_reused": reused,
-               "missing": missing, "json": written["json"], "markdown": written["markdown"], "figure": written["figure"]}
+    summary = {
+        "stage": "table1",
+        "complete": not missing,
+        "out_dir": tc.out_dir,
+        "rows": [r.run_name for r in rows],
+        "trained": trained,
+        "evaluations": new,
+        "evaluations_reused": reused,
+        "missing": missing,
+        "json": written["json"],
+        "markdown": written["markdown"],
+        "figure": written["figure"],
+    }
     if unfinished is not None:
         summary["unfinished"] = {"run": unfinished.run_name, **(unfinished.training or {})}
         log(f"{unfinished.run_name} has not used its budget yet: call again to go on")

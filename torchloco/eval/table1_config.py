@@ -42,8 +42,12 @@ class Table1Config:
     """Finished episodes per evaluation."""
     num_envs: int | None = None
     """Robots at once in an evaluation (``eval.num_envs``)."""
-    tests: dict[str, dict] = field(default_factory=lambda: {
-        "stairs": {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}, "mixed": {}})
+    tests: dict[str, dict] = field(
+        default_factory=lambda: {
+            "stairs": {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]},
+            "mixed": {},
+        }
+    )
     """Test terrain name -> ``eval`` restrictions (``kinds``, ``stair_height``, ``command``); the terrain is ``terrains[name]``."""
     terrains: dict[str, dict] = field(default_factory=dict)
     """Test terrain name -> ``TerrainConfig`` fields (composed from ``conf/terrain``)."""
@@ -54,10 +58,14 @@ class Table1Config:
 
     def __post_init__(self) -> None:
         if not self.blind:
-            raise ValueError("table1.blind is not set: pass train.init_from=PATH (the blind policy: a blind checkpoint, "
-                             "its export or pretrained:NAME) or table1.blind=PATH")
+            raise ValueError(
+                "table1.blind is not set: pass train.init_from=PATH (the blind policy: a blind checkpoint, "
+                "its export or pretrained:NAME) or table1.blind=PATH"
+            )
         self.blind = str(self.blind)
-        self.distances = [float(d) for d in ([self.distances] if isinstance(self.distances, (int, float)) else self.distances)]
+        self.distances = [
+            float(d) for d in ([self.distances] if isinstance(self.distances, (int, float)) else self.distances)
+        ]
         if not self.distances and not self.blind_row:
             raise ValueError("table1.distances is empty and table1.blind_row is false: nothing to tabulate")
         if len({_cm(d) for d in self.distances}) != len(self.distances):
@@ -71,11 +79,15 @@ class Table1Config:
         if not isinstance(self.episodes, int) or isinstance(self.episodes, bool) or self.episodes < 1:
             raise ValueError(f"table1.episodes = {self.episodes!r}; expected an integer >= 1")
         if not self.tests:
-            raise ValueError("table1.tests is empty; expected test terrains, e.g. {stairs: {kinds: [stairs_up, stairs_down]}}")
+            raise ValueError(
+                "table1.tests is empty; expected test terrains, e.g. {stairs: {kinds: [stairs_up, stairs_down]}}"
+            )
         missing = [t for t in self.tests if t not in self.terrains]
         if missing:
-            raise ValueError(f"table1.tests {missing} have no terrain: add table1.terrains.NAME (e.g. "
-                             f"+terrain@table1.terrains.NAME=stairs); terrains given: {sorted(self.terrains)}")
+            raise ValueError(
+                f"table1.tests {missing} have no terrain: add table1.terrains.NAME (e.g. "
+                f"+terrain@table1.terrains.NAME=stairs); terrains given: {sorted(self.terrains)}"
+            )
         self.tests = {k: dict(v or {}) for k, v in self.tests.items()}
 
 

@@ -42,9 +42,16 @@ def merge_rows(rows: list[Row], results: dict[str, dict[str, list[dict]]], tc: T
             evals = [e for r in mine for e in results.get(r.run_name, {}).get(test, [])]
             if evals:
                 per_test[test] = aggregate(evals)
-        out.append({"lookahead_cm": cm, "name": mine[0].name, "policies": [r.policy for r in mine],
-                    "training": [r.training for r in mine if r.training is not None],
-                    "results": per_test, "paper": PAPER.get(cm)})
+        out.append(
+            {
+                "lookahead_cm": cm,
+                "name": mine[0].name,
+                "policies": [r.policy for r in mine],
+                "training": [r.training for r in mine if r.training is not None],
+                "results": per_test,
+                "paper": PAPER.get(cm),
+            }
+        )
     return out
 
 
@@ -74,7 +81,9 @@ def test_description(tc: Table1Config, test: str) -> str:
 def markdown(table: dict[str, Any], tc: Table1Config) -> str:
     """Table I as markdown: one section per test terrain, our mean ± std beside the paper's number."""
     s = table["settings"]
-    budget = f"{s['max_frames']:,} frames" + (f" or {s['max_total_minutes']} minutes" if s.get("max_total_minutes") else "")
+    budget = f"{s['max_frames']:,} frames" + (
+        f" or {s['max_total_minutes']} minutes" if s.get("max_total_minutes") else ""
+    )
     lines = [
         "# Table I: the lookahead distance",
         "",
@@ -88,15 +97,22 @@ def markdown(table: dict[str, Any], tc: Table1Config) -> str:
         "",
     ]
     for test in tc.tests:
-        lines += [f"## {test} ({test_description(tc, test)})", "",
-                  "| lookahead | success [%] | paper | time to fall | paper | distance [m] | paper | smoothness | paper |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"## {test} ({test_description(tc, test)})",
+            "",
+            "| lookahead | success [%] | paper | time to fall | paper | distance [m] | paper | smoothness | paper |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in table["rows"]:
             res = r["results"].get(test, {})
             label = f"{r['lookahead_cm']} cm" + (" (blind)" if r["lookahead_cm"] == 0 else "")
             cells = [label]
-            for m, scale, digits in (("success_rate", 100.0, 1), ("time_to_fall", 1.0, 3), ("distance", 1.0, 2),
-                                     ("smoothness", 1.0, 2)):
+            for m, scale, digits in (
+                ("success_rate", 100.0, 1),
+                ("time_to_fall", 1.0, 3),
+                ("distance", 1.0, 2),
+                ("smoothness", 1.0, 2),
+            ):
                 cells += [_cell(res.get(m), scale, digits), _paper(r["lookahead_cm"], m)]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
@@ -113,13 +129,20 @@ def figure(table: dict[str, Any], tc: Table1Config, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = (("success_rate", "success [%]", 100.0), ("time_to_fall", "time to fall", 1.0),
-              ("distance", "distance [m]", 1.0), ("smoothness", "smoothness [N m]", 1.0))
+    panels = (
+        ("success_rate", "success [%]", 100.0),
+        ("time_to_fall", "time to fall", 1.0),
+        ("distance", "distance [m]", 1.0),
+        ("smoothness", "smoothness [N m]", 1.0),
+    )
     fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2))
     for ax, (metric, label, scale) in zip(axes, panels):
         for i, test in enumerate(tc.tests):
-            pts = [(r["lookahead_cm"], r["results"][test][metric]) for r in table["rows"]
-                   if test in r["results"] and r["results"][test][metric]["mean"] is not None]
+            pts = [
+                (r["lookahead_cm"], r["results"][test][metric])
+                for r in table["rows"]
+                if test in r["results"] and r["results"][test][metric]["mean"] is not None
+            ]
             if pts:
                 x = [p[0] for p in pts]
                 y = [scale * p[1]["mean"] for p in pts]
@@ -140,12 +163,23 @@ def figure(table: dict[str, Any], tc: Table1Config, path: Path) -> Path:
     return path
 
 
-def write_outputs(rows: list[Row], results: dict[str, dict[str, list[dict]]], tc: Table1Config, settings: dict,
-                  missing: list[str], log: Callable[[str], None]) -> dict[str, Any]:
+def write_outputs(
+    rows: list[Row],
+    results: dict[str, dict[str, list[dict]]],
+    tc: Table1Config,
+    settings: dict,
+    missing: list[str],
+    log: Callable[[str], None],
+) -> dict[str, Any]:
     """``table1.json``, ``table1.md`` and ``table1.png`` in ``out_dir`` from what is done so far."""
     out = Path(tc.out_dir)
-    table = {"settings": settings, "rows": merge_rows(rows, results, tc), "paper": {str(k): v for k, v in PAPER.items()},
-             "complete": not missing, "missing": missing}
+    table = {
+        "settings": settings,
+        "rows": merge_rows(rows, results, tc),
+        "paper": {str(k): v for k, v in PAPER.items()},
+        "complete": not missing,
+        "missing": missing,
+    }
     paths = {"json": out / "table1.json", "markdown": out / "table1.md", "figure": None}
     write_json(paths["json"], table)
     paths["markdown"].write_text(markdown(table, tc))
@@ -155,5 +189,3 @@ def write_outputs(rows: list[Row], results: dict[str, dict[str, list[dict]]], tc
         except ImportError as err:  # the table does not need the figure
             log(f"no figure: {err} (pip install -e '.[figures]')")
     return {"table": table, **{k: str(v) if v else None for k, v in paths.items()}}
-
-

@@ -27,8 +27,13 @@ def training_state(ckpt: Path, train: dict) -> dict[str, Any]:
     frames, seconds = int(state["frames"]), state.get("train_seconds")
     total = train.get("max_total_minutes")
     done = frames >= int(train["max_frames"]) or bool(total and seconds is not None and seconds >= 60.0 * float(total))
-    return {"checkpoint": str(ckpt), "frames": frames, "minutes": None if seconds is None else seconds / 60.0,
-            "finished": done, "init_from": state.get("init_from")}
+    return {
+        "checkpoint": str(ckpt),
+        "frames": frames,
+        "minutes": None if seconds is None else seconds / 60.0,
+        "finished": done,
+        "init_from": state.get("init_from"),
+    }
 
 
 def train_config_for(base: dict, row: Row, tc: Table1Config, resume: Path | None) -> dict:
@@ -42,8 +47,9 @@ def train_config_for(base: dict, row: Row, tc: Table1Config, resume: Path | None
     return cfg
 
 
-def train_row(base: dict, row: Row, tc: Table1Config, log: Callable[[str], None],
-              train_fn: Callable[[dict], dict] | None = None) -> tuple[bool, bool]:
+def train_row(
+    base: dict, row: Row, tc: Table1Config, log: Callable[[str], None], train_fn: Callable[[dict], dict] | None = None
+) -> tuple[bool, bool]:
     """Train (or resume, or reuse) the lookahead run of ``row``; fills ``row.policy`` and ``row.training``.
     Returns ``(finished, trained)``: whether the run has used its budget (False: a segment ended at
     ``train.max_minutes``) and whether this call trained it."""
@@ -64,8 +70,10 @@ def train_row(base: dict, row: Row, tc: Table1Config, log: Callable[[str], None]
     row.training = training_state(Path(summary["checkpoint"]), base["train"])
     row.policy = summary["checkpoint"]
     finished = summary["stopped_by"] in FINISHED or row.training["finished"]
-    log(f"{row.run_name}: {summary['frames']:,} frames, stopped by {summary['stopped_by']}"
-        + ("" if finished else " (the run goes on at the next call)"))
+    log(
+        f"{row.run_name}: {summary['frames']:,} frames, stopped by {summary['stopped_by']}"
+        + ("" if finished else " (the run goes on at the next call)")
+    )
     return finished, True
 
 
@@ -76,10 +84,19 @@ def eval_path(tc: Table1Config, row: Row, test: str, seed: int) -> Path:
 def eval_key(eval_cfg: dict, row: Row, test: str) -> dict[str, Any]:
     """What an evaluation's JSON must record to be reused: the policy and every setting that changes the
     result (the device is left out: a table finished on a CPU reuses the GPU's evaluations)."""
-    config = {"seed": eval_cfg["seed"], "eval": eval_cfg["eval"],
-              "env": {k: v for k, v in eval_cfg["env"].items() if k != "device"}}
-    return {"row": row.name, "distance": row.distance, "train_seed": row.train_seed, "policy": row.policy, "test": test,
-            "config": strict_json(config)}
+    config = {
+        "seed": eval_cfg["seed"],
+        "eval": eval_cfg["eval"],
+        "env": {k: v for k, v in eval_cfg["env"].items() if k != "device"},
+    }
+    return {
+        "row": row.name,
+        "distance": row.distance,
+        "train_seed": row.train_seed,
+        "policy": row.policy,
+        "test": test,
+        "config": strict_json(config),
+    }
 
 
 def eval_config_for(base_env: dict, model: Any, device: Any, tc: Table1Config, row: Row, test: str, seed: int) -> dict:
@@ -89,14 +106,26 @@ def eval_config_for(base_env: dict, model: Any, device: Any, tc: Table1Config, r
     env["seed"] = seed
     if row.distance is not None:  # a lookahead policy reads h_{t+dt} at its own distance
         env["lookahead"] = row.distance
-    ev = {"checkpoint": row.policy, "episodes": tc.episodes, "num_envs": tc.num_envs, "terrain_name": test,
-          **copy.deepcopy(tc.tests[test])}
+    ev = {
+        "checkpoint": row.policy,
+        "episodes": tc.episodes,
+        "num_envs": tc.num_envs,
+        "terrain_name": test,
+        **copy.deepcopy(tc.tests[test]),
+    }
     return {"stage": "eval", "seed": seed, "device": device, "model": model, "env": env, "eval": ev}
 
 
-def evaluate_row(base_env: dict, model: Any, device: Any, tc: Table1Config, row: Row, log: Callable[[str], None],
-                 eval_fn: Callable[[dict], dict] | None = None, run_missing: bool = True,
-                 ) -> tuple[dict[str, list[dict]], int, int]:
+def evaluate_row(
+    base_env: dict,
+    model: Any,
+    device: Any,
+    tc: Table1Config,
+    row: Row,
+    log: Callable[[str], None],
+    eval_fn: Callable[[dict], dict] | None = None,
+    run_missing: bool = True,
+) -> tuple[dict[str, list[dict]], int, int]:
     """Every evaluation of ``row`` (test terrain x seed), read back where done, else run (or, without
     ``run_missing``, left out); returns ``({test: [summary]}, new, reused)``."""
     out: dict[str, list[dict]] = {}

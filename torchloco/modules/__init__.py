@@ -4,7 +4,14 @@
 """
 
 from torchloco.modules.encoders import ConcatLatent, apply_delta, make_delta_net, make_latent_encoder, make_mu
-from torchloco.modules.factory import Models, ModelConfig, make_blind_models, make_lookahead_models, make_models, model_config
+from torchloco.modules.factory import (
+    Models,
+    ModelConfig,
+    make_blind_models,
+    make_lookahead_models,
+    make_models,
+    model_config,
+)
 from torchloco.modules.freeze import freeze, is_frozen, normalizers, unfreeze, update_normalizers
 from torchloco.modules.mlp import NormalizedMLP, build_mlp
 from torchloco.modules.normalizer import RunningNorm

@@ -60,8 +60,10 @@ class AdaptationConfig:
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"adaptation.model.{name} = {value!r}; expected an integer >= 1")
         if conv_length(self.history) < 1:
-            raise ValueError(f"adaptation.model.history = {self.history}; the released convolutions "
-                             f"(kernel, stride) {CONVS} need at least {min_history()} observations")
+            raise ValueError(
+                f"adaptation.model.history = {self.history}; the released convolutions "
+                f"(kernel, stride) {CONVS} need at least {min_history()} observations"
+            )
         get_activation(self.activation)
 
     @classmethod
@@ -109,13 +111,15 @@ class AdaptationNet(nn.Module):
     def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         c = self.cfg
         if tuple(history.shape[-2:]) != (c.history, c.obs_dim):
-            raise ValueError(f"g_0 was built for a history of shape ({c.history}, {c.obs_dim}), got "
-                             f"{tuple(history.shape[-2:])}: set env.proprio_history={c.history}")
+            raise ValueError(
+                f"g_0 was built for a history of shape ({c.history}, {c.obs_dim}), got "
+                f"{tuple(history.shape[-2:])}: set env.proprio_history={c.history}"
+            )
         lead = history.shape[:-2]
         x = self.embed(self.norm(history.reshape(-1, c.history, c.obs_dim)))  # [B, L, E]
         x = self.convs(x.transpose(1, 2)).flatten(1)  # [B, E * L']
         out = self.out(x).reshape(*lead, c.z_dim + c.gamma_dim)
-        return out[..., : c.z_dim], out[..., c.z_dim:]
+        return out[..., : c.z_dim], out[..., c.z_dim :]
 
 
 def make_adaptation_module(cfg: AdaptationConfig | Any = None) -> TensorDictModule:

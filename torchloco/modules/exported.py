@@ -28,8 +28,14 @@ def _groups(state: Mapping[str, torch.Tensor]) -> dict[int, dict[str, torch.Tens
 
 def _mlp_sizes(net: Mapping[str, torch.Tensor], prefix: str = "mlp.") -> tuple[int, list[int], int]:
     """(input size, hidden sizes, output size) of a ``build_mlp`` stack from its weights."""
-    weights = sorted(((int(k[len(prefix):].split(".")[0]), v) for k, v in net.items()
-                      if k.startswith(prefix) and k.endswith(".weight")), key=lambda kv: kv[0])
+    weights = sorted(
+        (
+            (int(k[len(prefix) :].split(".")[0]), v)
+            for k, v in net.items()
+            if k.startswith(prefix) and k.endswith(".weight")
+        ),
+        key=lambda kv: kv[0],
+    )
     if not weights:
         raise ValueError("no MLP weights found")
     shapes = [tuple(w.shape) for _, w in weights]
@@ -50,8 +56,10 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
     heads = [i for i, g in groups.items() if "head.log_std" in g]
     encoders = [i for i in groups if i not in heads]
     if len(heads) != 1 or len(encoders) < 2:
-        raise ValueError(f"the export holds {len(groups)} networks; expected mu, delta and one actor head "
-                         "(a blind or lookahead policy exported with its privileged encoders)")
+        raise ValueError(
+            f"the export holds {len(groups)} networks; expected mu, delta and one actor head "
+            "(a blind or lookahead policy exported with its privileged encoders)"
+        )
     head = groups[heads[0]]
     sizes = {i: _mlp_sizes(groups[i]) for i in encoders}
     mu_i = max(encoders, key=lambda i: sizes[i][0])  # e_t (23) is wider than h (2)
@@ -62,14 +70,27 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
     proprio_dim = int(head["body.norm.mean"].shape[0])
     expected_in = proprio_dim + z_dim + gamma_dim * (2 if lookahead else 1)
     if actor_in != expected_in:
-        raise ValueError(f"the export's actor reads {actor_in} values; a {'lookahead' if lookahead else 'blind'} head "
-                         f"reads proprio {proprio_dim} + z {z_dim} + gamma {gamma_dim}{' x 2' if lookahead else ''}")
+        raise ValueError(
+            f"the export's actor reads {actor_in} values; a {'lookahead' if lookahead else 'blind'} head "
+            f"reads proprio {proprio_dim} + z {z_dim} + gamma {gamma_dim}{' x 2' if lookahead else ''}"
+        )
     min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
     init_std = torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
-    cfg = ModelConfig(proprio_dim=proprio_dim, extrinsics_dim=ext_dim, terrain_dim=terrain_dim, action_dim=action_dim,
-                      z_dim=z_dim, gamma_dim=gamma_dim, mu_hidden=mu_hidden, delta_hidden=delta_hidden,
-                      actor_hidden=actor_hidden, lookahead_actor_hidden=actor_hidden, init_std=init_std,
-                      min_std=min_std, std_reference_scale=None)
+    cfg = ModelConfig(
+        proprio_dim=proprio_dim,
+        extrinsics_dim=ext_dim,
+        terrain_dim=terrain_dim,
+        action_dim=action_dim,
+        z_dim=z_dim,
+        gamma_dim=gamma_dim,
+        mu_hidden=mu_hidden,
+        delta_hidden=delta_hidden,
+        actor_hidden=actor_hidden,
+        lookahead_actor_hidden=actor_hidden,
+        init_std=init_std,
+        min_std=min_std,
+        std_reference_scale=None,
+    )
     models = make_models(cfg, lookahead=lookahead)
     models.mu.module.load_state_dict(groups[mu_i])
     models.delta.load_state_dict(groups[delta_i])
@@ -100,16 +121,19 @@ def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping)
     names = [s["key"] for s in layout.get("inputs", [])]
     hist = next((s for s in layout.get("inputs", []) if s["key"] == "proprio_history"), None)
     if names[:2] != ["proprio", "proprio_history"] or names[2:] not in ([], ["priv/h_ahead"]) or not hist.get("shape"):
-        raise ValueError(f"the export reads {names}; expected a policy behind g_0: [proprio, proprio_history] "
-                         "(+ priv/h_ahead for a lookahead policy)")
+        raise ValueError(
+            f"the export reads {names}; expected a policy behind g_0: [proprio, proprio_history] "
+            "(+ priv/h_ahead for a lookahead policy)"
+        )
     lookahead = names[2:] == ["priv/h_ahead"]
     groups = _groups(state)
     g0_i = [i for i, g in groups.items() if "embed.0.weight" in g and "out.weight" in g]
     head_i = [i for i, g in groups.items() if "head.log_std" in g]
     delta_i = [i for i in groups if i not in g0_i + head_i]
     if len(g0_i) != 1 or len(head_i) != 1 or len(delta_i) != int(lookahead):
-        raise ValueError(f"the export holds {len(groups)} networks; expected g_0, {'delta, ' if lookahead else ''}"
-                         "and one actor head")
+        raise ValueError(
+            f"the export holds {len(groups)} networks; expected g_0, {'delta, ' if lookahead else ''}and one actor head"
+        )
     g0_state, head = groups[g0_i[0]], groups[head_i[0]]
     history, obs_dim = (int(v) for v in hist["shape"])
     out_dim = int(g0_state["out.weight"].shape[0])
@@ -119,20 +143,37 @@ def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping)
     z_dim = out_dim - gamma_dim
     expected_in = proprio_dim + z_dim + gamma_dim * (2 if lookahead else 1)
     if z_dim < 1 or actor_in != expected_in:
-        raise ValueError(f"the export's actor reads {actor_in} values; g_0 writes {out_dim} (z + gamma_t) and a "
-                         f"{'lookahead' if lookahead else 'blind'} head reads proprio {proprio_dim} + those"
-                         f"{f' + gamma_ahead {gamma_dim}' if lookahead else ''}")
+        raise ValueError(
+            f"the export's actor reads {actor_in} values; g_0 writes {out_dim} (z + gamma_t) and a "
+            f"{'lookahead' if lookahead else 'blind'} head reads proprio {proprio_dim} + those"
+            f"{f' + gamma_ahead {gamma_dim}' if lookahead else ''}"
+        )
     min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
     init_std = torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
-    cfg = ModelConfig(proprio_dim=proprio_dim, terrain_dim=terrain_dim, action_dim=action_dim, z_dim=z_dim,
-                      gamma_dim=gamma_dim, delta_hidden=delta_hidden, actor_hidden=actor_hidden,
-                      lookahead_actor_hidden=actor_hidden, init_std=init_std, min_std=min_std, std_reference_scale=None)
+    cfg = ModelConfig(
+        proprio_dim=proprio_dim,
+        terrain_dim=terrain_dim,
+        action_dim=action_dim,
+        z_dim=z_dim,
+        gamma_dim=gamma_dim,
+        delta_hidden=delta_hidden,
+        actor_hidden=actor_hidden,
+        lookahead_actor_hidden=actor_hidden,
+        init_std=init_std,
+        min_std=min_std,
+        std_reference_scale=None,
+    )
     models = make_models(cfg, lookahead=lookahead)
     models.head.module.load_state_dict({k: v for k, v in head.items() if k != "head.min_std"})
     if lookahead:
         models.delta.load_state_dict(groups[delta_i[0]])
-    acfg = AdaptationConfig(history=history, obs_dim=obs_dim, embed_dim=int(g0_state["embed.0.weight"].shape[0]),
-                            z_dim=z_dim, gamma_dim=gamma_dim)
+    acfg = AdaptationConfig(
+        history=history,
+        obs_dim=obs_dim,
+        embed_dim=int(g0_state["embed.0.weight"].shape[0]),
+        z_dim=z_dim,
+        gamma_dim=gamma_dim,
+    )
     g0 = make_adaptation_module(acfg)
     g0.module.load_state_dict(g0_state)
     policy = deployable_policy(models.policy, g0, models.delta if lookahead else None)

@@ -192,8 +192,9 @@ def policy_from_checkpoint(state: Mapping[str, Any], model_cfg: Any = None, wher
 
         lookahead = state["teacher"]["stage"] == "lookahead"
         models = make_models(state["model"], lookahead=lookahead)
-        policy = deployable_policy(models.policy, make_adaptation_module(state["adaptation"]),
-                                   models.delta if lookahead else None)
+        policy = deployable_policy(
+            models.policy, make_adaptation_module(state["adaptation"]), models.delta if lookahead else None
+        )
     else:
         models = make_models(state.get("model", model_cfg), lookahead=state["stage"] == "lookahead")
         policy = models.policy

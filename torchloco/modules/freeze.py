@@ -74,7 +74,9 @@ def update_normalizers(module: nn.Module, td: TensorDictBase) -> int:
                 continue
             x = td.get(k, None)
             if x is None:
-                raise KeyError(f"update_normalizers: {k!r} (normalised input of {type(m.module).__name__}) is not in the data")
+                raise KeyError(
+                    f"update_normalizers: {k!r} (normalised input of {type(m.module).__name__}) is not in the data"
+                )
             xs.append(x)
         count += int(bool(m.module.update_stats(*xs)))
     return count

@@ -62,8 +62,13 @@ class GaussianHead(nn.Module):
         tanh_mean: squash the mean with ``tanh``.
     """
 
-    def __init__(self, action_dim: int, init_std: float | Sequence[float] = 0.3, min_std: float | Sequence[float] = 0.2,
-                 tanh_mean: bool = True) -> None:
+    def __init__(
+        self,
+        action_dim: int,
+        init_std: float | Sequence[float] = 0.3,
+        min_std: float | Sequence[float] = 0.2,
+        tanh_mean: bool = True,
+    ) -> None:
         super().__init__()
         init, floor = (torch.as_tensor(v, dtype=torch.float32).expand(action_dim).clone() for v in (init_std, min_std))
         if not bool(((0.0 < floor) & (floor <= init)).all()):
@@ -180,7 +185,9 @@ def with_latent_producer(policy: nn.Module, producer: TensorDictModule | None) -
     if producer is not None:
         missing = [k for k in head.in_keys if k != keys.PROPRIO and k not in producer.out_keys]
         if missing:
-            raise ValueError(f"with_latent_producer: producer writes {producer.out_keys}, the head also needs {missing}")
+            raise ValueError(
+                f"with_latent_producer: producer writes {producer.out_keys}, the head also needs {missing}"
+            )
     return make_policy(head, producer)
 
 
@@ -234,23 +241,33 @@ def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> Non
     """
     src, dst = blind.body, lookahead.body
     if len(dst.in_dims) != len(src.in_dims) + 1 or dst.in_dims[:-1] != src.in_dims:
-        raise ValueError(f"init_lookahead_actor_from_blind: the lookahead actor reads inputs of sizes {dst.in_dims}, "
-                         f"expected the blind actor's {src.in_dims} plus gamma_ahead")
+        raise ValueError(
+            f"init_lookahead_actor_from_blind: the lookahead actor reads inputs of sizes {dst.in_dims}, "
+            f"expected the blind actor's {src.in_dims} plus gamma_ahead"
+        )
     src_lin = [m for m in src.mlp if isinstance(m, nn.Linear)]
     dst_lin = [m for m in dst.mlp if isinstance(m, nn.Linear)]
     src_sizes, dst_sizes = [m.out_features for m in src_lin[:-1]], [m.out_features for m in dst_lin[:-1]]
     if src_sizes != dst_sizes or src_lin[-1].out_features != dst_lin[-1].out_features:
-        raise ValueError(f"init_lookahead_actor_from_blind: the blind actor's hidden sizes are {src_sizes} "
-                         f"({src_lin[-1].out_features} actions), the lookahead actor's {dst_sizes} "
-                         f"({dst_lin[-1].out_features} actions); they must be equal to copy the weights")
+        raise ValueError(
+            f"init_lookahead_actor_from_blind: the blind actor's hidden sizes are {src_sizes} "
+            f"({src_lin[-1].out_features} actions), the lookahead actor's {dst_sizes} "
+            f"({dst_lin[-1].out_features} actions); they must be equal to copy the weights"
+        )
     if [type(m) for m in src.mlp] != [type(m) for m in dst.mlp]:
-        raise ValueError("init_lookahead_actor_from_blind: the actors use different activations "
-                         f"({[type(m).__name__ for m in src.mlp]} vs {[type(m).__name__ for m in dst.mlp]})")
+        raise ValueError(
+            "init_lookahead_actor_from_blind: the actors use different activations "
+            f"({[type(m).__name__ for m in src.mlp]} vs {[type(m).__name__ for m in dst.mlp]})"
+        )
     if blind.head.tanh_mean != lookahead.head.tanh_mean:
-        raise ValueError(f"init_lookahead_actor_from_blind: tanh_mean is {blind.head.tanh_mean} in the blind actor, "
-                         f"{lookahead.head.tanh_mean} in the lookahead one")
+        raise ValueError(
+            f"init_lookahead_actor_from_blind: tanh_mean is {blind.head.tanh_mean} in the blind actor, "
+            f"{lookahead.head.tanh_mean} in the lookahead one"
+        )
     if (src.norm is None) != (dst.norm is None):
-        raise ValueError("init_lookahead_actor_from_blind: one actor normalises its proprio input and the other does not")
+        raise ValueError(
+            "init_lookahead_actor_from_blind: one actor normalises its proprio input and the other does not"
+        )
     n_in = sum(src.in_dims)
     first_src, first_dst = src_lin[0], dst_lin[0]
     first_dst.weight.zero_()

@@ -96,11 +96,15 @@ class ShuffleNetV2Features(nn.Module):
         width_mult = _width_key(width_mult)
         ch = STAGE_OUT_CHANNELS[width_mult]
         self.out_channels = ch[-1]
-        self.conv1 = nn.Sequential(nn.Conv2d(in_channels, ch[0], 3, 2, 1, bias=False), nn.BatchNorm2d(ch[0]), nn.ReLU(inplace=True))
+        self.conv1 = nn.Sequential(
+            nn.Conv2d(in_channels, ch[0], 3, 2, 1, bias=False), nn.BatchNorm2d(ch[0]), nn.ReLU(inplace=True)
+        )
         self.maxpool = nn.MaxPool2d(3, 2, 1)
         stages, inp = [], ch[0]
         for repeats, oup in zip(STAGE_REPEATS, ch[1:4]):
-            stages.append(nn.Sequential(ShuffleUnit(inp, oup, 2), *[ShuffleUnit(oup, oup, 1) for _ in range(repeats - 1)]))
+            stages.append(
+                nn.Sequential(ShuffleUnit(inp, oup, 2), *[ShuffleUnit(oup, oup, 1) for _ in range(repeats - 1)])
+            )
             inp = oup
         self.stage2, self.stage3, self.stage4 = stages
         self.conv5 = nn.Sequential(nn.Conv2d(inp, ch[4], 1, bias=False), nn.BatchNorm2d(ch[4]), nn.ReLU(inplace=True))
@@ -278,7 +282,12 @@ class VisionPredictor(nn.Module):
 
 
 def make_vision_predictor(
-    width_mult: str = "0.5", height: int = 240, width: int = 320, history: int = 50, target_names: Sequence[str] = (), **kw
+    width_mult: str = "0.5",
+    height: int = 240,
+    width: int = 320,
+    history: int = 50,
+    target_names: Sequence[str] = (),
+    **kw,
 ) -> VisionPredictor:
     """A :class:`VisionPredictor` predicting ``target_names`` (one output per name)."""
     names = list(target_names)
@@ -341,8 +350,6 @@ def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-
-
 def inference_model(predictor: VisionPredictor, channels_last: bool = True, jit: bool = False) -> nn.Module:
     """A deployable copy of ``predictor``: eval mode, BatchNorm folded, optionally channels-last and
     TorchScript-frozen (``torch.jit.freeze`` + ``optimize_for_inference``). Same inputs and outputs;
@@ -354,7 +361,10 @@ def inference_model(predictor: VisionPredictor, channels_last: bool = True, jit:
         model = model.to(memory_format=torch.channels_last)
     if jit:
         h, w = model.config["height"], model.config["width"]
-        ex = (torch.zeros(1, 3, h, w, dtype=torch.uint8), torch.zeros(1, model.config["history"], model.config["imu_dim"]))
+        ex = (
+            torch.zeros(1, 3, h, w, dtype=torch.uint8),
+            torch.zeros(1, model.config["history"], model.config["imu_dim"]),
+        )
         with torch.no_grad():
             model = torch.jit.optimize_for_inference(torch.jit.freeze(torch.jit.trace(model, ex)))
     return model
@@ -393,7 +403,9 @@ def load_vision_checkpoint(path) -> tuple[VisionPredictor, SampleConfig, dict]:
     try:
         state = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises several types for corrupt files
-        raise ValueError(f"CMS checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})") from err
+        raise ValueError(
+            f"CMS checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})"
+        ) from err
     if not isinstance(state, dict) or state.get("format") != CKPT_FORMAT:
         raise ValueError(f"{p} is not a CMS vision checkpoint (expected format {CKPT_FORMAT!r})")
     if state.get("version") != CKPT_VERSION:

@@ -55,17 +55,25 @@ class VisionProducer(TensorDictModuleBase):
         source: where the predictor came from (for error messages).
     """
 
-    def __init__(self, predictor: VisionPredictor, frame_spacing: int = 4, camera_rate: float | None = None,
-                 source: str = "the vision module") -> None:
+    def __init__(
+        self,
+        predictor: VisionPredictor,
+        frame_spacing: int = 4,
+        camera_rate: float | None = None,
+        source: str = "the vision module",
+    ) -> None:
         super().__init__()
         cfg = predictor.config
         names = cfg.get("target_names")
         if not names or "gamma_ahead" not in names:
-            raise ValueError(f"{source} predicts {names}; the lookahead policy needs 'gamma_ahead' among its targets "
-                             "(train it with cms.vision.targets including gamma_ahead)")
+            raise ValueError(
+                f"{source} predicts {names}; the lookahead policy needs 'gamma_ahead' among its targets "
+                "(train it with cms.vision.targets including gamma_ahead)"
+            )
         if cfg["imu_dim"] != IMU_WIDTH:
-            raise ValueError(f"{source} reads {cfg['imu_dim']} values per history step; expected {IMU_WIDTH} "
-                             "(roll, pitch, command)")
+            raise ValueError(
+                f"{source} reads {cfg['imu_dim']} values per history step; expected {IMU_WIDTH} (roll, pitch, command)"
+            )
         if not isinstance(frame_spacing, int) or isinstance(frame_spacing, bool) or frame_spacing < 1:
             raise ValueError(f"frame_spacing = {frame_spacing!r}; expected an integer >= 1 [camera frames]")
         self.predictor = predictor.eval()
@@ -89,15 +97,19 @@ class VisionProducer(TensorDictModuleBase):
         """Raise a ValueError naming the values if a camera of ``width x height`` px at ``rate`` Hz is not
         the one the predictor was trained on (another size, or another time between stacked frames)."""
         if (int(height), int(width)) != (self.height, self.width):
-            raise ValueError(f"{self.source} reads {self.height} x {self.width} frames (height x width); the camera "
-                             f"renders {int(height)} x {int(width)}: set env.camera.height={self.height} "
-                             f"env.camera.width={self.width}")
+            raise ValueError(
+                f"{self.source} reads {self.height} x {self.width} frames (height x width); the camera "
+                f"renders {int(height)} x {int(width)}: set env.camera.height={self.height} "
+                f"env.camera.width={self.width}"
+            )
         trained = self.camera_rate if self.camera_rate is not None else RELEASED_CAMERA_RATE
         if abs(float(rate) - trained) > 1e-6 * trained:
             k = self.frame_spacing
-            raise ValueError(f"{self.source} stacks frames {k} apart at {trained:g} Hz ({k / trained:.3f} s); the camera "
-                             f"runs at {float(rate):g} Hz, where {k} frames span {k / float(rate):.3f} s: set "
-                             f"env.camera_rate={trained:g}")
+            raise ValueError(
+                f"{self.source} stacks frames {k} apart at {trained:g} Hz ({k / trained:.3f} s); the camera "
+                f"runs at {float(rate):g} Hz, where {k} frames span {k / float(rate):.3f} s: set "
+                f"env.camera_rate={trained:g}"
+            )
 
     # --- state -------------------------------------------------------------------------------------
     def reset(self, mask: torch.Tensor | None = None) -> None:
@@ -150,13 +162,16 @@ class VisionProducer(TensorDictModuleBase):
         m = lead.numel()
         gray = self._get(td, keys.CAMERA_GRAY)
         if tuple(gray.shape[-2:]) != (self.height, self.width):
-            raise ValueError(f"{self.source} reads {self.height} x {self.width} frames (height x width); the camera "
-                             f"gave {tuple(gray.shape[-2:])}: set env.camera.height={self.height} env.camera.width={self.width}")
+            raise ValueError(
+                f"{self.source} reads {self.height} x {self.width} frames (height x width); the camera "
+                f"gave {tuple(gray.shape[-2:])}: set env.camera.height={self.height} env.camera.width={self.width}"
+            )
         gray = gray.reshape(m, self.height, self.width)
         device = gray.device
         is_new = self._get(td, keys.CAMERA_IS_NEW).reshape(m).to(torch.bool)
-        reading = torch.cat([self._get(td, keys.ROLL_PITCH).reshape(m, 2),
-                             self._get(td, keys.COMMAND).reshape(m, 4)], -1).float()
+        reading = torch.cat(
+            [self._get(td, keys.ROLL_PITCH).reshape(m, 2), self._get(td, keys.COMMAND).reshape(m, 4)], -1
+        ).float()
         st = self._ensure(m, device)
         restart = st["restart"].clone()
         st["restart"].zero_()
@@ -166,8 +181,9 @@ class VisionProducer(TensorDictModuleBase):
             restart |= episode != st["episode"]
             st["episode"].copy_(episode)
         r3 = restart[:, None, None]
-        st["imu"].copy_(torch.where(r3, reading[:, None].expand_as(st["imu"]),
-                                    torch.cat([st["imu"][:, 1:], reading[:, None]], 1)))
+        st["imu"].copy_(
+            torch.where(r3, reading[:, None].expand_as(st["imu"]), torch.cat([st["imu"][:, 1:], reading[:, None]], 1))
+        )
         st["count"].masked_fill_(restart, 0)
         st["has_pred"].masked_fill_(restart, False)
         if bool(is_new.any()):
@@ -183,11 +199,13 @@ class VisionProducer(TensorDictModuleBase):
             st["pred"][rows] = self.predictor(stack, st["imu"][rows]).to(st["pred"].dtype)
             st["has_pred"][rows] = True
         pred = torch.where(st["has_pred"][:, None], st["pred"], torch.zeros_like(st["pred"]))
-        gamma = self.predictor.denormalize(pred)[:, self.column:self.column + 1]
+        gamma = self.predictor.denormalize(pred)[:, self.column : self.column + 1]
         td.set(keys.LATENT_GAMMA_AHEAD, gamma.reshape(*lead, 1))
         td.set(keys.CMS_PREDICTION, pred.reshape(*lead, pred.shape[-1]))
         return td
 
     def extra_repr(self) -> str:
-        return (f"frames {self.height}x{self.width}, spacing {self.frame_spacing}, history {self.history}, "
-                f"camera_rate {self.camera_rate}")
+        return (
+            f"frames {self.height}x{self.width}, spacing {self.frame_spacing}, history {self.history}, "
+            f"camera_rate {self.camera_rate}"
+        )

@@ -91,20 +91,27 @@ def ppo_config(cfg: Any = None) -> PPOConfig:
         out.imitation = imitation
     elif imitation is not None:
         # keys come as lists from Hydra; nested TensorDict keys are tuples
-        out.imitation = dataclass_from(ImitationConfig, imitation, "algo.imitation config", ignore=("name",),
-                                       sequences=tuple)
+        out.imitation = dataclass_from(
+            ImitationConfig, imitation, "algo.imitation config", ignore=("name",), sequences=tuple
+        )
     if out.normalize_advantage not in ("batch", "minibatch", "none"):
-        raise ValueError(f"algo.normalize_advantage={out.normalize_advantage!r}; expected 'batch', 'minibatch' or 'none'")
+        raise ValueError(
+            f"algo.normalize_advantage={out.normalize_advantage!r}; expected 'batch', 'minibatch' or 'none'"
+        )
     if out.lr_schedule not in ("constant", "linear", "adaptive"):
         raise ValueError(f"algo.lr_schedule={out.lr_schedule!r}; expected 'constant', 'linear' or 'adaptive'")
     for name in ("epochs", "minibatches", "steps_per_env"):
         if int(getattr(out, name)) < 1:
             raise ValueError(f"algo.{name} must be >= 1, got {getattr(out, name)}")
     # out of range these train without an error and learn nothing (a negative lr climbs the loss)
-    for name, ok, expected in (("lr", out.lr > 0, "> 0"), ("clip_epsilon", out.clip_epsilon > 0, "> 0"),
-                               ("gamma", 0 <= out.gamma <= 1, "in [0, 1]"), ("lmbda", 0 <= out.lmbda <= 1, "in [0, 1]"),
-                               ("max_grad_norm", out.max_grad_norm > 0, "> 0"),
-                               ("min_lr", 0 < out.min_lr <= out.max_lr, f"in (0, algo.max_lr = {out.max_lr}]")):
+    for name, ok, expected in (
+        ("lr", out.lr > 0, "> 0"),
+        ("clip_epsilon", out.clip_epsilon > 0, "> 0"),
+        ("gamma", 0 <= out.gamma <= 1, "in [0, 1]"),
+        ("lmbda", 0 <= out.lmbda <= 1, "in [0, 1]"),
+        ("max_grad_norm", out.max_grad_norm > 0, "> 0"),
+        ("min_lr", 0 < out.min_lr <= out.max_lr, f"in (0, algo.max_lr = {out.max_lr}]"),
+    ):
         if not ok:
             raise ValueError(f"algo.{name} = {getattr(out, name)!r}; expected {expected}")
     return out
@@ -158,7 +165,9 @@ def total_loss(loss_td: TensorDictBase) -> torch.Tensor:
     return sum(terms)
 
 
-def gaussian_kl(old_loc: torch.Tensor, old_scale: torch.Tensor, new_loc: torch.Tensor, new_scale: torch.Tensor) -> torch.Tensor:
+def gaussian_kl(
+    old_loc: torch.Tensor, old_scale: torch.Tensor, new_loc: torch.Tensor, new_scale: torch.Tensor
+) -> torch.Tensor:
     """KL(old || new) of diagonal Gaussians, summed over the last (action) dim: ``[..., A] -> [...]``."""
     ratio = (old_scale / new_scale).pow(2)
     return 0.5 * (ratio + ((old_loc - new_loc) / new_scale).pow(2) - 1.0 - ratio.log()).sum(-1)
@@ -214,7 +223,9 @@ class PPOImitationLoss(TensorDictModuleBase):
             raise KeyError(f"PPOImitationLoss: mask {self.cfg.mask_key!r} is not in the batch")
         ref = tensordict.get(self.cfg.reference_key, None)
         if ref is None:
-            raise KeyError(f"PPOImitationLoss: reference means {self.cfg.reference_key!r} are not in the batch (see annotate_reference)")
+            raise KeyError(
+                f"PPOImitationLoss: reference means {self.cfg.reference_key!r} are not in the batch (see annotate_reference)"
+            )
         m = mask.reshape(tensordict.shape).to(ref.dtype)
         loc = self.policy(tensordict.select(*self.policy.in_keys, strict=False).copy()).get(keys.LOC)
         mse = (loc - ref).pow(2).mean(-1)

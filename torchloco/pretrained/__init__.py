@@ -18,9 +18,9 @@ HERE = Path(__file__).resolve().parent
 
 MODELS: dict[str, str] = {
     "blind_stairs": "Blind policy pi_blind with mu and delta (privileged inputs: e_t, h_t), trained by PPO on one GPU "
-                    "in 16.8 minutes on stairs (10% flat); the teacher of blind_stairs_g0 (docs/blind.md).",
+    "in 16.8 minutes on stairs (10% flat); the teacher of blind_stairs_g0 (docs/blind.md).",
     "blind_stairs_g0": "blind_stairs behind its adaptation module g_0 (DAgger, 55 minutes on a 2-core CPU): reads "
-                       "proprio and the 50-step proprio history only, deployable on a robot (docs/adaptation.md).",
+    "proprio and the 50-step proprio history only, deployable on a robot (docs/adaptation.md).",
     "blind_flat_cpu": "Blind policy trained on flat ground in 30 minutes on a 2-core CPU (docs/blind.md).",
 }
 """Shipped names and what each is."""
@@ -45,7 +45,7 @@ def path(name: str) -> Path:
 def resolve(value: str | os.PathLike) -> str | os.PathLike:
     """``pretrained:NAME`` -> the shipped file's path (as a string); any other value is returned as it is."""
     if isinstance(value, str) and value.startswith(PREFIX):
-        return str(path(value[len(PREFIX):]))
+        return str(path(value[len(PREFIX) :]))
     return value
 
 

@@ -20,11 +20,20 @@ def get_robot(cfg: str | Mapping[str, Any] | RobotSpec) -> RobotSpec:
         return cfg
     if isinstance(cfg, str):
         if cfg not in ROBOTS:
-            raise ValueError(f"unknown robot {cfg!r}; expected one of {sorted(ROBOTS)} or a mapping of RobotSpec fields")
+            raise ValueError(
+                f"unknown robot {cfg!r}; expected one of {sorted(ROBOTS)} or a mapping of RobotSpec fields"
+            )
         return ROBOTS[cfg]
     fields = dict(cfg)
     base = fields.pop("base", None)
-    tuples = ("joint_names", "foot_links", "default_joint_q", "torque_limits", "nominal_trunk_height", "contact_bodies_allowed")
+    tuples = (
+        "joint_names",
+        "foot_links",
+        "default_joint_q",
+        "torque_limits",
+        "nominal_trunk_height",
+        "contact_bodies_allowed",
+    )
     for key in tuples:
         if key in fields and fields[key] is not None:
             fields[key] = tuple(fields[key])

@@ -16,5 +16,15 @@ def __getattr__(name):  # the simulator imports Newton/Warp: load it on first us
     raise AttributeError(name)
 
 
-__all__ = ["TERRAIN_KINDS", "CameraConfig", "DomainParams", "RandomizationConfig", "SimConfig", "Simulator",
-           "TerrainConfig", "TerrainParams", "sample_domain", "sample_terrain"]
+__all__ = [
+    "TERRAIN_KINDS",
+    "CameraConfig",
+    "DomainParams",
+    "RandomizationConfig",
+    "SimConfig",
+    "Simulator",
+    "TerrainConfig",
+    "TerrainParams",
+    "sample_domain",
+    "sample_terrain",
+]

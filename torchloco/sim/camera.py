@@ -28,8 +28,12 @@ def mount_rotation(pitch: float, yaw: float) -> tuple[float, float, float, float
 
 
 @wp.kernel
-def _mount_kernel(body_q: wp.array(dtype=wp.transform), bodies: wp.array(dtype=int), mount: wp.transform,
-                  out: wp.array(dtype=wp.transformf)):
+def _mount_kernel(
+    body_q: wp.array(dtype=wp.transform),
+    bodies: wp.array(dtype=int),
+    mount: wp.transform,
+    out: wp.array(dtype=wp.transformf),
+):
     i = wp.tid()
     out[i] = wp.transform_multiply(body_q[bodies[i]], mount)
 
@@ -60,8 +64,9 @@ class EgocentricCamera:
         static = np.flatnonzero(model.shape_body.numpy() == -1)
         self.sensor.assign_checkerboard_material(shape_indices=static, resolution=64, checker_size=8)
         self.sensor.default_render_config.enable_textures = True
-        self.rays = SensorCamera.compute_camera_rays_pinhole(cfg.width, cfg.height, camera_fov=math.radians(cfg.fov_y),
-                                                             device=dev)
+        self.rays = SensorCamera.compute_camera_rays_pinhole(
+            cfg.width, cfg.height, camera_fov=math.radians(cfg.fov_y), device=dev
+        )
         trunks = [w * sim.idx.bodies_per_world + sim.idx.trunk_body for w in range(n)]
         self._trunks = wp.array(trunks, dtype=int, device=dev)
         self._transforms = wp.empty(n, dtype=wp.transformf, device=dev)
@@ -82,14 +87,33 @@ class EgocentricCamera:
     def render(self) -> dict[str, torch.Tensor]:
         """Render every world; returns ``depth`` [m] float32 ``[N, H, W]`` and ``gray`` uint8 ``[N, H, W]``."""
         sim = self.sim
-        wp.launch(_mount_kernel, dim=sim.num_worlds, inputs=[sim.state.body_q, self._trunks, self._mount],
-                  outputs=[self._transforms], device=sim.wp_device)
+        wp.launch(
+            _mount_kernel,
+            dim=sim.num_worlds,
+            inputs=[sim.state.body_q, self._trunks, self._mount],
+            outputs=[self._transforms],
+            device=sim.wp_device,
+        )
         sim.model.bvh_refit_shapes(sim.state)
-        self.sensor.update(sim.state, self._transforms, self.rays, color_image=self._color,
-                           forward_depth_image=self._depth, sync_deformables=False)
-        wp.launch(_to_gray, dim=(sim.num_worlds, self.cfg.height, self.cfg.width), inputs=[self._color],
-                  outputs=[self._gray], device=sim.wp_device)
+        self.sensor.update(
+            sim.state,
+            self._transforms,
+            self.rays,
+            color_image=self._color,
+            forward_depth_image=self._depth,
+            sync_deformables=False,
+        )
+        wp.launch(
+            _to_gray,
+            dim=(sim.num_worlds, self.cfg.height, self.cfg.width),
+            inputs=[self._color],
+            outputs=[self._gray],
+            device=sim.wp_device,
+        )
         depth = wp.to_torch(self._depth)
-        depth = torch.where((depth > 0) & torch.isfinite(depth), depth.clamp(max=self.cfg.max_depth),
-                            torch.full_like(depth, self.cfg.max_depth))
+        depth = torch.where(
+            (depth > 0) & torch.isfinite(depth),
+            depth.clamp(max=self.cfg.max_depth),
+            torch.full_like(depth, self.cfg.max_depth),
+        )
         return {"depth": depth.clone(), "gray": wp.to_torch(self._gray).clone()}

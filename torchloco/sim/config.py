@@ -61,7 +61,9 @@ class TerrainConfig:
         mix = dict(self.mix)
         _check(len(mix) > 0, "terrain.mix is empty; expected at least one of " + ", ".join(TERRAIN_KINDS))
         for kind, weight in mix.items():
-            _check(kind in TERRAIN_KINDS, f"unknown terrain kind {kind!r} in terrain.mix; expected one of {TERRAIN_KINDS}")
+            _check(
+                kind in TERRAIN_KINDS, f"unknown terrain kind {kind!r} in terrain.mix; expected one of {TERRAIN_KINDS}"
+            )
             _check(float(weight) >= 0, f"terrain.mix[{kind!r}] = {weight}; expected a weight >= 0")
         _check(sum(float(w) for w in mix.values()) > 0, f"terrain.mix weights sum to 0: {mix}")
         self.mix = {k: float(v) for k, v in mix.items()}
@@ -69,17 +71,25 @@ class TerrainConfig:
         _check(0 < lo <= hi <= 0.5, f"terrain.step_height = {self.step_height}; expected 0 < low <= high <= 0.5 [m]")
         self.step_height = (lo, hi)
         self.step_lengths = tuple(float(v) for v in self.step_lengths)
-        _check(len(self.step_lengths) > 0 and all(v >= 0.15 for v in self.step_lengths),
-               f"terrain.step_lengths = {self.step_lengths}; expected tread lengths >= 0.15 [m]")
+        _check(
+            len(self.step_lengths) > 0 and all(v >= 0.15 for v in self.step_lengths),
+            f"terrain.step_lengths = {self.step_lengths}; expected tread lengths >= 0.15 [m]",
+        )
         _check(self.num_steps >= 1, f"terrain.num_steps = {self.num_steps}; expected >= 1")
         _check(self.down_height_max > 0, f"terrain.down_height_max = {self.down_height_max}; expected > 0 [m]")
-        _check(0 <= self.chamfer < min(self.step_lengths) / 2 and self.chamfer < lo,
-               f"terrain.chamfer = {self.chamfer}; expected 0 <= chamfer < min(step height, tread / 2)")
+        _check(
+            0 <= self.chamfer < min(self.step_lengths) / 2 and self.chamfer < lo,
+            f"terrain.chamfer = {self.chamfer}; expected 0 <= chamfer < min(step height, tread / 2)",
+        )
         a0, a1 = (float(v) for v in self.incline_angle)
-        _check(0 <= a0 <= a1 < 0.6, f"terrain.incline_angle = {self.incline_angle}; expected 0 <= low <= high < 0.6 [rad]")
+        _check(
+            0 <= a0 <= a1 < 0.6, f"terrain.incline_angle = {self.incline_angle}; expected 0 <= low <= high < 0.6 [rad]"
+        )
         self.incline_angle = (a0, a1)
         _check(self.first_step > 0.3, f"terrain.first_step = {self.first_step}; expected > 0.3 [m] (room to stand)")
-        _check(self.rough_samples >= 8 and self.rough_size > 1, "terrain.rough_samples >= 8 and rough_size > 1 expected")
+        _check(
+            self.rough_samples >= 8 and self.rough_size > 1, "terrain.rough_samples >= 8 and rough_size > 1 expected"
+        )
         _check(self.rough_z_scale >= 0, f"terrain.rough_z_scale = {self.rough_z_scale}; expected >= 0 [m]")
         _check(self.friction >= 0, f"terrain.friction = {self.friction}; expected >= 0")
 
@@ -150,10 +160,18 @@ class SimConfig:
     """Also capture (replay without Python launch overhead) on the CPU."""
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.num_worlds, int) and self.num_worlds >= 1,
-               f"num_worlds = {self.num_worlds!r}; expected an integer >= 1")
-        _check(self.physics_dt > 0 and self.physics_dt <= 0.02, f"physics_dt = {self.physics_dt}; expected in (0, 0.02] [s]")
-        _check(isinstance(self.substeps, int) and self.substeps >= 1, f"substeps = {self.substeps!r}; expected an integer >= 1")
+        _check(
+            isinstance(self.num_worlds, int) and self.num_worlds >= 1,
+            f"num_worlds = {self.num_worlds!r}; expected an integer >= 1",
+        )
+        _check(
+            self.physics_dt > 0 and self.physics_dt <= 0.02,
+            f"physics_dt = {self.physics_dt}; expected in (0, 0.02] [s]",
+        )
+        _check(
+            isinstance(self.substeps, int) and self.substeps >= 1,
+            f"substeps = {self.substeps!r}; expected an integer >= 1",
+        )
         dev = str(self.device)
         ok = dev == "cpu" or dev == "cuda" or (dev.startswith("cuda:") and dev[5:].isdigit())
         _check(ok, f"device = {self.device!r}; expected 'cpu', 'cuda' or 'cuda:K'")
@@ -161,7 +179,10 @@ class SimConfig:
             self.terrain = dataclass_from(TerrainConfig, self.terrain, sequences=tuple)
         if isinstance(self.camera, Mapping):
             self.camera = dataclass_from(CameraConfig, self.camera, sequences=tuple)
-        _check(self.njmax >= 8 and self.nconmax >= 4, f"njmax = {self.njmax}, nconmax = {self.nconmax}; expected >= 8 and >= 4")
+        _check(
+            self.njmax >= 8 and self.nconmax >= 4,
+            f"njmax = {self.njmax}, nconmax = {self.nconmax}; expected >= 8 and >= 4",
+        )
 
     @property
     def control_dt(self) -> float:

@@ -15,15 +15,27 @@ from newton.sensors import SensorContact
 # Bits of the solver's per-world overflow mask that mean something was dropped (contacts or constraint
 # rows): MuJoCo Warp's NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD, NVMAX, EPA_HORIZON and
 # Newton's CONTACT_PIPELINE, SOLVER_NCONMAX. The iteration-limit bits (ITERATIONS, LS_ITERATIONS) drop nothing.
-CAPACITY_OVERFLOW_BITS = (1 << 0) | (1 << 1) | (1 << 2) | (1 << 3) | (1 << 4) | (1 << 5) | (1 << 7) | (1 << 8) \
-    | (1 << 16) | (1 << 17)
-OVERFLOW_BIT_NAMES = {0: "nefc", 1: "njmax_nnz", 2: "broadphase", 3: "narrowphase", 4: "ccd", 5: "hfield",
-                      7: "nvmax", 8: "epa_horizon", 16: "contact_pipeline", 17: "nconmax"}
+CAPACITY_OVERFLOW_BITS = (
+    (1 << 0) | (1 << 1) | (1 << 2) | (1 << 3) | (1 << 4) | (1 << 5) | (1 << 7) | (1 << 8) | (1 << 16) | (1 << 17)
+)
+OVERFLOW_BIT_NAMES = {
+    0: "nefc",
+    1: "njmax_nnz",
+    2: "broadphase",
+    3: "narrowphase",
+    4: "ccd",
+    5: "hfield",
+    7: "nvmax",
+    8: "epa_horizon",
+    16: "contact_pipeline",
+    17: "nconmax",
+}
 
 
 @wp.kernel
-def count_overflow_kernel(flags: wp.array(dtype=wp.int32), mask: int, bits: wp.array(dtype=wp.int32),
-                          substeps: wp.array(dtype=wp.int32)):
+def count_overflow_kernel(
+    flags: wp.array(dtype=wp.int32), mask: int, bits: wp.array(dtype=wp.int32), substeps: wp.array(dtype=wp.int32)
+):
     w = wp.tid()
     f = flags[w] & mask
     if f != 0:
@@ -45,8 +57,10 @@ class SimContacts:
         feet = [w * B + b for w in range(n) for b in idx.foot_bodies]
         unknown = [b for b in self.spec.contact_bodies_allowed if b not in idx.body_names]
         if unknown:
-            raise ValueError(f"robot {self.spec.name!r}: contact_bodies_allowed names {unknown}, which are not links "
-                             f"of its URDF; its links are {idx.body_names}")
+            raise ValueError(
+                f"robot {self.spec.name!r}: contact_bodies_allowed names {unknown}, which are not links "
+                f"of its URDF; its links are {idx.body_names}"
+            )
         allowed = set(idx.foot_bodies) | {idx.body_names.index(b) for b in self.spec.contact_bodies_allowed}
         others_local = [b for b in range(B) if b not in allowed]
         others = [w * B + b for w in range(n) for b in others_local]
@@ -54,10 +68,17 @@ class SimContacts:
         self._body_sensor = SensorContact(self.model, sensing_bodies=others, request_contact_attributes=False)
         self._num_other_bodies = len(others_local)
         self.contact_link_names = tuple(idx.body_names[b] for b in others_local)
-        kinds = (self._foot_sensor.solver_observable_kinds | self._body_sensor.solver_observable_kinds
-                 | {newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW})
-        self.contacts = newton.Contacts(self.solver.get_max_contact_count(), 0, device=self.wp_device,
-                                        requested_attributes=self.model.get_requested_contact_attributes())
+        kinds = (
+            self._foot_sensor.solver_observable_kinds
+            | self._body_sensor.solver_observable_kinds
+            | {newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW}
+        )
+        self.contacts = newton.Contacts(
+            self.solver.get_max_contact_count(),
+            0,
+            device=self.wp_device,
+            requested_attributes=self.model.get_requested_contact_attributes(),
+        )
         self._observables = self.solver.observables(contacts=self.contacts, kinds=kinds)
         self._foot_force = wp.to_torch(self._foot_sensor.total_force).view(n, 4, 3)
         self._body_force = wp.to_torch(self._body_sensor.total_force).view(n, len(others_local), 3)

@@ -27,8 +27,9 @@ class SimDomain:
         """
         ids = as_ids(world_ids, self.num_worlds)
         if params.kp.shape != (len(ids), self.num_joints):
-            raise ValueError(f"domain params for kp have shape {tuple(params.kp.shape)}; "
-                             f"expected ({len(ids)}, {self.num_joints})")
+            raise ValueError(
+                f"domain params for kp have shape {tuple(params.kp.shape)}; expected ({len(ids)}, {self.num_joints})"
+            )
         if len(ids) == 0:
             return
         self.set_gains(ids, params.kp, params.kd, params.motor_strength)
@@ -45,8 +46,9 @@ class SimDomain:
             getattr(self, name)[dev_ids] = dev_values[i]
         self.record_gains(ids, *values)
 
-    def set_gains_where(self, mask: torch.Tensor, kp: torch.Tensor, kd: torch.Tensor,
-                        motor_strength: torch.Tensor) -> None:
+    def set_gains_where(
+        self, mask: torch.Tensor, kp: torch.Tensor, kd: torch.Tensor, motor_strength: torch.Tensor
+    ) -> None:
         """:meth:`set_gains` for the worlds where ``mask`` (``[N]``, device) is true; values ``[N, J]`` on the
         device. No host synchronisation: the host record ``domain`` is updated by :meth:`record_gains`."""
         m1 = mask[:, None]
@@ -85,11 +87,15 @@ class SimDomain:
         base_mass = torch.as_tensor(self._base_mass)[bodies]
         mass = base_mass + payload.to(torch.float32)
         if (mass <= 0).any():
-            raise ValueError(f"payload {payload.tolist()} makes a trunk mass <= 0 (bare trunk {float(base_mass[0]):.3f} kg)")
+            raise ValueError(
+                f"payload {payload.tolist()} makes a trunk mass <= 0 (bare trunk {float(base_mass[0]):.3f} kg)"
+            )
         inertia = torch.as_tensor(self._base_inertia)[bodies] * (mass / base_mass)[:, None, None]
         com = torch.as_tensor(self._base_com)[bodies] + com_offset.to(torch.float32)
-        views = {name: wp.to_torch(getattr(self.model, name)) for name in
-                 ("body_mass", "body_inv_mass", "body_inertia", "body_inv_inertia", "body_com")}
+        views = {
+            name: wp.to_torch(getattr(self.model, name))
+            for name in ("body_mass", "body_inv_mass", "body_inertia", "body_inv_inertia", "body_com")
+        }
         dev_bodies = bodies.to(views["body_mass"].device)
         views["body_mass"][dev_bodies] = mass.to(views["body_mass"].device)
         views["body_inv_mass"][dev_bodies] = (1.0 / mass).to(views["body_mass"].device)

@@ -33,9 +33,13 @@ class RandomizationConfig:
                 raise ValueError(f"randomization.{name} = {(lo, hi)}; expected low <= high")
             setattr(self, name, (lo, hi))
         if any(f < 0 for f in self.friction_choices) or self.friction_range[0] < 0:
-            raise ValueError(f"randomization friction must be >= 0, got {self.friction_choices} / {self.friction_range}")
+            raise ValueError(
+                f"randomization friction must be >= 0, got {self.friction_choices} / {self.friction_range}"
+            )
         if self.kp[0] <= 0 or self.kd[0] < 0 or self.motor_strength[0] <= 0:
-            raise ValueError(f"randomization: expected kp > 0, kd >= 0, motor_strength > 0; got {self.kp}, {self.kd}, {self.motor_strength}")
+            raise ValueError(
+                f"randomization: expected kp > 0, kd >= 0, motor_strength > 0; got {self.kp}, {self.kd}, {self.motor_strength}"
+            )
 
     @classmethod
     def rma(cls) -> "RandomizationConfig":
@@ -78,8 +82,14 @@ def _uniform(lo_hi: tuple[float, float], shape, g: torch.Generator) -> torch.Ten
     return lo + (hi - lo) * torch.rand(shape, generator=g)
 
 
-def sample_domain(cfg: RandomizationConfig, n: int, num_joints: int, generator: torch.Generator,
-                  nominal_kp: float = 45.0, nominal_kd: float = 0.6) -> DomainParams:
+def sample_domain(
+    cfg: RandomizationConfig,
+    n: int,
+    num_joints: int,
+    generator: torch.Generator,
+    nominal_kp: float = 45.0,
+    nominal_kd: float = 0.6,
+) -> DomainParams:
     """Draw physical parameters for ``n`` worlds (nominal ones when ``cfg.enabled`` is false)."""
     if not cfg.enabled:
         return nominal_domain(n, num_joints, nominal_kp, nominal_kd)

@@ -23,8 +23,13 @@ class SimResets:
         z = self.height(ids, xy) + self.spec.start_height
         return torch.cat([xy, z[:, None]], dim=-1)
 
-    def reset(self, world_ids, base_pos: torch.Tensor | None = None, yaw: torch.Tensor | None = None,
-              joint_q: torch.Tensor | None = None) -> None:
+    def reset(
+        self,
+        world_ids,
+        base_pos: torch.Tensor | None = None,
+        yaw: torch.Tensor | None = None,
+        joint_q: torch.Tensor | None = None,
+    ) -> None:
         """Put the given worlds back to a standing start; all other worlds stay bit-identical.
 
         Defaults: trunk at :meth:`start_pose`, yaw 0, joints at the default pose, all velocities 0.
@@ -57,8 +62,9 @@ class SimResets:
         knowing which ones: the other worlds keep their state bit for bit.
         """
         if mask.shape != (self.num_worlds,) or mask.dtype != torch.bool:
-            raise ValueError(f"reset mask has shape {tuple(mask.shape)} and dtype {mask.dtype}; "
-                             f"expected ({self.num_worlds},) bool")
+            raise ValueError(
+                f"reset mask has shape {tuple(mask.shape)} and dtype {mask.dtype}; expected ({self.num_worlds},) bool"
+            )
         mask = mask.to(self.device)
         m1 = mask[:, None]
         start_q, covered = self._start_coords()

@@ -66,7 +66,9 @@ def build_robot(spec: RobotSpec) -> tuple[newton.ModelBuilder, RobotIndices]:
     missing = [j for j in spec.joint_names if j not in joint_names]
     if missing:
         available = [n for n, t in zip(joint_names, builder.joint_type) if int(t) == int(newton.JointType.REVOLUTE)]
-        raise ValueError(f"robot {spec.name!r}: joint(s) {missing} not in {spec.urdf}; its revolute joints are {available}")
+        raise ValueError(
+            f"robot {spec.name!r}: joint(s) {missing} not in {spec.urdf}; its revolute joints are {available}"
+        )
     body_names = [_short(b) for b in builder.body_label]
     missing = [b for b in (*spec.foot_links, spec.trunk_link) if b not in body_names]
     if missing:
@@ -108,8 +110,14 @@ def box_xform(center: torch.Tensor, pitch: float) -> wp.transform:
     return wp.transform(tuple(float(v) for v in center), (0.0, math.sin(half), 0.0, math.cos(half)))
 
 
-def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: BoxLayout,
-                hfield: np.ndarray | None, hfield_origin: torch.Tensor | None) -> Scene:
+def build_scene(
+    cfg: SimConfig,
+    spec: RobotSpec,
+    params: TerrainParams,
+    layout: BoxLayout,
+    hfield: np.ndarray | None,
+    hfield_origin: torch.Tensor | None,
+) -> Scene:
     """N copies of one world (the robot, ``K`` terrain boxes, the shared heightfield), merged by
     ``ModelBuilder.replicate`` in one pass; then each world's boxes and heightfield are placed in the
     builder's shape lists before ``finalize``, so that what Newton derives from them (bounds, radii)
@@ -130,11 +138,22 @@ def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: 
         world.add_shape_box(-1, xform=wp.transform_identity(), hx=0.5, hy=0.5, hz=0.5, cfg=terrain_cfg)
     if hfield is not None:
         half = cfg.terrain.rough_size / 2
-        hf = newton.Heightfield(data=hfield, nrow=hfield.shape[0], ncol=hfield.shape[1], hx=half, hy=half,
-                                min_z=0.0, max_z=float(max(hfield.max(), 1e-3)))
-        world.add_shape_heightfield(xform=wp.transform_identity(), heightfield=hf, cfg=terrain_cfg,
-                                    # MuJoCo's tiny default base lets feet tunnel through thin heightfield prisms.
-                                    custom_attributes={"mujoco:hfield_base": 0.5})
+        hf = newton.Heightfield(
+            data=hfield,
+            nrow=hfield.shape[0],
+            ncol=hfield.shape[1],
+            hx=half,
+            hy=half,
+            min_z=0.0,
+            max_z=float(max(hfield.max(), 1e-3)),
+        )
+        world.add_shape_heightfield(
+            xform=wp.transform_identity(),
+            heightfield=hf,
+            cfg=terrain_cfg,
+            # MuJoCo's tiny default base lets feet tunnel through thin heightfield prisms.
+            custom_attributes={"mujoco:hfield_base": 0.5},
+        )
     shapes_per_world = world.shape_count
     scene = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
@@ -149,12 +168,21 @@ def build_scene(cfg: SimConfig, spec: RobotSpec, params: TerrainParams, layout: 
         _assign(scene.shape_scale, box_shapes.flatten(), [tuple(h) for h in half.tolist()])
         _assign(scene.shape_collision_radius, box_shapes.flatten(), radius.tolist())
     if hfield_shapes is not None:
-        _assign(scene.shape_transform, hfield_shapes,
-                [[*o, 0.0, 0.0, 0.0, 1.0] for o in hfield_origin.to(torch.float32).tolist()])
+        _assign(
+            scene.shape_transform,
+            hfield_shapes,
+            [[*o, 0.0, 0.0, 0.0, 1.0] for o in hfield_origin.to(torch.float32).tolist()],
+        )
     scene.add_ground_plane(cfg=terrain_cfg)
     model = scene.finalize(device=cfg.device)
-    return Scene(model=model, robot=indices, box_shapes=box_shapes, hfield_shapes=hfield_shapes, hfield=hfield,
-                 robot_shape_start=first.tolist())
+    return Scene(
+        model=model,
+        robot=indices,
+        box_shapes=box_shapes,
+        hfield_shapes=hfield_shapes,
+        hfield=hfield,
+        robot_shape_start=first.tolist(),
+    )
 
 
 def box_poses(layout: BoxLayout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -174,9 +202,14 @@ def _assign(values: list, index: torch.Tensor, items: list) -> None:
         values[i] = item
 
 
-def place_terrain_shapes(model: newton.Model, box_shapes: torch.Tensor, layout: BoxLayout,
-                         hfield_shapes: torch.Tensor | None, hfield_origin: torch.Tensor | None,
-                         world_ids: torch.Tensor) -> None:
+def place_terrain_shapes(
+    model: newton.Model,
+    box_shapes: torch.Tensor,
+    layout: BoxLayout,
+    hfield_shapes: torch.Tensor | None,
+    hfield_origin: torch.Tensor | None,
+    world_ids: torch.Tensor,
+) -> None:
     """Write the boxes and heightfield origins of some worlds (``layout`` and ``hfield_origin`` in the
     order of ``world_ids``) into a built model's shape arrays; the solver then needs
     ``notify_model_changed(SHAPE_PROPERTIES)`` (:meth:`Simulator.set_terrain`)."""

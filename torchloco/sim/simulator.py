@@ -26,8 +26,15 @@ from torchloco.sim.math import quat_rotate_inverse, quat_to_rpy
 from torchloco.sim.randomization import nominal_domain
 from torchloco.sim.resets import SimResets
 from torchloco.sim.scene import build_scene, place_terrain_shapes
-from torchloco.sim.terrain import (KIND_INDEX, PARK_Z, HeightMap, TerrainParams, box_layout, fractal_heightfield,
-                                   sample_terrain)
+from torchloco.sim.terrain import (
+    KIND_INDEX,
+    PARK_Z,
+    HeightMap,
+    TerrainParams,
+    box_layout,
+    fractal_heightfield,
+    sample_terrain,
+)
 from torchloco.sim.world_ids import as_ids, slice_or_index
 
 log = logging.getLogger(__name__)
@@ -100,7 +107,8 @@ class Simulator(SimContacts, SimResets, SimDomain):
         self._start_above_terrain()
 
         self.solver = newton.solvers.SolverMuJoCo(
-            self.model, njmax=cfg.njmax, nconmax=cfg.nconmax, iterations=cfg.solver_iterations)
+            self.model, njmax=cfg.njmax, nconmax=cfg.nconmax, iterations=cfg.solver_iterations
+        )
         self.state = self.model.state()
         self.control = self.model.control()
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
@@ -136,11 +144,18 @@ class Simulator(SimContacts, SimResets, SimDomain):
         self._base_inertia = self.model.body_inertia.numpy().copy()
         self._base_com = self.model.body_com.numpy().copy()
         self._wp_pd_inputs = [
-            self.state.joint_q, self.state.joint_qd, wp.from_torch(self.joint_targets), wp.from_torch(self.kp),
-            wp.from_torch(self.kd), wp.from_torch(self.motor_strength),
+            self.state.joint_q,
+            self.state.joint_qd,
+            wp.from_torch(self.joint_targets),
+            wp.from_torch(self.kp),
+            wp.from_torch(self.kd),
+            wp.from_torch(self.motor_strength),
             wp.array(idx.torque_limits, dtype=float, device=self.wp_device),
-            wp.array(idx.q_idx, dtype=int, device=self.wp_device), wp.array(idx.qd_idx, dtype=int, device=self.wp_device),
-            idx.coords_per_world, idx.dofs_per_world]
+            wp.array(idx.q_idx, dtype=int, device=self.wp_device),
+            wp.array(idx.qd_idx, dtype=int, device=self.wp_device),
+            idx.coords_per_world,
+            idx.dofs_per_world,
+        ]
         self._wp_pd_outputs = [self.control.joint_f, wp.from_torch(self.joint_torque)]
 
         # Contacts: foot forces, and any touch of a body that is not a foot (a fall, for the env).
@@ -157,7 +172,9 @@ class Simulator(SimContacts, SimResets, SimDomain):
         self._articulation_mask_t = wp.to_torch(self._articulation_mask)
         self._all_worlds = torch.arange(n, device=self.device)
         self._identity_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
-        self._start_cache: tuple[int, torch.Tensor, torch.Tensor] | None = None  # (terrain_version, start coords, columns)
+        self._start_cache: tuple[int, torch.Tensor, torch.Tensor] | None = (
+            None  # (terrain_version, start coords, columns)
+        )
         self.camera = None
         if cfg.camera is not None:
             from torchloco.sim.camera import EgocentricCamera
@@ -202,13 +219,18 @@ class Simulator(SimContacts, SimResets, SimDomain):
     def _substeps(self) -> None:
         n, J = self.num_worlds, self.num_joints
         for s in range(self.cfg.substeps):
-            wp.launch(_pd_kernel, dim=(n, J), inputs=self._wp_pd_inputs, outputs=self._wp_pd_outputs,
-                      device=self.wp_device)
+            wp.launch(
+                _pd_kernel, dim=(n, J), inputs=self._wp_pd_inputs, outputs=self._wp_pd_outputs, device=self.wp_device
+            )
             obs = self._observables if s == self.cfg.substeps - 1 else self._overflow_only
-            self.solver.step(self.state, self.state, self.control, self.contacts, self.cfg.physics_dt,
-                             observables=obs)
-            wp.launch(count_overflow_kernel, dim=n, inputs=[obs.overflow, CAPACITY_OVERFLOW_BITS],
-                      outputs=[self._overflow_bits, self._overflow_substeps], device=self.wp_device)
+            self.solver.step(self.state, self.state, self.control, self.contacts, self.cfg.physics_dt, observables=obs)
+            wp.launch(
+                count_overflow_kernel,
+                dim=n,
+                inputs=[obs.overflow, CAPACITY_OVERFLOW_BITS],
+                outputs=[self._overflow_bits, self._overflow_substeps],
+                device=self.wp_device,
+            )
         if self._foot_sensor is not None:
             self._foot_sensor.update(self.state, self.contacts, observables=self._observables)
             self._body_sensor.update(self.state, self.contacts, observables=self._observables)
@@ -231,8 +253,9 @@ class Simulator(SimContacts, SimResets, SimDomain):
         """Advance one control step (``substeps`` physics steps) tracking ``joint_targets`` [rad], ``[N, J]``."""
         if joint_targets is not None:
             if joint_targets.shape != self.joint_targets.shape:
-                raise ValueError(f"joint targets have shape {tuple(joint_targets.shape)}; "
-                                 f"expected {tuple(self.joint_targets.shape)}")
+                raise ValueError(
+                    f"joint targets have shape {tuple(joint_targets.shape)}; expected {tuple(self.joint_targets.shape)}"
+                )
             self.joint_targets.copy_(joint_targets)
         t0 = time.perf_counter() if self.time_steps else 0.0
         self._advance()
@@ -311,12 +334,16 @@ class Simulator(SimContacts, SimResets, SimDomain):
         if len(params) != len(ids):
             raise ValueError(f"terrain for {len(params)} worlds given for {len(ids)} world ids")
         if params.kind.eq(KIND_INDEX["rough"]).any() and self.hfield is None:
-            raise ValueError("rough terrain requested, but the model was built without a heightfield: "
-                             "include 'rough' in terrain.mix at construction")
+            raise ValueError(
+                "rough terrain requested, but the model was built without a heightfield: "
+                "include 'rough' in terrain.mix at construction"
+            )
         needs_boxes = ~params.kind.eq(KIND_INDEX["flat"]) & ~params.kind.eq(KIND_INDEX["rough"])
         if needs_boxes.any() and self.scene.box_shapes.shape[1] == 0:
-            raise ValueError("stairs/incline terrain requested, but the model was built without terrain boxes: "
-                             "include that kind in terrain.mix at construction")
+            raise ValueError(
+                "stairs/incline terrain requested, but the model was built without terrain boxes: "
+                "include that kind in terrain.mix at construction"
+            )
         self.terrain.assign(ids, params)
         layout = box_layout(params, self.cfg.terrain)
         origin = self._hfield_origin(params) if self.hfield is not None else None
@@ -324,4 +351,3 @@ class Simulator(SimContacts, SimResets, SimDomain):
         self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
         self.heights.update_worlds(ids, layout, origin)
         self.terrain_version += 1
-

@@ -96,8 +96,12 @@ def sample_terrain(
     a0, a1 = cfg.incline_angle
     incline = a0 + (a1 - a0) * torch.rand(num_worlds, generator=generator)
     offset = torch.stack(
-        [HFIELD_CENTER_X + 2 * torch.rand(num_worlds, generator=generator) - 1,
-         2 * torch.rand(num_worlds, generator=generator) - 1], dim=-1)
+        [
+            HFIELD_CENTER_X + 2 * torch.rand(num_worlds, generator=generator) - 1,
+            2 * torch.rand(num_worlds, generator=generator) - 1,
+        ],
+        dim=-1,
+    )
     return TerrainParams(kind, step_height, step_length, chamfered, incline, offset)
 
 

@@ -38,10 +38,24 @@ from torchloco import keys
 from torchloco.configutil import cfg_get, dataclass_from, resolve_device, resolve_workers, to_container
 from torchloco.envs.config import canonical_actuation
 from torchloco.modules import make_policy
-from torchloco.modules.adaptation import (AdaptationConfig, AdaptationNet, copy_proprio_stats, deployable_policy,
-                                          make_adaptation_module)
-from torchloco.checkpoint import (FORMAT, VERSION, CheckpointError, checkpoint_name, load_checkpoint, prune,
-                                           rng_state, save_checkpoint, set_rng_state)
+from torchloco.modules.adaptation import (
+    AdaptationConfig,
+    AdaptationNet,
+    copy_proprio_stats,
+    deployable_policy,
+    make_adaptation_module,
+)
+from torchloco.checkpoint import (
+    FORMAT,
+    VERSION,
+    CheckpointError,
+    checkpoint_name,
+    load_checkpoint,
+    prune,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 from torchloco.trainers.ppo import EnvFns, seed_everything, train_config
 from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state, teacher_state
 
@@ -80,18 +94,24 @@ class AdaptationTrainConfig:
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"adaptation.{name} = {value!r}; expected an integer >= 1")
         if not (self.lr > 0 and 0 < self.lr_gamma <= 1):
-            raise ValueError(f"adaptation.lr = {self.lr}, lr_gamma = {self.lr_gamma}; expected lr > 0 and 0 < lr_gamma <= 1")
+            raise ValueError(
+                f"adaptation.lr = {self.lr}, lr_gamma = {self.lr_gamma}; expected lr > 0 and 0 < lr_gamma <= 1"
+            )
         share = tuple(float(v) for v in self.teacher_share)
         if len(share) != 2 or not all(0 <= v <= 1 for v in share):
             raise ValueError(f"adaptation.teacher_share = {list(self.teacher_share)}; expected [start, end] in [0, 1]")
         self.teacher_share = share
         if not 0 <= self.teacher_share_frames <= 1:
-            raise ValueError(f"adaptation.teacher_share_frames = {self.teacher_share_frames}; expected a fraction in [0, 1]")
+            raise ValueError(
+                f"adaptation.teacher_share_frames = {self.teacher_share_frames}; expected a fraction in [0, 1]"
+            )
         if not isinstance(self.heldout_steps, int) or self.heldout_steps < 0:
             raise ValueError(f"adaptation.heldout_steps = {self.heldout_steps!r}; expected an integer >= 0")
         if not (self.latent_loss >= 0 and self.action_loss >= 0 and self.latent_loss + self.action_loss > 0):
-            raise ValueError(f"adaptation.latent_loss = {self.latent_loss}, action_loss = {self.action_loss}; "
-                             "expected weights >= 0, not both 0")
+            raise ValueError(
+                f"adaptation.latent_loss = {self.latent_loss}, action_loss = {self.action_loss}; "
+                "expected weights >= 0, not both 0"
+            )
 
 
 def adaptation_train_config(node: Any) -> AdaptationTrainConfig:
@@ -149,25 +169,36 @@ class AdaptationTrainer:
         self._resume = load_checkpoint(tc.resume) if tc.resume else None
         if self._resume is not None:
             if self._resume["stage"] != STAGE:
-                raise CheckpointError(f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}; "
-                                      f"train.resume needs an {STAGE} checkpoint")
+                raise CheckpointError(
+                    f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}; "
+                    f"train.resume needs an {STAGE} checkpoint"
+                )
             saved = AdaptationConfig.from_mapping(self._resume["adaptation"])
             if saved != self.ac.model:
-                raise CheckpointError(f"checkpoint {tc.resume!r} holds g_0 of {saved.to_dict()}; this run's "
-                                      f"adaptation.model is {self.ac.model.to_dict()}")
+                raise CheckpointError(
+                    f"checkpoint {tc.resume!r} holds g_0 of {saved.to_dict()}; this run's "
+                    f"adaptation.model is {self.ac.model.to_dict()}"
+                )
             self.teacher = teacher_from_state(self._resume["teacher"], self.device)
         else:
             if not tc.init_from:
-                raise ValueError("the adaptation stage needs a teacher: set train.init_from=PATH (a blind or lookahead "
-                                 "checkpoint or export) or pretrained:NAME (e.g. pretrained:blind_stairs)")
+                raise ValueError(
+                    "the adaptation stage needs a teacher: set train.init_from=PATH (a blind or lookahead "
+                    "checkpoint or export) or pretrained:NAME (e.g. pretrained:blind_stairs)"
+                )
             self.teacher = load_teacher(tc.init_from, self.device)
         t = self.teacher
         proprio_dim = int(t.model_cfg["proprio_dim"])
         if (self.ac.model.obs_dim, self.ac.model.z_dim, self.ac.model.gamma_dim) != (
-                proprio_dim, int(t.model_cfg["z_dim"]), int(t.model_cfg["gamma_dim"])):
-            raise ValueError(f"adaptation.model has obs_dim={self.ac.model.obs_dim}, z_dim={self.ac.model.z_dim}, "
-                             f"gamma_dim={self.ac.model.gamma_dim}; the teacher {t.source!r} reads proprio "
-                             f"{proprio_dim} and latents z {t.model_cfg['z_dim']}, gamma {t.model_cfg['gamma_dim']}")
+            proprio_dim,
+            int(t.model_cfg["z_dim"]),
+            int(t.model_cfg["gamma_dim"]),
+        ):
+            raise ValueError(
+                f"adaptation.model has obs_dim={self.ac.model.obs_dim}, z_dim={self.ac.model.z_dim}, "
+                f"gamma_dim={self.ac.model.gamma_dim}; the teacher {t.source!r} reads proprio "
+                f"{proprio_dim} and latents z {t.model_cfg['z_dim']}, gamma {t.model_cfg['gamma_dim']}"
+            )
 
         self.num_workers = resolve_workers(tc.num_workers, self.device, "train.num_workers")
         self.seed = int(cfg_get(cfg, "seed", 0) or 0)
@@ -176,16 +207,21 @@ class AdaptationTrainer:
         self.env_node = self._env_node()
         start_iter = int(self._resume["iteration"]) if self._resume else 0
         seed_everything(self.seed + start_iter)
-        self.env = self.env_fns.make_env(self.env_node, device=self.device, num_workers=self.num_workers,
-                                         seed=self.seed + start_iter)
+        self.env = self.env_fns.make_env(
+            self.env_node, device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter
+        )
         spec = self.env.observation_spec
         if keys.PROPRIO_HISTORY not in spec.keys(True, True):
-            raise ValueError("the env produces no proprio_history; set env.proprio_history="
-                             f"{self.ac.model.history} (conf/stage/adaptation.yaml does)")
+            raise ValueError(
+                "the env produces no proprio_history; set env.proprio_history="
+                f"{self.ac.model.history} (conf/stage/adaptation.yaml does)"
+            )
         hist_shape = tuple(spec[keys.PROPRIO_HISTORY].shape[-2:])
         if hist_shape != (self.ac.model.history, proprio_dim):
-            raise ValueError(f"env.proprio_history gives histories of shape {hist_shape}; g_0 is built for "
-                             f"({self.ac.model.history}, {proprio_dim}) (adaptation.model.history)")
+            raise ValueError(
+                f"env.proprio_history gives histories of shape {hist_shape}; g_0 is built for "
+                f"({self.ac.model.history}, {proprio_dim}) (adaptation.model.history)"
+            )
 
         self.g0 = make_adaptation_module(self.ac.model).to(self.device)
         copy_proprio_stats(self.g0, t.models.head)
@@ -194,16 +230,25 @@ class AdaptationTrainer:
         self.acting = make_policy(t.models.head, TensorDictSequential(t.models.encoder, self.mix))
         self.labels = t.models.encoder
         self.optimizer = torch.optim.Adam([p for p in self.net.parameters() if p.requires_grad], lr=self.ac.lr)
-        self.lr_schedule = torch.optim.lr_scheduler.StepLR(self.optimizer, step_size=self.ac.lr_step, gamma=self.ac.lr_gamma)
+        self.lr_schedule = torch.optim.lr_scheduler.StepLR(
+            self.optimizer, step_size=self.ac.lr_step, gamma=self.ac.lr_gamma
+        )
         self.frames = self.iteration = 0
         self.checkpoints: list[Path] = []
         self.batch_envs = int(self.env.batch_size.numel())
         self.frames_per_batch = self.batch_envs * self.ac.steps_per_env
         if self._resume is not None:
             self._load(self._resume)
-        self.collector = Collector(self.env, self.acting, frames_per_batch=self.frames_per_batch, total_frames=-1,
-                                   device=self.device, storing_device=self.device,
-                                   exploration_type=ExplorationType.DETERMINISTIC, auto_register_policy_transforms=False)
+        self.collector = Collector(
+            self.env,
+            self.acting,
+            frames_per_batch=self.frames_per_batch,
+            total_frames=-1,
+            device=self.device,
+            storing_device=self.device,
+            exploration_type=ExplorationType.DETERMINISTIC,
+            auto_register_policy_transforms=False,
+        )
         if self._resume is not None:
             set_rng_state(self._resume["rng"])
         self.history: list[dict[str, Any]] = []
@@ -233,15 +278,23 @@ class AdaptationTrainer:
     def state_dict(self) -> dict[str, Any]:
         t = self.teacher
         return {
-            "format": FORMAT, "version": VERSION, "stage": STAGE,
-            "model": t.model_cfg, "actuation": t.actuation, "commands": t.commands,
+            "format": FORMAT,
+            "version": VERSION,
+            "stage": STAGE,
+            "model": t.model_cfg,
+            "actuation": t.actuation,
+            "commands": t.commands,
             "policy": _deployable(t, self.g0).state_dict(),
             "value": t.models.value.state_dict(),
             "adaptation": self.ac.model.to_dict(),
             "g0": self.g0.state_dict(),
             "teacher": teacher_state(t),
-            "optimizer": self.optimizer.state_dict(), "lr_schedule": self.lr_schedule.state_dict(),
-            "curriculum": {}, "frames": int(self.frames), "iteration": int(self.iteration), "rng": rng_state(),
+            "optimizer": self.optimizer.state_dict(),
+            "lr_schedule": self.lr_schedule.state_dict(),
+            "curriculum": {},
+            "frames": int(self.frames),
+            "iteration": int(self.iteration),
+            "rng": rng_state(),
         }
 
     def _load(self, state: dict[str, Any]) -> None:
@@ -276,8 +329,11 @@ class AdaptationTrainer:
     def _head_loc(self, td: TensorDictBase, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         """The frozen head's mean action on ``td``'s other inputs and the latents ``z``, ``g`` (differentiable in them)."""
         head = self.teacher.models.head
-        inp = TensorDict({k: td.get(k) for k in head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)},
-                         batch_size=td.batch_size, device=td.device)
+        inp = TensorDict(
+            {k: td.get(k) for k in head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)},
+            batch_size=td.batch_size,
+            device=td.device,
+        )
         inp.set(keys.LATENT_Z, z)
         inp.set(keys.LATENT_GAMMA_NOW, g)
         return head(inp).get(keys.LOC)
@@ -286,9 +342,9 @@ class AdaptationTrainer:
     def _errors(self, hist: torch.Tensor, z: torch.Tensor, g: torch.Tensor, chunk: int = 65536) -> tuple[float, float]:
         se_z = se_g = 0.0
         for i in range(0, hist.shape[0], chunk):
-            pz, pg = self.net(hist[i:i + chunk])
-            se_z += float(((pz - z[i:i + chunk]) ** 2).mean(-1).sum())
-            se_g += float(((pg - g[i:i + chunk]) ** 2).mean(-1).sum())
+            pz, pg = self.net(hist[i : i + chunk])
+            se_z += float(((pz - z[i : i + chunk]) ** 2).mean(-1).sum())
+            se_g += float(((pg - g[i : i + chunk]) ** 2).mean(-1).sum())
         n = max(hist.shape[0], 1)
         return se_z / n, se_g / n
 
@@ -307,7 +363,7 @@ class AdaptationTrainer:
         for _ in range(self.ac.epochs):
             perm = torch.randperm(n, device=hist.device)
             for i in range(self.ac.minibatches):
-                idx = perm[i * mb:(i + 1) * mb]
+                idx = perm[i * mb : (i + 1) * mb]
                 pz, pg = self.net(hist[idx])
                 loss_z = torch.nn.functional.mse_loss(pz, z[idx])
                 loss_g = torch.nn.functional.mse_loss(pg, g[idx])
@@ -325,8 +381,13 @@ class AdaptationTrainer:
                 loss_z, loss_g = loss_z.detach(), loss_g.detach()
         self.lr_schedule.step()
         self.net.eval()
-        out = {"mse_z": fresh[0], "mse_gamma": fresh[1], "train_mse_z": loss_z.item(), "train_mse_gamma": loss_g.item(),
-               "lr": float(self.optimizer.param_groups[0]["lr"])}
+        out = {
+            "mse_z": fresh[0],
+            "mse_gamma": fresh[1],
+            "train_mse_z": loss_z.item(),
+            "train_mse_gamma": loss_g.item(),
+            "lr": float(self.optimizer.param_groups[0]["lr"]),
+        }
         if self.ac.action_loss > 0:
             out["train_mse_action"] = float(action_err)
         return out
@@ -370,9 +431,16 @@ class AdaptationTrainer:
                 elapsed = now - t_train
                 rate = (self.frames - frames0) / elapsed if elapsed > 0 else batch.numel() / max(now - t_iter, 1e-9)
                 eta = max(0.0, min((tc.max_frames - self.frames) / max(rate, 1e-9), budget_s - elapsed))
-                last = {"frames": self.frames, "iteration": self.iteration, "teacher_share": self.share,
-                        "steps_per_s": batch.numel() / max(now - t_iter, 1e-9), "collect_s": t_collect,
-                        "update_s": now - t_iter - t_collect, **students, **stats}
+                last = {
+                    "frames": self.frames,
+                    "iteration": self.iteration,
+                    "teacher_share": self.share,
+                    "steps_per_s": batch.numel() / max(now - t_iter, 1e-9),
+                    "collect_s": t_collect,
+                    "update_s": now - t_iter - t_collect,
+                    **students,
+                    **stats,
+                }
                 self.history.append(last)
                 t_iter = now
                 if self.iteration % max(tc.log_every, 1) == 0:
@@ -393,29 +461,50 @@ class AdaptationTrainer:
         export_path = self._export() if tc.export else None
         heldout = self.heldout_errors() if self.ac.heldout_steps else {}
         return {
-            "stage": STAGE, "stopped_by": stopped_by, "frames": self.frames, "iterations": self.iteration,
-            "minutes": (time.time() - t0) / 60.0, "device": str(self.device), "num_envs": self.batch_envs,
-            "teacher": self.teacher.source, "mse_z": last.get("mse_z", math.nan), "mse_gamma": last.get("mse_gamma", math.nan),
-            "student_fall_rate": last.get("student_fall_rate", math.nan), **heldout,
-            "checkpoint": str(ckpt), "export": str(export_path) if export_path else None, "run_dir": str(self.run_dir),
+            "stage": STAGE,
+            "stopped_by": stopped_by,
+            "frames": self.frames,
+            "iterations": self.iteration,
+            "minutes": (time.time() - t0) / 60.0,
+            "device": str(self.device),
+            "num_envs": self.batch_envs,
+            "teacher": self.teacher.source,
+            "mse_z": last.get("mse_z", math.nan),
+            "mse_gamma": last.get("mse_gamma", math.nan),
+            "student_fall_rate": last.get("student_fall_rate", math.nan),
+            **heldout,
+            "checkpoint": str(ckpt),
+            "export": str(export_path) if export_path else None,
+            "run_dir": str(self.run_dir),
         }
 
     def _progress(self, s: dict[str, Any], eta: float) -> str:
-        eta_txt = "--" if not math.isfinite(eta) else f"{int(eta // 3600)}h{int(eta % 3600 // 60):02d}m" if eta >= 3600 \
+        eta_txt = (
+            "--"
+            if not math.isfinite(eta)
+            else f"{int(eta // 3600)}h{int(eta % 3600 // 60):02d}m"
+            if eta >= 3600
             else f"{int(eta // 60)}m{int(eta % 60):02d}s"
+        )
+
         def falls(who: str) -> str:
             rate = s[f"{who}_fall_rate"]
             return f"{'--' if not math.isfinite(rate) else f'{100 * rate:.0f}%'} of {s[f'{who}_episodes']}"
 
-        return (f"[{STAGE}] it {s['iteration']:5d}  frames {s['frames']:>12,}  {s['steps_per_s']:>9,.0f} steps/s  "
-                f"mse z {s['mse_z']:.4f} gamma {s['mse_gamma']:.4f}  teacher share {s['teacher_share']:.2f}  "
-                f"episodes that fell: student {falls('student')}, teacher {falls('teacher')}  lr {s['lr']:.1e}  "
-                f"ETA {eta_txt}")
+        return (
+            f"[{STAGE}] it {s['iteration']:5d}  frames {s['frames']:>12,}  {s['steps_per_s']:>9,.0f} steps/s  "
+            f"mse z {s['mse_z']:.4f} gamma {s['mse_gamma']:.4f}  teacher share {s['teacher_share']:.2f}  "
+            f"episodes that fell: student {falls('student')}, teacher {falls('teacher')}  lr {s['lr']:.1e}  "
+            f"ETA {eta_txt}"
+        )
 
     def _make_loggers(self) -> list:
         from torchrl.record.loggers import get_logger
 
-        out = [get_logger(kind, logger_name=str(self.run_dir / "logs"), experiment_name=kind) for kind in self.train_cfg.loggers]
+        out = [
+            get_logger(kind, logger_name=str(self.run_dir / "logs"), experiment_name=kind)
+            for kind in self.train_cfg.loggers
+        ]
         return [lg for lg in out if lg is not None]
 
     def _export(self) -> Path:
@@ -423,8 +512,13 @@ class AdaptationTrainer:
 
         path = self.run_dir / "export" / "policy.pt"
         source = {"stage": STAGE, "teacher": self.teacher.source, "frames": int(self.frames)}
-        export_policy(_deployable(self.teacher, self.g0), path, actuation=self.teacher.actuation,
-                      commands=self.teacher.commands, source=source)
+        export_policy(
+            _deployable(self.teacher, self.g0),
+            path,
+            actuation=self.teacher.actuation,
+            commands=self.teacher.commands,
+            source=source,
+        )
         return path
 
     @torch.no_grad()
@@ -433,8 +527,9 @@ class AdaptationTrainer:
         (``heldout_steps`` control steps of every robot; errors accumulated step by step, nothing stored)."""
         from torchrl.envs.utils import set_exploration_type
 
-        env = self.env_fns.make_env(self.env_node, device=self.device, num_workers=self.num_workers,
-                                    seed=self.seed + 1_000_000)
+        env = self.env_fns.make_env(
+            self.env_node, device=self.device, num_workers=self.num_workers, seed=self.seed + 1_000_000
+        )
         se_z = se_g = 0.0
         ended = fell = 0
         try:
@@ -444,8 +539,9 @@ class AdaptationTrainer:
                 for _ in range(self.ac.heldout_steps):
                     flat = td.reshape(-1)
                     targets = self._targets(flat)
-                    ez, eg = self._errors(flat.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z),
-                                          targets.get(keys.LATENT_GAMMA_NOW))
+                    ez, eg = self._errors(
+                        flat.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
+                    )
                     se_z, se_g = se_z + ez, se_g + eg
                     td = self.acting(td)
                     td, nxt = env.step_and_maybe_reset(td)
@@ -456,9 +552,13 @@ class AdaptationTrainer:
             env.close()
             self._set_share()
         n = self.ac.heldout_steps
-        return {"heldout_mse_z": se_z / n, "heldout_mse_gamma": se_g / n,
-                "heldout_steps": n * int(env.batch_size.numel()), "heldout_episodes_ended": ended,
-                "heldout_falls": fell}
+        return {
+            "heldout_mse_z": se_z / n,
+            "heldout_mse_gamma": se_g / n,
+            "heldout_steps": n * int(env.batch_size.numel()),
+            "heldout_episodes_ended": ended,
+            "heldout_falls": fell,
+        }
 
     def close(self) -> None:
         try:

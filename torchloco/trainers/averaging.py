@@ -77,13 +77,18 @@ def average_checkpoints(paths: list[str | os.PathLike], weights: list[float] | N
             if any(key not in s for s in states):
                 raise CheckpointError(f"cannot average {key!r}: some checkpoints lack it")
             out[key] = _mean_state([s[key] for s in states], w, key)
-    out["averaged_from"] = [{"checkpoint": str(p), "frames": int(s["frames"]), "weight": float(wi)}
-                            for p, s, wi in zip(paths, states, w)]
+    out["averaged_from"] = [
+        {"checkpoint": str(p), "frames": int(s["frames"]), "weight": float(wi)} for p, s, wi in zip(paths, states, w)
+    ]
     return out
 
 
-def save_average(paths: list[str | os.PathLike], output: str | os.PathLike, weights: list[float] | None = None,
-                 overwrite: bool = False) -> dict[str, Any]:
+def save_average(
+    paths: list[str | os.PathLike],
+    output: str | os.PathLike,
+    weights: list[float] | None = None,
+    overwrite: bool = False,
+) -> dict[str, Any]:
     """Write :func:`average_checkpoints` of ``paths`` to ``output`` atomically; return its state.
 
     Raises:

@@ -21,12 +21,16 @@ def prior_training_seconds(resume: dict[str, Any] | None, tc: TrainConfig) -> fl
     if not tc.max_total_minutes:
         return None if prior is None else float(prior)
     if prior is None:
-        raise CheckpointError(f"checkpoint {tc.resume!r} has no 'train_seconds' (written before checkpoints kept the "
-                              "training time), so train.max_total_minutes cannot count its segment; "
-                              "set train.max_minutes to this segment's share instead")
+        raise CheckpointError(
+            f"checkpoint {tc.resume!r} has no 'train_seconds' (written before checkpoints kept the "
+            "training time), so train.max_total_minutes cannot count its segment; "
+            "set train.max_minutes to this segment's share instead"
+        )
     if float(prior) >= float(tc.max_total_minutes) * 60.0:
-        raise ValueError(f"train.max_total_minutes={tc.max_total_minutes} but checkpoint {tc.resume!r} has trained "
-                         f"{float(prior) / 60.0:.1f} minutes already; expected a budget above that")
+        raise ValueError(
+            f"train.max_total_minutes={tc.max_total_minutes} but checkpoint {tc.resume!r} has trained "
+            f"{float(prior) / 60.0:.1f} minutes already; expected a budget above that"
+        )
     return float(prior)
 
 
@@ -92,8 +96,11 @@ class Budget:
         self._now, self._elapsed = now, now - self._t_train
         steps_per_s = batch_frames / max(dt, 1e-9)
         rate = (frames - self._frames0) / self._elapsed if self._elapsed > 0 else steps_per_s
-        eta = min((self.max_frames - frames) / max(rate, 1e-9), self.segment_s - self._elapsed,
-                  self.total_left_s - (now - self.t0))
+        eta = min(
+            (self.max_frames - frames) / max(rate, 1e-9),
+            self.segment_s - self._elapsed,
+            self.total_left_s - (now - self.t0),
+        )
         return dt, steps_per_s, eta
 
     def spent(self, frames: int) -> str | None:

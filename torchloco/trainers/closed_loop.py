@@ -63,9 +63,15 @@ class HeldOut:
     def eval_node(self) -> dict[str, Any]:
         from torchloco.eval.run import eval_config
 
-        node = {"episodes": self.episodes, "num_envs": self.num_envs, "kinds": self.kinds,
-                "stair_height": self.stair_height, "command": self.command, "success_fraction": self.success_fraction,
-                "num_workers": 1 if self.num_workers == "auto" else self.num_workers}
+        node = {
+            "episodes": self.episodes,
+            "num_envs": self.num_envs,
+            "kinds": self.kinds,
+            "stair_height": self.stair_height,
+            "command": self.command,
+            "success_fraction": self.success_fraction,
+            "num_workers": 1 if self.num_workers == "auto" else self.num_workers,
+        }
         eval_config(node)
         return node
 
@@ -85,11 +91,15 @@ def check_heldout(env_node: dict, heldout: HeldOut, collect_seeds: list[int]) ->
     treads = [float(v) for v in EnvConfig.from_mapping(env_node).terrain.step_lengths]
     shared = sorted({round(v, 6) for v in heldout.step_lengths} & {round(v, 6) for v in treads})
     if shared:
-        raise ValueError(f"heldout.step_lengths {heldout.step_lengths} share {shared} with the collection's treads "
-                         f"(env.terrain.step_lengths = {treads}); expected tread lengths the collection never walks")
+        raise ValueError(
+            f"heldout.step_lengths {heldout.step_lengths} share {shared} with the collection's treads "
+            f"(env.terrain.step_lengths = {treads}); expected tread lengths the collection never walks"
+        )
     if heldout.seed in collect_seeds:
-        raise ValueError(f"heldout.seed = {heldout.seed} is also a collection seed (collections use seeds "
-                         f"{collect_seeds[0]}..{collect_seeds[-1]}); expected another seed")
+        raise ValueError(
+            f"heldout.seed = {heldout.seed} is also a collection seed (collections use seeds "
+            f"{collect_seeds[0]}..{collect_seeds[-1]}); expected another seed"
+        )
     EnvConfig.from_mapping(heldout_env(env_node, heldout))  # its own checks (treads >= 0.15 m ...)
 
 
@@ -140,8 +150,9 @@ def in_step(where: str, fn: Callable[[], Any]) -> Any:
 # ----------------------------------------------------------------------------------------------
 # collect, train, evaluate
 # ----------------------------------------------------------------------------------------------
-def collect_logs(policy: str | Path, out_dir: Path, env_node: dict, collect_node: dict, *, seed: int, device: str,
-                 prefix: str) -> dict:
+def collect_logs(
+    policy: str | Path, out_dir: Path, env_node: dict, collect_node: dict, *, seed: int, device: str, prefix: str
+) -> dict:
     """``+stage=collect`` of ``policy`` into ``out_dir`` (emptied first: a collection without its summary was
     cut short, and nothing has trained on its runs)."""
     from torchloco.trainers.collect import run
@@ -153,8 +164,17 @@ def collect_logs(policy: str | Path, out_dir: Path, env_node: dict, collect_node
     return run({"seed": seed, "device": device, "env": {**env_node, "seed": seed}, "collect": node})
 
 
-def train_vision(cfg: Any, logs: list[str | Path], out_dir: Path, *, seed: int, threads: int,
-                 buffer_dir: Path | None = None, finetune: dict | None = None, data: dict | None = None) -> dict:
+def train_vision(
+    cfg: Any,
+    logs: list[str | Path],
+    out_dir: Path,
+    *,
+    seed: int,
+    threads: int,
+    buffer_dir: Path | None = None,
+    finetune: dict | None = None,
+    data: dict | None = None,
+) -> dict:
     """``+stage=cms`` on ``logs`` with ``cfg``'s ``data`` and ``cms`` nodes (``data`` overrides the data node);
     ``finetune``: ``{checkpoint, last_k, epochs}``. ``threads``: torch threads when ``cms.num_threads`` is null
     (a collection before set them to one)."""
@@ -162,16 +182,21 @@ def train_vision(cfg: Any, logs: list[str | Path], out_dir: Path, *, seed: int, 
 
     from torchloco.trainers.cms import run
 
-    data_node = {**dict(to_container(cfg_get(cfg, "data")) or {}), **(data or {}),
-                 "logs": [str(p) for p in logs], "buffer_dir": str(buffer_dir) if buffer_dir else None}
+    data_node = {
+        **dict(to_container(cfg_get(cfg, "data")) or {}),
+        **(data or {}),
+        "logs": [str(p) for p in logs],
+        "buffer_dir": str(buffer_dir) if buffer_dir else None,
+    }
     cms_node = dict(to_container(cfg_get(cfg, "cms")) or {})
     cms_node["out_dir"] = str(out_dir)
     if finetune:
         cms_node["finetune"] = {**dict(cms_node.get("finetune") or {}), **finetune}
     if not cms_node.get("num_threads"):
         torch.set_num_threads(int(threads))
-    node = OmegaConf.create({"seed": seed, "device": str(cfg_get(cfg, "device", "cpu")), "data": data_node,
-                             "cms": cms_node})
+    node = OmegaConf.create(
+        {"seed": seed, "device": str(cfg_get(cfg, "device", "cpu")), "data": data_node, "cms": cms_node}
+    )
     return run(node)
 
 
@@ -186,16 +211,28 @@ def evaluate_policy(policy: str | Path, env_node: dict, heldout: HeldOut, device
 
 def success_of(summary: dict) -> dict[str, Any]:
     """The success numbers of an eval summary: overall, climbing (up-hill episodes that gained height), per kind."""
-    return {"success_rate": summary.get("success_rate"), "success_rate_climbing": summary.get("success_rate_climbing"),
-            "by_kind": {k: v.get("success_rate") for k, v in (summary.get("by_kind") or {}).items()},
-            "episodes": summary.get("episodes"), "distance": summary.get("distance")}
+    return {
+        "success_rate": summary.get("success_rate"),
+        "success_rate_climbing": summary.get("success_rate_climbing"),
+        "by_kind": {k: v.get("success_rate") for k, v in (summary.get("by_kind") or {}).items()},
+        "episodes": summary.get("episodes"),
+        "distance": summary.get("distance"),
+    }
 
 
 # ----------------------------------------------------------------------------------------------
 # figures
 # ----------------------------------------------------------------------------------------------
-def plot_rounds(path: Path, x: list, series: dict[str, list], *, xlabel: str, title: str,
-                lines: dict[str, float] | None = None, lower: tuple[str, list] | None = None) -> Path | None:
+def plot_rounds(
+    path: Path,
+    x: list,
+    series: dict[str, list],
+    *,
+    xlabel: str,
+    title: str,
+    lines: dict[str, float] | None = None,
+    lower: tuple[str, list] | None = None,
+) -> Path | None:
     """Success by round: ``series`` (label -> values per ``x``), dashed reference ``lines``, and an optional
     lower panel (label, values). Written to a temp file, then renamed; None (with a note) without matplotlib."""
     try:

@@ -101,8 +101,9 @@ def build_buffer(cfg: DictConfig, sample_cfg: SampleConfig, out_dir: Path) -> tu
     try:
         # a dump a crash left aside is put back first: else a fresh buffer would replace it
         if buffer_dir and (recover_dump(buffer_dir) or (Path(buffer_dir) / "cms_runs.json").is_file()):
-            buf = CMSBuffer.loads(buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity),
-                                  remove_scratch=True)
+            buf = CMSBuffer.loads(
+                buffer_dir, scratch_dir=scratch, capacity=int(cfg.data.buffer_capacity), remove_scratch=True
+            )
             buf.check_config(sample_cfg)
             log.info("CMS buffer %s: %d samples of %d runs", buffer_dir, len(buf), len(buf.runs))
         else:
@@ -146,7 +147,9 @@ def _inputs(buf: CMSBuffer, idx: torch.Tensor, model: VisionPredictor, device):
 
 
 @torch.no_grad()
-def cms_error(model: VisionPredictor, buf: CMSBuffer, idx: torch.Tensor, batch_size: int, device) -> tuple[float, list[float]]:
+def cms_error(
+    model: VisionPredictor, buf: CMSBuffer, idx: torch.Tensor, batch_size: int, device
+) -> tuple[float, list[float]]:
     """Mean squared error on z-scored targets over ``idx`` (overall and per target column)."""
     if idx.numel() == 0:
         return float("nan"), []
@@ -210,7 +213,9 @@ def train(
             loss_sum += float(loss.detach()) * len(b)
         sched.step()
         # the epoch's mean batch MSE (train mode, weights moving): no second pass over the train set
-        train_err = loss_sum / max(seen, 1) if not full_train_eval else cms_error(model, buf, train_idx, batch_size, device)[0]
+        train_err = (
+            loss_sum / max(seen, 1) if not full_train_eval else cms_error(model, buf, train_idx, batch_size, device)[0]
+        )
         val_err, val_per = cms_error(model, buf, val_idx, batch_size, device)
         m = {
             "epoch": epoch,
@@ -257,11 +262,15 @@ def run(cfg: DictConfig) -> dict:
         )  # fmt: skip
 
     buf, _ = build_buffer(cfg, sample_cfg, out_dir)
-    train_runs, val_runs = split_runs(buf.run_names, list(cfg.data.get("val_runs") or []), float(cfg.data.val_fraction), seed)
+    train_runs, val_runs = split_runs(
+        buf.run_names, list(cfg.data.get("val_runs") or []), float(cfg.data.val_fraction), seed
+    )
     train_idx, val_idx = buf.indices(train_runs), buf.indices(val_runs)
     if train_idx.numel() < 2:
-        raise ValueError(f"only {train_idx.numel()} training samples in runs {train_runs}: nothing to train on"
-                         + _why_dropped(buf, train_runs))
+        raise ValueError(
+            f"only {train_idx.numel()} training samples in runs {train_runs}: nothing to train on"
+            + _why_dropped(buf, train_runs)
+        )
     camera_rate = _camera_rate(buf, train_runs, src.get("camera_rate") if finetune else None, sample_cfg.frame_spacing)
     if not (finetune and bool(ft.get("keep_stats", True))):
         mean, std = buf.label_stats(train_runs)
@@ -334,8 +343,10 @@ def _camera_rate(buf: CMSBuffer, runs: list[str], inherited: float | None, spaci
     if inherited is not None:
         rates.add(float(inherited))
     if len(rates) > 1:
-        raise ValueError(f"the training runs (and the fine-tuned checkpoint) were recorded at camera rates "
-                         f"{sorted(rates)} Hz: frames {spacing} apart span different times; train on logs of one rate")
+        raise ValueError(
+            f"the training runs (and the fine-tuned checkpoint) were recorded at camera rates "
+            f"{sorted(rates)} Hz: frames {spacing} apart span different times; train on logs of one rate"
+        )
     return rates.pop() if rates else None
 
 
@@ -349,8 +360,14 @@ def _why_dropped(buf: CMSBuffer, runs: list[str]) -> str:
                     total[reason] = total.get(reason, 0) + int(n)
     if not total:
         return ""
-    hint = (" (no label: in distance mode a frame is labelled only once the robot has walked data.labels.distance "
-            "within its episode; robots that stand still give none)") if total.get("no_label") else ""
+    hint = (
+        (
+            " (no label: in distance mode a frame is labelled only once the robot has walked data.labels.distance "
+            "within its episode; robots that stand still give none)"
+        )
+        if total.get("no_label")
+        else ""
+    )
     return f"; frames dropped: {total}{hint}"
 
 

@@ -105,11 +105,22 @@ def collect_config(node: Any) -> CollectConfig:
 # ----------------------------------------------------------------------------------------------
 # what a step row and a frame hold
 # ----------------------------------------------------------------------------------------------
-STEP_KEYS = (keys.ROLL_PITCH, keys.COMMAND, keys.LATENT_Z, keys.LATENT_GAMMA_NOW, keys.ODOMETRY, keys.BASE_LIN_VEL,
-             keys.PROPRIO)
+STEP_KEYS = (
+    keys.ROLL_PITCH,
+    keys.COMMAND,
+    keys.LATENT_Z,
+    keys.LATENT_GAMMA_NOW,
+    keys.ODOMETRY,
+    keys.BASE_LIN_VEL,
+    keys.PROPRIO,
+)
 """Columns copied from the TensorDict the policy acted on (float32)."""
-PRIV_KEYS = {keys.PRIV_LOG_TERRAIN_NOW: keys.TERRAIN_NOW, keys.PRIV_LOG_TERRAIN_AHEAD: keys.TERRAIN_AHEAD,
-             keys.PRIV_LOG_TERRAIN_HEIGHT: keys.TERRAIN_HEIGHT, keys.PRIV_LOG_BASE_POS: keys.BASE_POS}
+PRIV_KEYS = {
+    keys.PRIV_LOG_TERRAIN_NOW: keys.TERRAIN_NOW,
+    keys.PRIV_LOG_TERRAIN_AHEAD: keys.TERRAIN_AHEAD,
+    keys.PRIV_LOG_TERRAIN_HEIGHT: keys.TERRAIN_HEIGHT,
+    keys.PRIV_LOG_BASE_POS: keys.BASE_POS,
+}
 """Analysis column -> the env key it copies (``collect.log_privileged``)."""
 
 
@@ -137,7 +148,9 @@ class EpisodeRecorder:
 
     def _allocate(self, td: TensorDict, gray: torch.Tensor) -> None:
         m, t = self.m, self.max_steps
-        self.cols = {k: torch.zeros(m, t, *td.get(src).shape[1:], dtype=torch.float32) for k, src in self.step_keys.items()}
+        self.cols = {
+            k: torch.zeros(m, t, *td.get(src).shape[1:], dtype=torch.float32) for k, src in self.step_keys.items()
+        }
         self.cols[keys.EPISODE_ID] = torch.zeros(m, t, dtype=torch.int64)
         self.cols[keys.CAMERA_COUNTER] = torch.zeros(m, t, dtype=torch.int64)
         self.frames = torch.zeros(m, self.max_frames, *gray.shape[1:], dtype=torch.uint8)
@@ -151,8 +164,10 @@ class EpisodeRecorder:
             self._allocate(td, gray)
         rows, t = self.rows, self.t
         if bool((t >= self.max_steps).any()):
-            raise RuntimeError(f"an episode ran past {self.max_steps} steps without a done: the env must truncate at "
-                               "env.episode_length")
+            raise RuntimeError(
+                f"an episode ran past {self.max_steps} steps without a done: the env must truncate at "
+                "env.episode_length"
+            )
         for k, src in self.step_keys.items():
             self.cols[k][rows, t] = td.get(src).float()
         self.cols[keys.EPISODE_ID][rows, t] = td.get(keys.EPISODE_ID).reshape(self.m)
@@ -178,9 +193,14 @@ class EpisodeRecorder:
         run_time = torch.arange(n, dtype=torch.float64) * self.dt  # [s] from the episode's start, exact
         steps = TensorDict({k: v[r, :n].clone() for k, v in self.cols.items()}, batch_size=[n])
         steps.set(keys.RUN_TIME, run_time)
-        frames = TensorDict({keys.RUN_TIME: run_time[self.frame_step[r, :nf]],
-                             keys.CAMERA_COUNTER: torch.arange(nf, dtype=torch.int64),
-                             keys.CAMERA_GRAY: self.frames[r, :nf].clone()}, batch_size=[nf])
+        frames = TensorDict(
+            {
+                keys.RUN_TIME: run_time[self.frame_step[r, :nf]],
+                keys.CAMERA_COUNTER: torch.arange(nf, dtype=torch.int64),
+                keys.CAMERA_GRAY: self.frames[r, :nf].clone(),
+            },
+            batch_size=[nf],
+        )
         return steps, frames
 
 
@@ -198,11 +218,26 @@ def _write(log, out_dir: Path, authors: bool, chunk_steps: int) -> Path:
     return path
 
 
-def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: int, dt: float, camera_rate: float,
-            episode_length: int, meta: dict[str, Any], name_prefix: str, max_episodes: int | None = None,
-            keep_partial: bool = True, log_privileged: bool = True, log_gamma_ahead: bool = False,
-            privileged_gamma_ahead: bool = False, authors: bool = False, deterministic: bool = True,
-            chunk_steps: int = 2000) -> dict[str, Any]:
+def collect(
+    env: Any,
+    policy: torch.nn.Module,
+    out_dir: str | Path,
+    *,
+    steps: int,
+    dt: float,
+    camera_rate: float,
+    episode_length: int,
+    meta: dict[str, Any],
+    name_prefix: str,
+    max_episodes: int | None = None,
+    keep_partial: bool = True,
+    log_privileged: bool = True,
+    log_gamma_ahead: bool = False,
+    privileged_gamma_ahead: bool = False,
+    authors: bool = False,
+    deterministic: bool = True,
+    chunk_steps: int = 2000,
+) -> dict[str, Any]:
     """Run ``policy`` on ``env`` (camera on) for ``steps`` control steps and write one log per robot-episode.
 
     Returns counts (runs written, episodes ended, frames, skipped episodes), the simulated robot-seconds, the
@@ -218,7 +253,9 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
     out_dir.mkdir(parents=True, exist_ok=True)
     present = set(env.observation_spec.keys(include_nested=True, leaves_only=True))
     if keys.CAMERA_GRAY not in present:
-        raise ValueError("the env has no camera: set env.camera={width: 48, height: 36} (the frames are what CMS learns from)")
+        raise ValueError(
+            "the env has no camera: set env.camera={width: 48, height: 36} (the frames are what CMS learns from)"
+        )
     step_keys = {k: k for k in STEP_KEYS}
     if log_gamma_ahead:
         step_keys[keys.LATENT_GAMMA_AHEAD] = keys.LATENT_GAMMA_AHEAD
@@ -230,8 +267,7 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
     rec = EpisodeRecorder(m, episode_length, dt, camera_rate, step_keys)
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="collect-writer")
     pending: list[Future] = []
-    counts = {"runs": 0, "episodes_ended": 0, "frames": 0, "steps_logged": 0, "skipped_no_frame": 0,
-              "partial": 0}
+    counts = {"runs": 0, "episodes_ended": 0, "frames": 0, "steps_logged": 0, "skipped_no_frame": 0, "partial": 0}
     names: list[str] = []
 
     def finish(r: int, ended: str) -> None:
@@ -245,9 +281,16 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
         eid = int(st.get(keys.EPISODE_ID)[0])
         kind = int(rec.kind[r])
         name = f"{name_prefix}ep{eid:06d}"
-        log_meta = {**meta, "episode_id": eid, "robot": r, "ended": ended, "complete": ended != "collection_stopped",
-                    "terrain_kind": TERRAIN_KINDS[kind] if 0 <= kind < len(TERRAIN_KINDS) else kind,
-                    "steps": int(st.batch_size[0]), "frames": int(fr.batch_size[0])}
+        log_meta = {
+            **meta,
+            "episode_id": eid,
+            "robot": r,
+            "ended": ended,
+            "complete": ended != "collection_stopped",
+            "terrain_kind": TERRAIN_KINDS[kind] if 0 <= kind < len(TERRAIN_KINDS) else kind,
+            "steps": int(st.batch_size[0]),
+            "frames": int(fr.batch_size[0]),
+        }
         log = RolloutLog(steps=st, frames=fr, name=name, frame_kind="gray", meta=log_meta)
         pending.append(pool.submit(_write, log, out_dir, authors, chunk_steps))
         for f in [f for f in pending if f.done()]:
@@ -272,8 +315,10 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
                 flat = td.reshape(-1)
                 missing = [_name(k) for k in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW) if flat.get(k, None) is None]
                 if missing:
-                    raise ValueError(f"the policy wrote no {missing}: collect logs g_0's estimates, so it needs a policy "
-                                     "behind g_0 (an adaptation checkpoint or its export)")
+                    raise ValueError(
+                        f"the policy wrote no {missing}: collect logs g_0's estimates, so it needs a policy "
+                        "behind g_0 (an adaptation checkpoint or its export)"
+                    )
                 rec.record(flat.cpu())
                 td, nxt = env.step_and_maybe_reset(td)
                 done_steps += 1
@@ -299,13 +344,24 @@ def collect(env: Any, policy: torch.nn.Module, out_dir: str | Path, *, steps: in
     wall = time.perf_counter() - t0
     if counts["runs"] == 0:
         what = "episode ended" if not keep_partial else "episode"
-        raise ValueError(f"the collection wrote no log: no {what} with a camera frame in {done_steps} control steps of "
-                         f"{m} robots ({done_steps * dt:.3g} s each; {counts['episodes_ended']} episodes ended, "
-                         f"{counts['skipped_no_frame']} without a frame): raise collect.seconds (or collect.max_episodes)"
-                         + ("" if keep_partial else ", or set collect.keep_partial=true"))
+        raise ValueError(
+            f"the collection wrote no log: no {what} with a camera frame in {done_steps} control steps of "
+            f"{m} robots ({done_steps * dt:.3g} s each; {counts['episodes_ended']} episodes ended, "
+            f"{counts['skipped_no_frame']} without a frame): raise collect.seconds (or collect.max_episodes)"
+            + ("" if keep_partial else ", or set collect.keep_partial=true")
+        )
     robot_s = done_steps * m * dt
-    return {**counts, "run_names": names, "control_steps": done_steps, "robots": m, "robot_seconds": robot_s,
-            "wall_s": wall, "loop_s": loop_s, "drain_s": wall - loop_s, "rate": robot_s / max(wall, 1e-9)}
+    return {
+        **counts,
+        "run_names": names,
+        "control_steps": done_steps,
+        "robots": m,
+        "robot_seconds": robot_s,
+        "wall_s": wall,
+        "loop_s": loop_s,
+        "drain_s": wall - loop_s,
+        "rate": robot_s / max(wall, 1e-9),
+    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -322,10 +378,12 @@ def load_deployed(source: str, device: Any = "cpu", allow_privileged: bool = Fal
     loaded = tensordict_policy(source, device)
     priv = [_name(k) for k, _ in loaded.inputs if isinstance(k, tuple) and k[0] == keys.PRIV]
     if priv and not allow_privileged:
-        raise ValueError(f"policy {source!r} reads privileged inputs {priv}: a deployed system reads none (its latents "
-                         "come from g_0, its gamma_ahead from g_i); give an adaptation checkpoint / export or a vision "
-                         "system, or set collect.allow_privileged=true for an analysis run (its logs' latents are then "
-                         "privileged)")
+        raise ValueError(
+            f"policy {source!r} reads privileged inputs {priv}: a deployed system reads none (its latents "
+            "come from g_0, its gamma_ahead from g_i); give an adaptation checkpoint / export or a vision "
+            "system, or set collect.allow_privileged=true for an analysis run (its logs' latents are then "
+            "privileged)"
+        )
     latent_source = "g_0" if adaptation_module(loaded.module) is not None else "privileged (mu, delta)"
     return loaded, latent_source, priv
 
@@ -339,8 +397,10 @@ def run(cfg: Any) -> dict[str, Any]:
     t_start = time.time()
     c = collect_config(cfg_get(cfg, STAGE))
     if not c.policy:
-        raise ValueError("collect.policy is not set: pass collect.policy=PATH (an adaptation checkpoint or export, a "
-                         "vision system file, or pretrained:NAME)")
+        raise ValueError(
+            "collect.policy is not set: pass collect.policy=PATH (an adaptation checkpoint or export, a "
+            "vision system file, or pretrained:NAME)"
+        )
     seed = int(cfg_get(cfg, "seed", 0) or 0)
     torch.manual_seed(seed)
     device = str(resolve_device(cfg_get(cfg, "device", "auto") or "auto"))
@@ -352,7 +412,9 @@ def run(cfg: Any) -> dict[str, Any]:
         env_node["proprio_history"] = loaded.history_length
     env_node = with_policy_camera(env_node, loaded)
     if not env_node.get("camera"):
-        raise ValueError("env.camera is null: collect needs the egocentric camera, e.g. env.camera={width: 48, height: 36}")
+        raise ValueError(
+            "env.camera is null: collect needs the egocentric camera, e.g. env.camera={width: 48, height: 36}"
+        )
     restrict = EvalConfig(kinds=c.kinds, stair_height=c.stair_height, command=c.command)
     env_cfg = eval_env_config(env_node, restrict, int(env_node.get("num_envs", 64)))
     dt = env_cfg.physics_dt * env_cfg.substeps
@@ -360,36 +422,72 @@ def run(cfg: Any) -> dict[str, Any]:
     producer = vision_producer(loaded.module)
     prefix = c.name_prefix if c.name_prefix is not None else f"sim_{time.strftime('%y%m%d-%H%M%S')}_s{seed}_"
     cam = env_cfg.camera
-    meta = {"source": "simulation", "stage": STAGE, "policy": str(c.policy), "policy_kind": loaded.kind,
-            "policy_stage": loaded.stage, "latent_source": latent_source, "privileged_inputs": priv,
-            "vision": loaded.camera.get("vision") if loaded.camera else None,
-            "control_hz": 1.0 / dt, "camera_rate": float(env_cfg.camera_rate),
-            "camera": {"width": cam.width, "height": cam.height, "fov_y": cam.fov_y, "pitch": cam.pitch, "yaw": cam.yaw},
-            "terrain": {"mix": env_cfg.terrain.mix, "step_height": list(env_cfg.terrain.step_height)},
-            "privileged_columns": ([_name(k) for k in PRIV_KEYS] if c.log_privileged else []), "seed": seed}
+    meta = {
+        "source": "simulation",
+        "stage": STAGE,
+        "policy": str(c.policy),
+        "policy_kind": loaded.kind,
+        "policy_stage": loaded.stage,
+        "latent_source": latent_source,
+        "privileged_inputs": priv,
+        "vision": loaded.camera.get("vision") if loaded.camera else None,
+        "control_hz": 1.0 / dt,
+        "camera_rate": float(env_cfg.camera_rate),
+        "camera": {"width": cam.width, "height": cam.height, "fov_y": cam.fov_y, "pitch": cam.pitch, "yaw": cam.yaw},
+        "terrain": {"mix": env_cfg.terrain.mix, "step_height": list(env_cfg.terrain.step_height)},
+        "privileged_columns": ([_name(k) for k in PRIV_KEYS] if c.log_privileged else []),
+        "seed": seed,
+    }
     if priv:
-        print(f"collect: note: analysis run with a privileged policy ({priv}); the logs' latents are {latent_source}",
-              file=sys.stderr)
+        print(
+            f"collect: note: analysis run with a privileged policy ({priv}); the logs' latents are {latent_source}",
+            file=sys.stderr,
+        )
     workers = resolve_workers(c.num_workers, device, "collect.num_workers")
     env = make_env(env_cfg, device=device, num_workers=workers, seed=seed)
     try:
         from torchloco.eval.policy import check_inputs
 
         check_inputs(env, loaded.inputs)
-        result = collect(env, loaded.module, c.out_dir, steps=steps, dt=dt, camera_rate=float(env_cfg.camera_rate),
-                         episode_length=env_cfg.episode_length, meta=meta, name_prefix=prefix,
-                         max_episodes=c.max_episodes, keep_partial=c.keep_partial, log_privileged=c.log_privileged,
-                         log_gamma_ahead=producer is not None,
-                         privileged_gamma_ahead=producer is None and keys.LATENT_GAMMA_AHEAD in _head_keys(loaded.module),
-                         authors=c.authors, deterministic=c.deterministic, chunk_steps=c.chunk_steps)
+        result = collect(
+            env,
+            loaded.module,
+            c.out_dir,
+            steps=steps,
+            dt=dt,
+            camera_rate=float(env_cfg.camera_rate),
+            episode_length=env_cfg.episode_length,
+            meta=meta,
+            name_prefix=prefix,
+            max_episodes=c.max_episodes,
+            keep_partial=c.keep_partial,
+            log_privileged=c.log_privileged,
+            log_gamma_ahead=producer is not None,
+            privileged_gamma_ahead=producer is None and keys.LATENT_GAMMA_AHEAD in _head_keys(loaded.module),
+            authors=c.authors,
+            deterministic=c.deterministic,
+            chunk_steps=c.chunk_steps,
+        )
     finally:
         env.close()
     names = result.pop("run_names")
-    return {"stage": STAGE, "out_dir": str(c.out_dir), "policy": str(c.policy), "policy_kind": loaded.kind,
-            "latent_source": latent_source, "privileged_inputs": priv, "vision": meta["vision"],
-            "camera": {**meta["camera"], "rate": meta["camera_rate"]}, "num_envs": result["robots"],
-            "num_workers": workers, "device": str(device), "control_dt": dt, **result,
-            "first_runs": names[:3], "seconds": time.time() - t_start}
+    return {
+        "stage": STAGE,
+        "out_dir": str(c.out_dir),
+        "policy": str(c.policy),
+        "policy_kind": loaded.kind,
+        "latent_source": latent_source,
+        "privileged_inputs": priv,
+        "vision": meta["vision"],
+        "camera": {**meta["camera"], "rate": meta["camera_rate"]},
+        "num_envs": result["robots"],
+        "num_workers": workers,
+        "device": str(device),
+        "control_dt": dt,
+        **result,
+        "first_runs": names[:3],
+        "seconds": time.time() - t_start,
+    }
 
 
 def _head_keys(policy: torch.nn.Module) -> list:

@@ -120,8 +120,18 @@ class LocalCollection:
                 self.env.close()
 
 
-def make_collection(kind: str, *, env_fns: EnvFns | None, env_module: str, env_cfg: Any, device: torch.device,
-                    num_workers: int, seed: int, ray_cfg: Any = None, log_fn: Callable[[str], None] = print):
+def make_collection(
+    kind: str,
+    *,
+    env_fns: EnvFns | None,
+    env_module: str,
+    env_cfg: Any,
+    device: torch.device,
+    num_workers: int,
+    seed: int,
+    ray_cfg: Any = None,
+    log_fn: Callable[[str], None] = print,
+):
     """The collection ``kind`` (``train.collector``): ``local`` or ``ray``.
 
     ``env_fns`` (the contract as functions) serves a local collection; remote collectors import
@@ -131,9 +141,11 @@ def make_collection(kind: str, *, env_fns: EnvFns | None, env_module: str, env_c
         return LocalCollection(env_fns or EnvFns.from_module(env_module), env_cfg, device, num_workers, seed)
     if kind == "ray":
         if env_fns is not None:
-            raise ValueError("train.collector=ray builds its envs in the collector processes from train.env_module "
-                             f"({env_module!r}); the trainer was also given env_fns, which cannot travel there: "
-                             "pass env_fns=None and name the module in train.env_module")
+            raise ValueError(
+                "train.collector=ray builds its envs in the collector processes from train.env_module "
+                f"({env_module!r}); the trainer was also given env_fns, which cannot travel there: "
+                "pass env_fns=None and name the module in train.env_module"
+            )
         from torchloco.trainers.ray_collection import RayCollection, ray_config
 
         return RayCollection(env_module, env_cfg, ray_config(ray_cfg), seed=seed, learner_device=device, log_fn=log_fn)

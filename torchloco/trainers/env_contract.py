@@ -60,7 +60,9 @@ def check_env_against_models(env: Any, models: Any, model_cfg: Any) -> None:
     needed = [k for k in dict.fromkeys([*models.policy.in_keys, *models.value.in_keys]) if k in expected]
     for k in needed:
         if k not in present:
-            raise ValueError(f"the env's observation spec has no {k!r}, which the networks read; it has {sorted(map(str, present))}")
+            raise ValueError(
+                f"the env's observation spec has no {k!r}, which the networks read; it has {sorted(map(str, present))}"
+            )
         d = spec[k].shape[-1]
         if d != expected[k]:
             raise ValueError(f"env observation {k!r} has size {d}, the model config expects {expected[k]}")
@@ -80,9 +82,11 @@ def merge_curriculum_states(states: list[dict]) -> dict:
     for i, state in enumerate(states[1:], start=1):
         for key in sorted(set(state or {}) | set(first)):
             if key not in PER_WORLD_KEYS and (state or {}).get(key) != first.get(key):
-                raise RuntimeError(f"Ray collectors disagree on the curriculum's {key!r}: collector 0 has "
-                                   f"{first.get(key)!r}, collector {i} has {(state or {}).get(key)!r}; expected one "
-                                   "curriculum (every collector is told the same frame count)")
+                raise RuntimeError(
+                    f"Ray collectors disagree on the curriculum's {key!r}: collector 0 has "
+                    f"{first.get(key)!r}, collector {i} has {(state or {}).get(key)!r}; expected one "
+                    "curriculum (every collector is told the same frame count)"
+                )
     for key in PER_WORLD_KEYS:
         if key in first:
             first[key] = [v for state in states for v in state[key]]
@@ -94,8 +98,15 @@ def split_curriculum_state(state: dict, per_collector: int, num_collectors: int)
     total = per_collector * num_collectors
     for key in PER_WORLD_KEYS:
         if key in state and len(state[key]) != total:
-            raise ValueError(f"curriculum state has {len(state[key])} {key} but this run has {total} worlds "
-                             f"({num_collectors} Ray collectors x {per_collector}); expected one per world "
-                             "(was the checkpoint trained with another env.num_envs?)")
-    return [{k: (list(v)[c * per_collector:(c + 1) * per_collector] if k in PER_WORLD_KEYS else v) for k, v in state.items()}
-            for c in range(num_collectors)]
+            raise ValueError(
+                f"curriculum state has {len(state[key])} {key} but this run has {total} worlds "
+                f"({num_collectors} Ray collectors x {per_collector}); expected one per world "
+                "(was the checkpoint trained with another env.num_envs?)"
+            )
+    return [
+        {
+            k: (list(v)[c * per_collector : (c + 1) * per_collector] if k in PER_WORLD_KEYS else v)
+            for k, v in state.items()
+        }
+        for c in range(num_collectors)
+    ]

@@ -24,8 +24,10 @@ def flat_phase_end(cfg: Any) -> int:
     cur = cfg_get(cfg_get(cfg, "env"), "curriculum")
     flat = int(cfg_get(cur, "flat_steps", 0) or 0)
     if not cfg_get(cur, "enabled", False) or flat <= 0:
-        raise ValueError(f"algo.imitation.reference={FLAT_PHASE!r} needs env.curriculum.enabled=true and "
-                         f"env.curriculum.flat_steps > 0 (got enabled={cfg_get(cur, 'enabled', False)}, flat_steps={flat})")
+        raise ValueError(
+            f"algo.imitation.reference={FLAT_PHASE!r} needs env.curriculum.enabled=true and "
+            f"env.curriculum.flat_steps > 0 (got enabled={cfg_get(cur, 'enabled', False)}, flat_steps={flat})"
+        )
     return flat
 
 
@@ -41,8 +43,10 @@ class ImitationReference:
         self.algo = algo
         path = algo.imitation.reference if algo.imitation.enabled else None
         if algo.imitation.enabled and not path:
-            raise ValueError("algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
-                             f" or {FLAT_PHASE!r}")
+            raise ValueError(
+                "algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
+                f" or {FLAT_PHASE!r}"
+            )
         self.flat_phase_end = flat_phase_end(cfg) if path == FLAT_PHASE else None
         """Frames at which the run's own policy becomes the reference (``None``: not a flat-phase reference)."""
         self.checkpoint = load_checkpoint(path) if path and self.flat_phase_end is None else None
@@ -70,14 +74,17 @@ class ImitationReference:
         """Whether the flat phase has just ended at ``frames`` and its policy is not yet the reference."""
         return self.flat_phase_end is not None and self.anchor is None and frames >= self.flat_phase_end
 
-    def anchor_flat_phase(self, policy_state: dict[str, torch.Tensor], frames: int, update: PPOUpdate,
-                          log_fn: Callable[[str], None]) -> None:
+    def anchor_flat_phase(
+        self, policy_state: dict[str, torch.Tensor], frames: int, update: PPOUpdate, log_fn: Callable[[str], None]
+    ) -> None:
         """Make a frozen copy of the policy (``policy_state``) the reference of ``update`` from now on."""
         self.policy = self._frozen({"model": self._model_cfg, "stage": self._stage, "policy": policy_state})
         self.anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
         update.start_imitation(self.policy, self.algo)
-        log_fn(f"imitation: the policy at {frames:,} frames (flat phase: the first {self.flat_phase_end:,}) "
-               "is the reference from now on, on the terrain kinds of env.imitation_kinds")
+        log_fn(
+            f"imitation: the policy at {frames:,} frames (flat phase: the first {self.flat_phase_end:,}) "
+            "is the reference from now on, on the terrain kinds of env.imitation_kinds"
+        )
 
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint entries (``flat_anchor`` once taken)."""

@@ -36,8 +36,20 @@ from typing import Any
 import torch
 
 from torchloco.configutil import cfg_get, to_container
-from torchloco.trainers.closed_loop import (HeldOut, check_heldout, collect_logs, config_from, evaluate_policy, in_step,
-                                            plot_rounds, read_json, run_step, success_of, train_vision, write_json)
+from torchloco.trainers.closed_loop import (
+    HeldOut,
+    check_heldout,
+    collect_logs,
+    config_from,
+    evaluate_policy,
+    in_step,
+    plot_rounds,
+    read_json,
+    run_step,
+    success_of,
+    train_vision,
+    write_json,
+)
 
 STAGE = "lifelong"
 DONE = "DONE.json"
@@ -71,12 +83,16 @@ class LifelongConfig:
         if not isinstance(self.days, int) or isinstance(self.days, bool) or self.days < 1:
             raise ValueError(f"lifelong.days = {self.days!r}; expected an integer >= 1")
         if not self.policy:
-            raise ValueError("lifelong.policy is not set: day 0 deploys a policy behind g_0 without vision, e.g. "
-                             "lifelong.policy=pretrained:blind_stairs_g0")
+            raise ValueError(
+                "lifelong.policy is not set: day 0 deploys a policy behind g_0 without vision, e.g. "
+                "lifelong.policy=pretrained:blind_stairs_g0"
+            )
         if not self.vision_policy:
-            raise ValueError("lifelong.vision_policy is not set: the vision days need a lookahead policy behind g_0 "
-                             "(an adaptation checkpoint or export of a lookahead teacher), e.g. "
-                             "lifelong.vision_policy=runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt")
+            raise ValueError(
+                "lifelong.vision_policy is not set: the vision days need a lookahead policy behind g_0 "
+                "(an adaptation checkpoint or export of a lookahead teacher), e.g. "
+                "lifelong.vision_policy=runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt"
+            )
         own = sorted(set(self.collect) & set(SET_BY_STAGE))
         if own:
             raise ValueError(f"lifelong.collect sets {own}, which the stage sets for each day; remove them")
@@ -93,21 +109,27 @@ def _source(value: str) -> str:
 def _check_camera(cfg: Any, env_node: dict) -> None:
     cam = env_node.get("camera")
     if not cam:
-        raise ValueError("env.camera is null: the lifelong loop collects frames and trains g_i on them, e.g. "
-                         "env.camera={width: 48, height: 36}")
+        raise ValueError(
+            "env.camera is null: the lifelong loop collects frames and trains g_i on them, e.g. "
+            "env.camera={width: 48, height: 36}"
+        )
     vision = cfg_get(cfg_get(cfg, "cms"), "vision")
     size = (int(cfg_get(vision, "height")), int(cfg_get(vision, "width")))
     if size != (int(cam["height"]), int(cam["width"])):
-        raise ValueError(f"cms.vision is {size[0]} x {size[1]} (height x width) but env.camera renders "
-                         f"{int(cam['height'])} x {int(cam['width'])}: the next day's vision system reads the camera's "
-                         f"frames, so g_i must be trained at the camera's size (set cms.vision.height={cam['height']} "
-                         f"cms.vision.width={cam['width']})")
+        raise ValueError(
+            f"cms.vision is {size[0]} x {size[1]} (height x width) but env.camera renders "
+            f"{int(cam['height'])} x {int(cam['width'])}: the next day's vision system reads the camera's "
+            f"frames, so g_i must be trained at the camera's size (set cms.vision.height={cam['height']} "
+            f"cms.vision.width={cam['width']})"
+        )
 
 
 def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
     """What a day's data and models depend on (a resumed run must keep it)."""
     data = {k: v for k, v in dict(to_container(cfg_get(cfg, "data")) or {}).items() if k not in ("logs", "buffer_dir")}
-    cms = {k: v for k, v in dict(to_container(cfg_get(cfg, "cms")) or {}).items() if k not in ("out_dir", "num_threads")}
+    cms = {
+        k: v for k, v in dict(to_container(cfg_get(cfg, "cms")) or {}).items() if k not in ("out_dir", "num_threads")
+    }
     env = {k: v for k, v in env_node.items() if k not in ("device", "seed")}
     lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k != "days"}
     return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
@@ -131,8 +153,10 @@ def _check_resume(run_dir: Path, settings: dict) -> None:
         return
     diff = _differences(old, json.loads(json.dumps(settings, default=str)))
     if diff:
-        raise ValueError(f"run_dir {str(run_dir)!r} was started with other settings ({'; '.join(diff[:6])}"
-                         f"{'; ...' if len(diff) > 6 else ''}): resume with those, or start another run_dir")
+        raise ValueError(
+            f"run_dir {str(run_dir)!r} was started with other settings ({'; '.join(diff[:6])}"
+            f"{'; ...' if len(diff) > 6 else ''}): resume with those, or start another run_dir"
+        )
 
 
 def days_done(run_dir: Path) -> int:
@@ -146,8 +170,9 @@ def days_done(run_dir: Path) -> int:
     while n in marked:
         n += 1
     if any(d > n for d in marked):
-        raise ValueError(f"{str(run_dir)!r}: days {marked} are marked done but day {n} is not; a day builds on the "
-                         "days before it")
+        raise ValueError(
+            f"{str(run_dir)!r}: days {marked} are marked done but day {n} is not; a day builds on the days before it"
+        )
     return n
 
 
@@ -180,10 +205,16 @@ def run(cfg: Any) -> dict[str, Any]:
     if c.baseline:
         blind_env = {**env_node, "camera": None}  # it reads no frames: no camera to render
         print(f"[lifelong] baseline: {c.policy} (no vision) on the held-out staircases", flush=True)
-        baseline, _ = run_step(run_dir / "baseline" / "eval.json", lambda: in_step(
-            "lifelong baseline (evaluate)", lambda: evaluate_policy(c.policy, blind_env, heldout, device)))
-        print(f"[lifelong] baseline: success {_pct(baseline['success_rate'])} over {baseline['episodes']} episodes",
-              flush=True)
+        baseline, _ = run_step(
+            run_dir / "baseline" / "eval.json",
+            lambda: in_step(
+                "lifelong baseline (evaluate)", lambda: evaluate_policy(c.policy, blind_env, heldout, device)
+            ),
+        )
+        print(
+            f"[lifelong] baseline: success {_pct(baseline['success_rate'])} over {baseline['episodes']} episodes",
+            flush=True,
+        )
 
     for d in range(start, c.days):
         _day(d, cfg, c, run_dir, env_node, heldout, seed, device, threads)
@@ -191,17 +222,35 @@ def run(cfg: Any) -> dict[str, Any]:
 
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
     figure = _report(run_dir, baseline)
-    return {"stage": STAGE, "run_dir": str(run_dir), "days": len(records), "resumed_at": start or None,
-            "success_by_day": [r["success_rate"] for r in records],
-            "val_cms_error_by_day": [r["val_cms_error"] for r in records],
-            "baseline_success": baseline["success_rate"] if baseline else None, "policy": c.policy,
-            "vision_policy": c.vision_policy, "heldout": dataclasses.asdict(heldout),
-            "systems": [r["system"] for r in records], "report": str(run_dir / "days.json"),
-            "figure": str(figure) if figure else None, "seconds": time.time() - t0}
+    return {
+        "stage": STAGE,
+        "run_dir": str(run_dir),
+        "days": len(records),
+        "resumed_at": start or None,
+        "success_by_day": [r["success_rate"] for r in records],
+        "val_cms_error_by_day": [r["val_cms_error"] for r in records],
+        "baseline_success": baseline["success_rate"] if baseline else None,
+        "policy": c.policy,
+        "vision_policy": c.vision_policy,
+        "heldout": dataclasses.asdict(heldout),
+        "systems": [r["system"] for r in records],
+        "report": str(run_dir / "days.json"),
+        "figure": str(figure) if figure else None,
+        "seconds": time.time() - t0,
+    }
 
 
-def _day(d: int, cfg: Any, c: LifelongConfig, run_dir: Path, env_node: dict, heldout: HeldOut, seed: int,
-         device: str, threads: int) -> dict:
+def _day(
+    d: int,
+    cfg: Any,
+    c: LifelongConfig,
+    run_dir: Path,
+    env_node: dict,
+    heldout: HeldOut,
+    seed: int,
+    device: str,
+    threads: int,
+) -> dict:
     from torchloco.eval.system import write_system
 
     day = run_dir / f"day_{d:02d}"
@@ -209,38 +258,76 @@ def _day(d: int, cfg: Any, c: LifelongConfig, run_dir: Path, env_node: dict, hel
     where = f"lifelong day {d}"
     deployed = c.policy if d == 0 else str(run_dir / f"day_{d - 1:02d}" / SYSTEM)
     print(f"{tag}: collecting with {deployed}" + (" (no vision)" if d == 0 else ""), flush=True)
-    col, ran = run_step(day / "collect.json", lambda: in_step(f"{where} (collect)", lambda: collect_logs(
-        deployed, day / "logs", env_node, c.collect, seed=seed + d, device=device, prefix=f"day{d:02d}_")))
-    print(f"{tag}: {'collected' if ran else 'collection done before:'} {col['runs']} runs, {col['robot_seconds']:.0f} "
-          f"robot-s ({col['rate']:.1f}x real time)", flush=True)
+    col, ran = run_step(
+        day / "collect.json",
+        lambda: in_step(
+            f"{where} (collect)",
+            lambda: collect_logs(
+                deployed, day / "logs", env_node, c.collect, seed=seed + d, device=device, prefix=f"day{d:02d}_"
+            ),
+        ),
+    )
+    print(
+        f"{tag}: {'collected' if ran else 'collection done before:'} {col['runs']} runs, {col['robot_seconds']:.0f} "
+        f"robot-s ({col['rate']:.1f}x real time)",
+        flush=True,
+    )
 
     logs = [run_dir / f"day_{k:02d}" / "logs" for k in range(d + 1)]
     print(f"{tag}: training g_{d + 1} on days 0-{d}", flush=True)
-    vis, _ = run_step(day / "cms.json", lambda: in_step(f"{where} (train g_i)", lambda: train_vision(
-        cfg, logs, day, seed=seed + d, threads=threads, buffer_dir=run_dir / "buffer")))
+    vis, _ = run_step(
+        day / "cms.json",
+        lambda: in_step(
+            f"{where} (train g_i)",
+            lambda: train_vision(cfg, logs, day, seed=seed + d, threads=threads, buffer_dir=run_dir / "buffer"),
+        ),
+    )
     runs = len(vis["runs"]["train"]) + len(vis["runs"]["val"])
     total = vis["samples"]["train"] + vis["samples"]["val"]
     before = (read_json(run_dir / f"day_{d - 1:02d}" / DONE) or {}).get("samples_total", 0) if d else 0
-    print(f"{tag}: g_{d + 1} on {runs} runs ({vis['samples']['train']} + {vis['samples']['val']} samples): validation "
-          f"CMS error {_num(vis['val_cms_error'])} (train {_num(vis['train_cms_error'])})", flush=True)
-    if total <= before:  # every frame dropped: no label within the episode (robots that stand never cover the lookahead)
-        print(f"{tag}: note: the day's runs added no CMS sample (see the [cms] lines: frames dropped without a label)",
-              flush=True)
+    print(
+        f"{tag}: g_{d + 1} on {runs} runs ({vis['samples']['train']} + {vis['samples']['val']} samples): validation "
+        f"CMS error {_num(vis['val_cms_error'])} (train {_num(vis['train_cms_error'])})",
+        flush=True,
+    )
+    if (
+        total <= before
+    ):  # every frame dropped: no label within the episode (robots that stand never cover the lookahead)
+        print(
+            f"{tag}: note: the day's runs added no CMS sample (see the [cms] lines: frames dropped without a label)",
+            flush=True,
+        )
 
     system = write_system(day / SYSTEM, _source(c.vision_policy), "vision_best.pt")
-    ev, _ = run_step(day / "eval.json", lambda: in_step(f"{where} (evaluate)", lambda: evaluate_policy(
-        system, env_node, heldout, device)))
-    record = {"day": d, **success_of(ev), "val_cms_error": vis["val_cms_error"],
-              "train_cms_error": vis["train_cms_error"], "samples": vis["samples"], "samples_total": total,
-              "samples_added": total - before, "runs_trained_on": runs,
-              "collected": {"runs": col["runs"], "robot_seconds": col["robot_seconds"], "rate": col["rate"],
-                            "policy": str(deployed)},
-              "system": str(system), "vision": str(day / "vision_best.pt")}
+    ev, _ = run_step(
+        day / "eval.json",
+        lambda: in_step(f"{where} (evaluate)", lambda: evaluate_policy(system, env_node, heldout, device)),
+    )
+    record = {
+        "day": d,
+        **success_of(ev),
+        "val_cms_error": vis["val_cms_error"],
+        "train_cms_error": vis["train_cms_error"],
+        "samples": vis["samples"],
+        "samples_total": total,
+        "samples_added": total - before,
+        "runs_trained_on": runs,
+        "collected": {
+            "runs": col["runs"],
+            "robot_seconds": col["robot_seconds"],
+            "rate": col["rate"],
+            "policy": str(deployed),
+        },
+        "system": str(system),
+        "vision": str(day / "vision_best.pt"),
+    }
     write_json(day / DONE, record)  # last: the day is done
-    print(f"{tag}: held-out success {_pct(ev['success_rate'])} over {ev['episodes']} episodes ("
-          + ", ".join(f"{k} {_pct(v)}" for k, v in record["by_kind"].items())
-          + f"; climbing counted {_pct(ev.get('success_rate_climbing'))}, distance {_num(ev.get('distance'), 2)} m)",
-          flush=True)
+    print(
+        f"{tag}: held-out success {_pct(ev['success_rate'])} over {ev['episodes']} episodes ("
+        + ", ".join(f"{k} {_pct(v)}" for k, v in record["by_kind"].items())
+        + f"; climbing counted {_pct(ev.get('success_rate_climbing'))}, distance {_num(ev.get('distance'), 2)} m)",
+        flush=True,
+    )
     return record
 
 
@@ -257,9 +344,15 @@ def _report(run_dir: Path, baseline: dict | None) -> Path | None:
     for kind in sorted({k for r in records for k in r["by_kind"]}):
         series[kind] = [r["by_kind"].get(kind) for r in records]
     lines = {"day-0 policy, no vision": baseline["success_rate"]} if baseline else None
-    return plot_rounds(run_dir / "success_by_day.png", x, series, xlabel="day (g_i trained on days 0..day)",
-                       title="Lifelong CMS: held-out success by day", lines=lines,
-                       lower=("val CMS error", [r["val_cms_error"] for r in records]))
+    return plot_rounds(
+        run_dir / "success_by_day.png",
+        x,
+        series,
+        xlabel="day (g_i trained on days 0..day)",
+        title="Lifelong CMS: held-out success by day",
+        lines=lines,
+        lower=("val CMS error", [r["val_cms_error"] for r in records]),
+    )
 
 
 def _pct(v: float | None) -> str:

@@ -36,9 +36,11 @@ def check_blind_actor_fits(blind: Teacher, model_cfg: Any, source: str) -> None:
     theirs = [int(h) for h in model_config(blind.model_cfg).actor_hidden]
     ours = [int(h) for h in model_config(model_cfg).lookahead_actor_hidden]
     if theirs != ours:
-        raise ValueError(f"train.init_actor_from_blind: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
-                         f"model.lookahead_actor_hidden is {ours}; set model.lookahead_actor_hidden={theirs} to start "
-                         "from its weights, or train.init_actor_from_blind=false to train a fresh actor")
+        raise ValueError(
+            f"train.init_actor_from_blind: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
+            f"model.lookahead_actor_hidden is {ours}; set model.lookahead_actor_hidden={theirs} to start "
+            "from its weights, or train.init_actor_from_blind=false to train a fresh actor"
+        )
 
 
 def _copy_trained_critic(src: torch.nn.Module, dst: torch.nn.Module) -> bool:

@@ -68,9 +68,22 @@ from torchloco.trainers.ray_collection import CollectorLost
 from torchloco.trainers.reward_schedule import RewardScheduler, parse_reward_schedule
 from torchloco.trainers.teacher import Teacher
 
-__all__ = ["EnvFns", "FLAT_PHASE", "PPOTrainer", "TrainConfig", "check_blind_actor_fits", "check_env_against_models",
-           "curriculum_metrics", "flat_phase_end", "load_blind_policy", "prior_training_seconds", "run",
-           "seed_everything", "train_config", "without_imitation"]
+__all__ = [
+    "EnvFns",
+    "FLAT_PHASE",
+    "PPOTrainer",
+    "TrainConfig",
+    "check_blind_actor_fits",
+    "check_env_against_models",
+    "curriculum_metrics",
+    "flat_phase_end",
+    "load_blind_policy",
+    "prior_training_seconds",
+    "run",
+    "seed_everything",
+    "train_config",
+    "without_imitation",
+]
 
 STAGES = ("blind", "lookahead")
 
@@ -102,15 +115,19 @@ class PPOTrainer:
         tc = self.train_cfg
         self._resume = load_checkpoint(tc.resume) if tc.resume else None
         if self._resume is not None and self._resume["stage"] != self.stage:
-            raise CheckpointError(f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}, this run is {self.stage!r}")
+            raise CheckpointError(
+                f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}, this run is {self.stage!r}"
+            )
         self.clock = RunClock(prior_training_seconds(self._resume, tc))
         self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
         """What the lookahead run was started from (kept in its checkpoints)."""
         if self.stage == "lookahead" and self._resume is None:
             if not tc.init_from:
-                raise ValueError("the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt "
-                                 "(a blind checkpoint, its export or pretrained:NAME)")
+                raise ValueError(
+                    "the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt "
+                    "(a blind checkpoint, its export or pretrained:NAME)"
+                )
             self._init = load_blind_policy(tc.init_from)
             if tc.init_actor_from_blind:
                 check_blind_actor_fits(self._init, self.model_cfg, tc.init_from)
@@ -119,7 +136,9 @@ class PPOTrainer:
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         self.num_workers = resolve_workers(tc.num_workers, self.device, "train.num_workers")
         self.seed = int(cfg_get(cfg, "seed", 0) or 0)
-        self.run_dir = Path(str(cfg_get(cfg, "run_dir", None) or f"runs/{self.stage}/{time.strftime('%Y-%m-%d_%H-%M-%S')}"))
+        self.run_dir = Path(
+            str(cfg_get(cfg, "run_dir", None) or f"runs/{self.stage}/{time.strftime('%Y-%m-%d_%H-%M-%S')}")
+        )
         start_iter = int(self._resume["iteration"]) if self._resume else 0
         seed_everything(self.seed + start_iter)
 
@@ -133,9 +152,17 @@ class PPOTrainer:
             check_actuation(st, self.actuation, what)
         if self._init is not None and tc.init_actor_from_blind:  # its actions must mean the same joint targets here
             check_actuation({"actuation": self._init.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
-        self.collection = make_collection(tc.collector, env_fns=env_fns, env_module=tc.env_module, env_cfg=cfg_get(cfg, "env"),
-                                          device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter,
-                                          ray_cfg=tc.ray, log_fn=log_fn)
+        self.collection = make_collection(
+            tc.collector,
+            env_fns=env_fns,
+            env_module=tc.env_module,
+            env_cfg=cfg_get(cfg, "env"),
+            device=self.device,
+            num_workers=self.num_workers,
+            seed=self.seed + start_iter,
+            ray_cfg=tc.ray,
+            log_fn=log_fn,
+        )
         self.env = self.collection.env  # None with remote collectors: their envs live in their processes
         self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
         self.models.policy.to(self.device)
@@ -144,9 +171,11 @@ class PPOTrainer:
         check_env_against_models(self.collection, self.models, self.model_cfg)
         if self._init is not None:
             self._init_record = start_from_blind(self.models, self._init, tc.init_from, tc.init_actor_from_blind)
-            self.log_fn(f"[{self.stage}] started from the blind policy {tc.init_from}: mu and delta (frozen)"
-                        + (", actor (gamma_ahead weights at zero)" if self._init_record["actor"] else ", a fresh actor")
-                        + (", critic" if self._init_record["critic"] else ", a fresh critic"))
+            self.log_fn(
+                f"[{self.stage}] started from the blind policy {tc.init_from}: mu and delta (frozen)"
+                + (", actor (gamma_ahead weights at zero)" if self._init_record["actor"] else ", a fresh actor")
+                + (", critic" if self._init_record["critic"] else ", a fresh critic")
+            )
         # with a flat-phase reference the imitation term starts when the flat phase ends
         algo_now = self.imitation.build(self.model_cfg, self.stage, self.device)
         self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
@@ -155,7 +184,9 @@ class PPOTrainer:
         self.iteration = 0
         self.batch_envs = self.collection.batch_envs
         if self.algo.num_envs and self.batch_envs != int(self.algo.num_envs):
-            warnings.warn(f"the env has {self.batch_envs} envs, algo preset {self.algo.num_envs}; hyperparameters assume the latter")
+            warnings.warn(
+                f"the env has {self.batch_envs} envs, algo preset {self.algo.num_envs}; hyperparameters assume the latter"
+            )
         self.frames_per_batch = self.collection.frames_per_batch
         self.checkpoints: list[Path] = []
         if self._resume is not None:
@@ -304,7 +335,9 @@ class PPOTrainer:
                 self.collection.update_policy_weights()
                 self.lr_schedule.step_iteration(self.frames / tc.max_frames)
                 if self.imitation.due(self.frames):
-                    self.imitation.anchor_flat_phase(self.models.policy.state_dict(), self.frames, self._update, self._say)
+                    self.imitation.anchor_flat_phase(
+                        self.models.policy.state_dict(), self.frames, self._update, self._say
+                    )
                 # curriculum (and the reward scales scheduled by frames)
                 if self.collection.curriculum_update(self.frames):
                     self._say(f"curriculum: {self._curriculum_summary(verbose=True)}")
@@ -312,14 +345,25 @@ class PPOTrainer:
                 metrics.update(self._curriculum_metrics())
                 # log
                 iteration_s, steps_per_s, eta = budget.end_iteration(self.frames, batch.numel())
-                last = {"frames": self.frames, "iteration": self.iteration, "steps_per_s": steps_per_s,
-                        "collect_s": collect_s, "update_s": iteration_s - collect_s,
-                        "mean_return": episodes.mean_return(), "episode_length": episodes.mean_length(),
-                        "fall_rate": episodes.fall_rate(), "episodes": episodes.count, **metrics, **stats}
+                last = {
+                    "frames": self.frames,
+                    "iteration": self.iteration,
+                    "steps_per_s": steps_per_s,
+                    "collect_s": collect_s,
+                    "update_s": iteration_s - collect_s,
+                    "mean_return": episodes.mean_return(),
+                    "episode_length": episodes.mean_length(),
+                    "fall_rate": episodes.fall_rate(),
+                    "episodes": episodes.count,
+                    **metrics,
+                    **stats,
+                }
                 self.history.append(last)
                 if self.iteration % max(tc.log_every, 1) == 0:
                     self._note_physics_overflow(last)
-                    self.log_fn(format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta))
+                    self.log_fn(
+                        format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta)
+                    )
                     self._log_scalars(last)
                 # checkpoint
                 if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
@@ -385,7 +429,9 @@ class PPOTrainer:
         k = self.train_cfg.export_average
         tail = self.checkpoints[-k:]
         if len(tail) < 2:
-            self.log_fn(f"[{self.stage}] train.export_average={k}: only {len(tail)} checkpoint kept; exporting the final policy")
+            self.log_fn(
+                f"[{self.stage}] train.export_average={k}: only {len(tail)} checkpoint kept; exporting the final policy"
+            )
             return None
         out = self.run_dir / "checkpoints" / f"average_last{k}.pt"
         state = save_average(tail, out, overwrite=True)
@@ -396,8 +442,10 @@ class PPOTrainer:
         """A remote collector is gone: save the learner's state (with the curriculum as last gathered) and stop.
         Not continued on the rest: the batch size, the hyperparameters and each world's level assume all."""
         path = self.save(curriculum=self._curriculum)
-        msg = (f"{err}. The run stopped; its state after iteration {self.iteration} ({self.frames:,} frames) is in "
-               f"{path}: continue with train.resume={path}")
+        msg = (
+            f"{err}. The run stopped; its state after iteration {self.iteration} ({self.frames:,} frames) is in "
+            f"{path}: continue with train.resume={path}"
+        )
         self._say(msg)
         return CollectorLost(msg, index=err.index)
 
@@ -410,8 +458,10 @@ class PPOTrainer:
         last["physics_overflow"] = share
         if share > 1e-3 and not self._overflow_warned:
             self._overflow_warned = True
-            self._say(f"warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
-                        "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (docs/simulation.md)")
+            self._say(
+                f"warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
+                "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (docs/simulation.md)"
+            )
 
     def _log_scalars(self, values: dict[str, Any]) -> None:
         for lg in self._loggers or []:

@@ -82,8 +82,10 @@ def train_config(cfg: Any) -> TrainConfig:
     if not isinstance(k, int) or isinstance(k, bool) or k < 0:
         raise ValueError(f"train.export_average = {k!r}; expected an integer >= 0 (0 or 1: the final policy)")
     if k >= 2 and 0 < out.keep_last < k:
-        raise ValueError(f"train.export_average = {k} averages the last {k} checkpoints, but train.keep_last = "
-                         f"{out.keep_last} keeps fewer; set keep_last >= {k} (or 0: all)")
+        raise ValueError(
+            f"train.export_average = {k} averages the last {k} checkpoints, but train.keep_last = "
+            f"{out.keep_last} keeps fewer; set keep_last >= {k} (or 0: all)"
+        )
     if out.collector not in COLLECTORS:
         raise ValueError(f"train.collector = {out.collector!r}; expected one of {COLLECTORS}")
     if out.collector == "ray":

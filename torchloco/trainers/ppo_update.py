@@ -36,7 +36,15 @@ from torchloco.objectives.ppo import (
 )
 from torchloco.trainers.schedules import LRSchedule, make_lr_schedule
 
-_BATCH_KEYS = (keys.ACTION, keys.SAMPLE_LOG_PROB, keys.ADVANTAGE, keys.VALUE_TARGET, keys.STATE_VALUE, keys.LOC, keys.SCALE)
+_BATCH_KEYS = (
+    keys.ACTION,
+    keys.SAMPLE_LOG_PROB,
+    keys.ADVANTAGE,
+    keys.VALUE_TARGET,
+    keys.STATE_VALUE,
+    keys.LOC,
+    keys.SCALE,
+)
 """What a PPO step reads besides the networks' inputs (``LOC``/``SCALE``: the behaviour policy, for the KL)."""
 
 
@@ -66,7 +74,11 @@ class PPOUpdate:
 
     @classmethod
     def build(
-        cls, algo: PPOConfig, policy: torch.nn.Module, value: torch.nn.Module, device: torch.device | str = "cpu",
+        cls,
+        algo: PPOConfig,
+        policy: torch.nn.Module,
+        value: torch.nn.Module,
+        device: torch.device | str = "cpu",
         reference: torch.nn.Module | None = None,
     ) -> "PPOUpdate":
         """The loss, GAE, Adam over the trainable parameters and the schedule of ``algo``."""
@@ -74,14 +86,26 @@ class PPOUpdate:
         params = list({id(p): p for p in [*policy.parameters(), *value.parameters()] if p.requires_grad}.values())
         optimizer = torch.optim.Adam(params, lr=algo.lr)
         heads = [m for m in policy.modules() if isinstance(m, GaussianHead)]
-        return cls(algo, policy, value, make_gae(value, algo), loss, optimizer, params,
-                   make_lr_schedule(optimizer, algo), reference, heads)
+        return cls(
+            algo,
+            policy,
+            value,
+            make_gae(value, algo),
+            loss,
+            optimizer,
+            params,
+            make_lr_schedule(optimizer, algo),
+            reference,
+            heads,
+        )
 
     def start_imitation(self, reference: torch.nn.Module, algo: PPOConfig) -> None:
         """From now on add ``algo``'s imitation term towards ``reference`` (e.g. when a curriculum's
         flat phase ends): the loss is rebuilt, the optimiser (over the same parameters) is kept."""
         if not algo.imitation.enabled:
-            raise ValueError("start_imitation: algo.imitation.enabled is false; expected the imitation settings to apply")
+            raise ValueError(
+                "start_imitation: algo.imitation.enabled is false; expected the imitation settings to apply"
+            )
         device = next(self.policy.parameters()).device
         self.algo, self.reference = algo, reference
         self.loss = make_ppo_loss(self.policy, self.value, algo).to(device)
@@ -155,5 +179,7 @@ class PPOUpdate:
         if self.lr_schedule.needs_kl:
             stats["train/kl"] = kl_sum / max(steps, 1)
         stats["train/lr"] = self.lr_schedule.lr
-        stats["train/action_std"] = float(torch.cat([h.std.detach() for h in self.std_heads]).mean()) if self.std_heads else math.nan
+        stats["train/action_std"] = (
+            float(torch.cat([h.std.detach() for h in self.std_heads]).mean()) if self.std_heads else math.nan
+        )
         return stats

@@ -30,8 +30,20 @@ from typing import Any
 import torch
 
 from torchloco.configutil import cfg_get, to_container
-from torchloco.trainers.closed_loop import (HeldOut, check_heldout, collect_logs, config_from, evaluate_policy, in_step,
-                                            plot_rounds, read_json, run_step, success_of, train_vision, write_json)
+from torchloco.trainers.closed_loop import (
+    HeldOut,
+    check_heldout,
+    collect_logs,
+    config_from,
+    evaluate_policy,
+    in_step,
+    plot_rounds,
+    read_json,
+    run_step,
+    success_of,
+    train_vision,
+    write_json,
+)
 
 STAGE = "prism"
 DONE = "DONE.json"
@@ -62,12 +74,16 @@ class PrismConfig:
         from torchloco.trainers.collect import collect_config
 
         if not self.system:
-            raise ValueError("prism.system is not set: pass a vision system file, e.g. "
-                             "prism.system=runs/lifelong/<date>/day_02/system.json")
+            raise ValueError(
+                "prism.system is not set: pass a vision system file, e.g. "
+                "prism.system=runs/lifelong/<date>/day_02/system.json"
+            )
         if not is_system_file(self.system):
-            raise ValueError(f"prism.system = {self.system!r} is not a vision system file (JSON with format "
-                             "'torchloco.vision_system': a lookahead policy behind g_0 and a CMS checkpoint); "
-                             "write one with torchloco.eval.system.write_system, or take a lifelong day's system.json")
+            raise ValueError(
+                f"prism.system = {self.system!r} is not a vision system file (JSON with format "
+                "'torchloco.vision_system': a lookahead policy behind g_0 and a CMS checkpoint); "
+                "write one with torchloco.eval.system.write_system, or take a lifelong day's system.json"
+            )
         if not (isinstance(self.yaw, (int, float)) and 0 < abs(float(self.yaw)) < 3.15):
             raise ValueError(f"prism.yaw = {self.yaw!r}; expected a camera turn in (0, pi) [rad], e.g. 0.52")
         if not isinstance(self.trials, int) or isinstance(self.trials, bool) or self.trials < 1:
@@ -123,8 +139,13 @@ def run(cfg: Any) -> dict[str, Any]:
     yaws = {"reference": cam["yaw"], "rotated": cam["yaw"] + float(c.yaw), "restored": cam["yaw"]}
 
     print(f"[prism] reference: {c.system}, camera yaw {yaws['reference']:.2f} rad", flush=True)
-    ref, _ = run_step(run_dir / "reference" / "eval.json", lambda: in_step("prism reference (evaluate)", lambda: (
-        evaluate_policy(c.system, _turned(env_node, cam, yaws["reference"]), heldout, device))))
+    ref, _ = run_step(
+        run_dir / "reference" / "eval.json",
+        lambda: in_step(
+            "prism reference (evaluate)",
+            lambda: evaluate_policy(c.system, _turned(env_node, cam, yaws["reference"]), heldout, device),
+        ),
+    )
     reference = ref["success_rate"]
     print(f"[prism] reference: held-out success {_pct(reference)}", flush=True)
 
@@ -132,13 +153,34 @@ def run(cfg: Any) -> dict[str, Any]:
     current = vision
     for p, phase in enumerate(PHASES):
         env_phase = _turned(env_node, cam, yaws[phase])
-        records, current = _phase(p, phase, c, cfg, run_dir, env_phase, policy, current, heldout, seed, device, threads,
-                                  reference, yaws[phase])
+        records, current = _phase(
+            p,
+            phase,
+            c,
+            cfg,
+            run_dir,
+            env_phase,
+            policy,
+            current,
+            heldout,
+            seed,
+            device,
+            threads,
+            reference,
+            yaws[phase],
+        )
         results[phase] = records
 
     report = _report(run_dir, c, results, reference, yaws)
-    return {"stage": STAGE, "run_dir": str(run_dir), "system": c.system, **report, "heldout": dataclasses.asdict(heldout),
-            "final_vision": current, "seconds": time.time() - t0}
+    return {
+        "stage": STAGE,
+        "run_dir": str(run_dir),
+        "system": c.system,
+        **report,
+        "heldout": dataclasses.asdict(heldout),
+        "final_vision": current,
+        "seconds": time.time() - t0,
+    }
 
 
 def _seed(seed: int, phase: int, trial: int) -> int:
@@ -149,9 +191,22 @@ def _turned(env_node: dict, cam: dict, yaw: float) -> dict:
     return {**env_node, "camera": {**cam, "yaw": float(yaw)}}
 
 
-def _phase(p: int, phase: str, c: PrismConfig, cfg: Any, run_dir: Path, env_phase: dict, policy: str, vision: str,
-           heldout: HeldOut, seed: int, device: str, threads: int, reference: float | None,
-           yaw: float) -> tuple[list[dict], str]:
+def _phase(
+    p: int,
+    phase: str,
+    c: PrismConfig,
+    cfg: Any,
+    run_dir: Path,
+    env_phase: dict,
+    policy: str,
+    vision: str,
+    heldout: HeldOut,
+    seed: int,
+    device: str,
+    threads: int,
+    reference: float | None,
+    yaw: float,
+) -> tuple[list[dict], str]:
     """The trials of one phase; returns their records and the last ``g_i``."""
     from torchloco.eval.system import write_system
 
@@ -159,11 +214,19 @@ def _phase(p: int, phase: str, c: PrismConfig, cfg: Any, run_dir: Path, env_phas
     tag = f"[prism] {phase} (camera yaw {yaw:.2f} rad)"
     first = base / "trial_00"
     write_system(first / "system.json", policy, vision)
-    ev, _ = run_step(first / "eval.json", lambda: in_step(f"prism {phase} trial 0 (evaluate)", lambda: evaluate_policy(
-        first / "system.json", env_phase, heldout, device)))
+    ev, _ = run_step(
+        first / "eval.json",
+        lambda: in_step(
+            f"prism {phase} trial 0 (evaluate)",
+            lambda: evaluate_policy(first / "system.json", env_phase, heldout, device),
+        ),
+    )
     records = [{"trial": 0, **success_of(ev), "vision": vision}]
-    print(f"{tag} trial 0/{c.trials}: held-out success {_pct(ev['success_rate'])} before adapting "
-          f"(reference {_pct(reference)})", flush=True)
+    print(
+        f"{tag} trial 0/{c.trials}: held-out success {_pct(ev['success_rate'])} before adapting "
+        f"(reference {_pct(reference)})",
+        flush=True,
+    )
     for t in range(1, c.trials + 1):
         trial = base / f"trial_{t:02d}"
         done = read_json(trial / DONE)
@@ -171,57 +234,125 @@ def _phase(p: int, phase: str, c: PrismConfig, cfg: Any, run_dir: Path, env_phas
             done = _trial(p, phase, t, c, cfg, base, trial, env_phase, policy, vision, heldout, seed, device, threads)
         records.append(done)
         vision = done["vision"]
-        print(f"{tag} trial {t}/{c.trials}: {done['collected']['runs']} runs ({done['collected']['robot_seconds']:.0f} "
-              f"robot-s), fine-tuned {', '.join(done['trained_layers'])} for {c.finetune['epochs']} epochs (train CMS "
-              f"error {_num(done['train_cms_error'])}): held-out success {_pct(done['success_rate'])} "
-              f"(before adapting {_pct(records[0]['success_rate'])}, reference {_pct(reference)})", flush=True)
+        print(
+            f"{tag} trial {t}/{c.trials}: {done['collected']['runs']} runs ({done['collected']['robot_seconds']:.0f} "
+            f"robot-s), fine-tuned {', '.join(done['trained_layers'])} for {c.finetune['epochs']} epochs (train CMS "
+            f"error {_num(done['train_cms_error'])}): held-out success {_pct(done['success_rate'])} "
+            f"(before adapting {_pct(records[0]['success_rate'])}, reference {_pct(reference)})",
+            flush=True,
+        )
     return records, vision
 
 
-def _trial(p: int, phase: str, t: int, c: PrismConfig, cfg: Any, base: Path, trial: Path, env_phase: dict, policy: str,
-           vision: str, heldout: HeldOut, seed: int, device: str, threads: int) -> dict:
+def _trial(
+    p: int,
+    phase: str,
+    t: int,
+    c: PrismConfig,
+    cfg: Any,
+    base: Path,
+    trial: Path,
+    env_phase: dict,
+    policy: str,
+    vision: str,
+    heldout: HeldOut,
+    seed: int,
+    device: str,
+    threads: int,
+) -> dict:
     from torchloco.eval.system import write_system
 
     where = f"prism {phase} trial {t}"
     system = trial / "system_before.json"
     write_system(system, policy, vision)
-    col, _ = run_step(trial / "collect.json", lambda: in_step(f"{where} (collect)", lambda: collect_logs(
-        system, trial / "logs", env_phase, c.collect, seed=_seed(seed, p, t), device=device, prefix=f"{phase}_t{t:02d}_")))
+    col, _ = run_step(
+        trial / "collect.json",
+        lambda: in_step(
+            f"{where} (collect)",
+            lambda: collect_logs(
+                system,
+                trial / "logs",
+                env_phase,
+                c.collect,
+                seed=_seed(seed, p, t),
+                device=device,
+                prefix=f"{phase}_t{t:02d}_",
+            ),
+        ),
+    )
     logs = [base / f"trial_{k:02d}" / "logs" for k in (range(1, t + 1) if c.accumulate else [t])]
     ft = {"checkpoint": vision, **c.finetune}
-    vis, _ = run_step(trial / "cms.json", lambda: in_step(f"{where} (fine-tune)", lambda: train_vision(
-        cfg, logs, trial, seed=_seed(seed, p, t), threads=threads, finetune=ft,
-        buffer_dir=base / "buffer" if c.accumulate else None)))
+    vis, _ = run_step(
+        trial / "cms.json",
+        lambda: in_step(
+            f"{where} (fine-tune)",
+            lambda: train_vision(
+                cfg,
+                logs,
+                trial,
+                seed=_seed(seed, p, t),
+                threads=threads,
+                finetune=ft,
+                buffer_dir=base / "buffer" if c.accumulate else None,
+            ),
+        ),
+    )
     tuned = str(trial / "vision_best.pt")
     adapted = write_system(trial / "system.json", policy, tuned)
-    ev, _ = run_step(trial / "eval.json", lambda: in_step(f"{where} (evaluate)", lambda: evaluate_policy(
-        adapted, env_phase, heldout, device)))
-    record = {"trial": t, **success_of(ev), "train_cms_error": vis["train_cms_error"], "samples": vis["samples"],
-              "trained_layers": changed_layers(vision, tuned), "finetuned_from": vision, "vision": tuned,
-              "system": str(adapted),
-              "collected": {"runs": col["runs"], "robot_seconds": col["robot_seconds"], "rate": col["rate"]}}
+    ev, _ = run_step(
+        trial / "eval.json",
+        lambda: in_step(f"{where} (evaluate)", lambda: evaluate_policy(adapted, env_phase, heldout, device)),
+    )
+    record = {
+        "trial": t,
+        **success_of(ev),
+        "train_cms_error": vis["train_cms_error"],
+        "samples": vis["samples"],
+        "trained_layers": changed_layers(vision, tuned),
+        "finetuned_from": vision,
+        "vision": tuned,
+        "system": str(adapted),
+        "collected": {"runs": col["runs"], "robot_seconds": col["robot_seconds"], "rate": col["rate"]},
+    }
     write_json(trial / DONE, record)  # last: the trial is done
     return record
 
 
-def _report(run_dir: Path, c: PrismConfig, results: dict[str, list[dict]], reference: float | None,
-            yaws: dict[str, float]) -> dict:
+def _report(
+    run_dir: Path, c: PrismConfig, results: dict[str, list[dict]], reference: float | None, yaws: dict[str, float]
+) -> dict:
     """``prism.json`` and ``prism_success.png``; returns the headline numbers."""
     success = {phase: [r["success_rate"] for r in recs] for phase, recs in results.items()}
     rotated = success["rotated"]
     drop = None if reference is None or rotated[0] is None else reference - rotated[0]
     # the first trial back within 10 points of the camera-straight success (the issue's recovery target)
-    recovered = next((t for t, s in enumerate(rotated) if t and s is not None and reference is not None
-                      and s >= reference - 0.10), None)
-    report = {"yaw": float(c.yaw), "camera_yaw": yaws, "trials": c.trials, "accumulate": c.accumulate,
-              "finetune": c.finetune, "reference_success": reference, "success": success,
-              "drop_when_turned": drop, "recovered_at_trial": recovered,
-              "trained_layers": sorted({layer for recs in results.values() for r in recs[1:] for layer in r["trained_layers"]})}
+    recovered = next(
+        (t for t, s in enumerate(rotated) if t and s is not None and reference is not None and s >= reference - 0.10),
+        None,
+    )
+    report = {
+        "yaw": float(c.yaw),
+        "camera_yaw": yaws,
+        "trials": c.trials,
+        "accumulate": c.accumulate,
+        "finetune": c.finetune,
+        "reference_success": reference,
+        "success": success,
+        "drop_when_turned": drop,
+        "recovered_at_trial": recovered,
+        "trained_layers": sorted(
+            {layer for recs in results.values() for r in recs[1:] for layer in r["trained_layers"]}
+        ),
+    }
     write_json(run_dir / "prism.json", {**report, "trials_detail": results})
-    figure = plot_rounds(run_dir / "prism_success.png", list(range(c.trials + 1)),
-                         {f"camera turned {c.yaw:.2f} rad": rotated, "camera turned back": success["restored"]},
-                         xlabel=f"trial (0: before adapting; then fine-tune of the last {c.finetune['last_k']} layers)",
-                         title="Prism test: held-out success per trial", lines={"camera as trained": reference})
+    figure = plot_rounds(
+        run_dir / "prism_success.png",
+        list(range(c.trials + 1)),
+        {f"camera turned {c.yaw:.2f} rad": rotated, "camera turned back": success["restored"]},
+        xlabel=f"trial (0: before adapting; then fine-tune of the last {c.finetune['last_k']} layers)",
+        title="Prism test: held-out success per trial",
+        lines={"camera as trained": reference},
+    )
     return {**report, "report": str(run_dir / "prism.json"), "figure": str(figure) if figure else None}
 
 

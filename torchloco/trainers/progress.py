@@ -133,7 +133,9 @@ def _fmt(x: float, spec: str) -> str:
     return "-" if x is None or not math.isfinite(x) else format(x, spec)
 
 
-def format_progress(stage: str, iteration: int, frames: int, steps_per_s: float, ep: EpisodeStats, m: dict[str, float], eta_s: float) -> str:
+def format_progress(
+    stage: str, iteration: int, frames: int, steps_per_s: float, ep: EpisodeStats, m: dict[str, float], eta_s: float
+) -> str:
     """The one-line progress report printed every iteration."""
     return (
         f"[{stage}] it {iteration} | {frames / 1e6:.3f}M frames | {steps_per_s:,.0f} steps/s"

@@ -54,11 +54,15 @@ class RayConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.address, str) or not self.address:
             raise ValueError(f"train.ray.address = {self.address!r}; expected 'local', 'auto' or a cluster address")
-        if str(self.num_collectors) != "auto" and (not str(self.num_collectors).isdigit() or int(self.num_collectors) < 1):
+        if str(self.num_collectors) != "auto" and (
+            not str(self.num_collectors).isdigit() or int(self.num_collectors) < 1
+        ):
             raise ValueError(f"train.ray.num_collectors = {self.num_collectors!r}; expected an integer >= 1 or 'auto'")
         if float(self.cpus_per_collector) < 0 or float(self.gpus_per_collector) < 0:
-            raise ValueError(f"train.ray.cpus_per_collector = {self.cpus_per_collector}, gpus_per_collector = "
-                             f"{self.gpus_per_collector}; expected numbers >= 0")
+            raise ValueError(
+                f"train.ray.cpus_per_collector = {self.cpus_per_collector}, gpus_per_collector = "
+                f"{self.gpus_per_collector}; expected numbers >= 0"
+            )
         if int(self.workers_per_collector) < 1:
             raise ValueError(f"train.ray.workers_per_collector = {self.workers_per_collector}; expected >= 1")
 
@@ -111,8 +115,13 @@ class EnvCollector(Collector):
 
         import ray
 
-        return {"pid": os.getpid(), "host": socket.gethostname(), "ip": ray.util.get_node_ip_address(),
-                "gpus": [str(g) for g in ray.get_gpu_ids()], "batch": list(self.env.batch_size)}
+        return {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "ip": ray.util.get_node_ip_address(),
+            "gpus": [str(g) for g in ray.get_gpu_ids()],
+            "batch": list(self.env.batch_size),
+        }
 
     def specs(self) -> tuple:
         return self.env.observation_spec, self.env.action_spec
@@ -150,17 +159,23 @@ def resolve_num_collectors(cfg: RayConfig) -> int:
     fits = min(int(cpus // per_cpu) if per_cpu else 1 << 30, int(gpus // per_gpu) if per_gpu else 1 << 30)
     n = fits if str(cfg.num_collectors) == "auto" else int(cfg.num_collectors)
     if n < 1 or n > fits:
-        raise ValueError(f"train.ray.num_collectors = {cfg.num_collectors}: the Ray cluster ({cfg.address}) has {cpus:g} CPUs "
-                         f"and {gpus:g} GPUs, room for {fits} collectors of {per_cpu:g} CPUs and {per_gpu:g} GPUs; "
-                         "expected at least 1 and at most that many")
+        raise ValueError(
+            f"train.ray.num_collectors = {cfg.num_collectors}: the Ray cluster ({cfg.address}) has {cpus:g} CPUs "
+            f"and {gpus:g} GPUs, room for {fits} collectors of {per_cpu:g} CPUs and {per_gpu:g} GPUs; "
+            "expected at least 1 and at most that many"
+        )
     return n
 
 
 def traffic_per_iteration(policy: torch.nn.Module, batch: TensorDictBase, num_collectors: int) -> dict[str, int]:
     """Bytes over the network per iteration: the weights to each collector and the batch back."""
     weights = int(TensorDict.from_module(policy).bytes())
-    return {"weights_per_collector": weights, "weights": weights * num_collectors, "batch": int(batch.bytes()),
-            "batch_per_frame": int(batch.bytes()) // max(batch.numel(), 1)}
+    return {
+        "weights_per_collector": weights,
+        "weights": weights * num_collectors,
+        "batch": int(batch.bytes()),
+        "batch_per_frame": int(batch.bytes()) // max(batch.numel(), 1),
+    }
 
 
 class RayCollection:
@@ -168,30 +183,48 @@ class RayCollection:
 
     kind = "ray"
 
-    def __init__(self, env_module: str, env_cfg: Any, cfg: RayConfig, *, seed: int, learner_device: torch.device,
-                 log_fn: Callable[[str], None] = print) -> None:
+    def __init__(
+        self,
+        env_module: str,
+        env_cfg: Any,
+        cfg: RayConfig,
+        *,
+        seed: int,
+        learner_device: torch.device,
+        log_fn: Callable[[str], None] = print,
+    ) -> None:
         self.cfg, self.env_module, self.learner_device, self.log_fn = cfg, env_module, learner_device, log_fn
         self.env = None  # the envs live in the collector processes
         self.env_fns = EnvFns.from_module(env_module)  # here only to know which optional parts it has
         env = dict(to_container(env_cfg) or {})
         if "num_envs" not in env:
-            raise ValueError("train.collector=ray splits env.num_envs over the collectors; the env config has no num_envs")
+            raise ValueError(
+                "train.collector=ray splits env.num_envs over the collectors; the env config has no num_envs"
+            )
         self._owns_ray = connect(cfg)
         try:
             self.num_collectors = k = resolve_num_collectors(cfg)
             total, workers = int(env["num_envs"]), int(cfg.workers_per_collector)
             if total % (k * workers):
-                raise ValueError(f"env.num_envs = {total} does not split over {k} Ray collectors x {workers} workers "
-                                 f"(train.ray.num_collectors, workers_per_collector); expected a multiple of {k * workers}")
+                raise ValueError(
+                    f"env.num_envs = {total} does not split over {k} Ray collectors x {workers} workers "
+                    f"(train.ray.num_collectors, workers_per_collector); expected a multiple of {k * workers}"
+                )
         except Exception:
             self._stop_ray()
             raise
         self.per_collector = total // k
         dev = cfg.collector_device
-        self.collector_device = ("cuda:0" if float(cfg.gpus_per_collector) > 0 else "cpu") if dev == "auto" else str(dev)
+        self.collector_device = (
+            ("cuda:0" if float(cfg.gpus_per_collector) > 0 else "cpu") if dev == "auto" else str(dev)
+        )
         # seeds as a ParallelEnv of k x workers processes would give them
-        self._factories = [RemoteEnv(env_module, {**env, "num_envs": self.per_collector}, self.collector_device,
-                                     workers, seed + c * workers) for c in range(k)]
+        self._factories = [
+            RemoteEnv(
+                env_module, {**env, "num_envs": self.per_collector}, self.collector_device, workers, seed + c * workers
+            )
+            for c in range(k)
+        ]
         self._rc = None
         self._actors: list = []
         self._where: list[dict] = []
@@ -254,10 +287,13 @@ class RayCollection:
 
     def describe(self) -> str:
         nodes = sorted({w["ip"] for w in self._where})
-        res = f"{float(self.cfg.cpus_per_collector):g} CPU" + (f", {float(self.cfg.gpus_per_collector):g} GPU"
-                                                               if float(self.cfg.gpus_per_collector) else "")
-        return (f"{self.num_collectors} Ray collectors x {self.per_collector} envs ({res} each, env on "
-                f"{self.collector_device}) on {len(nodes)} node(s) {nodes}; Ray at {self.cfg.address}")
+        res = f"{float(self.cfg.cpus_per_collector):g} CPU" + (
+            f", {float(self.cfg.gpus_per_collector):g} GPU" if float(self.cfg.gpus_per_collector) else ""
+        )
+        return (
+            f"{self.num_collectors} Ray collectors x {self.per_collector} envs ({res} each, env on "
+            f"{self.collector_device}) on {len(nodes)} node(s) {nodes}; Ray at {self.cfg.address}"
+        )
 
     # --- the loop -------------------------------------------------------------------------------
     def __iter__(self) -> Iterator[TensorDictBase]:
@@ -301,7 +337,11 @@ class RayCollection:
         index = next((i for i, a in enumerate(self._actors) if dead and a._ray_actor_id.hex() == dead), None)
         if index is None:
             index = self._first_dead()
-        who = f"collector {index} of {self.num_collectors}" if index is not None else f"a collector of {self.num_collectors}"
+        who = (
+            f"collector {index} of {self.num_collectors}"
+            if index is not None
+            else f"a collector of {self.num_collectors}"
+        )
         if index is not None and index < len(self._where):
             w = self._where[index]
             who += f" (pid {w['pid']} on {w['host']} {w['ip']})"
@@ -377,5 +417,7 @@ def _cause(err: Exception) -> str:
     lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
     if getattr(err, "actor_init_failed", False) and lines:
         return lines[-1]
-    why = next((ln.split(". ")[0].rstrip(".") + "." for ln in lines if ln.startswith("The actor is dead because")), None)
+    why = next(
+        (ln.split(". ")[0].rstrip(".") + "." for ln in lines if ln.startswith("The actor is dead because")), None
+    )
     return " ".join(dict.fromkeys([lines[0] if lines else type(err).__name__, *([why] if why else [])]))

@@ -41,8 +41,9 @@ def parse_reward_schedule(value: Any) -> list[ScheduleEntry]:
     if value is None:
         return []
     if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-        raise ValueError(f"train.reward_schedule = {value!r}; expected a list of "
-                         "{frames: N, scales: {term: scale}}")
+        raise ValueError(
+            f"train.reward_schedule = {value!r}; expected a list of {{frames: N, scales: {{term: scale}}}}"
+        )
     entries: list[ScheduleEntry] = []
     for i, item in enumerate(value):
         where = f"train.reward_schedule[{i}]"
@@ -54,8 +55,10 @@ def parse_reward_schedule(value: Any) -> list[ScheduleEntry]:
         if not isinstance(frames, int) or isinstance(frames, bool) or frames <= 0:
             raise ValueError(f"{where}.frames = {frames!r}; expected a positive integer (frames collected)")
         if entries and frames <= entries[-1].frames:
-            raise ValueError(f"{where}.frames = {frames} is not above the previous entry's {entries[-1].frames}; "
-                             "entries go in increasing order of frames")
+            raise ValueError(
+                f"{where}.frames = {frames} is not above the previous entry's {entries[-1].frames}; "
+                "entries go in increasing order of frames"
+            )
         if not isinstance(scales, dict) or not scales:
             raise ValueError(f"{where}.scales = {scales!r}; expected a mapping of reward term to scale")
         for name, scale in scales.items():
@@ -73,9 +76,11 @@ def check_terms(entries: list[ScheduleEntry], in_force: dict[str, float]) -> Non
     for i, entry in enumerate(entries):
         for name in entry.scales:
             if name not in in_force:
-                raise ValueError(f"train.reward_schedule[{i}] (frames {entry.frames}): {name!r} is not a reward "
-                                 f"term of this env; its terms are {sorted(in_force)} (a term that is off at the "
-                                 "start needs a scale in env.reward_scales to be scheduled)")
+                raise ValueError(
+                    f"train.reward_schedule[{i}] (frames {entry.frames}): {name!r} is not a reward "
+                    f"term of this env; its terms are {sorted(in_force)} (a term that is off at the "
+                    "start needs a scale in env.reward_scales to be scheduled)"
+                )
 
 
 def scales_through(entries: list[ScheduleEntry], frames: int) -> dict[str, float]:
@@ -89,6 +94,7 @@ def scales_through(entries: list[ScheduleEntry], frames: int) -> dict[str, float
 
 def describe(scales: dict[str, float], before: dict[str, float] | None = None) -> str:
     """``flat_low_trunk -200 -> -600`` (or ``flat_low_trunk -600`` without ``before``), comma-separated."""
+
     def fmt(v: float) -> str:
         return f"{v:g}"
 
@@ -115,8 +121,10 @@ class RewardScheduler:
         if not self.schedule and not saved:
             return
         if not self.collection.has_reward_scales:
-            raise RuntimeError(f"train.reward_schedule (or a checkpoint with scheduled reward scales) needs "
-                               f"set_reward_scales in the environment module {env_module!r}")
+            raise RuntimeError(
+                f"train.reward_schedule (or a checkpoint with scheduled reward scales) needs "
+                f"set_reward_scales in the environment module {env_module!r}"
+            )
         # names first: an error inside an env worker process would end that worker
         in_force = self.collection.set_reward_scales({})
         check_terms(self.schedule, in_force)
@@ -124,8 +132,10 @@ class RewardScheduler:
         if unknown:
             from torchloco.checkpoint import CheckpointError
 
-            raise CheckpointError(f"checkpoint {resume!r} was trained with scheduled reward scales "
-                                  f"{saved}, but this env has no term {unknown}; its terms are {sorted(in_force)}")
+            raise CheckpointError(
+                f"checkpoint {resume!r} was trained with scheduled reward scales "
+                f"{saved}, but this env has no term {unknown}; its terms are {sorted(in_force)}"
+            )
         self._next = sum(1 for e in self.schedule if e.frames <= frames)
         scales = {**saved, **scales_through(self.schedule, frames)}
         if scales:
@@ -140,7 +150,9 @@ class RewardScheduler:
             entry = self.schedule[self._next]
             self._next += 1
             self.collection.set_reward_scales(entry.scales)
-            self.log(f"reward schedule: {describe(entry.scales, self._in_force)} from {frames:,} frames on "
-                     f"(train.reward_schedule[{self._next - 1}], frames {entry.frames:,})")
+            self.log(
+                f"reward schedule: {describe(entry.scales, self._in_force)} from {frames:,} frames on "
+                f"(train.reward_schedule[{self._next - 1}], frames {entry.frames:,})"
+            )
             self._in_force.update(entry.scales)
             self.scheduled.update(entry.scales)

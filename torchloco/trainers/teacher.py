@@ -60,23 +60,33 @@ def load_teacher(source: str | os.PathLike, device: str | torch.device = "cpu") 
     """
     path = Path(resolve(source))
     if not path.is_file():
-        raise CheckpointError(f"teacher {str(source)!r} does not exist (or is not a file); expected a blind or lookahead "
-                              "checkpoint (runs/<stage>/<date>/checkpoints/ckpt_*.pt), its export, or pretrained:NAME")
+        raise CheckpointError(
+            f"teacher {str(source)!r} does not exist (or is not a file); expected a blind or lookahead "
+            "checkpoint (runs/<stage>/<date>/checkpoints/ckpt_*.pt), its export, or pretrained:NAME"
+        )
     if _is_torchscript(path):
         teacher = _from_export(path, str(source))
     else:
         state = load_checkpoint(path)
         if state["stage"] not in TEACHER_STAGES:
-            raise CheckpointError(f"teacher {str(source)!r} is a checkpoint of stage {state['stage']!r}; expected a "
-                                  f"policy of stage {' or '.join(TEACHER_STAGES)} (with privileged encoders mu, delta)")
+            raise CheckpointError(
+                f"teacher {str(source)!r} is a checkpoint of stage {state['stage']!r}; expected a "
+                f"policy of stage {' or '.join(TEACHER_STAGES)} (with privileged encoders mu, delta)"
+            )
         models = make_models(state["model"], lookahead=state["stage"] == "lookahead")
         try:
             models.policy.load_state_dict(state["policy"])
             models.value.load_state_dict(state["value"])
         except RuntimeError as err:
             raise CheckpointError(f"the networks in {str(source)!r} do not match its model config: {err}") from err
-        teacher = Teacher(models, dict(state["model"]), str(state["stage"]), str(source), state.get("actuation"),
-                          state.get("commands"))
+        teacher = Teacher(
+            models,
+            dict(state["model"]),
+            str(state["stage"]),
+            str(source),
+            state.get("actuation"),
+            state.get("commands"),
+        )
     for net in (teacher.models.policy, teacher.models.value):
         freeze(net.to(device))
     return teacher
@@ -87,13 +97,17 @@ def _from_export(path: Path, source: str) -> Teacher:
 
     layout_path = path.with_suffix(".json")
     if not layout_path.is_file():
-        raise CheckpointError(f"{str(path)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing")
+        raise CheckpointError(
+            f"{str(path)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing"
+        )
     layout = json.loads(layout_path.read_text())
     names = [s["key"] for s in layout.get("inputs", [])]
     blind = ["proprio", "priv/extrinsics", "priv/h_t"]
     if names not in (blind, blind + ["priv/h_ahead"]):
-        raise CheckpointError(f"teacher {source!r} reads {names}; expected a privileged blind policy ({blind}) or a "
-                              "lookahead one (+ priv/h_ahead): a policy that already runs behind g_0 cannot teach it")
+        raise CheckpointError(
+            f"teacher {source!r} reads {names}; expected a privileged blind policy ({blind}) or a "
+            "lookahead one (+ priv/h_ahead): a policy that already runs behind g_0 cannot teach it"
+        )
     lookahead = "priv/h_ahead" in names
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
@@ -103,8 +117,9 @@ def _from_export(path: Path, source: str) -> Teacher:
     except (ValueError, RuntimeError) as err:
         raise CheckpointError(f"cannot rebuild the networks of {source!r}: {err}") from err
     _check_same_actions(models, scripted, int(layout["obs_dim"]), source)
-    return Teacher(models, cfg, "lookahead" if lookahead else "blind", source, layout.get("actuation"),
-                   layout.get("commands"))
+    return Teacher(
+        models, cfg, "lookahead" if lookahead else "blind", source, layout.get("actuation"), layout.get("commands")
+    )
 
 
 @torch.no_grad()
@@ -116,15 +131,23 @@ def _check_same_actions(models: Models, scripted: torch.nn.Module, obs_dim: int,
     obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
     diff = float((flat(obs) - scripted(obs)).abs().max())
     if diff > 1e-4:
-        raise CheckpointError(f"the networks rebuilt from {source!r} act differently from the export (max difference "
-                              f"{diff:.2e}); it was not trained with the released model layout")
+        raise CheckpointError(
+            f"the networks rebuilt from {source!r} act differently from the export (max difference "
+            f"{diff:.2e}); it was not trained with the released model layout"
+        )
 
 
 def teacher_state(teacher: Teacher) -> dict[str, Any]:
     """What a later stage's checkpoint keeps of its teacher, so that it resumes without the original file."""
-    return {"model": teacher.model_cfg, "stage": teacher.stage, "source": teacher.source, "actuation": teacher.actuation,
-            "commands": teacher.commands, "policy": teacher.models.policy.state_dict(),
-            "value": teacher.models.value.state_dict()}
+    return {
+        "model": teacher.model_cfg,
+        "stage": teacher.stage,
+        "source": teacher.source,
+        "actuation": teacher.actuation,
+        "commands": teacher.commands,
+        "policy": teacher.models.policy.state_dict(),
+        "value": teacher.models.value.state_dict(),
+    }
 
 
 def teacher_from_state(state: dict[str, Any], device: str | torch.device = "cpu") -> Teacher:
@@ -134,5 +157,11 @@ def teacher_from_state(state: dict[str, Any], device: str | torch.device = "cpu"
     models.value.load_state_dict(state["value"])
     for net in (models.policy, models.value):
         freeze(net.to(device))
-    return Teacher(models, dict(state["model"]), str(state["stage"]), str(state["source"]), state.get("actuation"),
-                   state.get("commands"))
+    return Teacher(
+        models,
+        dict(state["model"]),
+        str(state["stage"]),
+        str(state["source"]),
+        state.get("actuation"),
+        state.get("commands"),
+    )
