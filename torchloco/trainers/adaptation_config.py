@@ -1,0 +1,103 @@
+"""The adaptation stage's settings (``adaptation:`` in ``conf/stage/adaptation.yaml``), the teacher's
+share of the robots over training, and the module that lets either the teacher or ``g_0`` drive each robot."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+
+from torchloco import keys
+from torchloco.configutil import dataclass_from
+from torchloco.modules.adaptation import AdaptationConfig
+
+
+@dataclass
+class AdaptationTrainConfig:
+    """``adaptation:`` in ``conf/stage/adaptation.yaml``."""
+
+    model: AdaptationConfig = field(default_factory=AdaptationConfig)
+    steps_per_env: int = 24
+    """Control steps per robot per iteration."""
+    epochs: int = 1
+    minibatches: int = 4
+    lr: float = 5e-3
+    lr_step: int = 200
+    """Iterations between learning-rate decays (released StepLR step size)."""
+    lr_gamma: float = 0.1
+    teacher_share: tuple[float, float] = (1.0, 0.0)
+    """Share of robots acting on the teacher's latents at the start and at the end of the schedule."""
+    teacher_share_frames: float = 0.2
+    """Fraction of ``train.max_frames`` over which the share moves linearly from start to end (0: the end share at once)."""
+    heldout_steps: int = 600
+    """Control steps of the held-out rollout at the end (student in control, other seeds); 0: none."""
+    latent_loss: float = 1.0
+    """Weight of ``MSE(z) + MSE(gamma_t)`` against the teacher's latents (released: the only term)."""
+    action_loss: float = 0.0
+    """Weight of the MSE between the frozen head's mean actions on ``g_0``'s latents and on the teacher's:
+    it weighs each latent error by how much it moves the action (0: off, as released)."""
+
+    def __post_init__(self) -> None:
+        self.model = AdaptationConfig.from_mapping(self.model)
+        for name in ("steps_per_env", "epochs", "minibatches", "lr_step"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"adaptation.{name} = {value!r}; expected an integer >= 1")
+        if not (self.lr > 0 and 0 < self.lr_gamma <= 1):
+            raise ValueError(
+                f"adaptation.lr = {self.lr}, lr_gamma = {self.lr_gamma}; expected lr > 0 and 0 < lr_gamma <= 1"
+            )
+        share = tuple(float(v) for v in self.teacher_share)
+        if len(share) != 2 or not all(0 <= v <= 1 for v in share):
+            raise ValueError(f"adaptation.teacher_share = {list(self.teacher_share)}; expected [start, end] in [0, 1]")
+        self.teacher_share = share
+        if not 0 <= self.teacher_share_frames <= 1:
+            raise ValueError(
+                f"adaptation.teacher_share_frames = {self.teacher_share_frames}; expected a fraction in [0, 1]"
+            )
+        if not isinstance(self.heldout_steps, int) or self.heldout_steps < 0:
+            raise ValueError(f"adaptation.heldout_steps = {self.heldout_steps!r}; expected an integer >= 0")
+        if not (self.latent_loss >= 0 and self.action_loss >= 0 and self.latent_loss + self.action_loss > 0):
+            raise ValueError(
+                f"adaptation.latent_loss = {self.latent_loss}, action_loss = {self.action_loss}; "
+                "expected weights >= 0, not both 0"
+            )
+
+
+def adaptation_train_config(node: Any) -> AdaptationTrainConfig:
+    return dataclass_from(AdaptationTrainConfig, node, "adaptation config")
+
+
+def teacher_share(ac: AdaptationTrainConfig, frames: int, max_frames: int) -> float:
+    """The teacher's share of the robots after ``frames`` frames: linear from ``teacher_share[0]`` to
+    ``[1]`` over the first ``teacher_share_frames`` of ``max_frames``, then constant."""
+    start, end = ac.teacher_share
+    span = ac.teacher_share_frames * max_frames
+    if span <= 0:
+        return end
+    return start + (end - start) * min(1.0, frames / span)
+
+
+class TeacherStudentMix(TensorDictModuleBase):
+    """Overwrites the teacher's ``LATENT_Z`` / ``LATENT_GAMMA_NOW`` with ``g_0``'s on the robots that the
+    student drives (``use_teacher`` False; shape of the env's batch, set by the trainer)."""
+
+    def __init__(self, g0: TensorDictModule) -> None:
+        super().__init__()
+        self.g0 = g0
+        self.in_keys = [keys.PROPRIO_HISTORY, keys.LATENT_Z, keys.LATENT_GAMMA_NOW]
+        self.out_keys = [keys.LATENT_Z, keys.LATENT_GAMMA_NOW]
+        self.use_teacher: torch.Tensor | None = None
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        z_s, g_s = self.g0.module(td.get(keys.PROPRIO_HISTORY))
+        teacher = self.use_teacher
+        if teacher is None:
+            teacher = torch.zeros(td.batch_size, dtype=torch.bool, device=z_s.device)
+        m = teacher.reshape(*td.batch_size, 1).to(z_s.device)
+        td.set(keys.LATENT_Z, torch.where(m, td.get(keys.LATENT_Z), z_s))
+        td.set(keys.LATENT_GAMMA_NOW, torch.where(m, td.get(keys.LATENT_GAMMA_NOW), g_s))
+        return td
