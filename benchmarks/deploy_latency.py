@@ -33,7 +33,8 @@ import torch
 from torch import nn
 
 from torchloco.deploy.export import FlatPolicy
-from torchloco.deploy.onnx_export import OnnxModule, export_onnx, export_torchscript, load_torchscript
+from torchloco.deploy.onnx_export import export_onnx, export_torchscript, load_torchscript
+from torchloco.deploy.onnx_runtime import OnnxModule
 from torchloco.deploy.vision_export import export_vision_onnx, export_vision_torchscript
 from torchloco.modules import make_models, with_latent_producer
 from torchloco.modules.vision import inference_model, make_vision_predictor

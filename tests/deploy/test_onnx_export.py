@@ -10,10 +10,9 @@ from helpers.checkpoints import save_small_checkpoint
 from torch import nn
 
 from torchloco.deploy.export import FlatPolicy, export_policy
+from torchloco.deploy.onnx_runtime import OnnxModule, OnnxPolicy
 from torchloco.deploy.onnx_export import (
     ExportError,
-    OnnxModule,
-    OnnxPolicy,
     export_onnx,
     export_policy_onnx,
     export_torchscript,

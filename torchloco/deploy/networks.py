@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchloco.deploy.onnx_export import ExportError, OnnxModule, load_torchscript
+from torchloco.deploy.onnx_export import ExportError, load_torchscript
+from torchloco.deploy.onnx_runtime import OnnxModule
 
 MANIFEST_FORMAT = "torchloco.deployment"
 MANIFEST_VERSION = 1
