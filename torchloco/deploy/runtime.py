@@ -6,7 +6,7 @@
 
 Every control tick (100 Hz): read the robot's state, push the IMU reading for ``g_i``, take the
 newest vision latent (never waiting for it), run ``g_0`` and the policy, send the joint targets,
-hand the tick's values to the recorder (which writes on its own thread). ``g_i`` runs at 15 Hz on
+hand the tick's values to the recorder (which writes in its own process). ``g_i`` runs at 15 Hz on
 its own thread (``vision_mode="thread"``) or inside the tick that sees a new frame (``"inline"``,
 deterministic; the default when the loop is not paced in real time).
 
@@ -31,7 +31,7 @@ import torch
 from torchloco.deploy.control import A1_DEFAULT_JOINT_Q, Controller, TickResult
 from torchloco.deploy.interface import RobotInterface, RobotState, RobotStopped, check_state
 from torchloco.deploy.networks import DeployedSystem
-from torchloco.deploy.timing import LoopTimer, set_priority
+from torchloco.deploy.timing import LoopTimer, cpu_steal_s, set_priority
 from torchloco.deploy.vision_loop import VisionLoop, to_gray
 
 PACES = ("realtime", "fast")
@@ -55,13 +55,13 @@ class RuntimeConfig:
     default_joint_q: tuple[float, ...] = A1_DEFAULT_JOINT_Q
     priority: int | None = None
     """Real-time priority (``SCHED_FIFO``, 1-99) of the runtime's threads: the control loop at this, the
-    vision and recorder threads one below, so that other processes on the machine do not delay a
+    vision thread one below (the recorder's process stays at normal priority: it shares no lock with them), so that other processes on the machine do not delay a
     tick (and a thread holding the interpreter lock is not left waiting for a core). Needs the
     right to use it (root or ``CAP_SYS_NICE``); without it a warning says so and the run goes on at
     normal priority. None: normal priority."""
     switch_interval: float | None = 0.0005
     """[s] Python's thread switch interval during the run (``sys.setswitchinterval``): the default 5 ms
-    lets the recorder or vision thread hold the interpreter for half a control period; None: leave it."""
+    lets the vision thread hold the interpreter for half a control period; None: leave it."""
 
     def __post_init__(self) -> None:
         if not self.control_hz > 0:
@@ -92,9 +92,13 @@ class RunReport:
     control: dict
     vision: dict | None
     wall_s: float
+    """[s] the loop's own wall time, from the first tick's scheduled start to the last tick's end."""
     robot_time_s: float
     recording: dict | None = None
     system: dict = field(default_factory=dict)
+    steal_s: float | None = None
+    """[s] CPU time the hypervisor gave to other guests during the loop (all cores; None: not known).
+    More than a few ms explains missed deadlines that the runtime could not prevent."""
 
     @property
     def missed_deadlines(self) -> int:
@@ -106,6 +110,7 @@ class RunReport:
             "stopped": self.stopped,
             "wall_s": round(self.wall_s, 3),
             "robot_time_s": round(self.robot_time_s, 4),
+            "steal_s": self.steal_s,
             "control": self.control,
             "vision": self.vision,
             "recording": self.recording,
@@ -204,8 +209,6 @@ class Runtime:
         if self.vision is not None:
             self.vision.warmup()
         restore = set_priority(cfg.priority)
-        if cfg.priority is not None and self.recorder is not None and hasattr(self.recorder, "priority"):
-            self.recorder.priority = max(1, cfg.priority - 1)
         if self.vision is not None and mode == "thread":
             self.vision.priority = None if cfg.priority is None else max(1, cfg.priority - 1)
             self.vision.start(self.robot.latest_frame)
@@ -215,6 +218,7 @@ class Runtime:
         switch = sys.getswitchinterval()
         if cfg.switch_interval is not None:
             sys.setswitchinterval(cfg.switch_interval)
+        steal0 = cpu_steal_s()
         start = time.perf_counter()
         try:
             while ticks is None or done < ticks:
@@ -243,6 +247,8 @@ class Runtime:
                         self.timer.skip(behind)
                         k += behind
         finally:
+            wall = time.perf_counter() - start
+            steal1 = cpu_steal_s()
             sys.setswitchinterval(switch)
             gc.unfreeze()
             restore()
@@ -261,8 +267,9 @@ class Runtime:
             stopped,
             self.timer.summary(),
             vision,
-            time.perf_counter() - start,
+            wall,
             robot_time,
             recording,
             {**self.system.describe(), "pace": cfg.pace},
+            None if steal0 is None or steal1 is None else round(steal1 - steal0, 3),
         )

@@ -9,6 +9,22 @@ from typing import Callable
 import numpy as np
 
 
+def cpu_steal_s() -> float | None:
+    """CPU time [s], all cores together, that the hypervisor has given to others so far (the ``steal``
+    column of Linux's ``/proc/stat``); None where the system does not report it.
+
+    On a virtual machine a loop can miss deadlines that no priority prevents: for tens of ms the
+    host runs something else (measured on a 2-core VM: a bare 4 ms busy loop at ``SCHED_FIFO`` ran at
+    12-32% speed in 3-7 of 2000 periods). The difference of two readings says whether that happened.
+    """
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def percentiles(values_s: list[float]) -> dict[str, float]:
     """``p50``, ``p90``, ``p99``, ``max`` [ms] of durations given in seconds (empty: all NaN)."""
     if not values_s:
