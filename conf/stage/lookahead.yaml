@@ -25,6 +25,8 @@ train:
   init_from: null              # required: the blind policy, e.g. runs/blind/<date>/checkpoints/ckpt_<frames>.pt, its export or pretrained:blind_stairs
   init_actor_from_blind: true  # copy the blind actor (gamma_ahead weights at zero, proprio statistics, std) and its
                                # critic where the sizes match; needs model.lookahead_actor_hidden = the blind actor's sizes
+  critic_warmup_iterations: 20 # the first 20 iterations train the critic alone: an export or pretrained:NAME carries
+                               # no critic, and PPO on a fresh critic's advantages pulls the blind actor away
   export: true
   num_workers: auto
   loggers: [csv, tensorboard]

@@ -49,12 +49,14 @@ def test_walks_ten_seconds_in_real_time(walked):
     detail = {k: c[k] for k in ("missed_deadlines", "skipped", "first_missed", "late_ms", "total_ms", "work_ms")}
     detail["steal_s"] = report.steal_s
     # No deadline may be missed on a machine with a core to spare. Two things outside the runtime can
-    # hold a tick back even at real-time priority: other jobs loading the machine beyond its cores, and
-    # a hypervisor running another guest (steal time: on the 2-core CI VM a bare busy loop runs at
-    # 12-32% speed for a few ms now and then). Where either happened, a miss in 100 ticks is tolerated.
+    # hold ticks back even at real-time priority: other jobs loading the machine beyond its cores, and
+    # a hypervisor running another guest (on the 2-core CI VM a bare busy loop runs at 12-32% speed for
+    # a few ms now and then, and 10 s of the runtime without any recorder missed 0-12 deadlines, in
+    # bursts, in the runs whose steal time was above zero). Where either was seen (steal_s counts in
+    # 10 ms steps), a miss in 50 ticks is tolerated; the report's late_ms and steal_s say how much.
     overloaded = os.getloadavg()[0] > (os.cpu_count() or 1)
-    stolen = report.steal_s is not None and report.steal_s > 0.02
-    allowed = report.ticks // 100 if overloaded or stolen else 0
+    stolen = report.steal_s is not None and report.steal_s >= 0.01
+    allowed = report.ticks // 50 if overloaded or stolen else 0
     assert c["missed_deadlines"] <= allowed and c["skipped"] <= allowed, detail
     assert report.wall_s < SECONDS + 0.5
     assert np.hypot(*moved[:2]) > 1.5, f"moved {moved} m in {SECONDS} s at 0.4 m/s"

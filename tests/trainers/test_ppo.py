@@ -394,6 +394,45 @@ def test_lookahead_stage_inherits_frozen_encoders(tmp_path):
         PPOTrainer(make_cfg(tmp_path / "wrong", resume=str(la.checkpoints[-1])), env_fns=FNS)
 
 
+def test_critic_warmup_trains_the_critic_alone_then_the_actor(tmp_path):
+    """train.critic_warmup_iterations=2 on a lookahead run started from a blind checkpoint: after
+    iterations 1 and 2 the actor (weights, std, statistics) is the blind start and the adaptive
+    learning rate has not moved, while the critic learnt; iteration 3 moves the actor."""
+    blind = PPOTrainer(make_cfg(tmp_path / "blind", iterations=1, export=False), env_fns=FNS, log_fn=lambda s: None)
+    blind.train()
+    blind.close()
+    cfg = make_cfg(
+        tmp_path / "la",
+        iterations=3,
+        stage="lookahead",
+        init_from=str(blind.checkpoints[-1]),
+        critic_warmup_iterations=2,
+        keep_last=0,
+        export=False,
+    )
+    cfg["algo"].update(lr_schedule="adaptive", desired_kl=1e-6)  # any actor step would move the lr
+    lines = []
+    la = PPOTrainer(cfg, env_fns=FNS, log_fn=lines.append)
+    start_policy = {k: v.clone() for k, v in la.models.policy.state_dict().items()}
+    start_value = {k: v.clone() for k, v in la.models.value.state_dict().items()}
+    la.train()
+    la.close()
+    ckpts = [load_checkpoint(p) for p in sorted(la.checkpoints, key=lambda p: load_checkpoint(p)["iteration"])]
+    assert [c["iteration"] for c in ckpts] == [1, 2, 3]
+    for c in ckpts[:2]:
+        for k, v in start_policy.items():
+            torch.testing.assert_close(c["policy"][k], v, rtol=0, atol=0, msg=f"actor {k} moved while frozen")
+        assert any(not torch.equal(c["value"][k], v) for k, v in start_value.items())
+    assert any(not torch.equal(ckpts[2]["policy"][k], v) for k, v in start_policy.items())
+    lrs = [h["train/lr"] for h in la.history]
+    assert lrs[0] == lrs[1] == cfg["algo"]["lr"] and lrs[2] != lrs[1]
+    assert [h["train/actor_frozen"] for h in la.history] == [1.0, 1.0, 0.0]
+    assert any("critic warm-up: iterations 1-2" in line for line in lines)
+    assert any("critic warm-up over after 2 iterations" in line for line in lines)
+    with pytest.raises(ValueError, match="train.critic_warmup_iterations = -1"):
+        PPOTrainer(make_cfg(tmp_path / "bad", critic_warmup_iterations=-1), env_fns=FNS)
+
+
 def test_imitation_term_in_the_trainer(tmp_path):
     ref = PPOTrainer(make_cfg(tmp_path / "ref", iterations=1, export=False), env_fns=FNS, log_fn=lambda s: None)
     ref.train()

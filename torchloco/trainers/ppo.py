@@ -322,6 +322,11 @@ class PPOTrainer:
         self.models.policy.train()
         self.models.value.train()
         stopped_by = "max_frames" if self.frames >= tc.max_frames else None
+        if self.iteration < tc.critic_warmup_iterations:
+            self._say(
+                f"critic warm-up: iterations {self.iteration + 1}-{tc.critic_warmup_iterations} train the critic "
+                "alone (the actor, its statistics and the learning rate stay as they are)"
+            )
         last: dict[str, Any] = {}
         try:
             for batch in self.collector if stopped_by is None else ():
@@ -330,7 +335,11 @@ class PPOTrainer:
                 self.iteration += 1
                 episodes, metrics = self.tracker.update(batch), batch_metrics(batch)
                 collect_s = budget.lap()
-                # update
+                # update (only the critic while it warms up)
+                warming = self.iteration <= tc.critic_warmup_iterations
+                if self._update.freeze_actor and not warming:
+                    self._say(f"critic warm-up over after {tc.critic_warmup_iterations} iterations: the actor learns")
+                self._update.freeze_actor = warming
                 stats = self.update(batch)
                 self.collection.update_policy_weights()
                 self.lr_schedule.step_iteration(self.frames / tc.max_frames)

@@ -42,6 +42,12 @@ class TrainConfig:
     of the new ``gamma_{t+dt}`` input at zero, its proprio statistics and action std; the critic too when
     the sizes match and it was trained), so that the lookahead policy begins acting exactly as the blind
     one. Needs ``model.lookahead_actor_hidden`` equal to the blind actor's hidden sizes."""
+    critic_warmup_iterations: int = 0
+    """Iterations at the start of a run (iterations 1..N; a resume past them skips it) in which only the
+    critic learns: the actor's weights and action std, its observation statistics and the adaptive
+    learning rate stay as they are. A lookahead run started from an export or ``pretrained:NAME``
+    (which carry no critic) needs it: until the fresh critic has learnt the returns, its advantages
+    are noise, and PPO on noise pulls the blind actor away (stairs: 75% -> 10% in 3 M frames)."""
     export: bool = True
     """Export the final policy as TorchScript to ``<run_dir>/export/policy.pt``."""
     export_average: int = 0
@@ -78,6 +84,9 @@ def train_config(cfg: Any) -> TrainConfig:
         if value is not None and float(value) < 0:
             raise ValueError(f"train.{key} = {value}; expected minutes >= 0 (null or 0: no limit)")
     parse_reward_schedule(out.reward_schedule)
+    w = out.critic_warmup_iterations
+    if not isinstance(w, int) or isinstance(w, bool) or w < 0:
+        raise ValueError(f"train.critic_warmup_iterations = {w!r}; expected an integer >= 0 (0: no warm-up)")
     k = out.export_average
     if not isinstance(k, int) or isinstance(k, bool) or k < 0:
         raise ValueError(f"train.export_average = {k!r}; expected an integer >= 0 (0 or 1: the final policy)")

@@ -59,6 +59,9 @@ class PPOUpdate:
         optimizer, params, lr_schedule: the optimiser over ``params`` and its schedule.
         reference: the imitation term's reference policy (or ``None``).
         std_heads: Gaussian heads whose std floor is re-applied after every step.
+        freeze_actor: while True only the critic learns (``train.critic_warmup_iterations``): the
+            parameters of the actor alone get no step, its normalisers no update, and the adaptive
+            learning rate does not move (with the actor unchanged its KL is 0, which would raise it).
     """
 
     algo: PPOConfig
@@ -71,6 +74,7 @@ class PPOUpdate:
     lr_schedule: LRSchedule
     reference: torch.nn.Module | None = None
     std_heads: list[torch.nn.Module] = field(default_factory=list)
+    freeze_actor: bool = False
 
     @classmethod
     def build(
@@ -109,6 +113,11 @@ class PPOUpdate:
         device = next(self.policy.parameters()).device
         self.algo, self.reference = algo, reference
         self.loss = make_ppo_loss(self.policy, self.value, algo).to(device)
+
+    def _actor_only(self) -> list[torch.nn.Parameter]:
+        """The trainable parameters of the actor that the critic does not share."""
+        shared = {id(p) for p in self.value.parameters()}
+        return [p for p in self.policy.parameters() if p.requires_grad and id(p) not in shared]
 
     def batch_keys(self) -> list:
         """The keys a minibatch needs: network inputs, PPO targets, imitation keys."""
@@ -157,7 +166,10 @@ class PPOUpdate:
                 loss = total_loss(out)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                if kl_t is not None:  # the learning rate of this step follows this minibatch's KL
+                if self.freeze_actor:
+                    for p in self._actor_only():
+                        p.grad = None  # Adam skips a parameter without a gradient: no step, no moment update
+                elif kl_t is not None:  # the learning rate of this step follows this minibatch's KL
                     kl = kl_t.item()  # the schedule decides on the host
                     self.lr_schedule.step_minibatch(kl)
                     kl_sum += kl
@@ -171,7 +183,8 @@ class PPOUpdate:
                 for k, v in out.items():
                     if isinstance(k, str) and v.numel() == 1:
                         on_device[k].append(v.detach().reshape(()))
-        update_normalizers(self.policy, full)
+        if not self.freeze_actor:
+            update_normalizers(self.policy, full)
         update_normalizers(self.value, full)
         names = list(on_device)
         means = torch.stack([torch.stack(on_device[k]).float().mean() for k in names]).tolist() if names else []
@@ -179,6 +192,7 @@ class PPOUpdate:
         if self.lr_schedule.needs_kl:
             stats["train/kl"] = kl_sum / max(steps, 1)
         stats["train/lr"] = self.lr_schedule.lr
+        stats["train/actor_frozen"] = float(self.freeze_actor)
         stats["train/action_std"] = (
             float(torch.cat([h.std.detach() for h in self.std_heads]).mean()) if self.std_heads else math.nan
         )
