@@ -16,6 +16,7 @@ import json
 import os
 import shlex
 import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
@@ -28,10 +29,27 @@ def main(cfg: DictConfig) -> None:
 
     if "stage" not in cfg:
         raise SystemExit("no stage chosen: run e.g. `python recipes/train.py +stage=blind`")
-    summary = get_stage(cfg.stage)(cfg)
+    try:
+        summary = get_stage(cfg.stage)(cfg)
+    except KeyboardInterrupt:
+        print(_interrupted(cfg), file=sys.stderr)
+        raise SystemExit(130) from None
     for line in _next_steps(cfg, summary):
         print(line)
     print(json.dumps(strict_json(summary), default=str))
+
+
+def _interrupted(cfg: DictConfig) -> str:
+    """What Ctrl-C left: the run's newest checkpoint and the command that continues from it (what was
+    learnt since that checkpoint is lost; a checkpoint is only written whole, so none is damaged)."""
+    run_dir = OmegaConf.select(cfg, "run_dir")
+    found = sorted(Path(run_dir, "checkpoints").glob("ckpt_*.pt")) if run_dir else []
+    if not found:
+        return f"[{cfg.stage}] interrupted before its first checkpoint ({run_dir}); nothing to resume"
+    return (
+        f"[{cfg.stage}] interrupted; the newest checkpoint is {found[-1]}\n"
+        f"[{cfg.stage}] continue with the same command and train.resume={found[-1]}"
+    )
 
 
 def _next_steps(cfg: DictConfig, summary: dict) -> list[str]:

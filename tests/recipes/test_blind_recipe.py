@@ -169,3 +169,30 @@ def test_summary_line_is_strict_json():
         "nested": [None, 1.0],
         "ok": 2,
     }
+
+
+def test_ctrl_c_names_the_checkpoint_to_resume_from(tmp_path):
+    """SIGINT (Ctrl-C) during training: exit 130 with the newest checkpoint and the resume command, no
+    traceback, and the checkpoints already written intact."""
+    import signal
+    import time
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    args = ["recipes/train.py", "+stage=blind", "device=cpu", "algo.num_envs=4", "algo.steps_per_env=16"]
+    args += ["train.max_frames=100000000", "train.num_workers=1", "train.checkpoint_every=1", "train.loggers=[]"]
+    proc = subprocess.Popen(
+        [sys.executable, *args, f"hydra.run.dir={tmp_path}"], cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + TIMEOUT
+    while not list((tmp_path / "checkpoints").glob("ckpt_*.pt")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    newest = sorted((tmp_path / "checkpoints").glob("ckpt_*.pt"))[-1]
+    assert f"[blind] continue with the same command and train.resume={newest}" in err
+    from torchloco.checkpoint import load_checkpoint
+
+    assert load_checkpoint(newest)["frames"] > 0
