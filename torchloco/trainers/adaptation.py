@@ -55,6 +55,7 @@ from torchloco.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from torchloco.trainers.adaptation_start import g0_start
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
     TeacherStudentMix,
     adaptation_train_config,
@@ -155,6 +156,10 @@ class AdaptationTrainer:
         self.frames_per_batch = self.batch_envs * self.ac.steps_per_env
         if self._resume is not None:
             self._load(self._resume)
+        elif self.ac.init_g0_from:
+            self.g0.load_state_dict(g0_start(self.ac.init_g0_from, t, self.ac.model))
+            self.net.norm.frozen = True
+            log_fn(f"[{STAGE}] g_0 starts from the g_0 of {self.ac.init_g0_from}")
         self.collector = Collector(
             self.env,
             self.acting,

@@ -39,6 +39,10 @@ class AdaptationTrainConfig:
     action_loss: float = 0.0
     """Weight of the MSE between the frozen head's mean actions on ``g_0``'s latents and on the teacher's:
     it weighs each latent error by how much it moves the action (0: off, as released)."""
+    init_g0_from: str | None = None
+    """Start ``g_0`` from the ``g_0`` of this adaptation checkpoint, its export or ``pretrained:NAME``
+    (:mod:`~torchloco.trainers.adaptation_start`) instead of at random (null, as released): a lookahead
+    teacher that kept a blind policy's encoders reads the latents that policy's ``g_0`` estimates."""
 
     def __post_init__(self) -> None:
         self.model = AdaptationConfig.from_mapping(self.model)
