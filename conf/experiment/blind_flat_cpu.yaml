@@ -28,5 +28,5 @@ train:
   max_frames: 10000000
   max_total_minutes: 31
   checkpoint_every: 50
-  keep_last: 5
+  keep_last: 0             # all 17 stay (under 1 MB each): benchmarks/time_to_walk.py finds when it first walked
   export_average: 5
