@@ -26,7 +26,7 @@ def test_the_shipped_g0_starts_a_run_on_its_own_encoders():
 def test_other_encoders_or_sizes_are_refused():
     with pytest.raises(ValueError, match="trained on the encoders of 'pretrained:blind_stairs'.*other ones"):
         g0_start("pretrained:blind_stairs_g0", load_teacher("pretrained:blind_flat_cpu"), AdaptationConfig())
-    with pytest.raises(ValueError, match="this run's adaptation.model"):
+    with pytest.raises(ValueError, match="another architecture"):
         g0_start("pretrained:blind_stairs_g0", load_teacher("pretrained:blind_stairs"), AdaptationConfig(history=60))
     with pytest.raises(CheckpointError, match="does not exist"):
         g0_start("no/such/g0.pt", load_teacher("pretrained:blind_stairs"), AdaptationConfig())

@@ -11,39 +11,28 @@ when the encoders really are the same, weight for weight.
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from torchloco.checkpoint import CheckpointError, load_checkpoint
-from torchloco.modules.adaptation import AdaptationConfig, AdaptationNet
+from torchloco.checkpoint import CheckpointError, is_torchscript, load_checkpoint
+from torchloco.modules.adaptation import AdaptationConfig, make_adaptation_module
 from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state
 
 
-def _g0_of_export(path: Path, source: str) -> tuple[dict, dict, str]:
-    """``(g_0 state, its AdaptationConfig dict, the teacher it was trained on)`` of a deployable export."""
-    from tensordict.nn import TensorDictModule
-
-    from torchloco.modules.exported import deployable_from_exported
-
-    layout = json.loads(path.with_suffix(".json").read_text())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scripted = torch.jit.load(str(path), map_location="cpu")
-    try:
-        policy, _, adaptation = deployable_from_exported(scripted.state_dict(), layout)
-    except (ValueError, RuntimeError, KeyError) as err:
-        raise CheckpointError(f"adaptation.init_g0_from={source!r}: not a policy behind g_0 ({err})") from err
-    g0 = [m for m in policy.modules() if isinstance(m, TensorDictModule) and isinstance(m.module, AdaptationNet)]
-    teacher = (layout.get("source") or {}).get("teacher")
-    if not teacher:
-        raise CheckpointError(
-            f"adaptation.init_g0_from={source!r}: its layout ({path.with_suffix('.json')}) does not say which "
-            "teacher its g_0 was trained on (source.teacher), so its encoders cannot be checked"
-        )
-    return g0[0].state_dict(), adaptation, str(teacher)
+def _trained_on(path: Path, source: str) -> tuple[str, dict]:
+    """The teacher that the ``g_0`` of ``path`` was trained on, and that teacher's encoder weights."""
+    if is_torchscript(path):  # an export names its teacher in its layout
+        teacher = (json.loads(path.with_suffix(".json").read_text()).get("source") or {}).get("teacher")
+        if not teacher:
+            raise CheckpointError(
+                f"adaptation.init_g0_from={source!r}: its layout ({path.with_suffix('.json')}) does not say which "
+                "teacher its g_0 was trained on (source.teacher), so its encoders cannot be checked"
+            )
+        return str(teacher), load_teacher(teacher).models.encoders_state_dict()
+    state = load_checkpoint(path)["teacher"]  # an adaptation checkpoint carries its teacher
+    return str(state.get("source")), teacher_from_state(state).models.encoders_state_dict()
 
 
 def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str, Any]:
@@ -54,32 +43,25 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
         CheckpointError: ``source`` is missing or holds no ``g_0``.
         ValueError: its ``g_0`` has another architecture, or was trained on other encoders.
     """
+    from torchloco.eval.system import adaptation_module, tensordict_policy
     from torchloco.pretrained import resolve
 
-    path = Path(resolve(source))
-    if not path.is_file():
+    loaded = tensordict_policy(source)  # an export is rebuilt as TensorDict modules and checked against it
+    found = adaptation_module(loaded.module)
+    if found is None:
         raise CheckpointError(
-            f"adaptation.init_g0_from={source!r} does not exist; expected an adaptation checkpoint, its export "
+            f"adaptation.init_g0_from={source!r} holds no g_0; expected an adaptation checkpoint, its export "
             "or pretrained:NAME (e.g. pretrained:blind_stairs_g0)"
         )
-    if path.with_suffix(".json").is_file():
-        state, arch, trained_on = _g0_of_export(path, source)
-        encoders = load_teacher(trained_on).models.encoders_state_dict()
-    else:
-        ckpt = load_checkpoint(path)
-        if ckpt.get("stage") != "adaptation":
-            raise CheckpointError(
-                f"adaptation.init_g0_from={source!r} is a checkpoint of stage {ckpt.get('stage')!r}; expected "
-                "an adaptation checkpoint (or its export)"
-            )
-        state, arch = ckpt["g0"], ckpt["adaptation"]
-        trained_on = str(ckpt["teacher"].get("source"))
-        encoders = teacher_from_state(ckpt["teacher"]).models.encoders_state_dict()
-    if AdaptationConfig.from_mapping(arch) != model:
+    state = found.state_dict()
+    try:
+        make_adaptation_module(model).load_state_dict(state)
+    except RuntimeError as err:
         raise ValueError(
-            f"adaptation.init_g0_from={source!r} holds g_0 of {AdaptationConfig.from_mapping(arch).to_dict()}; "
-            f"this run's adaptation.model is {model.to_dict()}"
-        )
+            f"adaptation.init_g0_from={source!r} holds a g_0 of another architecture than this run's "
+            f"adaptation.model {model.to_dict()}: {str(err).splitlines()[0]}"
+        ) from err
+    trained_on, encoders = _trained_on(Path(resolve(source)), source)
     ours = teacher.models.encoders_state_dict()
     differ = [
         f"{net}.{k}"
