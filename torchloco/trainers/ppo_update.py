@@ -130,7 +130,7 @@ class PPOUpdate:
         """The loss module's output on ``mb`` and, for the adaptive schedule, the mean KL(behaviour ||
         current) on it, taken from the loss's own forward of the actor (the Gaussian head's output)
         instead of a second forward; ``None`` when the schedule needs no KL."""
-        if not self.lr_schedule.needs_kl:
+        if not self.lr_schedule.needs_kl or self.freeze_actor:  # a frozen actor's KL is 0: the lr stays
             return self.loss(mb), None
         if len(self.std_heads) != 1:  # not a single Gaussian head: a separate forward
             return self.loss(mb), policy_kl(self.policy, mb)
@@ -158,6 +158,7 @@ class PPOUpdate:
         on_device: dict[str, list[torch.Tensor]] = defaultdict(list)
         kl_sum = 0.0
         steps = 0
+        frozen = self._actor_only() if self.freeze_actor else []
         for _ in range(a.epochs):
             perm = torch.randperm(n, device=flat.device)
             for i in range(a.minibatches):
@@ -166,10 +167,9 @@ class PPOUpdate:
                 loss = total_loss(out)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                if self.freeze_actor:
-                    for p in self._actor_only():
-                        p.grad = None  # Adam skips a parameter without a gradient: no step, no moment update
-                elif kl_t is not None:  # the learning rate of this step follows this minibatch's KL
+                for p in frozen:
+                    p.grad = None  # Adam skips a parameter without a gradient: no step, no moment update
+                if kl_t is not None:  # the learning rate of this step follows this minibatch's KL
                     kl = kl_t.item()  # the schedule decides on the host
                     self.lr_schedule.step_minibatch(kl)
                     kl_sum += kl
