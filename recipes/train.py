@@ -16,7 +16,6 @@ import json
 import os
 import shlex
 import sys
-from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
@@ -42,8 +41,10 @@ def main(cfg: DictConfig) -> None:
 def _interrupted(cfg: DictConfig) -> str:
     """What Ctrl-C left: the run's newest checkpoint and the command that continues from it (what was
     learnt since that checkpoint is lost; a checkpoint is only written whole, so none is damaged)."""
+    from torchloco.checkpoint import run_checkpoints
+
     run_dir = OmegaConf.select(cfg, "run_dir")
-    found = sorted(Path(run_dir, "checkpoints").glob("ckpt_*.pt")) if run_dir else []
+    found = run_checkpoints(run_dir) if run_dir else []
     if not found:
         return f"[{cfg.stage}] interrupted before its first checkpoint ({run_dir}); nothing to resume"
     return (

@@ -138,6 +138,12 @@ def checkpoint_name(frames: int) -> str:
     return f"ckpt_{int(frames):012d}.pt"
 
 
+def run_checkpoints(run_dir: str | os.PathLike) -> list[Path]:
+    """A run's checkpoints (``run_dir/checkpoints/ckpt_<frames>.pt``), fewest frames first (the names
+    are zero-padded, so their order is the frames' order); empty when there are none."""
+    return sorted(Path(run_dir, "checkpoints").glob("ckpt_*.pt"))
+
+
 def prune(paths: list[Path], keep_last: int) -> list[Path]:
     """Delete all but the last ``keep_last`` of ``paths`` (oldest first); return the kept ones.
     ``keep_last <= 0`` keeps everything."""

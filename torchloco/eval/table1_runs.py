@@ -15,7 +15,9 @@ from torchloco.eval.table1_config import FINISHED, Row, Table1Config
 
 def last_checkpoint(run_dir: Path) -> Path | None:
     """The run's checkpoint with the most frames (``checkpoints/ckpt_<frames>.pt``), if any."""
-    found = sorted((run_dir / "checkpoints").glob("ckpt_*.pt"))
+    from torchloco.checkpoint import run_checkpoints
+
+    found = run_checkpoints(run_dir)
     return found[-1] if found else None
 
 
