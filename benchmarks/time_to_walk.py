@@ -28,6 +28,12 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from blind_goal import run_one  # noqa: E402  (one evaluation, its JSON reused when present)
+
+from torchloco.checkpoint import run_checkpoints  # noqa: E402
+
 WALKS = 0.95
 SPEED = 0.45
 
@@ -67,25 +73,14 @@ def train(args: argparse.Namespace) -> tuple[Path, float, float]:
 
 
 def evaluate(ckpt: Path, args: argparse.Namespace) -> dict:
-    out = args.dir / "evals" / f"{ckpt.stem}_seed{args.seed}.json"
-    if out.is_file():
-        return json.loads(out.read_text())
-    cmd = [sys.executable, str(ROOT / "recipes" / "evaluate.py"), "--checkpoint", str(ckpt), "--command", str(SPEED)]
-    cmd += ["0", "--episodes", str(args.episodes), "--seed", str(args.seed)]
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    if done.returncode != 0:
-        raise SystemExit(f"time_to_walk: evaluating {ckpt} failed:\n{done.stderr[-2000:]}")
-    result = json.loads(done.stdout.strip().splitlines()[-1])
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result))
-    os.replace(tmp, out)
-    return result
+    """``recipes/evaluate.py`` at 0.45 m/s on flat ground, through blind_goal's cached runner."""
+    where = argparse.Namespace(dir=args.dir / "evals", checkpoint=str(ckpt), episodes=args.episodes, device="cpu")
+    return run_one(where, f"{ckpt.stem}_seed{args.seed}", ["--command", str(SPEED), "0", "--seed", str(args.seed)])
 
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
-    args.dir.mkdir(parents=True, exist_ok=True)
+    (args.dir / "evals").mkdir(parents=True, exist_ok=True)
     train_s = None
     if args.train:
         run, start, train_s = train(args)
@@ -95,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict:
         if not marker.is_file():
             raise SystemExit(f"time_to_walk: {marker} is missing; the run's start time is unknown")
         start = marker.stat().st_mtime
-    ckpts = sorted((run / "checkpoints").glob("ckpt_*.pt"))
+    ckpts = run_checkpoints(run)
     if not ckpts:
         raise SystemExit(f"time_to_walk: no checkpoints in {run / 'checkpoints'}")
     rows, first = [], None
