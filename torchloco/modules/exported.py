@@ -11,10 +11,18 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
+from typing import Any
 
 import torch
 
 from torchloco.modules.factory import Models, ModelConfig, make_models
+
+
+def _head_std(head: Mapping[str, torch.Tensor]) -> tuple[Any, list[float]]:
+    """``(min_std, init_std)`` of an exported Gaussian head: its std floor (0.2 when the export predates
+    it) and its std, never below that floor."""
+    min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
+    return min_std, torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
 
 
 def _groups(state: Mapping[str, torch.Tensor]) -> dict[int, dict[str, torch.Tensor]]:
@@ -74,8 +82,7 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
             f"the export's actor reads {actor_in} values; a {'lookahead' if lookahead else 'blind'} head "
             f"reads proprio {proprio_dim} + z {z_dim} + gamma {gamma_dim}{' x 2' if lookahead else ''}"
         )
-    min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
-    init_std = torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
+    min_std, init_std = _head_std(head)
     cfg = ModelConfig(
         proprio_dim=proprio_dim,
         extrinsics_dim=ext_dim,
@@ -148,8 +155,7 @@ def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping)
             f"{'lookahead' if lookahead else 'blind'} head reads proprio {proprio_dim} + those"
             f"{f' + gamma_ahead {gamma_dim}' if lookahead else ''}"
         )
-    min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
-    init_std = torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
+    min_std, init_std = _head_std(head)
     cfg = ModelConfig(
         proprio_dim=proprio_dim,
         terrain_dim=terrain_dim,
