@@ -480,6 +480,31 @@ def test_flat_phase_reference_is_the_policy_when_the_flat_phase_ends(tmp_path):
         PPOTrainer(cfg, env_fns=FNS)
 
 
+def test_start_reference_is_the_policy_before_its_first_update(tmp_path):
+    """algo.imitation.reference=start: the imitation term pulls towards a frozen copy of the policy as it
+    was built, from the first iteration on, and a resume restores that copy, not the resumed policy."""
+    cfg = make_cfg(tmp_path / "start", iterations=3, export=False, keep_last=10)
+    cfg["env"]["imitation_fraction"] = 0.5
+    cfg["algo"]["imitation"] = {"enabled": True, "reference": "start", "rl_weight": 1.0, "imitation_weight": 5.0}
+    lines = []
+    tr = PPOTrainer(cfg, env_fns=FNS, log_fn=lines.append)
+    before = {k: v.clone() for k, v in tr.models.policy.state_dict().items()}
+    tr.train()
+    tr.close()
+    assert all(h["train/loss_imitation"] > 0 for h in tr.history)
+    assert any("(its start) is the reference" in line for line in lines)
+    for k, v in tr.reference.state_dict().items():
+        torch.testing.assert_close(v, before[k])
+    assert any(not torch.equal(v, before[k]) for k, v in tr.models.policy.state_dict().items())
+
+    resumed = PPOTrainer(
+        {**cfg, "train": {**cfg["train"], "resume": str(tr.checkpoints[-1])}}, env_fns=FNS, log_fn=lambda s: None
+    )
+    for k, v in resumed.reference.state_dict().items():
+        torch.testing.assert_close(v, before[k])
+    resumed.close()
+
+
 def _parallel_env(cfg_env, device="cpu", num_workers=2, seed=0):
     from torchrl.envs import ParallelEnv
 

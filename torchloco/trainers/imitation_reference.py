@@ -1,6 +1,8 @@
 """The reference policy of PPO's imitation term (``algo.imitation``): a frozen policy read from a
-checkpoint, or (``reference=flat_phase``) a frozen copy of the run's own policy taken when the
-curriculum's flat phase ends, kept in the run's checkpoints as ``flat_anchor``."""
+checkpoint, or a frozen copy of the run's own policy, taken when the curriculum's flat phase ends
+(``reference=flat_phase``) or before its first update (``reference=start``: a run that starts as another
+policy, such as the lookahead actor copied from the blind one, stays anchored to where it began). The
+copy is kept in the run's checkpoints as ``imitation_anchor``."""
 
 from __future__ import annotations
 
@@ -17,6 +19,9 @@ from torchloco.trainers.ppo_update import PPOUpdate
 
 FLAT_PHASE = "flat_phase"
 """``algo.imitation.reference`` value: the run's own policy at the end of the curriculum's flat phase."""
+START = "start"
+"""``algo.imitation.reference`` value: the run's own policy before its first update."""
+_ANCHOR_KEYS = ("imitation_anchor", "flat_anchor")  # the checkpoint entry; its former name
 
 
 def flat_phase_end(cfg: Any) -> int:
@@ -44,25 +49,29 @@ class ImitationReference:
         path = algo.imitation.reference if algo.imitation.enabled else None
         if algo.imitation.enabled and not path:
             raise ValueError(
-                "algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy)"
-                f" or {FLAT_PHASE!r}"
+                "algo.imitation.enabled needs algo.imitation.reference=PATH (a checkpoint of the reference policy),"
+                f" {FLAT_PHASE!r} or {START!r}"
             )
+        self.from_start = path == START
+        """Whether the run's own policy before its first update is the reference."""
         self.flat_phase_end = flat_phase_end(cfg) if path == FLAT_PHASE else None
         """Frames at which the run's own policy becomes the reference (``None``: not a flat-phase reference)."""
-        self.checkpoint = load_checkpoint(path) if path and self.flat_phase_end is None else None
+        own = self.from_start or self.flat_phase_end is not None
+        self.checkpoint = load_checkpoint(path) if path and not own else None
         """The reference checkpoint's state (``None``: none named)."""
         self.anchor: dict[str, Any] | None = None
-        """The flat-phase policy's weights and frames, once copied (what checkpoints keep)."""
+        """The copied policy's weights and frames, once copied (what checkpoints keep)."""
         self.policy: torch.nn.Module | None = None
         """The frozen reference policy, once there is one."""
 
     def build(self, model_cfg: dict, stage: str, device: torch.device) -> PPOConfig:
         """Make the checkpoint's reference policy (if one is named); returns the PPO settings to start with
-        (a flat-phase reference adds the imitation term only when the flat phase ends)."""
+        (a copy of the run's own policy adds the imitation term only once it is taken: :meth:`anchor_policy`)."""
         self._model_cfg, self._stage, self._device = model_cfg, stage, device
         if self.checkpoint is not None:
             self.policy = self._frozen(self.checkpoint)
-        return self.algo if self.flat_phase_end is None else without_imitation(self.algo)
+        own = self.from_start or self.flat_phase_end is not None
+        return without_imitation(self.algo) if own else self.algo
 
     def _frozen(self, state: dict) -> torch.nn.Module:
         ref = make_models(state.get("model", self._model_cfg), lookahead=state["stage"] == "lookahead")
@@ -74,23 +83,30 @@ class ImitationReference:
         """Whether the flat phase has just ended at ``frames`` and its policy is not yet the reference."""
         return self.flat_phase_end is not None and self.anchor is None and frames >= self.flat_phase_end
 
-    def anchor_flat_phase(
+    def anchor_policy(
         self, policy_state: dict[str, torch.Tensor], frames: int, update: PPOUpdate, log_fn: Callable[[str], None]
     ) -> None:
         """Make a frozen copy of the policy (``policy_state``) the reference of ``update`` from now on."""
         self.policy = self._frozen({"model": self._model_cfg, "stage": self._stage, "policy": policy_state})
         self.anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
         update.start_imitation(self.policy, self.algo)
+        why = "its start" if self.from_start else f"flat phase: the first {self.flat_phase_end:,}"
         log_fn(
-            f"imitation: the policy at {frames:,} frames (flat phase: the first {self.flat_phase_end:,}) "
-            "is the reference from now on, on the terrain kinds of env.imitation_kinds"
+            f"imitation: the policy at {frames:,} frames ({why}) is the reference from now on, "
+            f"weight {self.algo.imitation.imitation_weight:g}, on the terrain kinds of env.imitation_kinds"
         )
 
     def state_dict(self) -> dict[str, Any]:
-        """The checkpoint entries (``flat_anchor`` once taken)."""
-        return {"flat_anchor": self.anchor} if self.anchor is not None else {}
+        """The checkpoint entries (``imitation_anchor`` once taken)."""
+        return {_ANCHOR_KEYS[0]: self.anchor} if self.anchor is not None else {}
 
     def load_state_dict(self, state: dict[str, Any], update: PPOUpdate, log_fn: Callable[[str], None]) -> None:
-        """A resumed run takes back the flat-phase copy its checkpoint kept."""
-        if self.flat_phase_end is not None and "flat_anchor" in state:
-            self.anchor_flat_phase(state["flat_anchor"]["policy"], state["flat_anchor"]["frames"], update, log_fn)
+        """A resumed run takes back the copy its checkpoint kept; a resumed run with a start reference whose
+        checkpoint kept none is anchored where it resumes."""
+        if self.flat_phase_end is None and not self.from_start:
+            return
+        saved = next((state[k] for k in _ANCHOR_KEYS if k in state), None)
+        if saved is not None:
+            self.anchor_policy(saved["policy"], saved["frames"], update, log_fn)
+        elif self.from_start:
+            self.anchor_policy(state["policy"], int(state["frames"]), update, log_fn)

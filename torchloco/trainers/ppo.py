@@ -59,7 +59,13 @@ from torchloco.modules.factory import resolve_action_std
 from torchloco.objectives.ppo import PPOConfig, ppo_config
 from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
-from torchloco.trainers.imitation_reference import FLAT_PHASE, ImitationReference, flat_phase_end, without_imitation
+from torchloco.trainers.imitation_reference import (
+    FLAT_PHASE,
+    START,
+    ImitationReference,
+    flat_phase_end,
+    without_imitation,
+)
 from torchloco.trainers.lookahead_start import check_blind_actor_fits, load_blind_policy, start_from_blind
 from torchloco.trainers.ppo_config import TrainConfig, seed_everything, train_config
 from torchloco.trainers.ppo_update import PPOUpdate
@@ -71,6 +77,7 @@ from torchloco.trainers.teacher import Teacher
 __all__ = [
     "EnvFns",
     "FLAT_PHASE",
+    "START",
     "PPOTrainer",
     "TrainConfig",
     "check_blind_actor_fits",
@@ -176,9 +183,11 @@ class PPOTrainer:
                 + (", actor (gamma_ahead weights at zero)" if self._init_record["actor"] else ", a fresh actor")
                 + (", critic" if self._init_record["critic"] else ", a fresh critic")
             )
-        # with a flat-phase reference the imitation term starts when the flat phase ends
+        # with a copy of the run's own policy as the reference the imitation term starts once it is taken
         algo_now = self.imitation.build(self.model_cfg, self.stage, self.device)
         self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
+        if self.imitation.from_start and self._resume is None:
+            self.imitation.anchor_policy(self.models.policy.state_dict(), 0, self._update, self._say)
 
         self.frames = 0
         self.iteration = 0
@@ -344,9 +353,7 @@ class PPOTrainer:
                 self.collection.update_policy_weights()
                 self.lr_schedule.step_iteration(self.frames / tc.max_frames)
                 if self.imitation.due(self.frames):
-                    self.imitation.anchor_flat_phase(
-                        self.models.policy.state_dict(), self.frames, self._update, self._say
-                    )
+                    self.imitation.anchor_policy(self.models.policy.state_dict(), self.frames, self._update, self._say)
                 # curriculum (and the reward scales scheduled by frames)
                 if self.collection.curriculum_update(self.frames):
                     self._say(f"curriculum: {self._curriculum_summary(verbose=True)}")
