@@ -31,6 +31,8 @@ adaptation:
   heldout_steps: 600        # [control steps] of the held-out rollout at the end (other seeds); 0: none
   latent_loss: 1.0          # weight of MSE(z) + MSE(gamma_t) (released: the only term)
   action_loss: 0.0          # weight of MSE(head(g_0's latents), head(teacher's latents)) on the mean actions; 0: off
+  init_g0_from: null        # g_0 starts from this g_0 (adaptation checkpoint, export, pretrained:NAME) when the
+                            # teacher kept its encoders (docs/adaptation.md); null: at random, as released
 
 train:
   init_from: null           # required: blind / lookahead checkpoint, its export, or pretrained:NAME

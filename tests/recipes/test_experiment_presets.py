@@ -62,3 +62,16 @@ def test_the_released_preset_is_the_stage_as_released():
 def test_make_train_picks_presets_that_exist():
     names = set(re.findall(r"blind_\w+", (ROOT / "Makefile").read_text()))
     assert {"blind_stairs_gpu", "blind_flat_cpu"} <= names and names <= set(PRESETS)
+
+
+def test_the_adaptation_stage_names_every_setting_of_its_trainer():
+    """Every field of AdaptationTrainConfig is a key of the stage's adaptation node, so that each one can
+    be set from the command line (an override of a key the node lacks is refused by Hydra)."""
+    import dataclasses
+
+    from torchloco.trainers.adaptation_config import AdaptationTrainConfig
+
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["+stage=adaptation", "adaptation.init_g0_from=pretrained:blind_stairs_g0"])
+    assert cfg.adaptation.init_g0_from == "pretrained:blind_stairs_g0"
+    assert {f.name for f in dataclasses.fields(AdaptationTrainConfig)} <= set(cfg.adaptation)
