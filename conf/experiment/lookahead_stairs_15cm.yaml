@@ -7,8 +7,9 @@
 # at zero) and learns to use the terrain ahead from there. lookahead_15cm is the same on the paper's
 # mixed terrain (fractal ground, inclines, stairs), which this teacher never saw.
 # Terrain, rewards and actuation as the teacher's recipe (blind_stairs_gpu) at its end: stairs up and down
-# in equal shares and 10% flat ground, no chamfers, every world climbing its own riser levels from 5 cm
-# (no flat phase: the blind policy already walks), flat_low_trunk at -600.
+# in equal shares and 10% flat ground, no chamfers, every world climbing its own riser levels
+# (no flat phase: the blind policy already walks), flat_low_trunk at -600. The worlds start spread over every
+# riser level, not at 5 cm: a run on low risers only forgets the high ones it is evaluated on.
 defaults:
   - /stage: lookahead
   - override /algo: ppo_gpu
@@ -32,7 +33,7 @@ env:
     flat_steps: 0
     levels: [0.05, 0.075, 0.10, 0.13, 0.16, 0.19, 0.21, 0.23]   # [m] risers
     min_height: 0.05       # [m]
-    init_max_level: 0
+    init_max_level: 7      # each world starts at a level drawn from all 8: the teacher's worlds ended near 0.2 m
 model:
   lookahead_actor_hidden: [128, 128]   # = the blind actor's, for the blind start
 train:

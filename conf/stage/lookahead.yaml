@@ -12,8 +12,23 @@ defaults:
 
 stage: lookahead
 
+# Fine-tuning, not training from scratch: PPO continued on the blind policy's own reward drifts away from the
+# skill it was chosen for (the teacher's run lost 24 points of stairs success over its last 46 M frames on a
+# GPU; docs/lookahead.md), so the run is anchored to where it started (the imitation term towards a frozen
+# copy of the start, on every sample) and takes half the blind recipe's steps (desired KL 0.005, and a floor
+# low enough for the schedule to hold it).
+algo:
+  desired_kl: 0.005
+  min_lr: 1.0e-6
+  imitation:
+    enabled: true
+    reference: start
+    rl_weight: 1.0
+    imitation_weight: 20.0   # x the mean squared difference of the action means (the blind policy's std is 0.11-0.2)
+
 env:
   num_envs: ${algo.num_envs}
+  imitation_kinds: [flat, stairs_up, stairs_down, incline_up, incline_down, rough]   # the anchor holds everywhere
 
 train:
   max_frames: 1500000000

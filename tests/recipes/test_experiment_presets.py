@@ -75,3 +75,16 @@ def test_the_adaptation_stage_names_every_setting_of_its_trainer():
         cfg = compose("config", overrides=["+stage=adaptation", "adaptation.init_g0_from=pretrained:blind_stairs_g0"])
     assert cfg.adaptation.init_g0_from == "pretrained:blind_stairs_g0"
     assert {f.name for f in dataclasses.fields(AdaptationTrainConfig)} <= set(cfg.adaptation)
+
+
+@pytest.mark.parametrize("name", ["lookahead_stairs_15cm", "lookahead_stairs_15cm_cpu", "lookahead_15cm"])
+def test_lookahead_presets_are_anchored_fine_tunes(name):
+    """A lookahead run continues a blind policy, and PPO left alone walks it away from its skill
+    (docs/lookahead.md): every lookahead preset anchors the run to its start on every terrain kind it
+    trains on, with the fine-tune's smaller steps and a learning-rate floor the schedule can reach."""
+    cfg = preset(name)
+    im = cfg.algo.imitation
+    assert im.enabled and im.reference == "start" and im.rl_weight == 1.0 and im.imitation_weight > 0
+    assert set(cfg.env.terrain.mix) <= set(cfg.env.imitation_kinds)
+    assert cfg.algo.desired_kl == 0.005 and cfg.algo.min_lr < 1e-5
+    assert cfg.train.init_actor_from_blind
