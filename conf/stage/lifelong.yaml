@@ -25,6 +25,8 @@ lifelong:
   policy: pretrained:blind_stairs_g0   # day 0: a policy behind g_0, no vision (an adaptation checkpoint / export)
   vision_policy: null       # required: a lookahead policy behind g_0 (adaptation stage on a lookahead teacher)
   baseline: true            # also evaluate lifelong.policy on the held-out staircases (once, baseline/eval.json)
+  ceiling: null             # the lookahead teacher of vision_policy (privileged gamma_{t+dt}), evaluated once
+                            # beside the days (ceiling/eval.json): the line a perfect g_i would reach
   collect:                  # each day's collection (collect-stage fields; seed = seed + day)
     seconds: 10.0           # [s] simulated per robot: 64 x 10 s = 640 robot-s (about 10 min of data) a day
     kinds: [stairs_up, stairs_down]

@@ -268,3 +268,29 @@ def test_runs_whose_frames_all_lack_a_label_are_named_with_why(tmp_path):
         r"dropped: \{.*'no_label': [1-9].*robots that stand still give none",
     ):
         cms(cfg)
+
+
+def test_the_ceiling_is_evaluated_once_beside_the_days(monkeypatch, tmp_path):
+    """lifelong.ceiling: the lookahead teacher on the held-out staircases, once (a resumed run reads its
+    eval.json), in days.json and the summary beside the baseline; the days do not depend on it."""
+    steps = StandIns(monkeypatch)
+    monkeypatch.setattr(lifelong, "_check_ceiling", lambda source: None)
+    over = ["lifelong.vision_policy=vision.pt", "lifelong.ceiling=teacher.pt"]
+    summary = run(compose(tmp_path, *over, "lifelong.days=1"))
+    assert [c for c in steps.calls if c[0] == "evaluate"] == [("evaluate", -1), ("evaluate", -1), ("evaluate", 0)]
+    assert json.loads((tmp_path / "ceiling" / "eval.json").read_text())["success_rate"] == 0.4
+    report = json.loads((tmp_path / "days.json").read_text())
+    assert report["ceiling"]["success_rate"] == 0.4 and summary["ceiling_success"] == 0.4
+    steps.calls.clear()
+    again = run(compose(tmp_path, *over, "lifelong.days=2"))  # more days: the lines are not evaluated again
+    assert steps.calls == [("collect", 1), ("train", 1), ("evaluate", 1)] and again["ceiling_success"] == 0.4
+    steps.calls.clear()
+    run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=2"))  # without it: the same run
+    assert steps.calls == []
+
+
+def test_a_ceiling_behind_g0_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="lifelong.ceiling = 'pretrained:blind_stairs_g0'.*lookahead teacher"):
+        lifelong._check_ceiling("pretrained:blind_stairs_g0")
+    with pytest.raises(ValueError, match="lifelong.ceiling = 'pretrained:blind_stairs'.*lookahead teacher"):
+        lifelong._check_ceiling("pretrained:blind_stairs")

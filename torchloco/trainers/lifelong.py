@@ -35,6 +35,7 @@ from typing import Any
 
 import torch
 
+from torchloco import keys
 from torchloco.configutil import cfg_get, to_container
 from torchloco.trainers.closed_loop import (
     HeldOut,
@@ -76,6 +77,10 @@ class LifelongConfig:
     """Held-out staircases (:class:`~torchloco.trainers.closed_loop.HeldOut` fields)."""
     baseline: bool = True
     """Also evaluate ``policy`` (no vision) on the held-out staircases, once."""
+    ceiling: str | None = None
+    """The lookahead teacher of ``vision_policy`` (a lookahead checkpoint or export, reading the simulator's
+    ``gamma_{t+dt}``), evaluated once on the held-out staircases: the line a perfect ``g_i`` would reach.
+    ``None``: no such line."""
 
     def __post_init__(self) -> None:
         from torchloco.trainers.collect import collect_config
@@ -131,7 +136,8 @@ def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
         k: v for k, v in dict(to_container(cfg_get(cfg, "cms")) or {}).items() if k not in ("out_dir", "num_threads")
     }
     env = {k: v for k, v in env_node.items() if k not in ("device", "seed")}
-    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k != "days"}
+    # days may grow on a resume; the ceiling is an evaluation beside the days, not what they depend on
+    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k not in ("days", "ceiling")}
     return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
 
 
@@ -195,33 +201,39 @@ def run(cfg: Any) -> dict[str, Any]:
     check_heldout(env_node, heldout, [seed + d for d in range(c.days)])
     load_deployed(c.policy, "cpu")
     lookahead_behind_g0(c.vision_policy, "cpu")
+    if c.ceiling:
+        _check_ceiling(c.ceiling)
     run_dir.mkdir(parents=True, exist_ok=True)
     _check_resume(run_dir, _settings(cfg, c, env_node, seed))
     start = days_done(run_dir)
     if start:
         print(f"[lifelong] {run_dir}: days 0-{start - 1} done, resuming at day {start}", flush=True)
 
-    baseline = None
-    if c.baseline:
-        blind_env = {**env_node, "camera": None}  # it reads no frames: no camera to render
-        print(f"[lifelong] baseline: {c.policy} (no vision) on the held-out staircases", flush=True)
-        baseline, _ = run_step(
-            run_dir / "baseline" / "eval.json",
-            lambda: in_step(
-                "lifelong baseline (evaluate)", lambda: evaluate_policy(c.policy, blind_env, heldout, device)
+    lines = {}
+    no_camera = {**env_node, "camera": None}  # the lines read no frames: no camera to render
+    for name, policy, what in (
+        ("baseline", c.policy if c.baseline else None, "(no vision)"),
+        ("ceiling", c.ceiling, "(the simulator's gamma_{t+dt})"),
+    ):
+        if not policy:
+            continue
+        print(f"[lifelong] {name}: {policy} {what} on the held-out staircases", flush=True)
+        lines[name], _ = run_step(
+            run_dir / name / "eval.json",
+            lambda policy=policy, name=name: in_step(
+                f"lifelong {name} (evaluate)", lambda: evaluate_policy(policy, no_camera, heldout, device)
             ),
         )
-        print(
-            f"[lifelong] baseline: success {_pct(baseline['success_rate'])} over {baseline['episodes']} episodes",
-            flush=True,
-        )
+        ev = lines[name]
+        print(f"[lifelong] {name}: success {_pct(ev['success_rate'])} over {ev['episodes']} episodes", flush=True)
 
     for d in range(start, c.days):
         _day(d, cfg, c, run_dir, env_node, heldout, seed, device, threads)
-        _report(run_dir, baseline)
+        _report(run_dir, lines)
 
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    figure = _report(run_dir, baseline)
+    figure = _report(run_dir, lines)
+    baseline, ceiling = lines.get("baseline"), lines.get("ceiling")
     return {
         "stage": STAGE,
         "run_dir": str(run_dir),
@@ -230,6 +242,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "success_by_day": [r["success_rate"] for r in records],
         "val_cms_error_by_day": [r["val_cms_error"] for r in records],
         "baseline_success": baseline["success_rate"] if baseline else None,
+        "ceiling_success": ceiling["success_rate"] if ceiling else None,
         "policy": c.policy,
         "vision_policy": c.vision_policy,
         "heldout": dataclasses.asdict(heldout),
@@ -331,10 +344,35 @@ def _day(
     return record
 
 
-def _report(run_dir: Path, baseline: dict | None) -> Path | None:
-    """``days.json`` and ``success_by_day.png`` from the days marked done."""
+def _check_ceiling(source: str) -> None:
+    """``lifelong.ceiling`` must be a policy whose head reads ``gamma_{t+dt}`` from the simulator."""
+    from torchloco.eval.system import adaptation_module, tensordict_policy
+    from torchloco.modules import find_actor_head
+
+    policy = tensordict_policy(source, "cpu")
+    if (
+        keys.LATENT_GAMMA_AHEAD not in find_actor_head(policy.module).in_keys
+        or adaptation_module(policy.module) is not None
+    ):
+        raise ValueError(
+            f"lifelong.ceiling = {source!r} (stage {policy.stage!r}); expected the lookahead teacher: a lookahead "
+            "checkpoint or export that reads the simulator's gamma_{t+dt} and latents, without g_0 or vision"
+        )
+
+
+def _report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
+    """``days.json`` and ``success_by_day.png`` from the days marked done; ``lines``: the evaluations beside
+    the days (``baseline``, ``ceiling``)."""
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    write_json(run_dir / "days.json", {"days": records, "baseline": success_of(baseline) if baseline else None})
+    baseline, ceiling = lines.get("baseline"), lines.get("ceiling")
+    write_json(
+        run_dir / "days.json",
+        {
+            "days": records,
+            "baseline": success_of(baseline) if baseline else None,
+            "ceiling": success_of(ceiling) if ceiling else None,
+        },
+    )
     if not records:
         return None
     x = [r["day"] for r in records]
@@ -343,14 +381,18 @@ def _report(run_dir: Path, baseline: dict | None) -> Path | None:
         series["climbing counted (up-stairs must gain 5 cm)"] = [r.get("success_rate_climbing") for r in records]
     for kind in sorted({k for r in records for k in r["by_kind"]}):
         series[kind] = [r["by_kind"].get(kind) for r in records]
-    lines = {"day-0 policy, no vision": baseline["success_rate"]} if baseline else None
+    drawn = {}
+    if baseline:
+        drawn["day-0 policy, no vision"] = baseline["success_rate"]
+    if ceiling:
+        drawn["lookahead, simulator's gamma_{t+dt} (ceiling)"] = ceiling["success_rate"]
     return plot_rounds(
         run_dir / "success_by_day.png",
         x,
         series,
         xlabel="day (g_i trained on days 0..day)",
         title="Lifelong CMS: held-out success by day",
-        lines=lines,
+        lines=drawn or None,
         lower=("val CMS error", [r["val_cms_error"] for r in records]),
     )
 
