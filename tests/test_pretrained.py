@@ -7,7 +7,13 @@ from torchloco import pretrained
 
 def test_names_resolve_to_small_shipped_files():
     names = pretrained.names()
-    assert {"blind_stairs", "blind_flat_cpu", "blind_stairs_g0"} <= set(names)
+    assert {
+        "blind_stairs",
+        "blind_flat_cpu",
+        "blind_stairs_g0",
+        "lookahead_stairs_15cm",
+        "lookahead_stairs_15cm_g0",
+    } <= set(names)
     for name in names:
         path = pretrained.path(name)
         assert path.is_file() and path.with_suffix(".json").is_file()
@@ -36,3 +42,15 @@ def test_the_deployable_policy_reads_no_privileged_input():
     g0 = load_policy("pretrained:blind_stairs_g0")
     assert not g0.privileged_inputs and g0.history_length == 50
     assert [k for k, _ in g0.inputs] == ["proprio", "proprio_history"]
+
+
+def test_the_shipped_lookahead_pair_is_what_a_vision_system_and_its_ceiling_need():
+    """lookahead_stairs_15cm_g0 is a lookahead policy behind g_0 (what g_i feeds), on the encoders of
+    blind_stairs (whose g_0 it started from); lookahead_stairs_15cm is its privileged teacher (the ceiling)."""
+    from torchloco.eval.system import lookahead_behind_g0, load_policy
+    from torchloco.trainers.lifelong import _check_ceiling
+
+    lookahead_behind_g0("pretrained:lookahead_stairs_15cm_g0")
+    _check_ceiling("pretrained:lookahead_stairs_15cm")
+    teacher = load_policy("pretrained:lookahead_stairs_15cm")
+    assert teacher.privileged_inputs and ("priv", "h_ahead") in [k for k, _ in teacher.inputs]

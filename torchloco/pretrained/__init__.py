@@ -22,6 +22,12 @@ MODELS: dict[str, str] = {
     "blind_stairs_g0": "blind_stairs behind its adaptation module g_0 (DAgger, 55 minutes on a 2-core CPU): reads "
     "proprio and the 50-step proprio history only, deployable on a robot (docs/adaptation.md).",
     "blind_flat_cpu": "Blind policy trained on flat ground in 30 minutes on a 2-core CPU (docs/blind.md).",
+    "lookahead_stairs_15cm": "Lookahead policy pi(x_t, z_t, gamma_t, gamma_{t+dt}) at d = 15 cm, fine-tuned from "
+    "blind_stairs (mu and delta frozen) in 10 minutes on a 2-core CPU; privileged inputs e_t, h_t, h_{t+dt} "
+    "(docs/lookahead.md).",
+    "lookahead_stairs_15cm_g0": "lookahead_stairs_15cm behind g_0 (blind_stairs_g0's, fitted by 5 minutes of "
+    "DAgger): z_t and gamma_t from proprioception; gamma_{t+dt} from the vision module g_i, or from the "
+    "simulator when no g_i is given (docs/cms.md).",
 }
 """Shipped names and what each is."""
 
