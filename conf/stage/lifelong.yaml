@@ -27,6 +27,7 @@ lifelong:
   baseline: true            # also evaluate lifelong.policy on the held-out staircases (once, baseline/eval.json)
   ceiling: null             # the lookahead teacher of vision_policy (privileged gamma_{t+dt}), evaluated once
                             # beside the days (ceiling/eval.json): the line a perfect g_i would reach
+  untrained: false          # also vision_policy with an untrained g_i, once day 0 is collected (untrained/eval.json)
   collect:                  # each day's collection (collect-stage fields; seed = seed + day)
     seconds: 10.0           # [s] simulated per robot: 64 x 10 s = 640 robot-s (about 10 min of data) a day
     kinds: [stairs_up, stairs_down]

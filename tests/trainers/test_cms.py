@@ -36,6 +36,24 @@ def test_training_lowers_the_validation_cms_error_well_below_the_label_variance(
     assert best["val_cms_error"] < 0.5 * before
 
 
+def test_zero_epochs_score_the_untrained_model_and_keep_its_weights(buffer):
+    """epochs=0: the model as it is, scored (epoch 0) and handed to on_best, its weights untouched; a
+    negative count is named."""
+    torch.manual_seed(2)
+    tr, va = buffer.indices(["r0", "r1"]), buffer.indices(["r4"])
+    model = make_vision_predictor("0.5", RES, RES, 50, buffer.target_names)
+    model.set_target_stats(*buffer.label_stats(["r0", "r1"]))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    seen = []
+    best = train(model, buffer, tr, va, epochs=0, lr=5e-3, weight_decay=0.0, batch_size=32,
+                 on_best=lambda epoch, m: seen.append(epoch))  # fmt: skip
+    assert seen == [0] and best["epoch"] == 0
+    assert best["val_cms_error"] == pytest.approx(cms_error(model, buffer, va, 64, "cpu")[0])
+    assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())
+    with pytest.raises(ValueError, match="cms.epochs = -1; expected an integer >= 0"):
+        train(model, buffer, tr, va, epochs=-1, lr=5e-3, weight_decay=0.0, batch_size=32)
+
+
 def test_finetuning_the_last_3_layers_leaves_the_others_bit_identical(buffer, tmp_path):
     torch.manual_seed(1)
     model = make_vision_predictor("0.5", RES, RES, 50, buffer.target_names)

@@ -42,7 +42,10 @@ def compose(run_dir, *overrides):
 
 
 def test_two_days_collect_with_the_latest_system_and_train_on_everything(lookahead_g0, tmp_path, capsys):
-    cfg = compose(tmp_path, f"lifelong.vision_policy={lookahead_g0}", "lifelong.days=2", "lifelong.baseline=false")
+    cfg = compose(
+        tmp_path, f"lifelong.vision_policy={lookahead_g0}", "lifelong.days=2", "lifelong.baseline=false",
+        "lifelong.untrained=true",
+    )  # fmt: skip
     summary = run(cfg)
     assert summary["days"] == 2 and len(summary["success_by_day"]) == 2 and summary["resumed_at"] is None
     for d in (0, 1):
@@ -68,6 +71,11 @@ def test_two_days_collect_with_the_latest_system_and_train_on_everything(lookahe
     # evaluated on the held-out staircases: their own seed
     ev = json.loads((tmp_path / "day_01" / "eval.json").read_text())
     assert ev["settings"]["seed"] == 1000 and ev["policy"] == "vision_system" and ev["episodes"] == 4
+    # the untrained line: a g_i of zero epochs (scored on day 0's runs) in the same system, evaluated alike
+    assert json.loads((tmp_path / "untrained" / "cms.json").read_text())["best_epoch"] == 0
+    untrained = json.loads((tmp_path / "untrained" / "eval.json").read_text())
+    assert untrained["policy"] == "vision_system" and untrained["episodes"] == 4
+    assert summary["untrained_success"] == untrained["success_rate"]
     report = json.loads((tmp_path / "days.json").read_text())
     assert [r["day"] for r in report["days"]] == [0, 1] and (tmp_path / "success_by_day.png").stat().st_size > 1000
     out = capsys.readouterr().out
@@ -109,7 +117,9 @@ class StandIns:
 
     def train(self, cfg):
         out = Path(cfg.cms.out_dir)
-        self._step("train", int(out.name[4:]))
+        self._step("train", -1 if out.name == "untrained" else int(out.name[4:]))
+        self.epochs = int(cfg.cms.epochs)
+        out.mkdir(parents=True, exist_ok=True)  # as the stage's buffer makes it
         (out / "vision_best.pt").write_text("weights")
         return {
             "runs": {"train": list(cfg.data.logs), "val": []},
@@ -121,7 +131,7 @@ class StandIns:
 
     def evaluate(self, cfg):
         policy = Path(cfg["eval"]["checkpoint"])
-        day = -1 if policy.name != "system.json" else int(policy.parent.name[4:])
+        day = -1 if policy.name != "system.json" or policy.parent.name == "untrained" else int(policy.parent.name[4:])
         self._step("evaluate", day)
         return {"success_rate": 0.5 + 0.1 * day, "episodes": 4, "by_kind": {"stairs_up": {"success_rate": 0.5}}}
 
@@ -294,3 +304,20 @@ def test_a_ceiling_behind_g0_is_refused(tmp_path):
         lifelong._check_ceiling("pretrained:blind_stairs_g0")
     with pytest.raises(ValueError, match="lifelong.ceiling = 'pretrained:blind_stairs'.*lookahead teacher"):
         lifelong._check_ceiling("pretrained:blind_stairs")
+
+
+def test_the_untrained_line_scores_a_random_g_i_on_day_0s_data(monkeypatch, tmp_path):
+    """lifelong.untrained: after the days, once, vision_policy with g_i at zero epochs on day 0's logs."""
+    steps = StandIns(monkeypatch)
+    over = ["lifelong.vision_policy=vision.pt", "lifelong.untrained=true", "lifelong.baseline=false"]
+    summary = run(compose(tmp_path, *over, "lifelong.days=1"))
+    assert steps.calls == [("collect", 0), ("train", 0), ("evaluate", 0), ("train", -1), ("evaluate", -1)]
+    assert steps.epochs == 0
+    assert json.loads((tmp_path / "untrained" / "cms.json").read_text())["runs"]["train"] == [
+        str(tmp_path / "day_00" / "logs")
+    ]
+    assert summary["untrained_success"] == 0.4
+    assert json.loads((tmp_path / "days.json").read_text())["untrained"]["success_rate"] == 0.4
+    steps.calls.clear()
+    run(compose(tmp_path, *over, "lifelong.days=1"))  # done once: not again
+    assert steps.calls == []

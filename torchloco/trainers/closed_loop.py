@@ -174,8 +174,9 @@ def train_vision(
     buffer_dir: Path | None = None,
     finetune: dict | None = None,
     data: dict | None = None,
+    cms: dict | None = None,
 ) -> dict:
-    """``+stage=cms`` on ``logs`` with ``cfg``'s ``data`` and ``cms`` nodes (``data`` overrides the data node);
+    """``+stage=cms`` on ``logs`` with ``cfg``'s ``data`` and ``cms`` nodes (``data`` and ``cms`` override them);
     ``finetune``: ``{checkpoint, last_k, epochs}``. ``threads``: torch threads when ``cms.num_threads`` is null
     (a collection before set them to one)."""
     from omegaconf import OmegaConf
@@ -188,8 +189,7 @@ def train_vision(
         "logs": [str(p) for p in logs],
         "buffer_dir": str(buffer_dir) if buffer_dir else None,
     }
-    cms_node = dict(to_container(cfg_get(cfg, "cms")) or {})
-    cms_node["out_dir"] = str(out_dir)
+    cms_node = {**dict(to_container(cfg_get(cfg, "cms")) or {}), **(cms or {}), "out_dir": str(out_dir)}
     if finetune:
         cms_node["finetune"] = {**dict(cms_node.get("finetune") or {}), **finetune}
     if not cms_node.get("num_threads"):

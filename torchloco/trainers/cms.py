@@ -190,8 +190,27 @@ def train(
 
     The training CMS error of an epoch is the mean of its batch losses, or with ``full_train_eval``
     a second pass over the training rows in eval mode. ``on_epoch(epoch, metrics)`` is called after each epoch, ``on_best(epoch, metrics)`` when the
-    validation error improved (training error when there is no validation split).
+    validation error improved (training error when there is no validation split). ``epochs=0`` scores the
+    model as it is (epoch 0, its label statistics set): the untrained ``g_i`` a trained one is compared with.
     """
+    if epochs < 0:
+        raise ValueError(f"cms.epochs = {epochs}; expected an integer >= 0 (0: the untrained model, scored)")
+    if epochs == 0:
+        t0 = time.perf_counter()
+        val_err, val_per = cms_error(model, buf, val_idx, batch_size, device)
+        m = {
+            "epoch": 0,
+            "train_cms_error": cms_error(model, buf, train_idx, batch_size, device)[0],
+            "val_cms_error": val_err,
+            "val_cms_error_per_target": val_per,
+            "lr": 0.0,
+            "epoch_s": time.perf_counter() - t0,
+            "samples_per_s": 0.0,
+        }
+        for call in (on_epoch, on_best):
+            if call:
+                call(0, m)
+        return {k: m[k] for k in ("epoch", "train_cms_error", "val_cms_error", "val_cms_error_per_target")}
     params = [p for p in model.parameters() if p.requires_grad]
     if not params:
         raise ValueError("no trainable parameters")

@@ -81,6 +81,9 @@ class LifelongConfig:
     """The lookahead teacher of ``vision_policy`` (a lookahead checkpoint or export, reading the simulator's
     ``gamma_{t+dt}``), evaluated once on the held-out staircases: the line a perfect ``g_i`` would reach.
     ``None``: no such line."""
+    untrained: bool = False
+    """Also evaluate ``vision_policy`` with an untrained ``g_i`` (random weights, the label statistics of day 0's
+    data), once day 0 is collected: the line that shows what training ``g_i`` adds."""
 
     def __post_init__(self) -> None:
         from torchloco.trainers.collect import collect_config
@@ -136,8 +139,8 @@ def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
         k: v for k, v in dict(to_container(cfg_get(cfg, "cms")) or {}).items() if k not in ("out_dir", "num_threads")
     }
     env = {k: v for k, v in env_node.items() if k not in ("device", "seed")}
-    # days may grow on a resume; the ceiling is an evaluation beside the days, not what they depend on
-    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k not in ("days", "ceiling")}
+    # days may grow on a resume; the ceiling and untrained lines are evaluations beside the days
+    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k not in ("days", "ceiling", "untrained")}
     return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
 
 
@@ -231,9 +234,12 @@ def run(cfg: Any) -> dict[str, Any]:
         _day(d, cfg, c, run_dir, env_node, heldout, seed, device, threads)
         _report(run_dir, lines)
 
+    if c.untrained:
+        lines["untrained"] = _untrained_line(cfg, c, run_dir, env_node, heldout, seed, device, threads)
+
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
     figure = _report(run_dir, lines)
-    baseline, ceiling = lines.get("baseline"), lines.get("ceiling")
+    baseline, ceiling, untrained = lines.get("baseline"), lines.get("ceiling"), lines.get("untrained")
     return {
         "stage": STAGE,
         "run_dir": str(run_dir),
@@ -243,6 +249,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "val_cms_error_by_day": [r["val_cms_error"] for r in records],
         "baseline_success": baseline["success_rate"] if baseline else None,
         "ceiling_success": ceiling["success_rate"] if ceiling else None,
+        "untrained_success": untrained["success_rate"] if untrained else None,
         "policy": c.policy,
         "vision_policy": c.vision_policy,
         "heldout": dataclasses.asdict(heldout),
@@ -344,6 +351,37 @@ def _day(
     return record
 
 
+def _untrained_line(
+    cfg: Any, c: LifelongConfig, run_dir: Path, env_node: dict, heldout: HeldOut, seed: int, device: str, threads: int
+) -> dict:
+    """``vision_policy`` with an untrained ``g_i`` on the held-out staircases (``untrained/``): ``cms.epochs=0``
+    on day 0's logs gives the random ``g_i`` with the label statistics a trained one starts from."""
+    from torchloco.eval.system import write_system
+
+    out = run_dir / "untrained"
+    print("[lifelong] untrained: vision_policy with an untrained g_i on the held-out staircases", flush=True)
+    vis, _ = run_step(
+        out / "cms.json",
+        lambda: in_step(
+            "lifelong untrained g_i (score)",
+            lambda: train_vision(
+                cfg, [run_dir / "day_00" / "logs"], out, seed=seed, threads=threads, cms={"epochs": 0}
+            ),
+        ),
+    )
+    system = write_system(out / SYSTEM, _source(c.vision_policy), "vision_best.pt")
+    ev, _ = run_step(
+        out / "eval.json",
+        lambda: in_step("lifelong untrained (evaluate)", lambda: evaluate_policy(system, env_node, heldout, device)),
+    )
+    print(
+        f"[lifelong] untrained: success {_pct(ev['success_rate'])} over {ev['episodes']} episodes, validation CMS "
+        f"error {_num(vis['val_cms_error'])}",
+        flush=True,
+    )
+    return {**ev, "val_cms_error": vis["val_cms_error"]}
+
+
 def _check_ceiling(source: str) -> None:
     """``lifelong.ceiling`` must be a policy whose head reads ``gamma_{t+dt}`` from the simulator."""
     from torchloco.eval.system import adaptation_module, tensordict_policy
@@ -362,15 +400,16 @@ def _check_ceiling(source: str) -> None:
 
 def _report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
     """``days.json`` and ``success_by_day.png`` from the days marked done; ``lines``: the evaluations beside
-    the days (``baseline``, ``ceiling``)."""
+    the days (``baseline``, ``ceiling``, ``untrained``)."""
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    baseline, ceiling = lines.get("baseline"), lines.get("ceiling")
+    baseline, ceiling, untrained = lines.get("baseline"), lines.get("ceiling"), lines.get("untrained")
     write_json(
         run_dir / "days.json",
         {
             "days": records,
             "baseline": success_of(baseline) if baseline else None,
             "ceiling": success_of(ceiling) if ceiling else None,
+            "untrained": {**success_of(untrained), "val_cms_error": untrained["val_cms_error"]} if untrained else None,
         },
     )
     if not records:
@@ -386,6 +425,8 @@ def _report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
         drawn["day-0 policy, no vision"] = baseline["success_rate"]
     if ceiling:
         drawn["lookahead, simulator's gamma_{t+dt} (ceiling)"] = ceiling["success_rate"]
+    if untrained:
+        drawn["lookahead + g_0 + untrained g_i"] = untrained["success_rate"]
     return plot_rounds(
         run_dir / "success_by_day.png",
         x,
