@@ -56,8 +56,7 @@ class ImitationReference:
         """Whether the run's own policy before its first update is the reference."""
         self.flat_phase_end = flat_phase_end(cfg) if path == FLAT_PHASE else None
         """Frames at which the run's own policy becomes the reference (``None``: not a flat-phase reference)."""
-        own = self.from_start or self.flat_phase_end is not None
-        self.checkpoint = load_checkpoint(path) if path and not own else None
+        self.checkpoint = load_checkpoint(path) if path and not self.copies_own_policy else None
         """The reference checkpoint's state (``None``: none named)."""
         self.anchor: dict[str, Any] | None = None
         """The copied policy's weights and frames, once copied (what checkpoints keep)."""
@@ -70,8 +69,12 @@ class ImitationReference:
         self._model_cfg, self._stage, self._device = model_cfg, stage, device
         if self.checkpoint is not None:
             self.policy = self._frozen(self.checkpoint)
-        own = self.from_start or self.flat_phase_end is not None
-        return without_imitation(self.algo) if own else self.algo
+        return without_imitation(self.algo) if self.copies_own_policy else self.algo
+
+    @property
+    def copies_own_policy(self) -> bool:
+        """Whether the reference is a copy of the run's own policy (``start`` or ``flat_phase``), not a checkpoint."""
+        return self.from_start or self.flat_phase_end is not None
 
     def _frozen(self, state: dict) -> torch.nn.Module:
         ref = make_models(state.get("model", self._model_cfg), lookahead=state["stage"] == "lookahead")
@@ -103,7 +106,7 @@ class ImitationReference:
     def load_state_dict(self, state: dict[str, Any], update: PPOUpdate, log_fn: Callable[[str], None]) -> None:
         """A resumed run takes back the copy its checkpoint kept; a resumed run with a start reference whose
         checkpoint kept none is anchored where it resumes."""
-        if self.flat_phase_end is None and not self.from_start:
+        if not self.copies_own_policy:
             return
         saved = next((state[k] for k in _ANCHOR_KEYS if k in state), None)
         if saved is not None:
