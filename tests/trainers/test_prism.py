@@ -60,8 +60,12 @@ def _state(path):
     return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
 
 
-def test_the_turned_camera_is_adapted_to_by_the_last_3_layers_only(system, tmp_path, capsys):
-    summary = run(compose(tmp_path, f"prism.system={system}"))
+def test_the_turned_camera_is_adapted_to_by_the_last_3_layers_only(system, tmp_path, capsys, monkeypatch):
+    # run_dir relative to the working directory, as the presets give it: every system file it writes must
+    # still name files that exist
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "run"
+    summary = run(compose("run", f"prism.system={system}"))
     assert summary["camera_yaw"] == {"reference": 0.0, "rotated": 0.52, "restored": 0.0}
     assert [len(v) for v in summary["success"].values()] == [2, 2] and summary["trained_layers"] == [
         "fc1",
@@ -70,28 +74,28 @@ def test_the_turned_camera_is_adapted_to_by_the_last_3_layers_only(system, tmp_p
     ]
     # the collections saw the camera turned, then turned back
     for phase, yaw in (("rotated", 0.52), ("restored", 0.0)):
-        log = read_run(find_runs(tmp_path / phase / "trial_01" / "logs")[0])
+        log = read_run(find_runs(out / phase / "trial_01" / "logs")[0])
         assert log.meta["camera"]["yaw"] == pytest.approx(yaw)
     # each fine-tune starts from the g_i before it and changes only the head's three Linears
     chain = [
         system.parent / "vision_best.pt",
-        tmp_path / "rotated" / "trial_01" / "vision_best.pt",
-        tmp_path / "restored" / "trial_01" / "vision_best.pt",
+        out / "rotated" / "trial_01" / "vision_best.pt",
+        out / "restored" / "trial_01" / "vision_best.pt",
     ]
     for before, after in zip(chain, chain[1:]):
         a, b = _state(before), _state(after)
         changed = {k for k in a if not torch.equal(a[k], b[k])}
         assert changed and {k.split(".")[0] for k in changed} == {"fc1", "fc2", "fc3"}, changed
         assert all(torch.equal(a[k], b[k]) for k in a if "running" in k or "num_batches" in k)
-    done = json.loads((tmp_path / "restored" / "trial_01" / "DONE.json").read_text())
+    done = json.loads((out / "restored" / "trial_01" / "DONE.json").read_text())
     assert done["finetuned_from"] == str(chain[1])
-    report = json.loads((tmp_path / "prism.json").read_text())
+    report = json.loads((out / "prism.json").read_text())
     assert report["success"] == summary["success"] and report["reference_success"] is not None
-    assert (tmp_path / "prism_success.png").stat().st_size > 1000
+    assert (out / "prism_success.png").stat().st_size > 1000
     assert "[prism] rotated (camera yaw 0.52 rad) trial 1/1:" in capsys.readouterr().out
     # started again: every trial is done, nothing is fine-tuned again
     stamp = chain[2].stat().st_mtime_ns
-    assert run(compose(tmp_path, f"prism.system={system}"))["success"] == summary["success"]
+    assert run(compose("run", f"prism.system={system}"))["success"] == summary["success"]
     assert chain[2].stat().st_mtime_ns == stamp
 
 

@@ -106,6 +106,13 @@ def check_heldout(env_node: dict, heldout: HeldOut, collect_seeds: list[int]) ->
 # ----------------------------------------------------------------------------------------------
 # resumable steps
 # ----------------------------------------------------------------------------------------------
+def system_source(value: str) -> str:
+    """``value`` as a system file can hold it from any folder: ``pretrained:NAME`` as is, a path made absolute."""
+    from torchloco.pretrained import PREFIX
+
+    return value if value.startswith(PREFIX) else os.path.abspath(value)
+
+
 def read_json(path: Path) -> dict | None:
     """The JSON at ``path``, None when absent."""
     path = Path(path)

@@ -27,7 +27,6 @@ again, a finished one is trained on. The settings are kept in ``lifelong.json``;
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +46,7 @@ from torchloco.trainers.closed_loop import (
     plot_rounds,
     read_json,
     run_step,
+    system_source,
     success_of,
     train_vision,
     write_json,
@@ -105,13 +105,6 @@ class LifelongConfig:
         if own:
             raise ValueError(f"lifelong.collect sets {own}, which the stage sets for each day; remove them")
         collect_config({**self.collect, "policy": str(self.policy)})  # its checks, before day 0
-
-
-def _source(value: str) -> str:
-    """``value`` as a system file can hold it from any folder: ``pretrained:NAME`` as is, a path made absolute."""
-    from torchloco.pretrained import PREFIX
-
-    return value if value.startswith(PREFIX) else os.path.abspath(value)
 
 
 def _check_camera(cfg: Any, env_node: dict) -> None:
@@ -318,7 +311,7 @@ def _day(
             flush=True,
         )
 
-    system = write_system(day / SYSTEM, _source(c.vision_policy), "vision_best.pt")
+    system = write_system(day / SYSTEM, system_source(c.vision_policy), "vision_best.pt")
     ev, _ = run_step(
         day / "eval.json",
         lambda: in_step(f"{where} (evaluate)", lambda: evaluate_policy(system, env_node, heldout, device)),
@@ -369,7 +362,7 @@ def _untrained_line(
             ),
         ),
     )
-    system = write_system(out / SYSTEM, _source(c.vision_policy), "vision_best.pt")
+    system = write_system(out / SYSTEM, system_source(c.vision_policy), "vision_best.pt")
     ev, _ = run_step(
         out / "eval.json",
         lambda: in_step("lifelong untrained (evaluate)", lambda: evaluate_policy(system, env_node, heldout, device)),

@@ -40,6 +40,7 @@ from torchloco.trainers.closed_loop import (
     plot_rounds,
     read_json,
     run_step,
+    system_source,
     success_of,
     train_vision,
     write_json,
@@ -123,7 +124,6 @@ def run(cfg: Any) -> dict[str, Any]:
     """``+stage=prism``: the reference, the turned camera's trials and the turned-back camera's; returns the summary."""
     from torchloco.envs.make import resolve_device
     from torchloco.eval.system import load_system, system_parts
-    from torchloco.trainers.lifelong import _source
 
     t0 = time.time()
     c = config_from(PrismConfig, cfg_get(cfg, STAGE), "prism config")
@@ -133,7 +133,7 @@ def run(cfg: Any) -> dict[str, Any]:
     device = resolve_device(str(cfg_get(cfg, "device", "auto") or "auto"))
     threads = torch.get_num_threads()  # a collection sets one thread; fine-tuning gets these back
     env_node = dict(to_container(cfg_get(cfg, "env")) or {})
-    policy, vision = (_source(v) for v in system_parts(c.system))  # the trials' system files live elsewhere
+    policy, vision = (system_source(v) for v in system_parts(c.system))  # the trials' system files live elsewhere
     cam = _camera(env_node, load_system(c.system, "cpu"))  # a camera g_i cannot read is an error now, not after a trial
     check_heldout(env_node, heldout, [_seed(seed, p, t) for p in range(len(PHASES)) for t in range(1, c.trials + 1)])
     yaws = {"reference": cam["yaw"], "rotated": cam["yaw"] + float(c.yaw), "restored": cam["yaw"]}
@@ -297,7 +297,7 @@ def _trial(
             ),
         ),
     )
-    tuned = str(trial / "vision_best.pt")
+    tuned = system_source(str(trial / "vision_best.pt"))  # absolute: a system file reads relative paths from its folder
     adapted = write_system(trial / "system.json", policy, tuned)
     ev, _ = run_step(
         trial / "eval.json",
