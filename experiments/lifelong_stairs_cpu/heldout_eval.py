@@ -1,18 +1,25 @@
-"""A policy on the lifelong preset's held-out staircases (the same protocol as its lines), camera off."""
-import json, sys
+"""A policy on the held-out staircases of +experiment=lifelong_stairs_cpu (the protocol of its lines), camera off.
+
+python experiments/lifelong_stairs_cpu/heldout_eval.py pretrained:lookahead_stairs_15cm_g0 OUT.json
+"""
+
+import json
+import sys
+from pathlib import Path
+
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-if __name__ == "__main__":
-    sys.path.insert(0, "/work/main")
-    from torchloco.configutil import to_container
-    from torchloco.trainers.closed_loop import HeldOut, evaluate_policy
-    from torchloco.trainers.closed_loop import config_from
-    with initialize_config_dir(config_dir="/work/main/conf", version_base=None):
+from torchloco.trainers.closed_loop import HeldOut, config_from, evaluate_policy
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+if __name__ == "__main__":  # the evaluation's env workers start this file again
+    policy, out = sys.argv[1], sys.argv[2]
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=["+experiment=lifelong_stairs_cpu"])
-    heldout = config_from(HeldOut, OmegaConf.to_container(cfg.lifelong.heldout, resolve=True), "heldout")
-    env = dict(OmegaConf.to_container(cfg.env, resolve=True))
-    env["camera"] = None
-    ev = evaluate_policy(sys.argv[1], env, heldout, "cpu")
-    json.dump(ev, open(sys.argv[2], "w"))
-    print(sys.argv[1], ev["success_rate"], {k: v["success_rate"] for k, v in ev["by_kind"].items()})
+    heldout = config_from(HeldOut, OmegaConf.to_container(cfg.lifelong.heldout, resolve=True), "lifelong.heldout")
+    env = {**OmegaConf.to_container(cfg.env, resolve=True), "camera": None}
+    ev = evaluate_policy(policy, env, heldout, "cpu")
+    Path(out).write_text(json.dumps(ev))
+    print(policy, ev["success_rate"], {k: v["success_rate"] for k, v in ev["by_kind"].items()})
