@@ -220,6 +220,12 @@ ROWS = [
         CMS + ["data.logs=[{in}/native_ok]", "cms.finetune.checkpoint={in}/truncated_vision.pt"],
         ["CMS checkpoint '{in}/truncated_vision.pt' is corrupted or not a torch file"],
     ),
+    (
+        "cms.epochs=-1",
+        "stage",
+        CMS + ["data.logs=[{in}/native_ok]", "data.val_fraction=0", "cms.epochs=-1"],
+        ["cms.epochs = -1; expected an integer >= 0"],
+    ),
     # --- logs and data sets --------------------------------------------------------------------------
     ("data.logs=[] (no data)", "stage", CMS, ["no logs given", "set data.logs=[DIR, ...]"]),
     ("data.logs=[<missing>]", "stage", CMS + ["data.logs=[{in}/nope]"], ["log path {in}/nope does not exist"]),

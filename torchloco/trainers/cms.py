@@ -168,6 +168,12 @@ def _milestones(epochs: int, fractions) -> list[int]:
     return sorted({max(1, int(math.floor(f * epochs))) for f in fractions})
 
 
+def check_epochs(epochs: int, key: str = "cms.epochs") -> None:
+    """Raises ValueError when ``epochs`` (the setting ``key``) is not an integer >= 0."""
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 0:
+        raise ValueError(f"{key} = {epochs!r}; expected an integer >= 0 (0: the untrained model, scored)")
+
+
 def train(
     model: VisionPredictor,
     buf: CMSBuffer,
@@ -193,8 +199,7 @@ def train(
     validation error improved (training error when there is no validation split). ``epochs=0`` scores the
     model as it is (epoch 0, its label statistics set): the untrained ``g_i`` a trained one is compared with.
     """
-    if epochs < 0:
-        raise ValueError(f"cms.epochs = {epochs}; expected an integer >= 0 (0: the untrained model, scored)")
+    check_epochs(epochs)
     if epochs == 0:
         t0 = time.perf_counter()
         val_err, val_per = cms_error(model, buf, val_idx, batch_size, device)
@@ -267,6 +272,8 @@ def run(cfg: DictConfig) -> dict:
     device = resolve_device(cfg.get("device", "cpu"))
     ft = c.finetune
     finetune = bool(ft.get("checkpoint"))
+    epochs = int(ft.epochs) if finetune else int(c.epochs)
+    check_epochs(epochs, "cms.finetune.epochs" if finetune else "cms.epochs")  # before anything is written
 
     if finetune:
         model, sample_cfg, src = load_vision_checkpoint(ft.checkpoint)
@@ -298,10 +305,7 @@ def run(cfg: DictConfig) -> dict:
 
     if finetune:
         trained = model.train_last_layers(int(ft.last_k) if ft.get("last_k") else None)
-        epochs = int(ft.epochs)
         print(f"[cms] fine-tuning {trained} of {ft.checkpoint} for {epochs} epochs", flush=True)
-    else:
-        epochs = int(c.epochs)
 
     from torchrl.record.loggers import get_logger
 
