@@ -63,13 +63,24 @@ class ImitationReference:
         self.policy: torch.nn.Module | None = None
         """The frozen reference policy, once there is one."""
 
-    def build(self, model_cfg: dict, stage: str, device: torch.device) -> PPOConfig:
-        """Make the checkpoint's reference policy (if one is named); returns the PPO settings to start with
-        (a copy of the run's own policy adds the imitation term only once it is taken: :meth:`anchor_policy`)."""
+    def build(
+        self,
+        model_cfg: dict,
+        stage: str,
+        device: torch.device,
+        start_state: dict[str, torch.Tensor] | None = None,
+        log_fn: Callable[[str], None] = print,
+    ) -> PPOConfig:
+        """Make the reference policy: the checkpoint's, or with ``reference=start`` a frozen copy of
+        ``start_state`` (the policy a fresh run starts from; ``None`` when resuming: the checkpoint's copy
+        comes back in :meth:`load_state_dict`). Returns the PPO settings to start with: a copy not taken yet
+        adds the imitation term later (:meth:`anchor_policy`)."""
         self._model_cfg, self._stage, self._device = model_cfg, stage, device
         if self.checkpoint is not None:
             self.policy = self._frozen(self.checkpoint)
-        return without_imitation(self.algo) if self.copies_own_policy else self.algo
+        elif self.from_start and start_state is not None:
+            self._copy(start_state, 0, log_fn)
+        return self.algo if self.policy is not None or not self.copies_own_policy else without_imitation(self.algo)
 
     @property
     def copies_own_policy(self) -> bool:
@@ -90,9 +101,12 @@ class ImitationReference:
         self, policy_state: dict[str, torch.Tensor], frames: int, update: PPOUpdate, log_fn: Callable[[str], None]
     ) -> None:
         """Make a frozen copy of the policy (``policy_state``) the reference of ``update`` from now on."""
+        self._copy(policy_state, frames, log_fn)
+        update.start_imitation(self.policy, self.algo)
+
+    def _copy(self, policy_state: dict[str, torch.Tensor], frames: int, log_fn: Callable[[str], None]) -> None:
         self.policy = self._frozen({"model": self._model_cfg, "stage": self._stage, "policy": policy_state})
         self.anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
-        update.start_imitation(self.policy, self.algo)
         why = "its start" if self.from_start else f"flat phase: the first {self.flat_phase_end:,}"
         log_fn(
             f"imitation: the policy at {frames:,} frames ({why}) is the reference from now on, "

@@ -183,11 +183,10 @@ class PPOTrainer:
                 + (", actor (gamma_ahead weights at zero)" if self._init_record["actor"] else ", a fresh actor")
                 + (", critic" if self._init_record["critic"] else ", a fresh critic")
             )
-        # with a copy of the run's own policy as the reference the imitation term starts once it is taken
-        algo_now = self.imitation.build(self.model_cfg, self.stage, self.device)
+        # a copy of the run's own policy as the reference: the imitation term starts once it is taken
+        start = None if self._resume is not None else self.models.policy.state_dict()
+        algo_now = self.imitation.build(self.model_cfg, self.stage, self.device, start, self._say)
         self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
-        if self.imitation.from_start and self._resume is None:
-            self.imitation.anchor_policy(self.models.policy.state_dict(), 0, self._update, self._say)
 
         self.frames = 0
         self.iteration = 0
