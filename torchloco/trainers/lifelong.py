@@ -107,6 +107,19 @@ class LifelongConfig:
         collect_config({**self.collect, "policy": str(self.policy)})  # its checks, before day 0
 
 
+LINES = {
+    "baseline": "day-0 policy, no vision",
+    "ceiling": "lookahead, simulator's gamma_{t+dt} (ceiling)",
+    "untrained": "lookahead + g_0 + untrained g_i",
+}
+"""The evaluations beside the days (``<run_dir>/<name>/eval.json``) and their labels in the figure."""
+
+
+def _line_summary(ev: dict) -> dict:
+    """A line's entry in ``days.json``: its success numbers (and the untrained ``g_i``'s CMS error)."""
+    return {**success_of(ev), **({"val_cms_error": ev["val_cms_error"]} if "val_cms_error" in ev else {})}
+
+
 def _check_camera(cfg: Any, env_node: dict) -> None:
     cam = env_node.get("camera")
     if not cam:
@@ -232,7 +245,6 @@ def run(cfg: Any) -> dict[str, Any]:
 
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
     figure = _report(run_dir, lines)
-    baseline, ceiling, untrained = lines.get("baseline"), lines.get("ceiling"), lines.get("untrained")
     return {
         "stage": STAGE,
         "run_dir": str(run_dir),
@@ -240,9 +252,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "resumed_at": start or None,
         "success_by_day": [r["success_rate"] for r in records],
         "val_cms_error_by_day": [r["val_cms_error"] for r in records],
-        "baseline_success": baseline["success_rate"] if baseline else None,
-        "ceiling_success": ceiling["success_rate"] if ceiling else None,
-        "untrained_success": untrained["success_rate"] if untrained else None,
+        **{f"{name}_success": lines[name]["success_rate"] if name in lines else None for name in LINES},
         "policy": c.policy,
         "vision_policy": c.vision_policy,
         "heldout": dataclasses.asdict(heldout),
@@ -395,15 +405,9 @@ def _report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
     """``days.json`` and ``success_by_day.png`` from the days marked done; ``lines``: the evaluations beside
     the days (``baseline``, ``ceiling``, ``untrained``)."""
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    baseline, ceiling, untrained = lines.get("baseline"), lines.get("ceiling"), lines.get("untrained")
     write_json(
         run_dir / "days.json",
-        {
-            "days": records,
-            "baseline": success_of(baseline) if baseline else None,
-            "ceiling": success_of(ceiling) if ceiling else None,
-            "untrained": {**success_of(untrained), "val_cms_error": untrained["val_cms_error"]} if untrained else None,
-        },
+        {"days": records, **{name: _line_summary(lines[name]) if name in lines else None for name in LINES}},
     )
     if not records:
         return None
@@ -413,13 +417,7 @@ def _report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
         series["climbing counted (up-stairs must gain 5 cm)"] = [r.get("success_rate_climbing") for r in records]
     for kind in sorted({k for r in records for k in r["by_kind"]}):
         series[kind] = [r["by_kind"].get(kind) for r in records]
-    drawn = {}
-    if baseline:
-        drawn["day-0 policy, no vision"] = baseline["success_rate"]
-    if ceiling:
-        drawn["lookahead, simulator's gamma_{t+dt} (ceiling)"] = ceiling["success_rate"]
-    if untrained:
-        drawn["lookahead + g_0 + untrained g_i"] = untrained["success_rate"]
+    drawn = {label: lines[name]["success_rate"] for name, label in LINES.items() if name in lines}
     return plot_rounds(
         run_dir / "success_by_day.png",
         x,
