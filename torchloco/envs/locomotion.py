@@ -22,6 +22,7 @@ from torchloco import keys
 from torchloco.configutil import resolve_device
 from torchloco.envs.commands import hold_heading
 from torchloco.envs.config import EnvConfig
+from torchloco.envs.env_state import env_state, load_env_state
 from torchloco.envs.events import IntervalEvents
 from torchloco.envs.finite import contain_non_finite, zero_non_finite
 from torchloco.envs.graphed import GraphedPass
@@ -218,6 +219,15 @@ class LocomotionEnv(EnvBase):
     def load_curriculum_state(self, state: dict) -> None:
         """Restore the curriculum; per-world levels saved from several workers are sliced by this worker's rank."""
         self.terrain_curriculum.load_state_dict(state)
+
+    def state_dict(self, *args, **kwargs) -> dict:
+        """The robots as plain values: simulator, per-world buffers, timers, generator
+        (:mod:`~torchloco.envs.env_state`); an env of the same config and seed continues from it bit for bit."""
+        return env_state(self)
+
+    def load_state_dict(self, state: dict, *args, **kwargs) -> None:
+        """Continue from :meth:`state_dict`'s result; a ValueError names a state of another layout."""
+        load_env_state(self, state)
 
     def take_physics_overflow(self) -> float:
         """Share of robot-substeps since the last call in which the solver dropped contacts or
