@@ -1,11 +1,10 @@
 """Determinism on the CPU, real env: the same seed gives the same rollout bit for bit (every terrain kind,
 randomisation, pushes and resets included), and the same training run twice gives the same weights.
 
-Resuming: a checkpoint holds the learner (networks, normalisers, optimiser, LR schedule, curriculum,
-frame count, RNG), not the robots. A resumed run starts its envs afresh (every robot reset, env seed
-``seed + iteration``), so N iterations + resume + N iterations is a run of its own, not the same bits as
-2N iterations: what must hold is that it starts from exactly the saved learner and is itself
-reproducible. Both are checked here (docs/reliability.md#determinism).
+Resuming: a one-worker CPU checkpoint holds the learner and the robots (``env_state``: simulator, per-world
+buffers and timers, generators, the collector's carried observation), so N iterations + resume + N
+iterations are the bits of 2N iterations. A checkpoint without a usable ``env_state`` resumes the learner
+and starts the robots afresh (docs/reliability.md#determinism).
 """
 
 import copy
@@ -26,19 +25,22 @@ ENV = {
 }
 
 
-def _rollout(seed: int, steps: int = 60):
-    from torchloco.envs.locomotion import LocomotionEnv
-
-    env = LocomotionEnv(EnvConfig(**ENV, seed=seed))
-    gen = torch.Generator().manual_seed(seed)
-    td = env.reset()
+def _steps(env, td, gen, steps: int):
     out = []
     for _ in range(steps):
         td.set(keys.ACTION, 1.5 * torch.randn(5, 12, generator=gen))  # beyond the clip: falls and resets
         step, td = env.step_and_maybe_reset(td)
         out.append(step.clone())
+    return torch.stack(out, 1), td
+
+
+def _rollout(seed: int, steps: int = 60):
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    env = LocomotionEnv(EnvConfig(**ENV, seed=seed))
+    out, _ = _steps(env, env.reset(), torch.Generator().manual_seed(seed), steps)
     env.close()
-    return torch.stack(out, 1)
+    return out
 
 
 def test_same_seed_same_rollout_bit_for_bit():
@@ -49,23 +51,42 @@ def test_same_seed_same_rollout_bit_for_bit():
     assert not torch.equal(a[("next", keys.PROPRIO)][:, :3], other[("next", keys.PROPRIO)])
 
 
+def test_env_state_continues_the_robots_bit_for_bit():
+    """A fresh env of the same config, given a mid-episode state_dict, steps on as the original did."""
+    from torchloco.envs.locomotion import LocomotionEnv
+
+    a, b = LocomotionEnv(EnvConfig(**ENV, seed=3)), LocomotionEnv(EnvConfig(**ENV, seed=3))
+    gen = torch.Generator().manual_seed(0)
+    _, td = _steps(a, a.reset(), gen, 37)  # mid-episode, between two batches of interval events
+    state, carried, actions = copy.deepcopy(a.state_dict()), td.clone(), gen.get_state()
+    expected, _ = _steps(a, td, gen, 60)
+    b.reset()  # as a collector does before the state is loaded
+    b.load_state_dict(state)
+    got, _ = _steps(b, carried, gen.set_state(actions), 60)
+    assert bool(expected[("next", keys.DONE)].any()), "no episode ended: the resets were not exercised"
+    for key in expected.keys(True, True):
+        assert torch.equal(expected[key], got[key]), f"{key} differs after load_state_dict"
+    _assert_same(a.state_dict(), b.state_dict(), "env state")
+    with pytest.raises(ValueError, match="for 5 robots; this run has 4"):
+        LocomotionEnv(EnvConfig(**{**ENV, "num_envs": 4}, seed=3)).load_state_dict(state)
+    a.close(), b.close()
+
+
 SMALL_MODEL = {"mu_hidden": [16], "delta_hidden": [8], "actor_hidden": [32], "critic_hidden": [32]}
 N, ENVS, STEPS = 2, 4, 8
 
 
-def _train(run_dir, iterations: int, resume=None, checkpoint_every: int = 0):
-    from torchloco.trainers.ppo import PPOTrainer
-
-    cfg = {
+def _config(run_dir, iterations: int, resume=None, checkpoint_every: int = 0, envs: int = ENVS) -> dict:
+    return {
         "stage": "blind",
         "seed": 7,
         "device": "cpu",
         "run_dir": str(run_dir),
-        "env": {**ENV, "num_envs": ENVS},
+        "env": {**ENV, "num_envs": envs},
         "model": dict(SMALL_MODEL),
-        "algo": {"num_envs": ENVS, "steps_per_env": STEPS, "epochs": 2, "minibatches": 2, "lr": 1e-3},
+        "algo": {"num_envs": envs, "steps_per_env": STEPS, "epochs": 2, "minibatches": 2, "lr": 1e-3},
         "train": {
-            "max_frames": ENVS * STEPS * iterations,
+            "max_frames": envs * STEPS * iterations,
             "checkpoint_every": checkpoint_every,
             "keep_last": 0,
             "num_workers": 1,
@@ -74,7 +95,12 @@ def _train(run_dir, iterations: int, resume=None, checkpoint_every: int = 0):
             "resume": resume,
         },
     }
-    trainer = PPOTrainer(cfg, log_fn=lambda s: None)
+
+
+def _train(run_dir, iterations: int, resume=None, checkpoint_every: int = 0):
+    from torchloco.trainers.ppo import PPOTrainer
+
+    trainer = PPOTrainer(_config(run_dir, iterations, resume, checkpoint_every), log_fn=lambda s: None)
     try:
         start = copy.deepcopy(trainer.state_dict())  # its tensors are the live ones: copy before training
         summary = trainer.train()
@@ -132,3 +158,40 @@ def test_resume_continues_from_the_saved_learner_reproducibly(runs):
     for k in LEARNER:  # N + resume + N, twice: the same bits
         _assert_same(r1[k], r2[k], k)
     _assert_same(ret1, ret2, "mean returns")
+
+
+def test_n_plus_resume_plus_n_is_2n_bit_for_bit(runs):
+    (_, full, ret_full, _), _, [(_, resumed, ret_resumed, _), _], ckpt = runs
+    from torchloco.checkpoint import load_checkpoint
+
+    assert "env_state" in load_checkpoint(ckpt), "a one-worker CPU checkpoint carries the robots"
+    for k in (*LEARNER, "rng", "env_state"):  # the learner, the RNG streams and the robots at the end
+        _assert_same(resumed[k], full[k], k)
+    assert len(ret_full) == 2 * N and len(ret_resumed) == N
+    _assert_same(ret_resumed, ret_full[N:], "mean returns of iterations N+1..2N")
+
+
+def _resume_log(tmp_path, ckpt, envs: int = ENVS) -> list[str]:
+    """The log of a trainer built (not run) to resume from ``ckpt``."""
+    from torchloco.trainers.ppo import PPOTrainer
+
+    lines: list[str] = []
+    trainer = PPOTrainer(_config(tmp_path / "run", 2 * N, resume=str(ckpt), envs=envs), log_fn=lines.append)
+    trainer.close()
+    return lines
+
+
+def test_resume_without_a_usable_env_state_starts_the_robots_afresh(runs, tmp_path):
+    from torchloco.checkpoint import load_checkpoint, save_checkpoint
+
+    *_, ckpt = runs
+    assert any("the robots continue where the checkpoint left them" in s for s in _resume_log(tmp_path, ckpt))
+    other = _resume_log(tmp_path, ckpt, envs=2 * ENVS)
+    assert any(
+        f"env_state is for {ENVS} robots; this run has {2 * ENVS}: starting the robots afresh" in s for s in other
+    )
+    older = load_checkpoint(ckpt)
+    del older["env_state"]  # as every checkpoint written before env_state, and the pretrained files
+    save_checkpoint(tmp_path / "older.pt", older)
+    lines = _resume_log(tmp_path, tmp_path / "older.pt")
+    assert any("no env_state" in s and "starting the robots afresh" in s for s in lines)

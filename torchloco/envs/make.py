@@ -140,6 +140,37 @@ def load_curriculum_state(env: EnvBase, state: dict) -> None:
     _call(env, "load_curriculum_state", state)
 
 
+def env_state(env: EnvBase) -> dict | None:
+    """The robots' state (:mod:`~torchloco.envs.env_state`) of an env that restores exactly: one
+    in-process CPU env; ``None`` otherwise (worker processes, transforms, a GPU)."""
+    if env is not _base(env) or isinstance(env, ParallelEnv) or env.device.type != "cpu":
+        return None
+    return env.state_dict()
+
+
+def env_state_mismatch(
+    cfg: Any, state: dict, device: str | None = None, num_workers: int | str | None = None
+) -> str | None:
+    """Why :func:`make_env` of these arguments could not load ``state`` (``None``: it can, built with
+    the seed ``state["seed"]``)."""
+    from dataclasses import replace
+
+    from torchloco.envs.env_state import mismatch
+
+    if not isinstance(cfg, EnvConfig):
+        cfg = EnvConfig.from_mapping(cfg)
+    dev = str(resolve_device(device if device is not None else cfg.device))
+    workers = resolve_workers(num_workers, dev)
+    if workers != 1:
+        return f"checkpoint env_state restores one in-process env; this run has {workers} workers"
+    return mismatch(replace(cfg, device=dev), state)
+
+
+def load_env_state(env: EnvBase, state: dict) -> None:
+    """Continue ``env``'s robots from :func:`env_state`'s result."""
+    _base(env).load_state_dict(state)
+
+
 def set_reward_scales(env: EnvBase, scales: dict[str, float]) -> dict[str, float]:
     """Set reward-term scales in every worker (``{}``: change none); returns the scales in force, the
     same in every worker. A term the env does not compute is an error: the caller checks the names

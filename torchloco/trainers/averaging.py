@@ -72,6 +72,7 @@ def average_checkpoints(paths: list[str | os.PathLike], weights: list[float] | N
             raise CheckpointError(f"cannot average checkpoints whose {key!r} differ: {differs}")
     newest = max(range(len(states)), key=lambda i: states[i]["frames"])
     out = dict(states[newest])
+    out.pop("env_state", None)  # the newest run's robots, not the averaged policy's: resume them afresh
     for key in AVERAGED:
         if key in out:
             if any(key not in s for s in states):

@@ -97,6 +97,36 @@ class LocalCollection:
     def load_curriculum_state(self, state: dict) -> None:
         self.env_fns.load_curriculum_state(self.env, state)
 
+    # --- the robots, for an exact resume ---------------------------------------------------------
+    def robots_state(self) -> dict | None:
+        """The env's robots and the observation the collector carries into its next batch (``None``: the
+        env does not restore exactly, see ``EnvFns.env_state``)."""
+        if self.env_fns.env_state is None or self.collector is None:
+            return None
+        env = self.env_fns.env_state(self.env)
+        if env is None:
+            return None
+        c = self.collector
+        # torchrl's Collector.state_dict says the carried observation is not kept: it is taken here
+        return {
+            "env": env,
+            "carrier": c._carrier.to_dict(),
+            "collector": {"frames": int(c._frames), "iter": int(c._iter), "traj_pool": c._traj_pool.state_dict()},
+        }
+
+    def load_robots_state(self, state: dict) -> None:
+        """Continue from :meth:`robots_state`'s result (after :meth:`start`: building the collector resets the env)."""
+        from tensordict import TensorDict
+
+        self.env_fns.load_env_state(self.env, state["env"])
+        c = self.collector
+        carrier = TensorDict(state["carrier"], batch_size=c._carrier.batch_size, device=c._carrier.device)
+        if c._carrier_has_no_device:
+            carrier.clear_device_()
+        c._carrier = carrier
+        c._frames, c._iter = int(state["collector"]["frames"]), int(state["collector"]["iter"])
+        c._traj_pool.load_state_dict(state["collector"]["traj_pool"])
+
     @property
     def has_physics_overflow(self) -> bool:
         return self.env_fns.physics_overflow is not None

@@ -26,6 +26,14 @@ class EnvFns:
     set_reward_scales: Callable[[Any, dict], dict] | None = None
     """Optional (needed by ``train.reward_schedule``): set reward-term scales in every worker; returns the
     scales in force (``{}``: change none)."""
+    env_state: Callable[[Any], dict | None] | None = None
+    """Optional (an exact resume): the robots' state, a dict whose ``"seed"`` is the seed the env was
+    built with; ``None`` where it would not restore exactly."""
+    env_state_mismatch: Callable[..., str | None] | None = None
+    """Optional, with ``env_state``: ``(env_cfg, state, device=, num_workers=)`` -> why ``make_env`` of
+    these could not load ``state`` (``None``: it can, built with ``state["seed"]``)."""
+    load_env_state: Callable[[Any, dict], None] | None = None
+    """Optional, with ``env_state``: continue the env's robots from a state it returned."""
 
     @classmethod
     def from_module(cls, name: str) -> "EnvFns":

@@ -59,6 +59,7 @@ from torchloco.modules.factory import resolve_action_std
 from torchloco.objectives.ppo import PPOConfig, ppo_config
 from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
+from torchloco.trainers.env_resume import plan_env_resume, robots_state
 from torchloco.trainers.imitation_reference import (
     FLAT_PHASE,
     START,
@@ -149,7 +150,7 @@ class PPOTrainer:
         start_iter = int(self._resume["iteration"]) if self._resume else 0
         seed_everything(self.seed + start_iter)
 
-        # environment (seed offset by the iteration so a resumed run does not replay the same episodes)
+        # environment (seed offset by the iteration so that robots started afresh do not replay the same episodes)
         self.actuation = actuation_of(cfg_get(cfg, "env"))
         self.commands = commands_of(cfg_get(cfg, "env"))  # recorded so that an evaluation can compare its own
         # exploration noise in radians, whatever the action scale (ModelConfig.std_reference_scale)
@@ -159,6 +160,10 @@ class PPOTrainer:
             check_actuation(st, self.actuation, what)
         if self._init is not None and tc.init_actor_from_blind:  # its actions must mean the same joint targets here
             check_actuation({"actuation": self._init.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
+        # robots restored from the checkpoint need the env built with the seed they were saved with
+        self._env_resume, resume_line = plan_env_resume(
+            self._resume, tc.collector, env_fns, tc.env_module, cfg_get(cfg, "env"), self.device, self.num_workers
+        )
         self.collection = make_collection(
             tc.collector,
             env_fns=env_fns,
@@ -166,7 +171,7 @@ class PPOTrainer:
             env_cfg=cfg_get(cfg, "env"),
             device=self.device,
             num_workers=self.num_workers,
-            seed=self.seed + start_iter,
+            seed=int(self._env_resume["env"]["seed"]) if self._env_resume else self.seed + start_iter,
             ray_cfg=tc.ray,
             log_fn=log_fn,
         )
@@ -206,6 +211,11 @@ class PPOTrainer:
         self.history: list[dict[str, Any]] = []
         """Per-iteration statistics of this process's iterations (what is logged)."""
         self.collection.start()
+        if resume_line:
+            self._say(resume_line)
+        if self._env_resume is not None:  # after start(): building the collector resets the env
+            self.collection.load_robots_state(self._env_resume)
+            self.tracker.load_state_dict(self._env_resume["episodes"])
         self.collector = self.collection  # iterates batches, as a torchrl collector does
         self._curriculum = self.collection.curriculum_state()
         if self._resume is not None:
@@ -277,6 +287,7 @@ class PPOTrainer:
             "iteration": int(self.iteration),
             "rng": rng_state(),
             **self.imitation.state_dict(),
+            **({"env_state": robots} if (robots := robots_state(self.collection, self.tracker)) is not None else {}),
             **({"init_from": self._init_record} if self._init_record is not None else {}),
             **({"scheduled_reward_scales": dict(self._rewards.scheduled)} if self._rewards.scheduled else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0

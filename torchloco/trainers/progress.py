@@ -46,6 +46,14 @@ class EpisodeTracker:
         self._ret: torch.Tensor | None = None
         self._len: torch.Tensor | None = None
 
+    def state_dict(self) -> dict:
+        """The running returns and lengths of the episodes not yet finished (kept for an exact resume)."""
+        return {} if self._ret is None else {"ret": self._ret.clone(), "len": self._len.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._ret = state["ret"].clone() if "ret" in state else None
+        self._len = state["len"].clone() if "len" in state else None
+
     @torch.no_grad()
     def update(self, batch: TensorDictBase) -> EpisodeStats:
         """Add ``batch`` (collector output) and return the episodes that finished in it."""
