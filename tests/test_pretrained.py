@@ -13,10 +13,12 @@ def test_names_resolve_to_small_shipped_files():
         "blind_stairs_g0",
         "lookahead_stairs_15cm",
         "lookahead_stairs_15cm_g0",
+        "vision_sim",
+        "vision_sim_g_i",
     } <= set(names)
     for name in names:
         path = pretrained.path(name)
-        assert path.is_file() and path.with_suffix(".json").is_file()
+        assert path.is_file()
         assert path.stat().st_size < 2 * 1024 * 1024, f"{name} is over 2 MB"
         assert name in pretrained.MODELS
     assert pretrained.resolve("pretrained:blind_stairs") == str(pretrained.path("blind_stairs"))
@@ -54,3 +56,19 @@ def test_the_shipped_lookahead_pair_is_what_a_vision_system_and_its_ceiling_need
     _check_ceiling("pretrained:lookahead_stairs_15cm")
     teacher = load_policy("pretrained:lookahead_stairs_15cm")
     assert teacher.privileged_inputs and ("priv", "h_ahead") in [k for k, _ in teacher.inputs]
+
+
+def test_the_shipped_vision_system_loads_whole_from_its_name():
+    """pretrained:vision_sim is the CMS loop's system (lookahead policy + g_0 + g_i), a JSON file that
+    names its parts; evaluation, prism and the camera settings read it like a system file on disk."""
+    from torchloco.eval.system import is_system_file, load_policy, system_parts, with_policy_camera
+
+    assert pretrained.path("vision_sim").suffix == ".json" and is_system_file("pretrained:vision_sim")
+    assert not is_system_file("pretrained:blind_stairs") and not is_system_file("pretrained:nope")
+    policy, vision = system_parts("pretrained:vision_sim")
+    assert policy == "pretrained:lookahead_stairs_15cm_g0" and vision == str(pretrained.path("vision_sim_g_i"))
+    system = load_policy("pretrained:vision_sim")
+    assert system.kind == "vision_system" and not system.privileged_inputs
+    assert system.camera["frame_spacing"] == 4 and system.camera["rate"] == 15.0
+    env = with_policy_camera({}, system)
+    assert env["camera"]["width"] == 48 and env["camera"]["height"] == 36

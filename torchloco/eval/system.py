@@ -38,8 +38,13 @@ SYSTEM_VERSION = 1
 
 
 def is_system_file(path: str | os.PathLike) -> bool:
-    """True when ``path`` is a vision system file (JSON with :data:`SYSTEM_FORMAT`)."""
-    p = Path(path)
+    """True when ``path`` (or ``pretrained:NAME``) is a vision system file (JSON with :data:`SYSTEM_FORMAT`)."""
+    from torchloco.pretrained import resolve
+
+    try:
+        p = Path(resolve(path))
+    except KeyError:  # an unknown pretrained name is no system file; loading it names the shipped ones
+        return False
     if p.suffix != ".json" or not p.is_file():
         return False
     try:
@@ -243,10 +248,11 @@ def load_system(path: str | os.PathLike, device: str | torch.device = "cpu"):
 
 
 def system_parts(path: str | os.PathLike) -> tuple[str, str]:
-    """``(policy, vision)`` of a vision system file, relative paths made relative to the file's folder."""
-    from torchloco.pretrained import PREFIX
+    """``(policy, vision)`` of a vision system file (or ``pretrained:NAME``), relative paths made relative
+    to the file's folder."""
+    from torchloco.pretrained import PREFIX, resolve
 
-    p = Path(path)
+    p = Path(resolve(path))
     try:
         spec = json.loads(p.read_text())
     except (OSError, ValueError) as err:

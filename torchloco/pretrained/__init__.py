@@ -3,8 +3,9 @@
     python recipes/evaluate.py --checkpoint pretrained:blind_stairs_g0
     python recipes/train.py +stage=adaptation train.init_from=pretrained:blind_stairs
 
-Each model is an exported TorchScript file (``NAME.pt``) with its input layout (``NAME.json``) in this
-folder. :data:`MODELS` lists them with what they are; :func:`path` resolves a name,
+Each model is an exported TorchScript file (``NAME.pt``) with its input layout (``NAME.json``), a CMS
+checkpoint of ``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``, ``eval/system.py``:
+a lookahead policy behind ``g_0`` and a ``g_i``, composed by reference) in this folder. :data:`MODELS` lists them with what they are; :func:`path` resolves a name,
 :func:`resolve` turns any ``pretrained:NAME`` string into the file's path and leaves other paths alone.
 """
 
@@ -28,13 +29,24 @@ MODELS: dict[str, str] = {
     "lookahead_stairs_15cm_g0": "lookahead_stairs_15cm behind g_0 (blind_stairs_g0's, fitted by 5 minutes of "
     "DAgger): z_t and gamma_t from proprioception; gamma_{t+dt} from the vision module g_i, or from the "
     "simulator when no g_i is given (docs/cms.md).",
+    "vision_sim": "The vision system of the simulated CMS loop: lookahead_stairs_15cm_g0 with vision_sim_g_i feeding "
+    "gamma_{t+dt} from the egocentric camera (day 2 of +experiment=lifelong_stairs_cpu, seed 0; docs/cms.md).",
+    "vision_sim_g_i": "The vision module g_i of vision_sim (ShuffleNetV2 x0.5 on grey frames 48 x 36: the current one, "
+    "-4 and -8 at 15 Hz, with the IMU history), a CMS checkpoint: the start of +stage=cms or +stage=prism (docs/cms.md).",
 }
 """Shipped names and what each is."""
 
 
+def _file(name: str) -> Path:
+    """``NAME.pt`` (an export beside its layout ``NAME.json``, or a CMS checkpoint), else ``NAME.json``
+    (a vision system file, which has no ``.pt`` of its own)."""
+    pt = HERE / f"{name}.pt"
+    return pt if pt.is_file() else HERE / f"{name}.json"
+
+
 def names() -> list[str]:
     """The shipped models' names whose files are present, sorted."""
-    return sorted(n for n in MODELS if (HERE / f"{n}.pt").is_file())
+    return sorted(n for n in MODELS if _file(n).is_file())
 
 
 def path(name: str) -> Path:
@@ -45,7 +57,7 @@ def path(name: str) -> Path:
     """
     if name not in names():
         raise KeyError(f"no pretrained model {name!r}; available: {', '.join(names()) or 'none'}")
-    return HERE / f"{name}.pt"
+    return _file(name)
 
 
 def resolve(value: str | os.PathLike) -> str | os.PathLike:
