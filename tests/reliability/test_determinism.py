@@ -52,23 +52,24 @@ def test_same_seed_same_rollout_bit_for_bit():
 
 
 def test_env_state_continues_the_robots_bit_for_bit():
-    """A fresh env of the same config, given a mid-episode state_dict, steps on as the original did."""
+    """A fresh env of the same config, given a mid-episode robots_state, steps on as the original did."""
     from torchloco.envs.locomotion import LocomotionEnv
 
     a, b = LocomotionEnv(EnvConfig(**ENV, seed=3)), LocomotionEnv(EnvConfig(**ENV, seed=3))
     gen = torch.Generator().manual_seed(0)
     _, td = _steps(a, a.reset(), gen, 37)  # mid-episode, between two batches of interval events
-    state, carried, actions = copy.deepcopy(a.state_dict()), td.clone(), gen.get_state()
+    state, carried, actions = copy.deepcopy(a.robots_state()), td.clone(), gen.get_state()
     expected, _ = _steps(a, td, gen, 60)
     b.reset()  # as a collector does before the state is loaded
-    b.load_state_dict(state)
+    b.load_robots_state(state)
     got, _ = _steps(b, carried, gen.set_state(actions), 60)
     assert bool(expected[("next", keys.DONE)].any()), "no episode ended: the resets were not exercised"
     for key in expected.keys(True, True):
-        assert torch.equal(expected[key], got[key]), f"{key} differs after load_state_dict"
-    _assert_same(a.state_dict(), b.state_dict(), "env state")
+        assert torch.equal(expected[key], got[key]), f"{key} differs after load_robots_state"
+    _assert_same(a.robots_state(), b.robots_state(), "env state")
+    assert "sim" not in a.state_dict()  # nn.Module's state_dict keeps its contract (torchrl's batched envs call it)
     with pytest.raises(ValueError, match="for 5 robots; this run has 4"):
-        LocomotionEnv(EnvConfig(**{**ENV, "num_envs": 4}, seed=3)).load_state_dict(state)
+        LocomotionEnv(EnvConfig(**{**ENV, "num_envs": 4}, seed=3)).load_robots_state(state)
     a.close(), b.close()
 
 

@@ -1,6 +1,6 @@
 """A :class:`~torchloco.envs.locomotion.LocomotionEnv`'s robots as plain values, and their restoration:
 an env built from the same config and seed, given :func:`env_state`, steps on bit for bit as the one
-it was taken from (``LocomotionEnv.state_dict`` / ``load_state_dict``).
+it was taken from (``LocomotionEnv.robots_state`` / ``load_robots_state``).
 
 It holds the simulator (:mod:`~torchloco.sim.snapshot`), the env's generator, every per-world buffer
 and timer (commands, last actions, filters, odometry, episode counters, the interval events and the

@@ -220,13 +220,15 @@ class LocomotionEnv(EnvBase):
         """Restore the curriculum; per-world levels saved from several workers are sliced by this worker's rank."""
         self.terrain_curriculum.load_state_dict(state)
 
-    def state_dict(self, *args, **kwargs) -> dict:
-        """The robots as plain values: simulator, per-world buffers, timers, generator
-        (:mod:`~torchloco.envs.env_state`); an env of the same config and seed continues from it bit for bit."""
+    # Not nn.Module's state_dict / load_state_dict (EnvBase is a Module): its recursion and torchrl's batched
+    # envs call those with their own contract, and a snapshot of every robot is no parameter set
+    def robots_state(self) -> dict:
+        """The robots as plain values (:mod:`~torchloco.envs.env_state`); an env of the same config and seed
+        continues from it bit for bit."""
         return env_state(self)
 
-    def load_state_dict(self, state: dict, *args, **kwargs) -> None:
-        """Continue from :meth:`state_dict`'s result; a ValueError names a state of another layout."""
+    def load_robots_state(self, state: dict) -> None:
+        """Continue from :meth:`robots_state`'s result; a ValueError names a state of another layout."""
         load_env_state(self, state)
 
     def take_physics_overflow(self) -> float:

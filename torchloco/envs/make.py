@@ -145,7 +145,7 @@ def env_state(env: EnvBase) -> dict | None:
     in-process CPU env; ``None`` otherwise (worker processes, transforms, a GPU)."""
     if env is not _base(env) or isinstance(env, ParallelEnv) or env.device.type != "cpu":
         return None
-    return env.state_dict()
+    return env.robots_state()
 
 
 def env_state_mismatch(
@@ -168,7 +168,7 @@ def env_state_mismatch(
 
 def load_env_state(env: EnvBase, state: dict) -> None:
     """Continue ``env``'s robots from :func:`env_state`'s result."""
-    _base(env).load_state_dict(state)
+    _base(env).load_robots_state(state)
 
 
 def set_reward_scales(env: EnvBase, scales: dict[str, float]) -> dict[str, float]:
