@@ -1,5 +1,7 @@
 """Time to walk: wall time from ``recipes/train.py``'s start until the run's first checkpoint that walks
-flat ground (success >= 95% at 0.45 m/s, 100 episodes). The last line printed is one JSON object.
+flat ground: success >= 95% at 0.45 m/s over 100 episodes with a tracking error <= 0.15 m/s
+(``torchloco.eval.goal.walks``; success alone passes a policy that stands still). The last line printed
+is one JSON object.
 
     python benchmarks/time_to_walk.py --train                       # runs +experiment=blind_flat_cpu, then looks
     python benchmarks/time_to_walk.py --train --experiment blind_stairs_gpu --dir /tmp/ttw_gpu
@@ -33,8 +35,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from blind_goal import run_one  # noqa: E402  (one evaluation, its JSON reused when present)
 
 from torchloco.checkpoint import run_checkpoints  # noqa: E402
+from torchloco.eval.goal import WALK_SUCCESS, WALK_VX_ERROR, walks  # noqa: E402
 
-WALKS = 0.95
 SPEED = 0.45
 
 
@@ -108,10 +110,10 @@ def main(argv: list[str] | None = None) -> dict:
                 rows.append(row)
                 print(
                     f"time_to_walk: {row['checkpoint']} at {row['t_s'] / 60:5.1f} min: "
-                    f"{100 * row['success_rate']:.0f}% at {SPEED} m/s",
+                    f"{100 * row['success_rate']:.0f}% at {SPEED} m/s, tracking error {row['vx_error']:.3f} m/s",
                     file=sys.stderr,
                 )
-            first = next((r for r in rows if r["success_rate"] >= WALKS), None)
+            first = next((r for r in rows if walks(r["success_rate"], r["vx_error"])), None)
             if first is not None:
                 break
     summary = {
@@ -120,7 +122,8 @@ def main(argv: list[str] | None = None) -> dict:
         "walked_at_min": None if first is None else round(first["t_s"] / 60, 2),
         "frames": None if first is None else first["frames"],
         "checkpoint": None if first is None else str(run / "checkpoints" / first["checkpoint"]),
-        "criterion": f"success >= {WALKS} at {SPEED} m/s, {args.episodes} episodes, eval seed {args.seed}",
+        "criterion": f"success >= {WALK_SUCCESS} and tracking error <= {WALK_VX_ERROR} m/s at {SPEED} m/s, "
+        f"{args.episodes} episodes, eval seed {args.seed}",
         "evaluated": rows,
         "run_dir": str(run),
         "train_s": None if train_s is None else round(train_s, 1),

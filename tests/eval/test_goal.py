@@ -2,7 +2,7 @@
 
 import pytest
 
-from torchloco.eval.goal import goal_verdict
+from torchloco.eval.goal import goal_verdict, walks
 
 
 def flat(v, seed, success, error=0.07):
@@ -98,3 +98,11 @@ def test_a_second_evaluation_of_the_same_speed_and_seed_is_refused():
         goal_verdict(passing() + [flat(0.35, 0, 0.50)])
     with pytest.raises(ValueError, match="second stairs evaluation on seed 4"):
         goal_verdict(passing() + [stairs(4, 0.10)])
+
+
+def test_a_policy_that_stands_still_does_not_walk():
+    """time_to_walk's criterion: a standing policy never falls (100% success) but tracks none of its 0.45 m/s."""
+    assert not walks(1.0, 0.450)
+    assert not walks(1.0, None)
+    assert not walks(0.94, 0.05)
+    assert walks(0.949999988, 0.1467)  # 95 of 100 episodes, as a float32 fraction arrives

@@ -19,12 +19,21 @@ FLAT_VX_ERROR = 0.1  # [m/s]
 STAIRS_SUCCESS = 0.60
 FLAT_SPEEDS = (0.35, 0.45, 0.55)  # [m/s]
 STAIRS_HEIGHT = (0.10, 0.17)  # [m]
+WALK_SUCCESS = 0.95
+WALK_VX_ERROR = 0.15  # [m/s] at 0.45 m/s: on average at two-thirds of the command or better
 # Success rates arrive as float32 fractions (95 of 100 episodes reads 0.949999988): compare with slack.
 _SLACK = 1e-6
 
 
 def _over(rate: float, line: float) -> bool:
     return rate >= line - _SLACK
+
+
+def walks(success_rate: float, vx_error: float | None) -> bool:
+    """Whether a flat-ground evaluation at 0.45 m/s shows a walking policy (``benchmarks/time_to_walk.py``):
+    success >= WALK_SUCCESS *and* a tracking error <= WALK_VX_ERROR. Success alone passes a policy that
+    stands still: it never falls (its error is the whole command)."""
+    return _over(success_rate, WALK_SUCCESS) and vx_error is not None and vx_error <= WALK_VX_ERROR
 
 
 @dataclass
