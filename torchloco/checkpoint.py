@@ -20,6 +20,11 @@ import numpy as np
 import torch
 
 FORMAT = "torchloco.ppo"
+OTHER_FORMATS = {
+    "torchloco.cms": "a CMS checkpoint of the vision module g_i, which acts only inside a vision system "
+    "(a JSON file naming it and a lookahead policy behind g_0: torchloco.eval.system; e.g. pretrained:vision_sim)",
+}
+"""What a file of another torchloco format holds, named in the error that refuses it."""
 VERSION = 1
 REQUIRED = (
     "format",
@@ -122,7 +127,11 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
             f"checkpoint {str(p)!r} is corrupted or not a torch file ({type(err).__name__}: {err})"
         ) from err
     if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise CheckpointError(f"checkpoint {str(p)!r} is not a torchloco PPO checkpoint (expected format {FORMAT!r})")
+        found = state.get("format") if isinstance(state, dict) else None
+        what = f"; it is {OTHER_FORMATS.get(found, f'of format {found!r}')}" if isinstance(found, str) else ""
+        raise CheckpointError(
+            f"checkpoint {str(p)!r} is not a torchloco PPO checkpoint (expected format {FORMAT!r}){what}"
+        )
     if state.get("version") != VERSION:
         raise CheckpointError(
             f"checkpoint {str(p)!r} has version {state.get('version')!r}; this code reads version {VERSION}"

@@ -206,7 +206,12 @@ ROWS = [
         "eval.checkpoint=<a CMS checkpoint>",
         "stage",
         EVAL + ["eval.checkpoint={in}/vision.pt"],
-        ["checkpoint '{in}/vision.pt' is not a torchloco PPO checkpoint", "expected format 'torchloco.ppo'"],
+        [
+            "checkpoint '{in}/vision.pt' is not a torchloco PPO checkpoint",
+            "expected format 'torchloco.ppo'",
+            "it is a CMS checkpoint of the vision module g_i",
+            "inside a vision system",
+        ],
     ),
     (
         "cms.finetune.checkpoint=<a PPO checkpoint>",
