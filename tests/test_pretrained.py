@@ -72,3 +72,10 @@ def test_the_shipped_vision_system_loads_whole_from_its_name():
     assert system.camera["frame_spacing"] == 4 and system.camera["rate"] == 15.0
     env = with_policy_camera({}, system)
     assert env["camera"]["width"] == 48 and env["camera"]["height"] == 36
+
+
+def test_the_shipped_g_i_is_a_cms_checkpoint_by_name():
+    from torchloco.modules.vision import load_vision_checkpoint
+
+    predictor, sample_cfg, _ = load_vision_checkpoint("pretrained:vision_sim_g_i")
+    assert (sample_cfg.height, sample_cfg.width, sample_cfg.frame_spacing) == (36, 48, 4)

@@ -392,12 +392,14 @@ def checkpoint_state(model: VisionPredictor, sample_cfg: SampleConfig, **extra) 
 
 
 def load_vision_checkpoint(path) -> tuple[VisionPredictor, SampleConfig, dict]:
-    """Rebuild the predictor (weights and target stats) and its sample settings from a CMS checkpoint."""
+    """Rebuild the predictor (weights and target stats) and its sample settings from a CMS checkpoint
+    (``path`` may be ``pretrained:NAME``)."""
     from pathlib import Path
 
     from torchloco.data.samples import SampleConfig
+    from torchloco.pretrained import resolve
 
-    p = Path(path)
+    p = Path(resolve(path))
     if not p.is_file():
         raise FileNotFoundError(f"CMS checkpoint {str(p)!r} does not exist")
     try:

@@ -3,10 +3,11 @@
     python recipes/evaluate.py --checkpoint pretrained:blind_stairs_g0
     python recipes/train.py +stage=adaptation train.init_from=pretrained:blind_stairs
 
-Each model is an exported TorchScript file (``NAME.pt``) with its input layout (``NAME.json``), a CMS
-checkpoint of ``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``, ``eval/system.py``:
-a lookahead policy behind ``g_0`` and a ``g_i``, composed by reference) in this folder. :data:`MODELS` lists them with what they are; :func:`path` resolves a name,
-:func:`resolve` turns any ``pretrained:NAME`` string into the file's path and leaves other paths alone.
+Each model in this folder is an exported TorchScript file (``NAME.pt``) with its input layout
+(``NAME.json``), a CMS checkpoint of ``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``,
+``eval/system.py``: a lookahead policy behind ``g_0`` and a ``g_i``, composed by reference).
+:data:`MODELS` lists them with what they are; :func:`path` resolves a name, :func:`resolve` turns any
+``pretrained:NAME`` string into the file's path and leaves other paths alone.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ MODELS: dict[str, str] = {
     "vision_sim": "The vision system of the simulated CMS loop: lookahead_stairs_15cm_g0 with vision_sim_g_i feeding "
     "gamma_{t+dt} from the egocentric camera (day 2 of +experiment=lifelong_stairs_cpu, seed 0; docs/cms.md).",
     "vision_sim_g_i": "The vision module g_i of vision_sim (ShuffleNetV2 x0.5 on grey frames 48 x 36: the current one, "
-    "-4 and -8 at 15 Hz, with the IMU history), a CMS checkpoint: the start of +stage=cms or +stage=prism (docs/cms.md).",
+    "-4 and -8 at 15 Hz, with the IMU history), a CMS checkpoint: a start for cms.finetune.checkpoint (docs/cms.md).",
 }
 """Shipped names and what each is."""
 
