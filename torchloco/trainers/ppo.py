@@ -27,8 +27,6 @@ device=, num_workers=, seed=)``, ``curriculum_update(env, frames)``, ``curriculu
 
 from __future__ import annotations
 
-import copy
-
 import dataclasses
 import math
 import os
@@ -73,6 +71,7 @@ from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
 from torchloco.trainers.ray_collection import CollectorLost
 from torchloco.trainers.reward_schedule import RewardScheduler, parse_reward_schedule
+from torchloco.trainers.run_export import export_run
 from torchloco.trainers.teacher import Teacher
 
 __all__ = [
@@ -406,17 +405,17 @@ class PPOTrainer:
         """The final checkpoint and export, the end of the segment's clock, and the summary."""
         tc = self.train_cfg
         ckpt = self.save()
-        export_path = None
-        averaged = self._average_tail() if tc.export and tc.export_average >= 2 else None
+        export_path, averaged = None, None
         if tc.export:
-            from torchloco.deploy.export import export_policy
-
-            export_path = self.run_dir / "export" / "policy.pt"
-            policy = self.models.policy
-            if averaged is not None:
-                policy = copy.deepcopy(policy)
-                policy.load_state_dict(averaged["policy"])
-            export_policy(policy, export_path, actuation=self.actuation, commands=self.commands)
+            export_path, averaged = export_run(
+                self.models.policy,
+                self.run_dir,
+                self.checkpoints,
+                tc.export_average,
+                self.actuation,
+                self.commands,
+                self._say,
+            )
         end = time.time()
         minutes = (end - budget.t0) / 60.0
         total_s = self.clock.stop(end)
@@ -446,23 +445,6 @@ class PPOTrainer:
             **({"export_averaged_from": [a["checkpoint"] for a in averaged["averaged_from"]]} if averaged else {}),
             "run_dir": str(self.run_dir),
         }
-
-    def _average_tail(self) -> dict[str, Any] | None:
-        """``train.export_average``: the mean of this run's last K checkpoints, saved beside them; None (the
-        final policy is exported) when the run kept fewer than two."""
-        from torchloco.trainers.averaging import save_average
-
-        k = self.train_cfg.export_average
-        tail = self.checkpoints[-k:]
-        if len(tail) < 2:
-            self.log_fn(
-                f"[{self.stage}] train.export_average={k}: only {len(tail)} checkpoint kept; exporting the final policy"
-            )
-            return None
-        out = self.run_dir / "checkpoints" / f"average_last{k}.pt"
-        state = save_average(tail, out, overwrite=True)
-        self.log_fn(f"[{self.stage}] exporting the mean of the last {len(tail)} checkpoints ({out})")
-        return state
 
     def _stop_on_lost(self, err: CollectorLost) -> CollectorLost:
         """A remote collector is gone: save the learner's state (with the curriculum as last gathered) and stop.
