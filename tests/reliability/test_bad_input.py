@@ -231,6 +231,12 @@ ROWS = [
         CMS + ["data.logs=[{in}/native_ok]", "data.val_fraction=0", "cms.epochs=-1"],
         ["cms.epochs = -1; expected an integer >= 0"],
     ),
+    (
+        "cms.epochs=2.5",
+        "stage",
+        CMS + ["data.logs=[{in}/native_ok]", "data.val_fraction=0", "cms.epochs=2.5"],
+        ["cms.epochs = 2.5; expected an integer >= 0"],
+    ),
     # --- logs and data sets --------------------------------------------------------------------------
     ("data.logs=[] (no data)", "stage", CMS, ["no logs given", "set data.logs=[DIR, ...]"]),
     ("data.logs=[<missing>]", "stage", CMS + ["data.logs=[{in}/nope]"], ["log path {in}/nope does not exist"]),

@@ -272,7 +272,7 @@ def run(cfg: DictConfig) -> dict:
     device = resolve_device(cfg.get("device", "cpu"))
     ft = c.finetune
     finetune = bool(ft.get("checkpoint"))
-    epochs = int(ft.epochs) if finetune else int(c.epochs)
+    epochs = ft.epochs if finetune else c.epochs  # checked as given: int() would truncate 2.5 silently
     check_epochs(epochs, "cms.finetune.epochs" if finetune else "cms.epochs")  # before anything is written
 
     if finetune:
