@@ -64,3 +64,26 @@ def test_shipped_g0_policy_splits_to_onnx_with_the_same_actions(tmp_path):
     latent = system.adaptation(obs[:, 42:].reshape(4, 50, 42))
     split = system.policy(np.concatenate([obs[:, :42], latent], -1))
     assert np.abs(split - shipped(obs)).max() <= TOL
+
+
+def test_export_records_g0_windows_and_rebuilds_with_them(tmp_path):
+    """The weights do not say which observations g_0's windows read: the layout does (``"g0"``), and the
+    rebuilt policy acts as the export; a layout without it (an older export) rebuilds the released windows."""
+    from torchloco.modules.adaptation import AdaptationConfig
+    from torchloco.modules.exported import deployable_from_exported
+
+    torch.manual_seed(0)
+    for align in (True, False):
+        policy = deployable_policy(
+            make_models(SMALL).policy, make_adaptation_module(AdaptationConfig(align_newest=align))
+        )
+        layout = export_policy(policy, tmp_path / "policy.pt")
+        assert layout["g0"]["align_newest"] is align
+        scripted = torch.jit.load(str(tmp_path / "policy.pt"))
+        obs = torch.randn(5, layout["obs_dim"])
+        rebuilt, _, acfg = deployable_from_exported(scripted.state_dict(), layout)
+        assert acfg["align_newest"] is align
+        with torch.no_grad():
+            assert float((FlatPolicy(rebuilt.eval())(obs) - scripted(obs)).abs().max()) <= TOL
+    del layout["g0"]
+    assert deployable_from_exported(scripted.state_dict(), layout)[2]["align_newest"] is False

@@ -9,10 +9,12 @@ from torchloco.deploy.export import FlatPolicy
 from torchloco.modules import make_models, with_latent_producer
 from torchloco.modules.adaptation import (
     AdaptationConfig,
+    AdaptationNet,
     conv_length,
     copy_proprio_stats,
     deployable_policy,
     make_adaptation_module,
+    used_length,
 )
 
 
@@ -60,3 +62,22 @@ def test_bad_sizes_are_named():
         AdaptationConfig.from_mapping({"hist": 50})
     with pytest.raises(ValueError, match="embed_dim"):
         AdaptationConfig(embed_dim=0)
+
+
+def test_aligned_windows_read_the_newest_observation():
+    """The released layout's strided windows (k=8, s=4 over 50 steps) skip the two newest observations, the
+    current one included; aligned to the newest, they skip the two oldest instead (same weights' shapes)."""
+    torch.manual_seed(0)
+    history = torch.randn(4, 50, 42)
+    newest, oldest = history.clone(), history.clone()
+    newest[:, -1] += 1.0
+    oldest[:, 0] += 1.0
+    assert used_length(50) == 48
+    for align in (False, True):
+        net = AdaptationNet(AdaptationConfig(align_newest=align))
+        assert net.out.in_features == 96
+        with torch.no_grad():
+            z = net(history)[0]
+            reads_newest = not torch.equal(z, net(newest)[0])
+            reads_oldest = not torch.equal(z, net(oldest)[0])
+        assert (reads_newest, reads_oldest) == ((True, False) if align else (False, True))

@@ -123,6 +123,15 @@ class FlatPolicy(nn.Module):
         return values[self.output_key]
 
 
+def _adaptation_config(policy: nn.Module) -> dict[str, Any] | None:
+    """The settings of the ``g_0`` inside ``policy`` (None: it has none): the weights alone do not say which
+    observations its strided windows read, which a rebuild of the export needs."""
+    from torchloco.modules.adaptation import AdaptationNet
+
+    nets = [m for m in policy.modules() if isinstance(m, AdaptationNet)]
+    return nets[0].cfg.to_dict() if len(nets) == 1 else None
+
+
 def export_policy(
     policy: nn.Module,
     path: str | os.PathLike,
@@ -137,7 +146,8 @@ def export_policy(
     ``"actuation"`` when given (``action_scale``, ``action_clip``, ``action_delay`` of the env that
     trained it: a deployment maps the output to joint targets as ``q_default + action_scale * action``),
     ``"commands"`` when given (the command rule it was trained under, for evaluations to compare),
-    and ``"source"`` when given (where the weights came from, for the record).
+    ``"source"`` when given (where the weights came from, for the record), and ``"g0"`` for a policy
+    behind ``g_0`` (its :class:`~torchloco.modules.adaptation.AdaptationConfig`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -165,6 +175,9 @@ def export_policy(
         "privileged_inputs": any(s.key.split("/")[0] == keys.PRIV for s in flat.layout),
         "output": {"key": _key_name(keys.ACTION), "meaning": "deterministic action: tanh mean of the Gaussian policy"},
     }
+    g0 = _adaptation_config(policy)
+    if g0 is not None:
+        layout["g0"] = g0
     if actuation is not None:
         layout["actuation"] = dict(actuation)
     if commands is not None:

@@ -53,6 +53,9 @@ class AdaptationConfig:
     activation: str = "leaky_relu"
     """Hidden activation (released: LeakyReLU, as the policy's)."""
     obs_clip: float = 10.0
+    align_newest: bool = False
+    """Let the strided convolution's windows end at the newest observation (True) rather than start at the
+    oldest (False, the released layout: with ``history=50`` its windows skip the two newest steps)."""
 
     def __post_init__(self) -> None:
         for name in ("history", "obs_dim", "embed_dim", "z_dim", "gamma_dim"):
@@ -80,6 +83,12 @@ def conv_length(history: int) -> int:
     for k, s in CONVS:
         n = (n - k) // s + 1 if n >= k else 0
     return n
+
+
+def used_length(history: int) -> int:
+    """Observations the strided first convolution covers out of ``history`` (the rest fall between windows)."""
+    k, s = CONVS[0]
+    return (int(history) - k) // s * s + k
 
 
 def min_history() -> int:
@@ -116,7 +125,10 @@ class AdaptationNet(nn.Module):
                 f"{tuple(history.shape[-2:])}: set env.proprio_history={c.history}"
             )
         lead = history.shape[:-2]
-        x = self.embed(self.norm(history.reshape(-1, c.history, c.obs_dim)))  # [B, L, E]
+        history = history.reshape(-1, c.history, c.obs_dim)
+        if c.align_newest:
+            history = history[:, c.history - used_length(c.history) :]
+        x = self.embed(self.norm(history))  # [B, L, E]
         x = self.convs(x.transpose(1, 2)).flatten(1)  # [B, E * L']
         out = self.out(x).reshape(*lead, c.z_dim + c.gamma_dim)
         return out[..., : c.z_dim], out[..., c.z_dim :]

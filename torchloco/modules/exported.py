@@ -179,6 +179,8 @@ def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping)
         embed_dim=int(g0_state["embed.0.weight"].shape[0]),
         z_dim=z_dim,
         gamma_dim=gamma_dim,
+        # an export written before the layout recorded g_0's settings has the released windows
+        align_newest=bool((layout.get("g0") or {}).get("align_newest", False)),
     )
     g0 = make_adaptation_module(acfg)
     g0.module.load_state_dict(g0_state)
