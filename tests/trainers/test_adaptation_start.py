@@ -28,5 +28,10 @@ def test_other_encoders_or_sizes_are_refused():
         g0_start("pretrained:blind_stairs_g0", load_teacher("pretrained:blind_flat_cpu"), AdaptationConfig())
     with pytest.raises(ValueError, match="another architecture"):
         g0_start("pretrained:blind_stairs_g0", load_teacher("pretrained:blind_stairs"), AdaptationConfig(history=60))
+    with pytest.raises(ValueError, match="align_newest=False.*set adaptation.model.align_newest=false"):
+        # the shipped g_0 reads the released windows: continued with aligned ones it would read other steps
+        g0_start(
+            "pretrained:blind_stairs_g0", load_teacher("pretrained:blind_stairs"), AdaptationConfig(align_newest=True)
+        )
     with pytest.raises(CheckpointError, match="does not exist"):
         g0_start("no/such/g0.pt", load_teacher("pretrained:blind_stairs"), AdaptationConfig())

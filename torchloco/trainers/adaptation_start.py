@@ -53,6 +53,13 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
             f"adaptation.init_g0_from={source!r} holds no g_0; expected an adaptation checkpoint, its export "
             "or pretrained:NAME (e.g. pretrained:blind_stairs_g0)"
         )
+    if found.module.cfg.align_newest != model.align_newest:  # same weights' shapes, other observations read
+        raise ValueError(
+            f"adaptation.init_g0_from={source!r} holds a g_0 whose windows were trained with "
+            f"align_newest={found.module.cfg.align_newest}, and this run's adaptation.model.align_newest is "
+            f"{model.align_newest}; set adaptation.model.align_newest={str(found.module.cfg.align_newest).lower()} "
+            "to continue it"
+        )
     state = found.state_dict()
     try:
         make_adaptation_module(model).load_state_dict(state)

@@ -1,0 +1,97 @@
+"""Which of g_0's estimates costs the blind teacher its climb: the teacher on stairs 10-17 cm with each latent
+taken from the privileged encoder or from g_0, and with parts of e_t replaced by their mean.
+
+    python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --from-g0 z --seed 0
+    python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --mean-part contact --seed 0
+
+--from-g0 names the latents g_0 supplies (z, gamma_t, both or none); --mean-part replaces one part of e_t
+(contact, payload_com, motor, friction, vel, vx) by its mean over the teacher's own stairs rollouts (MEANS,
+50 robots x 400 steps, seed 5) before mu encodes it. Prints one line: the success and fall rates over
+100 episodes (recipes/evaluate.py's metrics, mean action, randomised dynamics).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "tools"))
+
+from torchloco import keys  # noqa: E402
+
+PARTS = {
+    "contact": (0, 4),
+    "payload_com": (4, 7),
+    "motor": (7, 19),
+    "friction": (19, 20),
+    "vel": (20, 23),
+    "vx": (20, 21),
+}
+MEANS = [0.5846, 0.4907, 0.5008, 0.5724, 0.6855, -0.0003, -0.0015, 0.9998, 0.9988, 0.9974, 0.9962, 0.9989,
+         0.9972, 0.9987, 1.0036, 0.9929, 0.9943, 1.0043, 0.9979, 1.1398, 0.3108, -0.0032, 0.0108]  # fmt: skip
+
+
+class Mixed(TensorDictModuleBase):
+    """Privileged encoder, then g_0; the head reads g_0's value of the latents in ``from_g0``."""
+
+    def __init__(self, encoder, g0, head, from_g0: list[str], part: tuple[int, int] | None) -> None:
+        super().__init__()
+        self.encoder, self.g0, self.head, self.from_g0, self.part = encoder, g0, head, from_g0, part
+        self.in_keys = sorted(set(encoder.in_keys) | set(g0.in_keys) | set(head.in_keys), key=str)
+        self.out_keys = [keys.ACTION]
+
+    def forward(self, td):
+        if self.part is not None:
+            e = td.get(keys.EXTRINSICS).clone()
+            e[..., self.part[0] : self.part[1]] = torch.tensor(MEANS[self.part[0] : self.part[1]], dtype=e.dtype)
+            td.set(keys.EXTRINSICS, e)
+        td = self.encoder(td)
+        priv = {k: td.get(k).clone() for k in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)}
+        td = self.g0(td)
+        for k, v in priv.items():
+            if k[1] not in self.from_g0:
+                td.set(k, v)
+        td = self.head(td)
+        td.set(keys.ACTION, td.get(keys.LOC))
+        return td
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--teacher", default="pretrained:blind_stairs")
+    p.add_argument("--g0", default="pretrained:blind_stairs_g0")
+    p.add_argument("--from-g0", nargs="*", default=[], choices=["z", "gamma_t"])
+    p.add_argument("--mean-part", choices=sorted(PARTS), default=None)
+    p.add_argument("--kind", default="stairs_up")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int, default=100)
+    a = p.parse_args()
+    from _policy_env import policy_and_env_node
+
+    from torchloco.envs.locomotion import LocomotionEnv
+    from torchloco.eval.config import EvalConfig, eval_env_config
+    from torchloco.eval.rollout import evaluate
+    from torchloco.eval.system import adaptation_module, tensordict_policy
+    from torchloco.trainers.teacher import load_teacher
+
+    torch.set_num_threads(1)
+    teacher = load_teacher(a.teacher)
+    g0 = adaptation_module(tensordict_policy(a.g0).module)
+    policy = Mixed(teacher.models.encoder, g0, teacher.models.head, a.from_g0, PARTS.get(a.mean_part)).eval()
+    _, node = policy_and_env_node(a.teacher, [])
+    cfg = eval_env_config(node, EvalConfig(checkpoint=a.teacher, kinds=[a.kind], stair_height=[0.10, 0.17]), 50)
+    cfg.seed, cfg.proprio_history = a.seed, g0.module.cfg.history
+    env = LocomotionEnv(cfg)
+    per, _ = evaluate(env, policy, a.episodes, cfg.episode_length, env.sim.control_dt)
+    print(
+        f"from g_0: {a.from_g0 or 'none'} | e_t part at its mean: {a.mean_part or 'none'} | {a.kind} seed {a.seed}: "
+        f"success {per['success'].mean():.2f}, fell {per['fell'].mean():.2f} ({a.episodes} episodes)"
+    )
+
+
+if __name__ == "__main__":
+    main()
