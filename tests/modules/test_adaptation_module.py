@@ -62,6 +62,8 @@ def test_bad_sizes_are_named():
         AdaptationConfig.from_mapping({"hist": 50})
     with pytest.raises(ValueError, match="embed_dim"):
         AdaptationConfig(embed_dim=0)
+    with pytest.raises(ValueError, match="align_newest = 'yes'; expected true or false"):
+        AdaptationConfig.from_mapping({"align_newest": "yes"})
 
 
 def test_aligned_windows_read_the_newest_observation():

@@ -62,6 +62,8 @@ class AdaptationConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"adaptation.model.{name} = {value!r}; expected an integer >= 1")
+        if not isinstance(self.align_newest, bool):
+            raise ValueError(f"adaptation.model.align_newest = {self.align_newest!r}; expected true or false")
         if conv_length(self.history) < 1:
             raise ValueError(
                 f"adaptation.model.history = {self.history}; the released convolutions "
