@@ -20,7 +20,7 @@ adaptation:
     history: 50             # [control steps] of keys.PROPRIO_HISTORY (released 50; at least 40)
     embed_dim: 32           # per-step embedding and Conv1d channels (released)
     activation: leaky_relu
-    align_newest: true      # the strided windows end at the newest observation (false: the released layout, which skips the 2 newest of 50)
+    align_newest: false     # true: the strided windows end at the newest observation (released: they skip the 2 newest of 50)
   steps_per_env: 24         # control steps per robot per iteration
   epochs: 1                 # released: one pass of four minibatches per iteration
   minibatches: 4
