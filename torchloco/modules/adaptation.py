@@ -118,6 +118,8 @@ class AdaptationNet(nn.Module):
         self.in_shapes = [(c.history, c.obs_dim)]
         """Shape of each input after the batch dimensions (the exporter flattens and restores it)."""
         self.in_dims = [c.history * c.obs_dim]
+        self._first = c.history - used_length(c.history) if c.align_newest else 0
+        """First observation the windows read (0: the released layout, which leaves out the newest ones)."""
 
     def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         c = self.cfg
@@ -127,9 +129,7 @@ class AdaptationNet(nn.Module):
                 f"{tuple(history.shape[-2:])}: set env.proprio_history={c.history}"
             )
         lead = history.shape[:-2]
-        history = history.reshape(-1, c.history, c.obs_dim)
-        if c.align_newest:
-            history = history[:, c.history - used_length(c.history) :]
+        history = history.reshape(-1, c.history, c.obs_dim)[:, self._first :]
         x = self.embed(self.norm(history))  # [B, L, E]
         x = self.convs(x.transpose(1, 2)).flatten(1)  # [B, E * L']
         out = self.out(x).reshape(*lead, c.z_dim + c.gamma_dim)
