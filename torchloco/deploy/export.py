@@ -126,10 +126,11 @@ class FlatPolicy(nn.Module):
 def _adaptation_config(policy: nn.Module) -> dict[str, Any] | None:
     """The settings of the ``g_0`` inside ``policy`` (None: it has none): the weights alone do not say which
     observations its strided windows read, which a rebuild of the export needs."""
-    from torchloco.modules.adaptation import AdaptationNet
+    from torchloco.modules.adaptation import AdaptationNet, adaptation_net
 
-    nets = [m for m in policy.modules() if isinstance(m, AdaptationNet)]
-    return nets[0].cfg.to_dict() if len(nets) == 1 else None
+    if not any(isinstance(m, AdaptationNet) for m in policy.modules()):
+        return None
+    return adaptation_net(policy).cfg.to_dict()
 
 
 def export_policy(
