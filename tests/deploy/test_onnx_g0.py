@@ -67,22 +67,22 @@ def test_shipped_g0_policy_splits_to_onnx_with_the_same_actions(tmp_path):
 
 
 def test_export_records_g0_windows_and_rebuilds_with_them(tmp_path):
-    """The weights do not say which observations g_0's windows read: the layout does (``"g0"``), and the
-    rebuilt policy acts as the export; a layout without it (an older export) rebuilds the released windows."""
+    """The weights do not say which observations g_0's windows read, nor its activation: the layout does
+    (``"g0"``), and the rebuilt policy acts as the export; a layout without it (an older export) rebuilds the
+    released windows."""
     from torchloco.modules.adaptation import AdaptationConfig
     from torchloco.modules.exported import deployable_from_exported
 
     torch.manual_seed(0)
-    for align in (True, False):
-        policy = deployable_policy(
-            make_models(SMALL).policy, make_adaptation_module(AdaptationConfig(align_newest=align))
-        )
+    for align, activation in ((True, "elu"), (False, "leaky_relu")):  # neither shows in the weights
+        g0 = make_adaptation_module(AdaptationConfig(align_newest=align, activation=activation))
+        policy = deployable_policy(make_models(SMALL).policy, g0)
         layout = export_policy(policy, tmp_path / "policy.pt")
         assert layout["g0"]["align_newest"] is align
         scripted = torch.jit.load(str(tmp_path / "policy.pt"))
         obs = torch.randn(5, layout["obs_dim"])
         rebuilt, _, acfg = deployable_from_exported(scripted.state_dict(), layout)
-        assert acfg["align_newest"] is align
+        assert acfg["align_newest"] is align and acfg["activation"] == activation
         with torch.no_grad():
             assert float((FlatPolicy(rebuilt.eval())(obs) - scripted(obs)).abs().max()) <= TOL
     del layout["g0"]

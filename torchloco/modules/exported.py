@@ -115,8 +115,9 @@ def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping)
     ``LATENT_GAMMA_NOW`` into the TensorDict, where a collection logs them. The export keeps ``g_0``, the
     lookahead policy's ``delta`` on ``h_{t+dt}`` (when it reads ``priv/h_ahead``) and the actor head under
     ``nets.<i>.``, in that order. Sizes are read from the weights; ``gamma`` is taken 1-dim for a blind
-    head (its input cannot tell ``z`` from ``gamma``) and the activations are the released ones, so
-    the caller should compare the rebuilt policy's actions with the export's.
+    head (its input cannot tell ``z`` from ``gamma``) and the activations are the released ones (``g_0``'s
+    settings come from the layout's ``g0`` when it has one), so the caller should compare the rebuilt
+    policy's actions with the export's.
 
     Raises:
         ValueError: the export is not a policy behind ``g_0``.
@@ -173,14 +174,18 @@ def deployable_from_exported(state: Mapping[str, torch.Tensor], layout: Mapping)
     models.head.module.load_state_dict({k: v for k, v in head.items() if k != "head.min_std"})
     if lookahead:
         models.delta.load_state_dict(groups[delta_i[0]])
-    acfg = AdaptationConfig(
-        history=history,
-        obs_dim=obs_dim,
-        embed_dim=int(g0_state["embed.0.weight"].shape[0]),
-        z_dim=z_dim,
-        gamma_dim=gamma_dim,
-        # an export written before the layout recorded g_0's settings has the released windows
-        align_newest=bool((layout.get("g0") or {}).get("align_newest", False)),
+    # the layout records g_0's settings (activation, windows: what the weights cannot show); an export
+    # written before it did has the released ones, and its sizes are read from the weights
+    acfg = (
+        AdaptationConfig.from_mapping(layout["g0"])
+        if layout.get("g0")
+        else AdaptationConfig(
+            history=history,
+            obs_dim=obs_dim,
+            embed_dim=int(g0_state["embed.0.weight"].shape[0]),
+            z_dim=z_dim,
+            gamma_dim=gamma_dim,
+        )
     )
     g0 = make_adaptation_module(acfg)
     g0.module.load_state_dict(g0_state)
