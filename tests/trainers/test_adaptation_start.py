@@ -33,5 +33,9 @@ def test_other_encoders_or_sizes_are_refused():
         g0_start(
             "pretrained:blind_stairs_g0", load_teacher("pretrained:blind_stairs"), AdaptationConfig(align_newest=True)
         )
+    with pytest.raises(ValueError, match="activation=leaky_relu.*set adaptation.model.activation=leaky_relu"):
+        g0_start(
+            "pretrained:blind_stairs_g0", load_teacher("pretrained:blind_stairs"), AdaptationConfig(activation="elu")
+        )
     with pytest.raises(CheckpointError, match="does not exist"):
         g0_start("no/such/g0.pt", load_teacher("pretrained:blind_stairs"), AdaptationConfig())

@@ -35,6 +35,11 @@ def _trained_on(path: Path, source: str) -> tuple[str, dict]:
     return str(state.get("source")), teacher_from_state(state).models.encoders_state_dict()
 
 
+def _hydra(value: Any) -> str:
+    """``value`` as a Hydra override writes it."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str, Any]:
     """The state of ``g_0`` to start from: the ``g_0`` of ``source`` (an adaptation checkpoint, its export
     or ``pretrained:NAME``), checked to fit ``model`` and to estimate the latents of ``teacher``'s encoders.
@@ -53,13 +58,6 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
             f"adaptation.init_g0_from={source!r} holds no g_0; expected an adaptation checkpoint, its export "
             "or pretrained:NAME (e.g. pretrained:blind_stairs_g0)"
         )
-    if found.module.cfg.align_newest != model.align_newest:  # same weights' shapes, other observations read
-        raise ValueError(
-            f"adaptation.init_g0_from={source!r} holds a g_0 whose windows were trained with "
-            f"align_newest={found.module.cfg.align_newest}, and this run's adaptation.model.align_newest is "
-            f"{model.align_newest}; set adaptation.model.align_newest={str(found.module.cfg.align_newest).lower()} "
-            "to continue it"
-        )
     state = found.state_dict()
     try:
         make_adaptation_module(model).load_state_dict(state)
@@ -68,6 +66,17 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
             f"adaptation.init_g0_from={source!r} holds a g_0 of another architecture than this run's "
             f"adaptation.model {model.to_dict()}: {str(err).splitlines()[0]}"
         ) from err
+    # settings the weights' shapes do not show (the windows, the activation): the same weights would compute
+    # something else
+    theirs, ours = found.module.cfg.to_dict(), model.to_dict()
+    differ = [k for k in ours if theirs.get(k) != ours[k]]
+    if differ:
+        was = ", ".join(f"{k}={theirs.get(k)}" for k in differ)
+        fix = " ".join(f"adaptation.model.{k}={_hydra(theirs.get(k))}" for k in differ)
+        raise ValueError(
+            f"adaptation.init_g0_from={source!r} holds a g_0 built with {was}; this run's adaptation.model has "
+            f"{', '.join(f'{k}={ours[k]}' for k in differ)}; set {fix} to continue it"
+        )
     trained_on, encoders = _trained_on(Path(resolve(source)), source)
     ours = teacher.models.encoders_state_dict()
     differ = [
