@@ -1,5 +1,5 @@
 # @package _global_
-# The blind policy on stairs on one GPU in 20 minutes: the README's GPU stairs result, in one command.
+# The blind policy on stairs on one GPU in about 18 minutes: the README's GPU stairs result, in one command.
 #   python recipes/train.py +experiment=blind_stairs_gpu
 #   python recipes/evaluate.py --checkpoint <run_dir>/export/policy.pt --command 0.45 0
 #   python recipes/evaluate.py --checkpoint <run_dir>/export/policy.pt --terrain stairs \
@@ -18,9 +18,11 @@
 # height rule (torchloco/envs/rewards.py). The term goes from -200 to -600 at the iteration that reaches
 # 204,472,320 frames (train.reward_schedule): the policy behind the README's figure was trained at -200
 # to there and at -600 for the rest of its budget.
-# The budget is 19.9 minutes of training, the first iteration included (~2 minutes of Warp compiling its
-# kernels on a fresh machine, a few seconds with a kept ~/.cache/warp); 12 checkpoints 40 iterations
-# (~8 M frames) apart are kept, to resume from.
+# The budget is 220,200,960 frames (iteration 1120), the frames behind pretrained:blind_stairs: a frame
+# budget gives the same policy on any GPU, where a time budget stops an H200 later than an H100. About 18
+# minutes of training on one H100 (~2 more for Warp to compile its kernels on a fresh machine); 12
+# checkpoints 40 iterations (~8 M frames) apart are kept, to resume from (train.resume=PATH: a lent
+# machine's call runs 10 minutes at most).
 defaults:
   - /stage: blind
   - override /algo: ppo_gpu
@@ -45,7 +47,7 @@ env:
     min_height: 0.05       # [m]
     init_max_level: 0
 train:
-  max_total_minutes: 19.9
+  max_frames: 220200960   # iteration 1120 of 196,608 frames
   checkpoint_every: 40
   keep_last: 12
   reward_schedule:

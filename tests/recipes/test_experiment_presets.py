@@ -46,7 +46,8 @@ def test_the_gpu_stairs_preset_schedules_the_trunk_term():
     assert list(cur.levels) == [0.05, 0.075, 0.10, 0.13, 0.16, 0.19, 0.21, 0.23] and cur.min_height == 0.05
     assert dict(cfg.env.reward_scales) == {"forward_overshoot": -60, "flat_low_trunk": -200}
     assert list(cfg.env.action_scale) == [0.45, 0.8, 0.8]
-    assert cfg.train.max_total_minutes == 19.9 and cfg.train.checkpoint_every == 40 and cfg.train.keep_last == 12
+    assert cfg.train.max_frames == 220_200_960 and cfg.train.max_frames % (8192 * 24) == 0
+    assert cfg.train.max_total_minutes is None and cfg.train.checkpoint_every == 40 and cfg.train.keep_last == 12
     (entry,) = parse_reward_schedule(train_config(cfg.train).reward_schedule)
     assert entry.frames == 204_472_320 and entry.frames % (8192 * 24) == 0  # the end of iteration 1040
     assert entry.scales == {"flat_low_trunk": -600.0}
