@@ -3,6 +3,7 @@
 defaults:
   - /terrain@terrains.stairs: stairs    # test terrains by name (conf/terrain); tests.NAME restricts each
   - /terrain@terrains.mixed: mixed
+  - /terrain@terrains.flat: flat
   - _self_
 
 distances: [0.05, 0.15, 0.25, 0.35]   # [m] env.lookahead of each lookahead row (>= 0.05)
@@ -15,5 +16,6 @@ num_envs: null                        # robots at once in an evaluation; null: m
 tests:                                # eval restrictions per test terrain (torchloco/eval/run.py EvalConfig fields)
   stairs: {kinds: [stairs_up, stairs_down], stair_height: [0.10, 0.17]}
   mixed: {}
+  flat: {command: [0.45, 0.0], paper: false}   # does every policy still walk; the paper has no such column
 out_dir: runs/table1                  # train/<row>_seed<k>/ (checkpoints), eval/*.json, table1.{json,md,png}; reused when called again
 figure: true                          # table1.png (needs matplotlib: pip install -e ".[figures]")

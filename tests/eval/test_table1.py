@@ -180,6 +180,8 @@ def test_bad_input_is_refused_before_anything_is_trained(blind, tmp_path):
         run(cfg, **never)
     with pytest.raises(ValueError, match=r"unknown keys \['distance'\]"):
         table1_config({"blind": "x", "distance": [0.1]})
+    with pytest.raises(ValueError, match=r"table1.tests.flat.paper = 'no'; expected true or false"):
+        table1_config({"blind": "x", "tests": {"flat": {"paper": "no"}}, "terrains": {"flat": {}}})
     with pytest.raises(ValueError, match="round to the same centimetre"):
         table1_config({"blind": "x", "distances": [0.15, 0.151]})
     assert not (tmp_path / "table" / "train").exists()
@@ -209,16 +211,23 @@ def test_spread_and_the_table_of_a_partial_sweep():
     )
     assert agg["episodes"] == 4 and agg["success_rate_climbing"]["mean"] == 0.5 and "energy" not in agg
     tc = table1_config(
-        {"blind": "pretrained:blind_stairs", "terrains": {"stairs": {"mix": {"stairs_up": 1.0}}, "mixed": {}}}
+        {
+            "blind": "pretrained:blind_stairs",
+            "terrains": {"stairs": {"mix": {"stairs_up": 1.0}}, "mixed": {}, "flat": {"mix": {"flat": 1.0}}},
+        }
     )
+    assert tc.paper_tests == ["stairs", "mixed"] and tc.tests["flat"] == {"command": [0.45, 0.0]}
     table = {
         "settings": {"max_frames": 1000, "max_total_minutes": 10, "start": "fresh"},
-        "rows": [{"lookahead_cm": 0, "results": {"stairs": agg}}, {"lookahead_cm": 35, "results": {}}],
+        "rows": [{"lookahead_cm": 0, "results": {"stairs": agg, "flat": agg}}, {"lookahead_cm": 35, "results": {}}],
         "missing": ["lookahead_35cm_seed0 on stairs"],
     }
     md = markdown(table, tc)
     assert "| 0 cm (blind) | 100.0 ± 0.0 | 58 | 1.000 ± 0.000 | 0.83 | 2.00 ± 0.00 | 4.11 | 9.00 ± 0.00 | 34.19 |" in md
     assert "| 35 cm | — | 74 | — | 0.94 | — | 4.66 | — | 31.43 |" in md
+    # flat ground is a check of ours: its section shows no paper numbers
+    flat = md[md.index("## flat (flat; command 0.45 m/s, 0.00 rad/s)") :]
+    assert "| 0 cm (blind) | 100.0 ± 0.0 | — | 1.000 ± 0.000 | — | 2.00 ± 0.00 | — | 9.00 ± 0.00 | — |" in flat
     assert "Not yet done: lookahead_35cm_seed0 on stairs" in md and "1,000 frames or 10 minutes" in md
 
 
@@ -237,8 +246,9 @@ def test_table1_presets_compose():
     assert (
         paper.stage == "table1" and tc.blind == "pretrained:blind_stairs" and tc.distances == [0.05, 0.15, 0.25, 0.35]
     )
-    assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed"}
+    assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed", "flat"}
     assert tc.tests["stairs"] == {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}
+    assert tc.tests["flat"] == {"command": [0.45, 0.0]} and tc.paper_tests == ["stairs", "mixed"]
     assert tc.terrains["mixed"]["mix"]["rough"] == 0.2 and tc.out_dir == "runs/table1_lookahead"
     # every run trains as +experiment=lookahead_15cm does, at its own distance
     for key in ("model", "algo", "train"):

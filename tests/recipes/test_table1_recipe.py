@@ -1,6 +1,6 @@
 """Smoke test of ``recipes/table1.py`` as people run it, on the real env with tiny sizes: lookahead policies
 at two distances trained from pretrained:blind_stairs for one iteration each, every policy evaluated on
-both test terrains with two seeds, the table, its JSON and its figure written; a second call reuses
+the three test terrains (stairs, mixed, flat ground at 0.45 m/s) with two seeds, the table, its JSON and its figure written; a second call reuses
 everything. About a minute on one CPU core."""
 
 import json
@@ -56,12 +56,12 @@ def test_the_sweep_trains_evaluates_and_writes_the_table(sweep):
     s = last_json(proc.stdout)
     assert s["stage"] == "table1" and s["complete"] and s["missing"] == []
     assert s["rows"] == ["blind", "lookahead_5cm_seed0", "lookahead_15cm_seed0"]
-    assert s["trained"] == ["lookahead_5cm_seed0", "lookahead_15cm_seed0"] and s["evaluations"] == 3 * 2 * 2
+    assert s["trained"] == ["lookahead_5cm_seed0", "lookahead_15cm_seed0"] and s["evaluations"] == 3 * 3 * 2
     assert "started from the blind policy pretrained:blind_stairs" in proc.stdout
     table = json.loads((out / "table1.json").read_text())
     assert [r["lookahead_cm"] for r in table["rows"]] == [0, 5, 15]
     for r in table["rows"]:
-        for test in ("stairs", "mixed"):
+        for test in ("stairs", "mixed", "flat"):
             cell = r["results"][test]
             assert cell["episodes"] == 4 and cell["success_rate"]["n"] == 2
             assert 0 <= cell["success_rate"]["mean"] <= 1 and 0 <= cell["time_to_fall"]["mean"] <= 1
@@ -74,9 +74,13 @@ def test_the_sweep_trains_evaluates_and_writes_the_table(sweep):
     ]
     assert ev["settings"]["seed"] == 1 and ev["trained_stage"] == "lookahead" and ev["episodes"] == 2
     assert "priv/h_ahead" in ev["inputs"]
+    flat = json.loads((out / "eval" / "blind_flat_seed0.json").read_text())
+    assert flat["terrain"]["mix"] == {"flat": 1.0} and flat["settings"]["command"] == [0.45, 0.0]
     md = (out / "table1.md").read_text()
     assert "| 0 cm (blind) |" in md and "| 15 cm |" in md and "## mixed" in md
     assert " | 58 | " in md and " | 0.95 | " in md and " | 4.73 | " in md and " | 30.77 |" in md  # the paper's beside
+    flat_md = md[md.index("## flat") :]
+    assert " | 58 | " not in flat_md and "| 0 cm (blind) |" in flat_md  # nothing in the paper to compare with
     assert (out / "table1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -86,7 +90,7 @@ def test_a_second_call_reuses_every_run_and_evaluation(sweep):
     before = {p: p.stat().st_mtime_ns for p in files}
     proc = run([*TINY, f"table1.out_dir={out}"])
     s = last_json(proc.stdout)
-    assert s["complete"] and s["trained"] == [] and s["evaluations"] == 0 and s["evaluations_reused"] == 12
+    assert s["complete"] and s["trained"] == [] and s["evaluations"] == 0 and s["evaluations_reused"] == 18
     assert "[lookahead] it" not in proc.stdout  # no training iteration
     assert {p: p.stat().st_mtime_ns for p in files} == before
 

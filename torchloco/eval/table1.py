@@ -8,7 +8,7 @@ For each distance ``d`` in ``table1.distances`` and seed in ``table1.train_seeds
 from the blind policy ``table1.blind`` (by default ``train.init_from``), every run under the same
 ``train:`` budget (``max_frames``, ``max_total_minutes``). The blind policy itself is the 0 cm row.
 Every policy is then evaluated (:func:`torchloco.eval.run.run`, deterministic actions, curriculum off)
-on each test terrain of ``table1.tests`` (stairs 10-17 cm up and down and the mixed terrain by default)
+on each test terrain of ``table1.tests`` (by default stairs 10-17 cm up and down, the mixed terrain, and flat ground at 0.45 m/s)
 for ``table1.episodes`` episodes with each seed of ``table1.eval_seeds``, a lookahead policy with the
 env's lookahead at its own distance.
 

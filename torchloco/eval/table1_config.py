@@ -46,9 +46,11 @@ class Table1Config:
         default_factory=lambda: {
             "stairs": {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]},
             "mixed": {},
+            "flat": {"command": [0.45, 0.0], "paper": False},
         }
     )
-    """Test terrain name -> ``eval`` restrictions (``kinds``, ``stair_height``, ``command``); the terrain is ``terrains[name]``."""
+    """Test terrain name -> ``eval`` restrictions (``kinds``, ``stair_height``, ``command``) and ``paper`` (whether
+    the paper's numbers are shown beside this terrain's; default true); the terrain is ``terrains[name]``."""
     terrains: dict[str, dict] = field(default_factory=dict)
     """Test terrain name -> ``TerrainConfig`` fields (composed from ``conf/terrain``)."""
     out_dir: str = "runs/table1"
@@ -89,6 +91,15 @@ class Table1Config:
                 f"+terrain@table1.terrains.NAME=stairs); terrains given: {sorted(self.terrains)}"
             )
         self.tests = {k: dict(v or {}) for k, v in self.tests.items()}
+        # the test terrains whose sections show the paper's numbers beside ours (tests.NAME.paper, default
+        # true): a flat-ground check has nothing in the paper to compare with
+        self.paper_tests: list[str] = []
+        for name, restrictions in self.tests.items():
+            shown = restrictions.pop("paper", True)
+            if not isinstance(shown, bool):
+                raise ValueError(f"table1.tests.{name}.paper = {shown!r}; expected true or false")
+            if shown:
+                self.paper_tests.append(name)
 
 
 def table1_config(node: Any) -> Table1Config:

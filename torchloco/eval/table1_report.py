@@ -61,8 +61,8 @@ def _cell(stat: dict[str, Any] | None, scale: float = 1.0, digits: int = 2) -> s
     return f"{scale * stat['mean']:.{digits}f} ± {scale * stat['std']:.{digits}f}"
 
 
-def _paper(cm: int, metric: str) -> str:
-    p = PAPER.get(cm)
+def _paper(cm: int, metric: str, shown: bool = True) -> str:
+    p = PAPER.get(cm) if shown else None
     if p is None:
         return "—"
     return f"{100 * p[metric]:.0f}" if metric == "success_rate" else f"{p[metric]:.2f}"
@@ -75,6 +75,8 @@ def test_description(tc: Table1Config, test: str) -> str:
     if r.get("stair_height"):
         lo, hi = r["stair_height"]
         text += f"; risers {lo:.2f}-{hi:.2f} m"
+    if r.get("command"):
+        text += f"; command {r['command'][0]:.2f} m/s, {r['command'][1]:.2f} rad/s"
     return text
 
 
@@ -113,7 +115,7 @@ def markdown(table: dict[str, Any], tc: Table1Config) -> str:
                 ("distance", 1.0, 2),
                 ("smoothness", 1.0, 2),
             ):
-                cells += [_cell(res.get(m), scale, digits), _paper(r["lookahead_cm"], m)]
+                cells += [_cell(res.get(m), scale, digits), _paper(r["lookahead_cm"], m, test in tc.paper_tests)]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     if table["missing"]:
