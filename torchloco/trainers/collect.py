@@ -31,177 +31,23 @@ running when the time is up are written too (``meta["ended"] = "collection_stopp
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchloco import keys
-from torchloco.configutil import cfg_get, dataclass_from, resolve_device, resolve_workers, to_container
+from torchloco.configutil import cfg_get, resolve_device, resolve_workers, to_container
+from torchloco.trainers.collect_config import collect_config
+from torchloco.trainers.episode_recorder import PRIV_KEYS, STEP_KEYS, EpisodeRecorder, key_name
 
 STAGE = "collect"
 MAX_PENDING_WRITES = 64
 """Finished episodes queued for the writer thread before the collection waits for it."""
-
-
-@dataclass
-class CollectConfig:
-    """The ``collect:`` node of ``conf/stage/collect.yaml``."""
-
-    policy: str | None = None
-    """The deployed system: adaptation checkpoint or export (policy + g_0), vision system file, or ``pretrained:NAME``."""
-    out_dir: str = "logs"
-    """Where the runs go (one folder per robot-episode)."""
-    seconds: float = 60.0
-    """[s] Simulated time per robot."""
-    max_episodes: int | None = None
-    """Stop once this many episodes have ended (None: run for ``seconds``)."""
-    name_prefix: str | None = None
-    """Prefix of the run names (run names key the CMS buffer: keep them unique across collections);
-    None: ``sim_<date-time>_s<seed>_``."""
-    keep_partial: bool = True
-    """Also write the episodes still running when the collection stops."""
-    log_privileged: bool = True
-    """Log the privileged terrain beside (``keys.PRIV_LOG``, analysis only)."""
-    allow_privileged: bool = False
-    """Run a policy that reads privileged inputs (analysis only: its latents are then privileged)."""
-    authors: bool = False
-    """Also write each run in the authors' format (``<out_dir>/authors/<name>``)."""
-    deterministic: bool = True
-    """Act with the mean action (True) or sample (False)."""
-    num_workers: int | str = "auto"
-    """Env worker processes (``env.num_envs`` must split over them); ``auto``: one per core on the CPU (the
-    camera and the physics of each worker then run on their own core), one on a GPU."""
-    kinds: list[str] | None = None
-    """Restrict ``env.terrain.mix`` to these kinds (as ``eval.kinds``)."""
-    stair_height: list[float] | None = None
-    """Riser range ``[low, high]`` [m] (as ``eval.stair_height``)."""
-    command: list[float] | None = None
-    """Fixed ``[vx [m/s], wz [rad/s]]`` (as ``eval.command``)."""
-    chunk_steps: int = 2000
-    """Step rows per committed chunk of a run."""
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.seconds, (int, float)) and self.seconds > 0):
-            raise ValueError(f"collect.seconds = {self.seconds!r}; expected > 0 [s of simulated time per robot]")
-        if self.max_episodes is not None and (not isinstance(self.max_episodes, int) or self.max_episodes < 1):
-            raise ValueError(f"collect.max_episodes = {self.max_episodes!r}; expected an integer >= 1 or null")
-        if self.num_workers != "auto" and (not isinstance(self.num_workers, int) or self.num_workers < 1):
-            raise ValueError(f"collect.num_workers = {self.num_workers!r}; expected an integer >= 1 or 'auto'")
-
-
-def collect_config(node: Any) -> CollectConfig:
-    """A :class:`CollectConfig` from a mapping / OmegaConf node; unknown keys raise, naming them."""
-    return dataclass_from(CollectConfig, node, "collect config")
-
-
-# ----------------------------------------------------------------------------------------------
-# what a step row and a frame hold
-# ----------------------------------------------------------------------------------------------
-STEP_KEYS = (
-    keys.ROLL_PITCH,
-    keys.COMMAND,
-    keys.LATENT_Z,
-    keys.LATENT_GAMMA_NOW,
-    keys.ODOMETRY,
-    keys.BASE_LIN_VEL,
-    keys.PROPRIO,
-)
-"""Columns copied from the TensorDict the policy acted on (float32)."""
-PRIV_KEYS = {
-    keys.PRIV_LOG_TERRAIN_NOW: keys.TERRAIN_NOW,
-    keys.PRIV_LOG_TERRAIN_AHEAD: keys.TERRAIN_AHEAD,
-    keys.PRIV_LOG_TERRAIN_HEIGHT: keys.TERRAIN_HEIGHT,
-    keys.PRIV_LOG_BASE_POS: keys.BASE_POS,
-}
-"""Analysis column -> the env key it copies (``collect.log_privileged``)."""
-
-
-def _name(key: Any) -> str:
-    return key if isinstance(key, str) else "/".join(key)
-
-
-class EpisodeRecorder:
-    """Per-robot buffers of the current episode's step rows and frames; a finished episode comes out as a
-    :class:`~torchloco.data.RolloutLog`.
-
-    Buffers are ``[M, episode_length, ...]`` (frames ``[M, F, H, W]``) written one step for all robots at
-    once, so recording costs a few tensor writes per step whatever ``M`` is.
-    """
-
-    def __init__(self, m: int, max_steps: int, dt: float, camera_rate: float, step_keys: dict[Any, Any]) -> None:
-        self.m, self.max_steps, self.dt = m, int(max_steps), float(dt)
-        self.max_frames = int(math.ceil(max_steps * dt * camera_rate)) + 2
-        self.step_keys = step_keys  # log column -> key in the TensorDict
-        self.rows = torch.arange(m)
-        self.t = torch.zeros(m, dtype=torch.long)  # steps recorded in the current episode
-        self.f = torch.zeros(m, dtype=torch.long)  # frames recorded in the current episode
-        self.cols: dict[Any, torch.Tensor] | None = None
-        self.frames: torch.Tensor | None = None
-
-    def _allocate(self, td: TensorDict, gray: torch.Tensor) -> None:
-        m, t = self.m, self.max_steps
-        self.cols = {
-            k: torch.zeros(m, t, *td.get(src).shape[1:], dtype=torch.float32) for k, src in self.step_keys.items()
-        }
-        self.cols[keys.EPISODE_ID] = torch.zeros(m, t, dtype=torch.int64)
-        self.cols[keys.CAMERA_COUNTER] = torch.zeros(m, t, dtype=torch.int64)
-        self.frames = torch.zeros(m, self.max_frames, *gray.shape[1:], dtype=torch.uint8)
-        self.frame_step = torch.zeros(m, self.max_frames, dtype=torch.long)
-        self.kind = torch.zeros(m, dtype=torch.long)
-
-    def record(self, td: TensorDict) -> None:
-        """One control step of every robot: ``td`` (``[M]``, on the CPU) is the observation the policy acted on."""
-        gray = td.get(keys.CAMERA_GRAY)
-        if self.cols is None:
-            self._allocate(td, gray)
-        rows, t = self.rows, self.t
-        if bool((t >= self.max_steps).any()):
-            raise RuntimeError(
-                f"an episode ran past {self.max_steps} steps without a done: the env must truncate at "
-                "env.episode_length"
-            )
-        for k, src in self.step_keys.items():
-            self.cols[k][rows, t] = td.get(src).float()
-        self.cols[keys.EPISODE_ID][rows, t] = td.get(keys.EPISODE_ID).reshape(self.m)
-        new = td.get(keys.CAMERA_IS_NEW).reshape(self.m) & (self.f < self.max_frames)
-        if bool(new.any()):
-            ids = new.nonzero().flatten()
-            self.frames[ids, self.f[ids]] = gray[ids]
-            self.frame_step[ids, self.f[ids]] = t[ids]
-            self.f[ids] += 1
-        self.cols[keys.CAMERA_COUNTER][rows, t] = self.f - 1  # -1 before the episode's first frame
-        kind = td.get((keys.LOG, "terrain_kind"), None)
-        if kind is not None:
-            self.kind.copy_(kind.reshape(self.m))
-        self.t += 1
-
-    def take(self, r: int):
-        """Robot ``r``'s episode so far as ``(steps, frames)`` TensorDicts (None if it has no frame); restarts it."""
-        n, nf = int(self.t[r]), int(self.f[r])
-        self.t[r] = 0
-        self.f[r] = 0
-        if n == 0 or nf == 0 or self.cols is None:
-            return None
-        run_time = torch.arange(n, dtype=torch.float64) * self.dt  # [s] from the episode's start, exact
-        steps = TensorDict({k: v[r, :n].clone() for k, v in self.cols.items()}, batch_size=[n])
-        steps.set(keys.RUN_TIME, run_time)
-        frames = TensorDict(
-            {
-                keys.RUN_TIME: run_time[self.frame_step[r, :nf]],
-                keys.CAMERA_COUNTER: torch.arange(nf, dtype=torch.int64),
-                keys.CAMERA_GRAY: self.frames[r, :nf].clone(),
-            },
-            batch_size=[nf],
-        )
-        return steps, frames
 
 
 def _write(log, out_dir: Path, authors: bool, chunk_steps: int) -> Path:
@@ -313,7 +159,7 @@ def collect(
             for _ in range(int(steps)):
                 td = policy(td)
                 flat = td.reshape(-1)
-                missing = [_name(k) for k in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW) if flat.get(k, None) is None]
+                missing = [key_name(k) for k in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW) if flat.get(k, None) is None]
                 if missing:
                     raise ValueError(
                         f"the policy wrote no {missing}: collect logs g_0's estimates, so it needs a policy "
@@ -376,7 +222,7 @@ def load_deployed(source: str, device: Any = "cpu", allow_privileged: bool = Fal
     from torchloco.eval.system import adaptation_module, tensordict_policy
 
     loaded = tensordict_policy(source, device)
-    priv = [_name(k) for k, _ in loaded.inputs if isinstance(k, tuple) and k[0] == keys.PRIV]
+    priv = [key_name(k) for k, _ in loaded.inputs if isinstance(k, tuple) and k[0] == keys.PRIV]
     if priv and not allow_privileged:
         raise ValueError(
             f"policy {source!r} reads privileged inputs {priv}: a deployed system reads none (its latents "
@@ -435,7 +281,7 @@ def run(cfg: Any) -> dict[str, Any]:
         "camera_rate": float(env_cfg.camera_rate),
         "camera": {"width": cam.width, "height": cam.height, "fov_y": cam.fov_y, "pitch": cam.pitch, "yaw": cam.yaw},
         "terrain": {"mix": env_cfg.terrain.mix, "step_height": list(env_cfg.terrain.step_height)},
-        "privileged_columns": ([_name(k) for k in PRIV_KEYS] if c.log_privileged else []),
+        "privileged_columns": ([key_name(k) for k in PRIV_KEYS] if c.log_privileged else []),
         "seed": seed,
     }
     if priv:

@@ -86,7 +86,7 @@ class LifelongConfig:
     data), once day 0 is collected: the line that shows what training ``g_i`` adds."""
 
     def __post_init__(self) -> None:
-        from torchloco.trainers.collect import collect_config
+        from torchloco.trainers.collect_config import collect_config
 
         if not isinstance(self.days, int) or isinstance(self.days, bool) or self.days < 1:
             raise ValueError(f"lifelong.days = {self.days!r}; expected an integer >= 1")

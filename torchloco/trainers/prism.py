@@ -72,7 +72,7 @@ class PrismConfig:
 
     def __post_init__(self) -> None:
         from torchloco.eval.system import is_system_file
-        from torchloco.trainers.collect import collect_config
+        from torchloco.trainers.collect_config import collect_config
 
         if not self.system:
             raise ValueError(
