@@ -38,7 +38,6 @@ from torchloco.configutil import cfg_get, resolve_device, resolve_workers, to_co
 from torchloco.envs.config import canonical_actuation
 from torchloco.modules import make_policy
 from torchloco.modules.adaptation import (
-    AdaptationConfig,
     AdaptationNet,
     copy_proprio_stats,
     deployable_policy,
@@ -47,15 +46,13 @@ from torchloco.modules.adaptation import (
 from torchloco.checkpoint import (
     FORMAT,
     VERSION,
-    CheckpointError,
     checkpoint_name,
-    load_checkpoint,
     prune,
     rng_state,
     save_checkpoint,
     set_rng_state,
 )
-from torchloco.trainers.adaptation_start import g0_start
+from torchloco.trainers.adaptation_start import STAGE, check_history, check_teacher_fits, g0_start, load_resume
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
     TeacherStudentMix,
     adaptation_train_config,
@@ -63,8 +60,6 @@ from torchloco.trainers.adaptation_config import (  # the stage's settings, re-e
 )
 from torchloco.trainers.ppo import EnvFns, seed_everything, train_config
 from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state, teacher_state
-
-STAGE = "adaptation"
 
 
 def _deployable(teacher: Teacher, g0: TensorDictModule):
@@ -83,19 +78,8 @@ class AdaptationTrainer:
         self.ac = adaptation_train_config(cfg_get(cfg, "adaptation"))
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         # every file the config names is read before anything is built or written
-        self._resume = load_checkpoint(tc.resume) if tc.resume else None
+        self._resume = load_resume(tc.resume, self.ac.model) if tc.resume else None
         if self._resume is not None:
-            if self._resume["stage"] != STAGE:
-                raise CheckpointError(
-                    f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}; "
-                    f"train.resume needs an {STAGE} checkpoint"
-                )
-            saved = AdaptationConfig.from_mapping(self._resume["adaptation"])
-            if saved != self.ac.model:
-                raise CheckpointError(
-                    f"checkpoint {tc.resume!r} holds g_0 of {saved.to_dict()}; this run's "
-                    f"adaptation.model is {self.ac.model.to_dict()}"
-                )
             self.teacher = teacher_from_state(self._resume["teacher"], self.device)
         else:
             if not tc.init_from:
@@ -105,17 +89,7 @@ class AdaptationTrainer:
                 )
             self.teacher = load_teacher(tc.init_from, self.device)
         t = self.teacher
-        proprio_dim = int(t.model_cfg["proprio_dim"])
-        if (self.ac.model.obs_dim, self.ac.model.z_dim, self.ac.model.gamma_dim) != (
-            proprio_dim,
-            int(t.model_cfg["z_dim"]),
-            int(t.model_cfg["gamma_dim"]),
-        ):
-            raise ValueError(
-                f"adaptation.model has obs_dim={self.ac.model.obs_dim}, z_dim={self.ac.model.z_dim}, "
-                f"gamma_dim={self.ac.model.gamma_dim}; the teacher {t.source!r} reads proprio "
-                f"{proprio_dim} and latents z {t.model_cfg['z_dim']}, gamma {t.model_cfg['gamma_dim']}"
-            )
+        check_teacher_fits(self.ac.model, t)
 
         self.num_workers = resolve_workers(tc.num_workers, self.device, "train.num_workers")
         self.seed = int(cfg_get(cfg, "seed", 0) or 0)
@@ -127,18 +101,7 @@ class AdaptationTrainer:
         self.env = self.env_fns.make_env(
             self.env_node, device=self.device, num_workers=self.num_workers, seed=self.seed + start_iter
         )
-        spec = self.env.observation_spec
-        if keys.PROPRIO_HISTORY not in spec.keys(True, True):
-            raise ValueError(
-                "the env produces no proprio_history; set env.proprio_history="
-                f"{self.ac.model.history} (conf/stage/adaptation.yaml does)"
-            )
-        hist_shape = tuple(spec[keys.PROPRIO_HISTORY].shape[-2:])
-        if hist_shape != (self.ac.model.history, proprio_dim):
-            raise ValueError(
-                f"env.proprio_history gives histories of shape {hist_shape}; g_0 is built for "
-                f"({self.ac.model.history}, {proprio_dim}) (adaptation.model.history)"
-            )
+        check_history(self.env.observation_spec, self.ac.model)
 
         self.g0 = make_adaptation_module(self.ac.model).to(self.device)
         copy_proprio_stats(self.g0, t.models.head)

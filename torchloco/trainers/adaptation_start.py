@@ -1,5 +1,6 @@
-"""Where an adaptation run's ``g_0`` starts: at random (the released recipe) or from the ``g_0`` of an
-earlier adaptation run (``adaptation.init_g0_from``).
+"""Where an adaptation run starts: the checkpoint it resumes and the teacher it trains on, checked against
+the run's settings before anything is built, and where its ``g_0`` starts: at random (the released
+recipe) or from the ``g_0`` of an earlier adaptation run (``adaptation.init_g0_from``).
 
 ``g_0`` estimates the latents of the frozen ``mu`` and ``delta``. A lookahead policy trained from a
 blind policy keeps that policy's ``mu`` and ``delta``, so the blind policy's ``g_0`` already estimates
@@ -16,9 +17,59 @@ from typing import Any
 
 import torch
 
+from torchloco import keys
 from torchloco.checkpoint import CheckpointError, is_torchscript, load_checkpoint
 from torchloco.modules.adaptation import AdaptationConfig, make_adaptation_module
 from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state
+
+
+STAGE = "adaptation"
+
+
+def load_resume(path: str, model: AdaptationConfig) -> dict[str, Any]:
+    """The adaptation checkpoint ``path`` (``train.resume``); refused when it is another stage's or holds a
+    ``g_0`` of other settings than ``model`` (``adaptation.model``)."""
+    state = load_checkpoint(path)
+    if state["stage"] != STAGE:
+        raise CheckpointError(
+            f"checkpoint {path!r} is from stage {state['stage']!r}; train.resume needs an {STAGE} checkpoint"
+        )
+    saved = AdaptationConfig.from_mapping(state["adaptation"])
+    if saved != model:
+        raise CheckpointError(
+            f"checkpoint {path!r} holds g_0 of {saved.to_dict()}; this run's adaptation.model is {model.to_dict()}"
+        )
+    return state
+
+
+def check_teacher_fits(model: AdaptationConfig, teacher: Teacher) -> None:
+    """Raise a ValueError when ``g_0``'s sizes are not the ones the teacher reads (proprio, ``z``, ``gamma_t``)."""
+    mc = teacher.model_cfg
+    if (model.obs_dim, model.z_dim, model.gamma_dim) != (
+        int(mc["proprio_dim"]),
+        int(mc["z_dim"]),
+        int(mc["gamma_dim"]),
+    ):
+        raise ValueError(
+            f"adaptation.model has obs_dim={model.obs_dim}, z_dim={model.z_dim}, gamma_dim={model.gamma_dim}; "
+            f"the teacher {teacher.source!r} reads proprio {mc['proprio_dim']} and latents z {mc['z_dim']}, "
+            f"gamma {mc['gamma_dim']}"
+        )
+
+
+def check_history(spec: Any, model: AdaptationConfig) -> None:
+    """Raise a ValueError when the env's observation ``spec`` has no proprio history of the shape ``g_0`` reads."""
+    if keys.PROPRIO_HISTORY not in spec.keys(True, True):
+        raise ValueError(
+            f"the env produces no proprio_history; set env.proprio_history={model.history} "
+            "(conf/stage/adaptation.yaml does)"
+        )
+    shape = tuple(spec[keys.PROPRIO_HISTORY].shape[-2:])
+    if shape != (model.history, model.obs_dim):
+        raise ValueError(
+            f"env.proprio_history gives histories of shape {shape}; g_0 is built for "
+            f"({model.history}, {model.obs_dim}) (adaptation.model.history)"
+        )
 
 
 def _trained_on(path: Path, source: str) -> tuple[str, dict]:
