@@ -20,8 +20,8 @@ install: $(STAMP)
 
 # `make train` runs a preset of conf/experiment/ that ends by itself: on a CUDA machine blind_stairs_gpu
 # (stairs, 220 M frames: about 20 minutes on one H100), else blind_flat_cpu (flat ground, within 35
-# minutes on 2 cores). The last lines say where the policy is and how to evaluate it. EXPERIMENT=NAME runs another preset (blind_released:
-# the authors' 1.5 B-frame schedule); ARGS adds Hydra overrides.
+# minutes on 2 cores). The last lines say where the policy is and how to evaluate it. EXPERIMENT=NAME
+# runs another preset (blind_released: the authors' 1.5 B-frame schedule); ARGS adds Hydra overrides.
 EXPERIMENT ?=
 CUDA_PRESET := import torch; print('blind_stairs_gpu' if torch.cuda.is_available() else 'blind_flat_cpu')
 
