@@ -24,10 +24,11 @@ from omegaconf import DictConfig, OmegaConf
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     from torchloco.configutil import strict_json
-    from torchloco.trainers import get_stage
+    from torchloco.trainers import get_stage, interrupt
 
     if "stage" not in cfg:
         raise SystemExit("no stage chosen: run e.g. `python recipes/train.py +stage=blind`")
+    interrupt.install()  # one Ctrl-C stops the run even when Python drops its exception (trainers/interrupt.py)
     try:
         summary = get_stage(cfg.stage)(cfg)
     except KeyboardInterrupt:

@@ -52,6 +52,7 @@ from torchloco.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from torchloco.trainers import interrupt
 from torchloco.trainers.adaptation_start import STAGE, check_history, check_teacher_fits, g0_start, load_resume
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
     TeacherStudentMix,
@@ -303,6 +304,7 @@ class AdaptationTrainer:
         if self.frames < tc.max_frames:
             t_iter = time.time()
             for batch in self.collector:
+                interrupt.check()
                 self.frames += batch.numel()
                 self.iteration += 1
                 students = self._student_episodes(batch)

@@ -55,6 +55,7 @@ from torchloco.envs.config import actuation_of, commands_of, joint_action_scale
 from torchloco.modules import make_models, model_config
 from torchloco.modules.factory import resolve_action_std
 from torchloco.objectives.ppo import PPOConfig, ppo_config
+from torchloco.trainers import interrupt
 from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
 from torchloco.trainers.env_resume import plan_env_resume, robots_state
@@ -348,6 +349,7 @@ class PPOTrainer:
         last: dict[str, Any] = {}
         try:
             for batch in self.collector if stopped_by is None else ():
+                interrupt.check()
                 # collect
                 self.frames += batch.numel()
                 self.iteration += 1

@@ -1,0 +1,37 @@
+"""Ctrl-C that always stops a training loop.
+
+Python raises ``KeyboardInterrupt`` wherever the main thread is when SIGINT arrives. Inside a finaliser
+(a ``__del__`` or a weakref callback that the garbage collector runs) that exception is printed as
+"Exception ignored" and dropped, and the loop goes on as if nothing happened: a run under load was
+seen training on for half an hour after one Ctrl-C. :func:`install` keeps the usual behaviour and also
+records the signal; the training loops call :func:`check` once per iteration, which raises it again
+there. ``recipes/train.py`` installs it; a loop run without it (a user's own script) checks nothing.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from typing import Any
+
+_pending = False
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    global _pending
+    _pending = True
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """Handle SIGINT as Python does, and remember it for :func:`check` (main thread only: a no-op elsewhere)."""
+    global _pending
+    _pending = False
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def check() -> None:
+    """Raise ``KeyboardInterrupt`` if a SIGINT arrived since :func:`install`, even one whose exception was dropped."""
+    if _pending:
+        raise KeyboardInterrupt
