@@ -216,7 +216,7 @@ def test_spread_and_the_table_of_a_partial_sweep():
             "terrains": {"stairs": {"mix": {"stairs_up": 1.0}}, "mixed": {}, "flat": {"mix": {"flat": 1.0}}},
         }
     )
-    assert tc.paper_tests == ["stairs", "mixed"] and tc.tests["flat"] == {"command": [0.45, 0.0]}
+    assert tc.paper_tests == ["stairs", "mixed"] and tc.restrictions("flat") == {"command": [0.45, 0.0]}
     table = {
         "settings": {"max_frames": 1000, "max_total_minutes": 10, "start": "fresh"},
         "rows": [{"lookahead_cm": 0, "results": {"stairs": agg, "flat": agg}}, {"lookahead_cm": 35, "results": {}}],
@@ -248,7 +248,7 @@ def test_table1_presets_compose():
     )
     assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed", "flat"}
     assert tc.tests["stairs"] == {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}
-    assert tc.tests["flat"] == {"command": [0.45, 0.0]} and tc.paper_tests == ["stairs", "mixed"]
+    assert tc.restrictions("flat") == {"command": [0.45, 0.0]} and tc.paper_tests == ["stairs", "mixed"]
     assert tc.terrains["mixed"]["mix"]["rough"] == 0.2 and tc.out_dir == "runs/table1_lookahead"
     # every run trains as +experiment=lookahead_15cm does, at its own distance
     for key in ("model", "algo", "train"):

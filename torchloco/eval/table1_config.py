@@ -3,6 +3,7 @@ the rows (the blind policy, then one lookahead run per distance and training see
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,15 +92,20 @@ class Table1Config:
                 f"+terrain@table1.terrains.NAME=stairs); terrains given: {sorted(self.terrains)}"
             )
         self.tests = {k: dict(v or {}) for k, v in self.tests.items()}
-        # the test terrains whose sections show the paper's numbers beside ours (tests.NAME.paper, default
-        # true): a flat-ground check has nothing in the paper to compare with
-        self.paper_tests: list[str] = []
         for name, restrictions in self.tests.items():
-            shown = restrictions.pop("paper", True)
+            shown = restrictions.get("paper", True)
             if not isinstance(shown, bool):
                 raise ValueError(f"table1.tests.{name}.paper = {shown!r}; expected true or false")
-            if shown:
-                self.paper_tests.append(name)
+
+    @property
+    def paper_tests(self) -> list[str]:
+        """The test terrains whose sections show the paper's numbers beside ours (``tests.NAME.paper``,
+        default true): a flat-ground check has nothing in the paper to compare with."""
+        return [name for name, r in self.tests.items() if r.get("paper", True)]
+
+    def restrictions(self, test: str) -> dict:
+        """The ``eval`` restrictions of test terrain ``test`` (its ``tests`` entry without ``paper``)."""
+        return {k: copy.deepcopy(v) for k, v in self.tests[test].items() if k != "paper"}
 
 
 def table1_config(node: Any) -> Table1Config:

@@ -113,7 +113,7 @@ def eval_config_for(base_env: dict, model: Any, device: Any, tc: Table1Config, r
         "episodes": tc.episodes,
         "num_envs": tc.num_envs,
         "terrain_name": test,
-        **copy.deepcopy(tc.tests[test]),
+        **tc.restrictions(test),
     }
     return {"stage": "eval", "seed": seed, "device": device, "model": model, "env": env, "eval": ev}
 
