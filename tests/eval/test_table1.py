@@ -2,6 +2,7 @@
 evaluation: runs resume in segments, finished runs and evaluations are reused, the table and its JSON
 carry the paper's numbers, and bad input is refused before anything is trained."""
 
+import dataclasses
 import json
 import math
 
@@ -217,6 +218,8 @@ def test_spread_and_the_table_of_a_partial_sweep():
         }
     )
     assert tc.paper_tests == ["stairs", "mixed"] and tc.restrictions("flat") == {"command": [0.45, 0.0]}
+    # the same settings read a second time (as a saved table's settings would be) say the same
+    assert table1_config(dataclasses.asdict(tc)).paper_tests == ["stairs", "mixed"]
     table = {
         "settings": {"max_frames": 1000, "max_total_minutes": 10, "start": "fresh"},
         "rows": [{"lookahead_cm": 0, "results": {"stairs": agg, "flat": agg}}, {"lookahead_cm": 35, "results": {}}],
