@@ -34,6 +34,7 @@ from torchloco.data import CMSBuffer, LabelConfig, SampleConfig, find_runs, read
 from torchloco.data.buffer import recover_dump
 from torchloco.modules.vision import VisionPredictor, checkpoint_state, load_vision_checkpoint, make_vision_predictor
 from torchloco.checkpoint import save_checkpoint
+from torchloco.trainers import interrupt
 
 log = logging.getLogger(__name__)
 
@@ -224,6 +225,7 @@ def train(
     g = torch.Generator().manual_seed(int(seed))
     best = {"epoch": -1, "val_cms_error": float("inf"), "train_cms_error": float("inf")}
     for epoch in range(1, epochs + 1):
+        interrupt.check()
         t0 = time.perf_counter()
         model.train()
         seen, loss_sum = 0, 0.0

@@ -42,6 +42,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchloco import keys
 from torchloco.configutil import cfg_get, resolve_device, resolve_workers, to_container
+from torchloco.trainers import interrupt
 from torchloco.trainers.collect_config import collect_config
 from torchloco.trainers.episode_recorder import PRIV_KEYS, STEP_KEYS, EpisodeRecorder, key_name
 
@@ -157,6 +158,7 @@ def collect(
         with torch.no_grad(), set_exploration_type(exploration):
             td = env.reset()
             for _ in range(int(steps)):
+                interrupt.check()
                 td = policy(td)
                 flat = td.reshape(-1)
                 missing = [key_name(k) for k in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW) if flat.get(k, None) is None]

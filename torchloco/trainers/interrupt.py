@@ -2,10 +2,10 @@
 
 Python raises ``KeyboardInterrupt`` wherever the main thread is when SIGINT arrives. Inside a finaliser
 (a ``__del__`` or a weakref callback that the garbage collector runs) that exception is printed as
-"Exception ignored" and dropped, and the loop goes on as if nothing happened: a run under load was
-seen training on for half an hour after one Ctrl-C. :func:`install` keeps the usual behaviour and also
-records the signal; the training loops call :func:`check` once per iteration, which raises it again
-there. ``recipes/train.py`` installs it; a loop run without it (a user's own script) checks nothing.
+"Exception ignored" and dropped, and the loop would go on training. :func:`install` keeps the usual
+behaviour and also records the signal; the training loops (PPO, adaptation, CMS, collect) call
+:func:`check` once per iteration (a step of the collect loop, an epoch of the CMS one), which raises it
+again there. ``recipes/train.py`` installs it; a loop run without it (a user's own script) checks nothing.
 """
 
 from __future__ import annotations
