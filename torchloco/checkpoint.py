@@ -101,12 +101,15 @@ def save_checkpoint(path: str | os.PathLike, state: dict[str, Any]) -> Path:
     return path
 
 
-def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read and validate a checkpoint written by the PPO trainer (``path`` may be ``pretrained:NAME``).
+def load_checkpoint(
+    path: str | os.PathLike, map_location: str | torch.device = "cpu", stage: str | None = None
+) -> dict[str, Any]:
+    """Read and validate a checkpoint written by the PPO trainer (``path`` may be ``pretrained:NAME``);
+    with ``stage``, it must be that stage's (a run resuming itself).
 
     Raises:
-        CheckpointError: if ``path`` does not exist, is not a file, cannot be unpickled, or lacks
-            the expected entries; the message names the path and the problem.
+        CheckpointError: if ``path`` does not exist, is not a file, cannot be unpickled, lacks
+            the expected entries or is another stage's; the message names the path and the problem.
     """
     from torchloco.pretrained import resolve
 
@@ -139,6 +142,8 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     missing = [k for k in REQUIRED if k not in state]
     if missing:
         raise CheckpointError(f"checkpoint {str(p)!r} lacks entries {missing}")
+    if stage is not None and state["stage"] != stage:
+        raise CheckpointError(f"checkpoint {str(path)!r} is from stage {state['stage']!r}, this run is {stage!r}")
     return state
 
 

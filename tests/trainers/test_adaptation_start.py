@@ -49,7 +49,7 @@ def _checkpoint(path, **state):
 
 def test_a_resume_of_another_stage_or_g0_is_refused_naming_both(tmp_path):
     blind = _checkpoint(tmp_path / "blind.pt", stage="blind")
-    with pytest.raises(CheckpointError, match=r"blind.pt' is from stage 'blind'; train.resume needs an adaptation"):
+    with pytest.raises(CheckpointError, match=r"blind.pt' is from stage 'blind', this run is 'adaptation'"):
         load_resume(blind, AdaptationConfig())
     other = _checkpoint(tmp_path / "g0.pt", stage="adaptation", adaptation=AdaptationConfig(history=60).to_dict())
     with pytest.raises(CheckpointError, match=r"holds g_0 of .*'history': 60.*adaptation.model is .*'history': 50"):

@@ -29,11 +29,7 @@ STAGE = "adaptation"
 def load_resume(path: str, model: AdaptationConfig) -> dict[str, Any]:
     """The adaptation checkpoint ``path`` (``train.resume``); refused when it is another stage's or holds a
     ``g_0`` of other settings than ``model`` (``adaptation.model``)."""
-    state = load_checkpoint(path)
-    if state["stage"] != STAGE:
-        raise CheckpointError(
-            f"checkpoint {path!r} is from stage {state['stage']!r}; train.resume needs an {STAGE} checkpoint"
-        )
+    state = load_checkpoint(path, stage=STAGE)
     saved = AdaptationConfig.from_mapping(state["adaptation"])
     if saved != model:
         raise CheckpointError(

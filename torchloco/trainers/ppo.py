@@ -121,11 +121,7 @@ class PPOTrainer:
         # Read every checkpoint named by the config before anything is built or written:
         # a bad path fails here with a clear error and leaves the disk untouched.
         tc = self.train_cfg
-        self._resume = load_checkpoint(tc.resume) if tc.resume else None
-        if self._resume is not None and self._resume["stage"] != self.stage:
-            raise CheckpointError(
-                f"checkpoint {tc.resume!r} is from stage {self._resume['stage']!r}, this run is {self.stage!r}"
-            )
+        self._resume = load_checkpoint(tc.resume, stage=self.stage) if tc.resume else None
         self.clock = RunClock(prior_training_seconds(self._resume, tc))
         self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
