@@ -87,15 +87,29 @@ def run_env(args) -> dict:
     }
 
 
+WAITS = ("cudaStreamSynchronize", "cudaMemcpyAsync", "aten::_local_scalar_dense", "aten::nonzero", "aten::item")
+"""Operators that stall the host (synchronisations, device copies): on a host-bound GPU step, the first to cut."""
+
+
 def _profile(env, act, td, steps: int) -> None:
-    """Where the wall time of ``steps`` env steps goes, by operator (printed to stderr)."""
+    """Where the wall time of ``steps`` env steps goes, by operator, then the call sites of the operators
+    that stall the host (printed to stderr; with one worker, the env runs where the profiler sees it)."""
+    import torch
     from torch.profiler import ProfilerActivity, profile
 
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if env.device.type == "cuda" else [])
-    with profile(activities=activities) as prof:
+    verbose = torch._C._profiler._ExperimentalConfig(verbose=True)  # Python frames on each operator
+    with profile(activities=activities, with_stack=True, experimental_config=verbose) as prof:
         for _ in range(steps):
             _, td = env.step_and_maybe_reset(act(td))
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25), file=sys.stderr)
+    waits = [ev for ev in prof.key_averages(group_by_stack_n=6) if ev.key in WAITS]
+    for ev in sorted(waits, key=lambda e: -e.count)[:30]:  # the most frequent call sites first
+        where = " <- ".join(ev.stack)
+        print(
+            f"{ev.count / steps:6.2f}/step {ev.key:28s} {ev.self_cpu_time_total / steps:8.1f} us  {where}",
+            file=sys.stderr,
+        )
 
 
 def _physics_seconds(env, enabled: bool) -> float:
@@ -115,7 +129,13 @@ def main(argv=None) -> dict:
     p.add_argument("--substeps", type=int, default=2)
     p.add_argument("--chunk", type=int, default=10)
     p.add_argument("--no-graph", action="store_true", help="run the env's per-step pass eagerly (no CUDA graph)")
-    p.add_argument("--profile", type=int, default=0, metavar="STEPS", help="afterwards, profile STEPS steps (stderr)")
+    p.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="afterwards, profile STEPS steps: by operator, then the call sites that stall the host (stderr)",
+    )
     p.add_argument("--skip-sim", action="store_true", help="skip the standing-robot sim-only reference run")
     args = p.parse_args(argv)
     if args.num_envs % args.workers:
