@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> None:
             f"table1.py: the composed config is of stage {cfg.get('stage')!r}; expected table1 "
             "(+stage=table1 or +experiment=table1)"
         )
+    from torchloco.trainers import interrupt
+
+    interrupt.install()  # one Ctrl-C stops the sweep's trainings even when Python drops its exception
     try:
         summary = run(cfg)
     except (CheckpointError, ValueError, KeyError) as err:
