@@ -115,6 +115,27 @@ def test_imitation_term():
         loss_fn(flat.exclude(keys.IMITATION_LOC))
 
 
+def test_release_key_frees_the_samples_where_that_input_shows_something():
+    torch.manual_seed(0)
+    m = make_models(SMALL)
+    flat = rollout(m, imitation_fraction=1.0).reshape(-1)
+    compute_advantages(make_gae(m.value), flat)
+    annotate_reference(make_models(SMALL).policy, flat)
+    shown = torch.zeros(flat.shape[0], 2)
+    shown[::2, 1] = 0.1  # every other sample sees something
+    flat.set("shown", shown)
+    anchored = make_ppo_loss(m.policy, m.value, {"imitation": {"enabled": True}})
+    released = make_ppo_loss(m.policy, m.value, {"imitation": {"enabled": True, "release_key": "shown"}})
+    assert "shown" in released.in_keys
+    assert anchored(flat)["imitation_fraction"].item() == 1.0
+    assert released(flat)["imitation_fraction"].item() == 0.5
+    # the term is the anchored one on the samples that show nothing only
+    quiet = flat[1::2]
+    torch.testing.assert_close(released(flat)["imitation_mse"], anchored(quiet)["imitation_mse"])
+    with pytest.raises(KeyError, match="release_key 'shown'"):
+        released(flat.exclude("shown"))
+
+
 def test_gaussian_kl_matches_torch():
     a = torch.distributions.Independent(torch.distributions.Normal(torch.randn(7, 3), torch.rand(7, 3) + 0.1), 1)
     b = torch.distributions.Independent(torch.distributions.Normal(torch.randn(7, 3), torch.rand(7, 3) + 0.1), 1)

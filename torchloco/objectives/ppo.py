@@ -44,6 +44,10 @@ class ImitationConfig:
     """bool ``[.., 1]`` per sample: where the term applies."""
     reference_key: Any = keys.IMITATION_LOC
     """Reference action means ``[.., A]`` (written by :func:`annotate_reference`)."""
+    release_key: Any = None
+    """An input (e.g. ``priv/h_ahead``) whose samples with any non-zero value are released from the term:
+    the anchor then holds only where that input shows nothing, so a fine-tune stays free to act on what
+    a new input adds (None: the mask alone decides)."""
     reference: str | None = None
     """Checkpoint of the reference policy (used by the trainer), or ``flat_phase``: the trained policy
     itself, copied when the curriculum's flat phase ends (one run instead of a flat run first)."""
@@ -196,7 +200,8 @@ class PPOImitationLoss(TensorDictModuleBase):
         masked:   rl_weight * L_ppo + imitation_weight * mean_j (loc_j - ref_loc_j)^2
         unmasked: L_ppo
 
-    where ``L_ppo`` is the clipped surrogate; the critic and entropy terms are unweighted.
+    where a sample is masked when ``mask_key`` is set and, with a ``release_key``, that input is all zero;
+    ``L_ppo`` is the clipped surrogate; the critic and entropy terms are unweighted.
     Outputs ``loss_objective``, ``loss_imitation``, ``loss_critic``, ``loss_entropy`` (means) and
     the ClipPPOLoss diagnostics, plus ``imitation_mse`` (on masked samples) and ``imitation_fraction``.
 
@@ -213,7 +218,8 @@ class PPOImitationLoss(TensorDictModuleBase):
         self.ppo = ppo_loss
         self.policy = policy
         self.cfg = cfg or ImitationConfig(enabled=True)
-        self.in_keys = list(dict.fromkeys([*ppo_loss.in_keys, self.cfg.mask_key, self.cfg.reference_key]))
+        extra = [self.cfg.release_key] if self.cfg.release_key is not None else []
+        self.in_keys = list(dict.fromkeys([*ppo_loss.in_keys, self.cfg.mask_key, self.cfg.reference_key, *extra]))
         self.out_keys = ["loss_objective", "loss_imitation", "loss_critic", "loss_entropy"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -227,6 +233,11 @@ class PPOImitationLoss(TensorDictModuleBase):
                 f"PPOImitationLoss: reference means {self.cfg.reference_key!r} are not in the batch (see annotate_reference)"
             )
         m = mask.reshape(tensordict.shape).to(ref.dtype)
+        if self.cfg.release_key is not None:
+            shown = tensordict.get(self.cfg.release_key, None)
+            if shown is None:
+                raise KeyError(f"PPOImitationLoss: release_key {self.cfg.release_key!r} is not in the batch")
+            m = m * shown.reshape(*tensordict.shape, -1).eq(0).all(-1).to(m.dtype)
         loc = self.policy(tensordict.select(*self.policy.in_keys, strict=False).copy()).get(keys.LOC)
         mse = (loc - ref).pow(2).mean(-1)
         obj = out.get("loss_objective").reshape(tensordict.shape)
