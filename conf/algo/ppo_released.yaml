@@ -25,3 +25,4 @@ imitation:              # released: 0.3 * RL + 0.7 * MSE on fractal and up-stair
   mask_key: [priv, imitation_mask]
   reference_key: [imitation, reference_loc]
   reference: null       # checkpoint of the flat-ground reference policy
+  release_key: null     # e.g. [priv, h_ahead]: samples where that input is non-zero are free of the term
