@@ -108,3 +108,17 @@ def test_start_imitation_adds_the_term_and_keeps_the_optimiser():
     stats = u(batch.clone())
     assert "train/loss_imitation" in stats
     assert any(not torch.equal(a, b) for a, b in zip(before, m.policy.parameters()))
+
+
+def test_minibatches_carry_the_release_key_of_the_anchor():
+    # The blind policy does not read h_ahead: without it in the minibatch the loss would fail on it.
+    import dataclasses
+
+    from torchloco.modules import freeze
+
+    m, batch, u = setup()
+    im = dataclasses.replace(u.algo.imitation, enabled=True, release_key=keys.TERRAIN_AHEAD)
+    assert keys.TERRAIN_AHEAD not in m.policy.in_keys
+    u.start_imitation(freeze(make_models(SMALL).policy), dataclasses.replace(u.algo, imitation=im))
+    assert keys.TERRAIN_AHEAD in u.batch_keys()
+    assert "train/loss_imitation" in u(batch.clone())
