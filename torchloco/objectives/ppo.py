@@ -52,6 +52,10 @@ class ImitationConfig:
     """Checkpoint of the reference policy (used by the trainer), or ``flat_phase``: the trained policy
     itself, copied when the curriculum's flat phase ends (one run instead of a flat run first)."""
 
+    def batch_keys(self) -> list:
+        """The batch entries the term reads (mask, reference means and the release input, if any)."""
+        return [self.mask_key, self.reference_key, *([self.release_key] if self.release_key is not None else [])]
+
 
 @dataclass
 class PPOConfig:
@@ -218,8 +222,7 @@ class PPOImitationLoss(TensorDictModuleBase):
         self.ppo = ppo_loss
         self.policy = policy
         self.cfg = cfg or ImitationConfig(enabled=True)
-        extra = [self.cfg.release_key] if self.cfg.release_key is not None else []
-        self.in_keys = list(dict.fromkeys([*ppo_loss.in_keys, self.cfg.mask_key, self.cfg.reference_key, *extra]))
+        self.in_keys = list(dict.fromkeys([*ppo_loss.in_keys, *self.cfg.batch_keys()]))
         self.out_keys = ["loss_objective", "loss_imitation", "loss_critic", "loss_entropy"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

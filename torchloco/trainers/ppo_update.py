@@ -123,8 +123,7 @@ class PPOUpdate:
         """The keys a minibatch needs: network inputs, PPO targets, imitation keys."""
         wanted = [*self.policy.in_keys, *self.value.in_keys, *_BATCH_KEYS]
         if self.reference is not None:
-            im = self.algo.imitation
-            wanted += [im.mask_key, im.reference_key, *([im.release_key] if im.release_key is not None else [])]
+            wanted += self.algo.imitation.batch_keys()
         return list(dict.fromkeys(wanted))
 
     def loss_and_kl(self, mb: TensorDictBase) -> tuple[TensorDictBase, torch.Tensor | None]:
