@@ -66,6 +66,19 @@ def test_dagger_lowers_the_latent_error(tmp_path):
     assert after[1] < 0.7 * before[1], f"mse gamma {before[1]:.4f} -> {after[1]:.4f}"
 
 
+def test_a_pending_ctrl_c_stops_the_loop_before_a_batch_trains(tmp_path, monkeypatch):
+    from torchloco.trainers import interrupt
+
+    trainer = AdaptationTrainer(make_cfg(tmp_path), log_fn=quiet)
+    try:
+        monkeypatch.setattr(interrupt, "_pending", True)  # a SIGINT whose exception Python dropped
+        with pytest.raises(KeyboardInterrupt):
+            trainer.train()
+        assert trainer.iteration == 0
+    finally:
+        trainer.close()
+
+
 def test_action_loss_fits_the_heads_actions(tmp_path):
     """With only the action term, g_0 learns latents on which the frozen head acts as on the teacher's."""
     cfg = make_cfg(

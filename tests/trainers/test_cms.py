@@ -90,3 +90,23 @@ def test_bad_checkpoint_is_named(tmp_path):
         load_vision_checkpoint(tmp_path / "x.pt")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_vision_checkpoint(tmp_path / "y.pt")
+
+
+def test_a_pending_ctrl_c_stops_the_loop_before_an_epoch(buffer, monkeypatch):
+    from torchloco.trainers import interrupt
+
+    model = make_vision_predictor("0.5", RES, RES, 50, buffer.target_names)
+    before = [p.detach().clone() for p in model.parameters()]
+    monkeypatch.setattr(interrupt, "_pending", True)  # a SIGINT whose exception Python dropped
+    with pytest.raises(KeyboardInterrupt):
+        train(
+            model,
+            buffer,
+            buffer.indices(["r0"]),
+            buffer.indices(["r4"]),
+            epochs=2,
+            lr=5e-3,
+            weight_decay=0.0,
+            batch_size=32,
+        )
+    assert all(torch.equal(a, b) for a, b in zip(before, model.parameters()))

@@ -167,6 +167,15 @@ def test_privileged_policies_are_refused_unless_allowed(tmp_path):
     assert meta["latent_source"] == "privileged (mu, delta)" and meta["privileged_inputs"]
 
 
+def test_a_pending_ctrl_c_stops_the_collection_before_a_step(g0_run, tmp_path, monkeypatch):
+    from torchloco.trainers import interrupt
+
+    monkeypatch.setattr(interrupt, "_pending", True)  # a SIGINT whose exception Python dropped
+    with pytest.raises(KeyboardInterrupt):
+        run(cfg(tmp_path, g0_run["checkpoint"]))
+    assert not any(p.name.startswith("t_ep") for p in tmp_path.iterdir())
+
+
 def test_a_missing_camera_and_an_empty_collection_are_named(g0_run, tmp_path):
     with pytest.raises(ValueError, match="env.camera is null"):
         run(cfg(tmp_path, g0_run["checkpoint"], env={"camera": None}))

@@ -5,7 +5,8 @@ Python raises ``KeyboardInterrupt`` wherever the main thread is when SIGINT arri
 "Exception ignored" and dropped, and the loop would go on training. :func:`install` keeps the usual
 behaviour and also records the signal; the training loops (PPO, adaptation, CMS, collect) call
 :func:`check` once per iteration (a step of the collect loop, an epoch of the CMS one), which raises it
-again there. ``recipes/train.py`` installs it; a loop run without it (a user's own script) checks nothing.
+again there. ``recipes/train.py`` and ``recipes/table1.py`` install it; a loop run without it (a user's own
+script) checks nothing.
 """
 
 from __future__ import annotations
