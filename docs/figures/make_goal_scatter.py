@@ -60,7 +60,7 @@ def main() -> None:
     )
     ax.axvline(95, color="0.5", lw=0.8, ls="--")
     ax.axhline(60, color="0.5", lw=0.8, ls="--")
-    drawn, xs = 0, []
+    drawn, xs, lows = 0, [], []
     for label, e in collect(a.evals).items():
         if not all((v, 0) in e.flat for v in SPEEDS) or 0 not in e.stairs:
             continue
@@ -69,6 +69,7 @@ def main() -> None:
         xs.append(x)
         color = "tab:green" if e.met else "tab:orange" if label.startswith("avg") else "tab:blue"
         seeds = [100.0 * s for s in e.stairs.values()]
+        lows.append(min(seeds))
         if len(seeds) > 1:
             ax.vlines(x, min(seeds), max(seeds), color=color, lw=1.2, alpha=0.6)
         ax.scatter(x, y, marker="s" if label.startswith("avg") else "o", s=46, color=color, zorder=3)
@@ -86,8 +87,8 @@ def main() -> None:
         raise SystemExit(f"{a.evals}: no policy with flat evaluations at {SPEEDS} m/s and a stairs one on seed 0")
     ax.set_xlabel("flat ground, lowest success of 0.35 / 0.45 / 0.55 m/s, seed 0 [%]")
     ax.set_ylabel("stairs 10-17 cm, climbing success, seed 0 (bar: seeds 0-4) [%]")
-    ax.set_xlim(86, 101)
-    ax.set_ylim(45, 82)
+    ax.set_xlim(min(86, min(xs) - 2), 101)  # the goal's corner in view, and every policy
+    ax.set_ylim(min(45, min(lows) - 3), 82)
     ax.set_title(a.title, fontsize=10)
     ax.legend(loc="lower left", fontsize=8)
     ax.grid(alpha=0.3)
