@@ -72,7 +72,7 @@ from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
 from torchloco.trainers.ray_collection import CollectorLost
 from torchloco.trainers.reward_schedule import RewardScheduler, parse_reward_schedule
-from torchloco.trainers.run_export import export_run
+from torchloco.trainers.run_export import earlier_checkpoints, export_run, export_selection, select_for_export
 from torchloco.trainers.teacher import Teacher
 
 __all__ = [
@@ -122,6 +122,7 @@ class PPOTrainer:
         # a bad path fails here with a clear error and leaves the disk untouched.
         tc = self.train_cfg
         self._resume = load_checkpoint(tc.resume, stage=self.stage) if tc.resume else None
+        self._select = export_selection(cfg_get(cfg, "select"), tc)  # bad settings fail now, not after training
         self.clock = RunClock(prior_training_seconds(self._resume, tc))
         self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
@@ -198,6 +199,7 @@ class PPOTrainer:
             )
         self.frames_per_batch = self.collection.frames_per_batch
         self.checkpoints: list[Path] = []
+        self._earlier = earlier_checkpoints(self._resume, tc.resume)  # earlier segments' kept ones, never pruned
         if self._resume is not None:
             self.load_state_dict(self._resume)
         self._rewards = RewardScheduler(parse_reward_schedule(tc.reward_schedule), self.collection, self._say)
@@ -288,7 +290,13 @@ class PPOTrainer:
             **({"scheduled_reward_scales": dict(self._rewards.scheduled)} if self._rewards.scheduled else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0
             **({"train_seconds": self.train_seconds()} if self.clock.prior is not None else {}),
+            "run_checkpoints": [str(p) for p in self._candidates()],
         }
+
+    def _candidates(self) -> list[Path]:
+        """The run's kept checkpoints over its segments, oldest first: what the export may average or screen."""
+        kept = list(dict.fromkeys([*self._earlier, *self.checkpoints]))
+        return kept[-self.train_cfg.keep_last :] if self.train_cfg.keep_last > 0 else kept
 
     def train_seconds(self, now: float | None = None) -> float | None:
         """Training time of the whole run until ``now`` (default: this moment) [s]: the earlier segments'
@@ -403,16 +411,21 @@ class PPOTrainer:
         """The final checkpoint and export, the end of the segment's clock, and the summary."""
         tc = self.train_cfg
         ckpt = self.save()
-        export_path, averaged = None, None
+        export_path, averaged, selected = None, None, None
         if tc.export:
+            candidates = self._candidates()
+            selected = select_for_export(
+                self._select, candidates, stopped_by, self.cfg, self.device, self.run_dir, self._say
+            )
             export_path, averaged = export_run(
                 self.models.policy,
                 self.run_dir,
-                self.checkpoints,
+                candidates,
                 tc.export_average,
                 self.actuation,
                 self.commands,
                 self._say,
+                selected,
             )
         end = time.time()
         minutes = (end - budget.t0) / 60.0
@@ -441,6 +454,11 @@ class PPOTrainer:
             "checkpoints": [str(p) for p in self.checkpoints],  # this run's kept ones, oldest first
             "export": str(export_path) if export_path else None,
             **({"export_averaged_from": [a["checkpoint"] for a in averaged["averaged_from"]]} if averaged else {}),
+            **(
+                {"export_selected": str(selected), "select_screen": str(self.run_dir / "select.json")}
+                if selected
+                else {}
+            ),
             "run_dir": str(self.run_dir),
         }
 

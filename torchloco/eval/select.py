@@ -1,0 +1,151 @@
+"""Choose which of a run's newest kept checkpoints it exports, by a screen (the ``select:`` node).
+
+Neighbouring checkpoints of one run can differ by tens of points (docs/blind.md#stairs-on-a-gpu), so a
+recipe whose result is its final policy reports one draw from that spread. With ``select`` set, the
+run ends by evaluating its newest ``last`` checkpoints on the screen's tests (one evaluation seed, which
+the reported evaluations should not use) and exports the best: of the checkpoints whose every ``floor``
+test reaches ``line``, the one with the highest ``score`` test; when none reaches the line, the one
+whose lowest ``floor`` success is highest. Ties go to the later checkpoint. A test's success is its
+climbing success where it has stairs up (``success_rate_climbing``), else its success rate.
+
+The screen is written to ``<run_dir>/select.json`` (atomically), and the run's summary names the
+chosen checkpoint (``export_selected``), so the choice is part of the recipe and says so.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from torchloco.configutil import dataclass_from, strict_json, to_container
+
+__all__ = ["SelectConfig", "select_config", "screen", "choose", "success_of"]
+
+
+@dataclass
+class SelectConfig:
+    """The ``select:`` node (``conf/select/goal.yaml``)."""
+
+    last: int = 6
+    """The newest kept checkpoints screened (the final one included)."""
+    seed: int = 100
+    """Evaluation seed of the screen; report the chosen policy on other seeds."""
+    episodes: int = 100
+    """Finished episodes per evaluation."""
+    num_envs: int | None = None
+    """Robots at once in an evaluation; ``None``: ``min(episodes, 128)``."""
+    tests: dict[str, dict] = field(default_factory=dict)
+    """Test name -> ``terrain`` (a name in ``terrains``) and ``eval`` restrictions (``kinds``,
+    ``stair_height``, ``command``)."""
+    terrains: dict[str, dict] = field(default_factory=dict)
+    """Terrain name -> ``TerrainConfig`` fields (composed from ``conf/terrain``)."""
+    floor: list[str] = field(default_factory=list)
+    """Tests whose success must reach ``line``."""
+    line: float = 0.95
+    """The floor tests' line."""
+    score: str | None = None
+    """The test whose success ranks the checkpoints that reach the line."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.last, int) or isinstance(self.last, bool) or self.last < 1:
+            raise ValueError(f"select.last = {self.last!r}; expected an integer >= 1 (checkpoints screened)")
+        if not isinstance(self.episodes, int) or self.episodes < 1:
+            raise ValueError(f"select.episodes = {self.episodes!r}; expected an integer >= 1")
+        if not self.tests:
+            raise ValueError(
+                "select.tests is empty; expected tests, e.g. {flat0.55: {terrain: flat, command: [0.55, 0]}}"
+            )
+        for name, test in self.tests.items():
+            terrain = (test or {}).get("terrain")
+            if terrain not in self.terrains:
+                raise ValueError(
+                    f"select.tests.{name}.terrain = {terrain!r}; expected one of select.terrains {sorted(self.terrains)}"
+                )
+        self.floor = [str(t) for t in ([self.floor] if isinstance(self.floor, str) else self.floor)]
+        unknown = [t for t in [*self.floor, *([self.score] if self.score is not None else [])] if t not in self.tests]
+        if unknown or not (self.floor or self.score):
+            raise ValueError(
+                f"select.floor = {self.floor}, select.score = {self.score!r}: expected names of select.tests "
+                f"{sorted(self.tests)} (at least one of the two)"
+            )
+        if not 0.0 < float(self.line) <= 1.0:
+            raise ValueError(f"select.line = {self.line}; expected a success rate in (0, 1]")
+
+
+def select_config(node: Any) -> SelectConfig | None:
+    """The ``select:`` node as a :class:`SelectConfig` (``None``: no selection)."""
+    return None if node is None else dataclass_from(SelectConfig, to_container(node), "select")
+
+
+def success_of(summary: dict) -> float:
+    """A test's success: the climbing success where the test has stairs up, else the success rate."""
+    return float(summary.get("success_rate_climbing", summary["success_rate"]))
+
+
+def _eval_cfg(checkpoint: Path, base_env: dict, model: Any, device: Any, sc: SelectConfig, test: str) -> dict:
+    """The eval stage's config (:func:`torchloco.eval.run.run`) of ``checkpoint`` on screen test ``test``."""
+    restrictions = {k: v for k, v in sc.tests[test].items() if k != "terrain"}
+    env = copy.deepcopy(base_env)
+    env["terrain"] = copy.deepcopy(sc.terrains[sc.tests[test]["terrain"]])
+    ev = {"checkpoint": str(checkpoint), "episodes": sc.episodes, "num_envs": sc.num_envs, "terrain_name": test}
+    return {
+        "stage": "eval",
+        "seed": sc.seed,
+        "device": device,
+        "model": model,
+        "env": env,
+        "eval": {**ev, **restrictions},
+    }
+
+
+def screen(
+    checkpoints: list[Path],
+    base_env: dict,
+    model: Any,
+    device: Any,
+    sc: SelectConfig,
+    say: Callable[[str], None],
+    eval_fn: Callable[[dict], dict] | None = None,
+) -> list[dict]:
+    """Evaluate the newest ``sc.last`` of ``checkpoints`` (oldest first) on every test; one row each."""
+    if eval_fn is None:
+        from torchloco.eval.run import run as eval_fn
+    rows = []
+    for ckpt in checkpoints[-sc.last :]:
+        results = {}
+        for test in sc.tests:
+            results[test] = success_of(eval_fn(_eval_cfg(ckpt, base_env, model, device, sc, test)))
+        rows.append({"checkpoint": str(ckpt), "success": results})
+        say(f"screen {Path(ckpt).name}: " + ", ".join(f"{t} {100 * s:.0f}%" for t, s in results.items()))
+    return rows
+
+
+def _rank(row: dict, sc: SelectConfig) -> tuple[bool, float]:
+    floor = min((row["success"][t] for t in sc.floor), default=1.0)
+    reaches = floor >= sc.line
+    return reaches, (row["success"][sc.score] if reaches and sc.score is not None else floor)
+
+
+def choose(rows: list[dict], sc: SelectConfig) -> dict:
+    """The chosen row (see the module's rule); ``rows`` oldest first, so ties go to the later."""
+    if not rows:
+        raise ValueError("select: no checkpoint to choose from")
+    return max(reversed(rows), key=lambda r: _rank(r, sc))
+
+
+def write_screen(path: Path, rows: list[dict], chosen: dict, sc: SelectConfig) -> Path:
+    """``select.json``: the rule's settings, every row and the choice; written whole or not at all."""
+    value = {
+        "rule": {"floor": sc.floor, "line": sc.line, "score": sc.score, "seed": sc.seed, "episodes": sc.episodes},
+        "rows": rows,
+        "chosen": chosen["checkpoint"],
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(strict_json(value), indent=2))
+    os.replace(tmp, path)
+    return path
