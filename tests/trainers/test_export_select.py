@@ -14,7 +14,7 @@ from torchloco.deploy.export import load_exported
 from torchloco.eval.select import SelectConfig, choose, screen, select_config
 from torchloco.modules import make_models
 from torchloco.trainers.ppo import PPOTrainer
-from torchloco.trainers.run_export import select_for_export
+from torchloco.trainers.run_export import run_candidates, select_for_export
 
 from test_ppo import FNS, fixed_obs, make_cfg
 
@@ -119,7 +119,7 @@ def test_a_resumed_segment_draws_on_the_earlier_segments_checkpoints(tmp_path):
     second = PPOTrainer(cfg, env_fns=FNS, log_fn=lambda s: None)
     s2 = second.train()
     second.close()
-    candidates = second._candidates()
+    candidates = run_candidates(second._earlier, second.checkpoints, 3)
     assert [str(p) for p in candidates] == [s1["checkpoints"][-1], *s2["checkpoints"][-2:]]
     assert all(Path(p).is_file() for p in s1["checkpoints"])  # the earlier segment's files stay
     # the final checkpoint lists them, so that a third segment sees them too

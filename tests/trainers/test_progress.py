@@ -29,3 +29,17 @@ def test_fall_causes_are_shares_of_the_episodes_that_ended():
         )
         == {}
     )
+
+
+def test_dropped_contacts_are_logged_every_line_and_said_once():
+    from types import SimpleNamespace
+
+    from torchloco.trainers.progress import note_physics_overflow
+
+    collection = SimpleNamespace(has_physics_overflow=True, physics_overflow=lambda: 0.01)
+    said, last = [], {}
+    assert note_physics_overflow(collection, last, False, said.append) is True
+    assert last["physics_overflow"] == 0.01 and "1.00% of robot-substeps" in said[0]
+    assert note_physics_overflow(collection, {}, True, said.append) is True and len(said) == 1
+    quiet = SimpleNamespace(has_physics_overflow=False)
+    assert note_physics_overflow(quiet, last := {}, False, said.append) is False and last == {}

@@ -55,7 +55,7 @@ from torchloco.envs.config import actuation_of, commands_of, joint_action_scale
 from torchloco.modules import make_models, model_config
 from torchloco.modules.factory import resolve_action_std
 from torchloco.objectives.ppo import PPOConfig, ppo_config
-from torchloco.trainers import interrupt
+from torchloco.trainers import interrupt, progress, run_export
 from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
 from torchloco.trainers.env_resume import plan_env_resume, robots_state
@@ -72,7 +72,6 @@ from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
 from torchloco.trainers.ray_collection import CollectorLost
 from torchloco.trainers.reward_schedule import RewardScheduler, parse_reward_schedule
-from torchloco.trainers.run_export import earlier_checkpoints, export_run, export_selection, select_for_export
 from torchloco.trainers.teacher import Teacher
 
 __all__ = [
@@ -122,7 +121,9 @@ class PPOTrainer:
         # a bad path fails here with a clear error and leaves the disk untouched.
         tc = self.train_cfg
         self._resume = load_checkpoint(tc.resume, stage=self.stage) if tc.resume else None
-        self._select = export_selection(cfg_get(cfg, "select"), tc)  # bad settings fail now, not after training
+        self._select = run_export.export_selection(
+            cfg_get(cfg, "select"), tc
+        )  # bad settings fail now, not after training
         self.clock = RunClock(prior_training_seconds(self._resume, tc))
         self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
@@ -199,7 +200,9 @@ class PPOTrainer:
             )
         self.frames_per_batch = self.collection.frames_per_batch
         self.checkpoints: list[Path] = []
-        self._earlier = earlier_checkpoints(self._resume, tc.resume)  # earlier segments' kept ones, never pruned
+        self._earlier = run_export.earlier_checkpoints(
+            self._resume, tc.resume
+        )  # earlier segments' kept ones, never pruned
         if self._resume is not None:
             self.load_state_dict(self._resume)
         self._rewards = RewardScheduler(parse_reward_schedule(tc.reward_schedule), self.collection, self._say)
@@ -290,13 +293,10 @@ class PPOTrainer:
             **({"scheduled_reward_scales": dict(self._rewards.scheduled)} if self._rewards.scheduled else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0
             **({"train_seconds": self.train_seconds()} if self.clock.prior is not None else {}),
-            "run_checkpoints": [str(p) for p in self._candidates()],
+            "run_checkpoints": [
+                str(p) for p in run_export.run_candidates(self._earlier, self.checkpoints, self.train_cfg.keep_last)
+            ],
         }
-
-    def _candidates(self) -> list[Path]:
-        """The run's kept checkpoints over its segments, oldest first: what the export may average or screen."""
-        kept = list(dict.fromkeys([*self._earlier, *self.checkpoints]))
-        return kept[-self.train_cfg.keep_last :] if self.train_cfg.keep_last > 0 else kept
 
     def train_seconds(self, now: float | None = None) -> float | None:
         """Training time of the whole run until ``now`` (default: this moment) [s]: the earlier segments'
@@ -391,7 +391,9 @@ class PPOTrainer:
                 }
                 self.history.append(last)
                 if self.iteration % max(tc.log_every, 1) == 0:
-                    self._note_physics_overflow(last)
+                    self._overflow_warned |= progress.note_physics_overflow(
+                        self.collection, last, self._overflow_warned, self._say
+                    )
                     self.log_fn(
                         format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta)
                     )
@@ -413,11 +415,11 @@ class PPOTrainer:
         ckpt = self.save()
         export_path, averaged, selected = None, None, None
         if tc.export:
-            candidates = self._candidates()
-            selected = select_for_export(
+            candidates = run_export.run_candidates(self._earlier, self.checkpoints, self.train_cfg.keep_last)
+            selected = run_export.select_for_export(
                 self._select, candidates, stopped_by, self.cfg, self.device, self.run_dir, self._say
             )
-            export_path, averaged = export_run(
+            export_path, averaged = run_export.export_run(
                 self.models.policy,
                 self.run_dir,
                 candidates,
@@ -472,20 +474,6 @@ class PPOTrainer:
         )
         self._say(msg)
         return CollectorLost(msg, index=err.index)
-
-    def _note_physics_overflow(self, last: dict[str, Any]) -> None:
-        """Add the simulator's dropped-contact share since the last log line to ``last`` (a host sync
-        per log line); say so once per run when it is above 0.1% (the physics is then not as configured)."""
-        if not self.collection.has_physics_overflow:
-            return
-        share = self.collection.physics_overflow()
-        last["physics_overflow"] = share
-        if share > 1e-3 and not self._overflow_warned:
-            self._overflow_warned = True
-            self._say(
-                f"warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
-                "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (docs/simulation.md)"
-            )
 
     def _log_scalars(self, values: dict[str, Any]) -> None:
         for lg in self._loggers or []:

@@ -168,3 +168,20 @@ def curriculum_metrics(state: dict) -> dict[str, float]:
             mine = [lv for lv, k in zip(levels, kinds) if k == kind]
             out[f"curriculum_mean_world_level_{kind}"] = sum(mine) / len(mine)
     return out
+
+
+def note_physics_overflow(collection, last: dict, warned: bool, say) -> bool:
+    """Add the simulator's dropped-contact share since the last log line to ``last`` (a host sync per log
+    line); say so once per run (``warned``: already said) when it is above 0.1% (the physics is then not as
+    configured). Returns whether it has been said."""
+    if not collection.has_physics_overflow:
+        return warned
+    share = collection.physics_overflow()
+    last["physics_overflow"] = share
+    if share > 1e-3 and not warned:
+        say(
+            f"warning: the simulator dropped contacts or constraint rows in {100 * share:.2f}% "
+            "of robot-substeps since the last line; raise +env.njmax / +env.nconmax (docs/simulation.md)"
+        )
+        return True
+    return warned

@@ -15,7 +15,14 @@ from typing import Any, Callable
 
 import torch
 
-__all__ = ["export_run", "RUN_BUDGETS", "earlier_checkpoints", "export_selection", "select_for_export"]
+__all__ = [
+    "export_run",
+    "RUN_BUDGETS",
+    "earlier_checkpoints",
+    "export_selection",
+    "run_candidates",
+    "select_for_export",
+]
 
 RUN_BUDGETS = ("max_frames", "max_total_minutes")
 """The stops that end a run (not a segment of it, ``train.max_minutes``): only they run the screen."""
@@ -44,6 +51,13 @@ def earlier_checkpoints(resumed: dict[str, Any] | None, resume_path: Any) -> lis
 
     listed = [Path(p) for p in resumed.get("run_checkpoints", [])] + [Path(resolve(resume_path))]
     return [p for p in dict.fromkeys(listed) if p.is_file()]
+
+
+def run_candidates(earlier: list[Path], kept: list[Path], keep_last: int) -> list[Path]:
+    """The run's kept checkpoints over its segments, oldest first (the newest ``keep_last``; 0: all): what
+    the export may average or screen."""
+    out = list(dict.fromkeys([*earlier, *kept]))
+    return out[-keep_last:] if keep_last > 0 else out
 
 
 def select_for_export(
