@@ -15,8 +15,6 @@ chosen checkpoint (``export_selected``), so the choice is part of the recipe and
 from __future__ import annotations
 
 import copy
-import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -139,13 +137,11 @@ def choose(rows: list[dict], sc: SelectConfig) -> dict:
 
 def write_screen(path: Path, rows: list[dict], chosen: dict, sc: SelectConfig) -> Path:
     """``select.json``: the rule's settings, every row and the choice; written whole or not at all."""
+    from torchloco.eval.report import write_summary
+
     value = {
         "rule": {"floor": sc.floor, "line": sc.line, "score": sc.score, "seed": sc.seed, "episodes": sc.episodes},
         "rows": rows,
         "chosen": chosen["checkpoint"],
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(strict_json(value), indent=2))
-    os.replace(tmp, path)
-    return path
+    return write_summary(path, strict_json(value))
