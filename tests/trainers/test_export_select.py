@@ -101,6 +101,21 @@ def test_the_run_exports_the_screened_checkpoint(tmp_path, monkeypatch):
         torch.testing.assert_close(load_exported(summary["export"])(flat), chosen(obs.clone())[keys.ACTION])
 
 
+def test_a_failed_screen_still_exports_the_final_policy(tmp_path, monkeypatch):
+    def broken(cfg):
+        raise RuntimeError("no such terrain")
+
+    monkeypatch.setattr("torchloco.eval.run.run", broken)
+    cfg = make_cfg(tmp_path, iterations=2, keep_last=2)
+    cfg["select"] = _select()
+    said = []
+    tr = PPOTrainer(cfg, env_fns=FNS, log_fn=said.append)
+    summary = tr.train()
+    tr.close()
+    assert Path(summary["export"]).is_file() and "export_selected" not in summary
+    assert any("the screen failed (RuntimeError: no such terrain)" in line for line in said)
+
+
 def test_a_screen_and_an_average_exclude_each_other(tmp_path):
     cfg = make_cfg(tmp_path / "run", keep_last=3, export_average=2)
     cfg["select"] = _select()

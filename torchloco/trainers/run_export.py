@@ -81,7 +81,11 @@ def select_for_export(
 
     shown = candidates[-sc.last :]
     say(f"select: screening the newest {len(shown)} checkpoints on {sorted(sc.tests)} (seed {sc.seed})")
-    rows = screen(shown, to_container(cfg_get(cfg, "env")) or {}, cfg_get(cfg, "model"), str(device), sc, say)
+    try:
+        rows = screen(shown, to_container(cfg_get(cfg, "env")) or {}, cfg_get(cfg, "model"), str(device), sc, say)
+    except (RuntimeError, ValueError, OSError) as err:  # the trained run is not lost to a failed screen
+        say(f"select: the screen failed ({type(err).__name__}: {err}); exporting the final policy")
+        return None
     chosen = choose(rows, sc)
     path = write_screen(run_dir / "select.json", rows, chosen, sc)
     say(f"select: exporting {chosen['checkpoint']} ({path})")
