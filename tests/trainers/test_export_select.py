@@ -158,3 +158,14 @@ def test_the_screen_evaluates_on_a_real_env(tmp_path):
     rows = screen(ckpts, {"num_envs": 2, "episode_length": 10}, small, "cpu", sc, said.append)
     assert [r["checkpoint"] for r in rows] == [str(c) for c in ckpts]
     assert all(0.0 <= r["success"]["flat0.35"] <= 1.0 for r in rows) and "ckpt_2.pt: flat0.35" in said[-1]
+
+
+def test_the_shipped_screen_composes_onto_the_stairs_preset():
+    from hydra import compose, initialize_config_dir
+
+    conf = Path(__file__).resolve().parents[2] / "conf"
+    with initialize_config_dir(str(conf), version_base="1.3"):
+        cfg = compose("config", overrides=["+experiment=blind_stairs_gpu", "+select=goal"])
+    sc = select_config(cfg.select)
+    assert sc.floor == ["flat0.35", "flat0.55"] and sc.score == "stairs" and sc.seed not in range(5)
+    assert sc.terrains["flat"]["mix"] == {"flat": 1.0} and sc.tests["stairs"]["stair_height"] == [0.10, 0.17]
