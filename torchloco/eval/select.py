@@ -107,11 +107,10 @@ def screen(
     device: Any,
     sc: SelectConfig,
     say: Callable[[str], None],
-    eval_fn: Callable[[dict], dict] | None = None,
 ) -> list[dict]:
     """Evaluate the newest ``sc.last`` of ``checkpoints`` (oldest first) on every test; one row each."""
-    if eval_fn is None:
-        from torchloco.eval.run import run as eval_fn
+    from torchloco.eval.run import run as eval_fn
+
     rows = []
     for ckpt in checkpoints[-sc.last :]:
         results = {}

@@ -121,9 +121,8 @@ class PPOTrainer:
         # a bad path fails here with a clear error and leaves the disk untouched.
         tc = self.train_cfg
         self._resume = load_checkpoint(tc.resume, stage=self.stage) if tc.resume else None
-        self._select = run_export.export_selection(
-            cfg_get(cfg, "select"), tc
-        )  # bad settings fail now, not after training
+        # the screen's settings too: bad ones fail now, not after training
+        self._select = run_export.export_selection(cfg_get(cfg, "select"), tc)
         self.clock = RunClock(prior_training_seconds(self._resume, tc))
         self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
@@ -200,9 +199,7 @@ class PPOTrainer:
             )
         self.frames_per_batch = self.collection.frames_per_batch
         self.checkpoints: list[Path] = []
-        self._earlier = run_export.earlier_checkpoints(
-            self._resume, tc.resume
-        )  # earlier segments' kept ones, never pruned
+        self._earlier = run_export.earlier_checkpoints(self._resume, tc.resume)  # never pruned
         if self._resume is not None:
             self.load_state_dict(self._resume)
         self._rewards = RewardScheduler(parse_reward_schedule(tc.reward_schedule), self.collection, self._say)
