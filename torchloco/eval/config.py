@@ -169,3 +169,12 @@ def eval_env_config(
 
         c = dataclasses.replace(c, camera=dataclass_from(CameraConfig, camera, sequences=tuple))
     return c
+
+
+def eval_stage_config(
+    checkpoint: Any, env: dict, *, seed: int, device: Any, model: Any, episodes: int, num_envs: int | None, **eval_node
+) -> dict:
+    """The whole config of one evaluation (:func:`torchloco.eval.run.run`): ``checkpoint`` on the env node
+    ``env``, with more ``eval`` fields (``terrain_name``, ``kinds``, ``stair_height``, ``command``, ...)."""
+    node = {"checkpoint": checkpoint, "episodes": episodes, "num_envs": num_envs, **eval_node}
+    return {"stage": "eval", "seed": seed, "device": device, "model": model, "env": env, "eval": node}

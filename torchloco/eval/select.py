@@ -85,19 +85,16 @@ def success_of(summary: dict) -> float:
 
 
 def _eval_cfg(checkpoint: Path, base_env: dict, model: Any, device: Any, sc: SelectConfig, test: str) -> dict:
-    """The eval stage's config (:func:`torchloco.eval.run.run`) of ``checkpoint`` on screen test ``test``."""
-    restrictions = {k: v for k, v in sc.tests[test].items() if k != "terrain"}
+    """The evaluation of ``checkpoint`` on screen test ``test``."""
+    from torchloco.eval.config import eval_stage_config
+
     env = copy.deepcopy(base_env)
     env["terrain"] = copy.deepcopy(sc.terrains[sc.tests[test]["terrain"]])
-    ev = {"checkpoint": str(checkpoint), "episodes": sc.episodes, "num_envs": sc.num_envs, "terrain_name": test}
-    return {
-        "stage": "eval",
-        "seed": sc.seed,
-        "device": device,
-        "model": model,
-        "env": env,
-        "eval": {**ev, **restrictions},
-    }
+    restrictions = {k: v for k, v in sc.tests[test].items() if k != "terrain"}
+    return eval_stage_config(
+        str(checkpoint), env, seed=sc.seed, device=device, model=model, episodes=sc.episodes, num_envs=sc.num_envs,
+        terrain_name=test, **restrictions,
+    )  # fmt: skip
 
 
 def screen(

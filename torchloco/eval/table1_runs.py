@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from torchloco.configutil import strict_json
+from torchloco.eval.config import eval_stage_config
 from torchloco.eval.table1_config import FINISHED, Row, Table1Config
 
 
@@ -108,14 +109,10 @@ def eval_config_for(base_env: dict, model: Any, device: Any, tc: Table1Config, r
     env["seed"] = seed
     if row.distance is not None:  # a lookahead policy reads h_{t+dt} at its own distance
         env["lookahead"] = row.distance
-    ev = {
-        "checkpoint": row.policy,
-        "episodes": tc.episodes,
-        "num_envs": tc.num_envs,
-        "terrain_name": test,
-        **tc.restrictions(test),
-    }
-    return {"stage": "eval", "seed": seed, "device": device, "model": model, "env": env, "eval": ev}
+    return eval_stage_config(
+        row.policy, env, seed=seed, device=device, model=model, episodes=tc.episodes, num_envs=tc.num_envs,
+        terrain_name=test, **tc.restrictions(test),
+    )  # fmt: skip
 
 
 def evaluate_row(
