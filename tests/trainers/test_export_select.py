@@ -11,6 +11,7 @@ from helpers.checkpoints import save_small_checkpoint
 from torchloco import keys
 from torchloco.checkpoint import load_checkpoint
 from torchloco.deploy.export import load_exported
+from torchloco.eval.goal import FLAT_SUCCESS, FLAT_VX_ERROR
 from torchloco.eval.select import SelectConfig, choose, screen, select_config
 from torchloco.modules import make_models
 from torchloco.trainers.ppo import PPOTrainer
@@ -36,8 +37,8 @@ def _select(**over) -> dict:
     return node
 
 
-def _row(name, flat, stairs):
-    return {"checkpoint": name, "success": {"flat": flat, "stairs": stairs}}
+def _row(name, flat, stairs, flat_vx_error=0.05):
+    return {"checkpoint": name, "success": {"flat": flat, "stairs": stairs}, "vx_error": {"flat": flat_vx_error}}
 
 
 def test_the_rule_prefers_the_line_then_the_score_then_the_later():
@@ -45,6 +46,15 @@ def test_the_rule_prefers_the_line_then_the_score_then_the_later():
     rows = [_row("a", 0.99, 0.50), _row("b", 0.80, 0.90), _row("c", 0.95, 0.70), _row("d", 0.92, 0.70)]
     assert choose(rows, sc)["checkpoint"] == "d"  # c and d tie on the stairs: the later; b misses the line
     assert choose([_row("a", 0.5, 0.9), _row("b", 0.7, 0.1)], sc)["checkpoint"] == "b"  # none reaches: best floor
+
+
+def test_the_floor_is_the_goals_line():
+    """95 of 100 episodes (0.949999988 in float32) reaches a 0.95 line, as in torchloco.eval.goal; a policy that
+    stands still (no falls, tracking error the whole command) does not pass the flat floor."""
+    sc = select_config(_select(line=0.95, vx_error_line=0.1))
+    f32 = float(torch.tensor(0.95))
+    assert choose([_row("a", f32, 0.70), _row("b", 0.99, 0.40)], sc)["checkpoint"] == "a"
+    assert choose([_row("a", 1.0, 0.70, flat_vx_error=0.35), _row("b", 0.99, 0.40)], sc)["checkpoint"] == "b"
 
 
 @pytest.mark.parametrize(
@@ -56,6 +66,7 @@ def test_the_rule_prefers_the_line_then_the_score_then_the_later():
         ({"floor": ["flat0.55"]}, r"select.floor = \['flat0.55'\]"),
         ({"score": "mixed"}, "select.score = 'mixed'"),
         ({"line": 1.5}, "select.line = 1.5"),
+        ({"vx_error_line": 0}, "select.vx_error_line = 0"),
         ({"episods": 3}, "unknown keys"),
     ],
 )
@@ -79,7 +90,7 @@ def test_the_run_exports_the_screened_checkpoint(tmp_path, monkeypatch):
         ckpt = cfg["eval"]["checkpoint"]
         calls.append((Path(ckpt).name, cfg["eval"]["terrain_name"], cfg["seed"], cfg["env"]["terrain"]))
         frames = load_checkpoint(ckpt)["frames"]
-        return {"success_rate": 1.0 if frames == 3 * 128 else 0.95}
+        return {"success_rate": 1.0 if frames == 3 * 128 else 0.95, "vx_error": 0.05}
 
     monkeypatch.setattr("torchloco.eval.run.run", fake_eval)
     cfg = make_cfg(tmp_path, iterations=4, keep_last=3)
@@ -168,4 +179,5 @@ def test_the_shipped_screen_composes_onto_the_stairs_preset():
         cfg = compose("config", overrides=["+experiment=blind_stairs_gpu", "+select=goal"])
     sc = select_config(cfg.select)
     assert sc.floor == ["flat0.35", "flat0.55"] and sc.score == "stairs" and sc.seed not in range(5)
+    assert (sc.line, sc.vx_error_line) == (FLAT_SUCCESS, FLAT_VX_ERROR)  # the blind goal's flat line
     assert sc.terrains["flat"]["mix"] == {"flat": 1.0} and sc.tests["stairs"]["stair_height"] == [0.10, 0.17]

@@ -25,15 +25,21 @@ WALK_VX_ERROR = 0.15  # [m/s] at 0.45 m/s: on average at two-thirds of the comma
 _SLACK = 1e-6
 
 
-def _over(rate: float, line: float) -> bool:
+def reaches(rate: float, line: float) -> bool:
+    """Whether a success rate reaches ``line``, with slack for float32 (95 of 100 episodes reaches 0.95)."""
     return rate >= line - _SLACK
+
+
+def success_of(summary: dict[str, Any]) -> float:
+    """An evaluation's success: its climbing success where it has stairs up, else its success rate."""
+    return float(summary.get("success_rate_climbing", summary["success_rate"]))
 
 
 def walks(success_rate: float, vx_error: float | None) -> bool:
     """Whether a flat-ground evaluation at 0.45 m/s shows a walking policy (``benchmarks/time_to_walk.py``):
     success >= WALK_SUCCESS *and* a tracking error <= WALK_VX_ERROR. Success alone passes a policy that
     stands still: it never falls (its error is the whole command)."""
-    return _over(success_rate, WALK_SUCCESS) and vx_error is not None and vx_error <= WALK_VX_ERROR
+    return reaches(success_rate, WALK_SUCCESS) and vx_error is not None and vx_error <= WALK_VX_ERROR
 
 
 @dataclass
@@ -49,7 +55,7 @@ class GoalVerdict:
         return (
             bool(self.flat)
             and not self.speeds_missing()
-            and all(_over(s, FLAT_SUCCESS) and e < FLAT_VX_ERROR for s, e in self.flat.values())
+            and all(reaches(s, FLAT_SUCCESS) and e < FLAT_VX_ERROR for s, e in self.flat.values())
         )
 
     def speeds_missing(self) -> dict[int, list[float]]:
@@ -60,7 +66,7 @@ class GoalVerdict:
 
     @property
     def stairs_met(self) -> bool:
-        return bool(self.stairs) and all(_over(s, STAIRS_SUCCESS) for s in self.stairs.values())
+        return bool(self.stairs) and all(reaches(s, STAIRS_SUCCESS) for s in self.stairs.values())
 
     @property
     def met(self) -> bool:
@@ -71,12 +77,12 @@ class GoalVerdict:
         out = [
             f"flat {v:.2f} m/s seed {seed}: {100 * s:.0f}% (error {e:.3f} m/s)"
             for (v, seed), (s, e) in sorted(self.flat.items())
-            if not _over(s, FLAT_SUCCESS) or e >= FLAT_VX_ERROR
+            if not reaches(s, FLAT_SUCCESS) or e >= FLAT_VX_ERROR
         ]
         out += [
             f"stairs seed {seed}: {100 * s:.0f}%"
             for seed, s in sorted(self.stairs.items())
-            if not _over(s, STAIRS_SUCCESS)
+            if not reaches(s, STAIRS_SUCCESS)
         ]
         out += [
             f"flat seed {seed}: {', '.join(f'{v:.2f}' for v in vs)} m/s not evaluated"
@@ -122,7 +128,7 @@ def goal_verdict(summaries: Iterable[dict[str, Any]]) -> GoalVerdict:
                 )
             if seed in verdict.stairs:
                 raise ValueError(f"{where}: a second stairs evaluation on seed {seed}")
-            verdict.stairs[seed] = float(row.get("success_rate_climbing", row["success_rate"]))
+            verdict.stairs[seed] = success_of(row)
         elif settings.get("command") is not None and set(terrain.get("mix", {})) == {"flat"}:
             key = (round(float(settings["command"][0]), 2), seed)
             if key in verdict.flat:

@@ -4,9 +4,10 @@ Neighbouring checkpoints of one run can differ by tens of points (docs/blind.md#
 recipe whose result is its final policy reports one draw from that spread. With ``select`` set, the
 run ends by evaluating its newest ``last`` checkpoints on the screen's tests (one evaluation seed, which
 the reported evaluations should not use) and exports the best: of the checkpoints whose every ``floor``
-test reaches ``line``, the one with the highest ``score`` test; when none reaches the line, the one
+test reaches ``line`` with a tracking error under ``vx_error_line`` (the blind goal's flat line,
+:mod:`torchloco.eval.goal`), the one with the highest ``score`` test; when none reaches the line, the one
 whose lowest ``floor`` success is highest. Ties go to the later checkpoint. A test's success is its
-climbing success where it has stairs up (``success_rate_climbing``), else its success rate.
+climbing success where it has stairs up, else its success rate (:func:`~torchloco.eval.goal.success_of`).
 
 The screen is written to ``<run_dir>/select.json`` (atomically), and the run's summary names the
 chosen checkpoint (``export_selected``), so the choice is part of the recipe and says so.
@@ -20,8 +21,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 from torchloco.configutil import dataclass_from, strict_json, to_container
+from torchloco.eval.goal import reaches, success_of
 
-__all__ = ["SelectConfig", "select_config", "screen", "choose", "success_of"]
+__all__ = ["SelectConfig", "select_config", "screen", "choose"]
 
 
 @dataclass
@@ -44,7 +46,10 @@ class SelectConfig:
     floor: list[str] = field(default_factory=list)
     """Tests whose success must reach ``line``."""
     line: float = 0.95
-    """The floor tests' line."""
+    """The floor tests' success line."""
+    vx_error_line: float | None = 0.1
+    """The floor tests' tracking error must stay under this [m/s] (a robot that stands still never falls);
+    ``None``: not checked."""
     score: str | None = None
     """The test whose success ranks the checkpoints that reach the line."""
 
@@ -72,16 +77,15 @@ class SelectConfig:
             )
         if not 0.0 < float(self.line) <= 1.0:
             raise ValueError(f"select.line = {self.line}; expected a success rate in (0, 1]")
+        if self.vx_error_line is not None and not float(self.vx_error_line) > 0:
+            raise ValueError(
+                f"select.vx_error_line = {self.vx_error_line}; expected a tracking error > 0 [m/s] or null"
+            )
 
 
 def select_config(node: Any) -> SelectConfig | None:
     """The ``select:`` node as a :class:`SelectConfig` (``None``: no selection)."""
     return None if node is None else dataclass_from(SelectConfig, to_container(node), "select")
-
-
-def success_of(summary: dict) -> float:
-    """A test's success: the climbing success where the test has stairs up, else the success rate."""
-    return float(summary.get("success_rate_climbing", summary["success_rate"]))
 
 
 def _eval_cfg(checkpoint: Path, base_env: dict, model: Any, device: Any, sc: SelectConfig, test: str) -> dict:
@@ -110,18 +114,24 @@ def screen(
 
     rows = []
     for ckpt in checkpoints[-sc.last :]:
-        results = {}
-        for test in sc.tests:
-            results[test] = success_of(eval_fn(_eval_cfg(ckpt, base_env, model, device, sc, test)))
-        rows.append({"checkpoint": str(ckpt), "success": results})
-        say(f"screen {Path(ckpt).name}: " + ", ".join(f"{t} {100 * s:.0f}%" for t, s in results.items()))
+        summaries = {test: eval_fn(_eval_cfg(ckpt, base_env, model, device, sc, test)) for test in sc.tests}
+        success = {test: success_of(s) for test, s in summaries.items()}
+        vx_error = {test: float(s["vx_error"]) for test, s in summaries.items() if s.get("vx_error") is not None}
+        rows.append({"checkpoint": str(ckpt), "success": success, "vx_error": vx_error})
+        say(f"screen {Path(ckpt).name}: " + ", ".join(f"{t} {100 * v:.0f}%" for t, v in success.items()))
     return rows
 
 
+def _passes(row: dict, test: str, sc: SelectConfig) -> bool:
+    error = row.get("vx_error", {}).get(test)
+    tracks = sc.vx_error_line is None or (error is not None and error < sc.vx_error_line)
+    return reaches(row["success"][test], sc.line) and tracks
+
+
 def _rank(row: dict, sc: SelectConfig) -> tuple[bool, float]:
+    passed = all(_passes(row, t, sc) for t in sc.floor)
     floor = min((row["success"][t] for t in sc.floor), default=1.0)
-    reaches = floor >= sc.line
-    return reaches, (row["success"][sc.score] if reaches and sc.score is not None else floor)
+    return passed, (row["success"][sc.score] if passed and sc.score is not None else floor)
 
 
 def choose(rows: list[dict], sc: SelectConfig) -> dict:
@@ -136,7 +146,14 @@ def write_screen(path: Path, rows: list[dict], chosen: dict, sc: SelectConfig) -
     from torchloco.eval.report import write_summary
 
     value = {
-        "rule": {"floor": sc.floor, "line": sc.line, "score": sc.score, "seed": sc.seed, "episodes": sc.episodes},
+        "rule": {
+            "floor": sc.floor,
+            "line": sc.line,
+            "vx_error_line": sc.vx_error_line,
+            "score": sc.score,
+            "seed": sc.seed,
+            "episodes": sc.episodes,
+        },
         "rows": rows,
         "chosen": chosen["checkpoint"],
     }
