@@ -388,7 +388,7 @@ class PPOTrainer:
                 }
                 self.history.append(last)
                 if self.iteration % max(tc.log_every, 1) == 0:
-                    self._overflow_warned |= progress.note_physics_overflow(
+                    self._overflow_warned = progress.note_physics_overflow(
                         self.collection, last, self._overflow_warned, self._say
                     )
                     self.log_fn(

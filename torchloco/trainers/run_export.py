@@ -110,10 +110,9 @@ def export_run(
     from torchloco.trainers.averaging import save_average
 
     averaged = None
-    if selected is not None:
+    if selected is not None:  # never beside an average (export_selection refuses both)
         policy = copy.deepcopy(policy)
         policy.load_state_dict(load_checkpoint(selected)["policy"])
-        average = 0
     tail = checkpoints[-average:] if average >= 2 else []
     if average >= 2 and len(tail) < 2:
         say(f"train.export_average={average}: only {len(tail)} checkpoint kept; exporting the final policy")
