@@ -31,6 +31,14 @@ PRIV = "priv"
 EXTRINSICS = (PRIV, "extrinsics")
 """``e_t``, 23 values: foot contacts (4), trunk mass offset and COM x/y (3), motor strength (12),
 friction (1), filtered base vx, vy, wz (3)."""
+EXTRINSICS_PARTS = {
+    "contacts": (0, 4),
+    "payload_com": (4, 7),
+    "motor_strength": (7, 19),
+    "friction": (19, 20),
+    "base_velocity": (20, 23),
+}
+"""Where each part of ``e_t`` lies, ``name: (start, end)``: the names ``model.mu_ignores`` takes."""
 TERRAIN_NOW = (PRIV, "h_t")
 """``h_t``, 2 values: rear-foot minus front-foot terrain height on the right and left side [m]."""
 TERRAIN_AHEAD = (PRIV, "h_ahead")

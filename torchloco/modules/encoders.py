@@ -25,6 +25,40 @@ from torchloco import keys
 from torchloco.modules.mlp import NormalizedMLP
 
 
+class MaskedMLP(NormalizedMLP):
+    """A :class:`NormalizedMLP` of one input that never sees the input's values where ``keep`` is 0.
+
+    The mask is a persistent buffer (``input_keep``), so a checkpoint or an export carries it: a policy
+    trained blind to a part of ``e_t`` stays blind to it wherever it is loaded."""
+
+    def __init__(self, keep: torch.Tensor, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if keep.shape != (self.in_dims[0],):
+            raise ValueError(f"MaskedMLP: mask of shape {tuple(keep.shape)} for an input of {self.in_dims[0]} values")
+        self.register_buffer("input_keep", keep.float().clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return super().forward(x * self.input_keep)
+
+    @torch.no_grad()
+    def update_stats(self, x: torch.Tensor | None) -> bool:
+        return super().update_stats(None if x is None else x * self.input_keep)
+
+
+def extrinsics_keep(ignores: Sequence[str], extrinsics_dim: int = 23) -> torch.Tensor:
+    """``[extrinsics_dim]`` mask, 0 on the parts of ``e_t`` named in ``ignores`` (``keys.EXTRINSICS_PARTS``)."""
+    unknown = [n for n in ignores if n not in keys.EXTRINSICS_PARTS]
+    if unknown:
+        raise ValueError(f"model.mu_ignores: unknown parts {unknown}; expected names from {list(keys.EXTRINSICS_PARTS)}")
+    if extrinsics_dim != 23:
+        raise ValueError(f"model.mu_ignores needs the released 23-value e_t, got extrinsics_dim {extrinsics_dim}")
+    keep = torch.ones(extrinsics_dim)
+    for name in ignores:
+        start, end = keys.EXTRINSICS_PARTS[name]
+        keep[start:end] = 0.0
+    return keep
+
+
 def make_mu(
     extrinsics_dim: int = 23,
     hidden: Sequence[int] = (256, 128),
@@ -32,9 +66,17 @@ def make_mu(
     activation: str = "leaky_relu",
     normalize: bool = True,
     clip: float = 10.0,
+    ignores: Sequence[str] = (),
 ) -> TensorDictModule:
-    """Extrinsics encoder ``z_t = mu(e_t)``: ``keys.EXTRINSICS`` -> ``keys.LATENT_Z``."""
-    net = NormalizedMLP([extrinsics_dim], hidden, z_dim, activation, normalize=normalize, clip=clip)
+    """Extrinsics encoder ``z_t = mu(e_t)``: ``keys.EXTRINSICS`` -> ``keys.LATENT_Z``.
+
+    ``ignores`` names parts of ``e_t`` (``keys.EXTRINSICS_PARTS``) that ``mu`` reads as 0: what no robot
+    measures (the base velocity) then cannot shape ``z_t``, which ``g_0`` must estimate from proprioception."""
+    if ignores:
+        keep = extrinsics_keep(ignores, extrinsics_dim)
+        net = MaskedMLP(keep, [extrinsics_dim], hidden, z_dim, activation, normalize=normalize, clip=clip)
+    else:
+        net = NormalizedMLP([extrinsics_dim], hidden, z_dim, activation, normalize=normalize, clip=clip)
     return TensorDictModule(net, in_keys=[keys.EXTRINSICS], out_keys=[keys.LATENT_Z])
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import torch
 
+from torchloco import keys
 from torchloco.modules.factory import Models, ModelConfig, make_models
 
 
@@ -32,6 +33,15 @@ def _groups(state: Mapping[str, torch.Tensor]) -> dict[int, dict[str, torch.Tens
         if m:
             out.setdefault(int(m.group(1)), {})[m.group(2)] = value
     return out
+
+
+def _ignored_parts(keep: torch.Tensor) -> list[str]:
+    """The ``e_t`` parts (``keys.EXTRINSICS_PARTS``) that a ``mu`` mask zeroes."""
+    names = [n for n, (a, b) in keys.EXTRINSICS_PARTS.items() if not keep[a:b].any()]
+    dropped = sum(b - a for n, (a, b) in keys.EXTRINSICS_PARTS.items() if n in names)
+    if dropped != int((keep == 0).sum()):
+        raise ValueError(f"the export's mu mask {keep.tolist()} does not zero whole parts of e_t")
+    return names
 
 
 def _mlp_sizes(net: Mapping[str, torch.Tensor], prefix: str = "mlp.") -> tuple[int, list[int], int]:
@@ -83,6 +93,7 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
             f"reads proprio {proprio_dim} + z {z_dim} + gamma {gamma_dim}{' x 2' if lookahead else ''}"
         )
     min_std, init_std = _head_std(head)
+    mu_state = groups[mu_i]
     cfg = ModelConfig(
         proprio_dim=proprio_dim,
         extrinsics_dim=ext_dim,
@@ -91,6 +102,7 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
         z_dim=z_dim,
         gamma_dim=gamma_dim,
         mu_hidden=mu_hidden,
+        mu_ignores=_ignored_parts(mu_state["input_keep"]) if "input_keep" in mu_state else [],
         delta_hidden=delta_hidden,
         actor_hidden=actor_hidden,
         lookahead_actor_hidden=actor_hidden,
@@ -99,7 +111,7 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
         std_reference_scale=None,
     )
     models = make_models(cfg, lookahead=lookahead)
-    models.mu.module.load_state_dict(groups[mu_i])
+    models.mu.module.load_state_dict(mu_state)
     models.delta.load_state_dict(groups[delta_i])
     models.head.module.load_state_dict({k: v for k, v in head.items() if k != "head.min_std"})
     from dataclasses import asdict

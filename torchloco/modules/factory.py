@@ -32,6 +32,9 @@ class ModelConfig:
     gamma_dim: int = 1
     activation: str = "leaky_relu"
     mu_hidden: list[int] = field(default_factory=lambda: [256, 128])
+    mu_ignores: list[str] = field(default_factory=list)
+    """Parts of ``e_t`` that ``mu`` reads as 0 (names in ``keys.EXTRINSICS_PARTS``; released: none). The
+    critic still reads all of ``e_t``."""
     delta_hidden: list[int] = field(default_factory=lambda: [64, 16])
     actor_hidden: list[int] = field(default_factory=lambda: [128, 128])
     """Blind actor ``pi_blind`` hidden sizes."""
@@ -136,7 +139,9 @@ def make_models(cfg: Any = None, *, lookahead: bool = False, freeze_encoders: bo
         freeze_encoders: freeze mu and delta (default: frozen for lookahead, trained for blind).
     """
     c = model_config(cfg)
-    mu = make_mu(c.extrinsics_dim, c.mu_hidden, c.z_dim, c.activation, c.normalize_privileged, c.obs_clip)
+    mu = make_mu(
+        c.extrinsics_dim, c.mu_hidden, c.z_dim, c.activation, c.normalize_privileged, c.obs_clip, c.mu_ignores
+    )
     delta = make_delta_net(c.terrain_dim, c.delta_hidden, c.gamma_dim, c.activation, c.normalize_privileged, c.obs_clip)
     encoder = make_latent_encoder(mu, delta, lookahead=lookahead)
     head = make_actor_head(
