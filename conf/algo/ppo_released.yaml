@@ -24,5 +24,5 @@ imitation:              # released: 0.3 * RL + 0.7 * MSE on fractal and up-stair
   imitation_weight: 0.7
   mask_key: [priv, imitation_mask]
   reference_key: [imitation, reference_loc]
-  reference: null       # checkpoint of the flat-ground reference policy
+  reference: null       # a checkpoint of the reference policy; flat_phase, start or init_from (torchloco/trainers/imitation_reference.py)
   release_key: null     # e.g. [priv, h_ahead]: samples where that input is non-zero are free of the term

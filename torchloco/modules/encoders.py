@@ -26,7 +26,9 @@ from torchloco.modules.mlp import NormalizedMLP
 
 
 class MaskedMLP(NormalizedMLP):
-    """A :class:`NormalizedMLP` of one input that never sees the input's values where ``keep`` is 0.
+    """A :class:`NormalizedMLP` of one input that never sees the input's values where ``keep`` is 0: they
+    reach the MLP as 0 after the normaliser, the normaliser's running mean. A network trained with those
+    values in (a policy's ``mu`` started from one that read them) so sees them held at their mean.
 
     The mask is a persistent buffer (``input_keep``), so a checkpoint or an export carries it: a policy
     trained blind to a part of ``e_t`` stays blind to it wherever it is loaded."""
@@ -38,18 +40,17 @@ class MaskedMLP(NormalizedMLP):
         self.register_buffer("input_keep", keep.float().clone())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return super().forward(x * self.input_keep)
-
-    @torch.no_grad()
-    def update_stats(self, x: torch.Tensor | None) -> bool:
-        return super().update_stats(None if x is None else x * self.input_keep)
+        self._check((x,))
+        return self.mlp((self.norm(x) if self.norm is not None else x) * self.input_keep)
 
 
 def extrinsics_keep(ignores: Sequence[str], extrinsics_dim: int = 23) -> torch.Tensor:
     """``[extrinsics_dim]`` mask, 0 on the parts of ``e_t`` named in ``ignores`` (``keys.EXTRINSICS_PARTS``)."""
     unknown = [n for n in ignores if n not in keys.EXTRINSICS_PARTS]
     if unknown:
-        raise ValueError(f"model.mu_ignores: unknown parts {unknown}; expected names from {list(keys.EXTRINSICS_PARTS)}")
+        raise ValueError(
+            f"model.mu_ignores: unknown parts {unknown}; expected names from {list(keys.EXTRINSICS_PARTS)}"
+        )
     if extrinsics_dim != 23:
         raise ValueError(f"model.mu_ignores needs the released 23-value e_t, got extrinsics_dim {extrinsics_dim}")
     keep = torch.ones(extrinsics_dim)

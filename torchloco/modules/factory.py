@@ -139,9 +139,7 @@ def make_models(cfg: Any = None, *, lookahead: bool = False, freeze_encoders: bo
         freeze_encoders: freeze mu and delta (default: frozen for lookahead, trained for blind).
     """
     c = model_config(cfg)
-    mu = make_mu(
-        c.extrinsics_dim, c.mu_hidden, c.z_dim, c.activation, c.normalize_privileged, c.obs_clip, c.mu_ignores
-    )
+    mu = make_mu(c.extrinsics_dim, c.mu_hidden, c.z_dim, c.activation, c.normalize_privileged, c.obs_clip, c.mu_ignores)
     delta = make_delta_net(c.terrain_dim, c.delta_hidden, c.gamma_dim, c.activation, c.normalize_privileged, c.obs_clip)
     encoder = make_latent_encoder(mu, delta, lookahead=lookahead)
     head = make_actor_head(

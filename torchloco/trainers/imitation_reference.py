@@ -1,8 +1,9 @@
 """The reference policy of PPO's imitation term (``algo.imitation``): a frozen policy read from a
 checkpoint, or a frozen copy of the run's own policy, taken when the curriculum's flat phase ends
 (``reference=flat_phase``) or before its first update (``reference=start``: a run that starts as another
-policy, such as the lookahead actor copied from the blind one, stays anchored to where it began). The
-copy is kept in the run's checkpoints as ``imitation_anchor``."""
+policy, such as the lookahead actor copied from the blind one, stays anchored to where it began), or the
+policy ``train.init_from`` names as it was trained (``reference=init_from``). The copy is kept in the run's
+checkpoints as ``imitation_anchor``."""
 
 from __future__ import annotations
 
@@ -15,12 +16,18 @@ from torchloco.checkpoint import load_checkpoint
 from torchloco.configutil import cfg_get
 from torchloco.modules import freeze, make_models
 from torchloco.objectives.ppo import PPOConfig
+from torchloco.trainers.blind_start import load_blind_policy
 from torchloco.trainers.ppo_update import PPOUpdate
+from torchloco.trainers.teacher import Teacher
 
 FLAT_PHASE = "flat_phase"
 """``algo.imitation.reference`` value: the run's own policy at the end of the curriculum's flat phase."""
 START = "start"
 """``algo.imitation.reference`` value: the run's own policy before its first update."""
+INIT_FROM = "init_from"
+"""``algo.imitation.reference`` value: the policy ``train.init_from`` names, as it was trained. A blind
+fine-tune with a ``model.mu_ignores`` its start was not trained with is held to the actions its start takes
+with all of ``e_t`` (``start`` would hold it to the actions it takes through the new mask)."""
 _ANCHOR_KEYS = ("imitation_anchor", "flat_anchor")  # the checkpoint entry; its former name
 
 
@@ -56,7 +63,10 @@ class ImitationReference:
         """Whether the run's own policy before its first update is the reference."""
         self.flat_phase_end = flat_phase_end(cfg) if path == FLAT_PHASE else None
         """Frames at which the run's own policy becomes the reference (``None``: not a flat-phase reference)."""
-        self.checkpoint = load_checkpoint(path) if path and not self.copies_own_policy else None
+        self.teacher = self._init_policy(cfg) if path == INIT_FROM else None
+        """The policy of ``train.init_from`` (``reference=init_from``), frozen."""
+        named = path and not self.copies_own_policy and self.teacher is None
+        self.checkpoint = load_checkpoint(path) if named else None
         """The reference checkpoint's state (``None``: none named)."""
         self.anchor: dict[str, Any] | None = None
         """The copied policy's weights and frames, once copied (what checkpoints keep)."""
@@ -76,11 +86,22 @@ class ImitationReference:
         comes back in :meth:`load_state_dict`). Returns the PPO settings to start with: a copy not taken yet
         adds the imitation term later (:meth:`anchor_policy`)."""
         self._model_cfg, self._stage, self._device = model_cfg, stage, device
-        if self.checkpoint is not None:
+        if self.teacher is not None:
+            self.policy = self.teacher.models.policy.to(device)
+        elif self.checkpoint is not None:
             self.policy = self._frozen(self.checkpoint)
         elif self.from_start and start_state is not None:
             self._copy(start_state, 0, log_fn)
         return self.algo if self.policy is not None or not self.copies_own_policy else without_imitation(self.algo)
+
+    @staticmethod
+    def _init_policy(cfg: Any) -> Teacher:
+        source = cfg_get(cfg_get(cfg, "train"), "init_from", None)
+        if not source:
+            raise ValueError(
+                f"algo.imitation.reference={INIT_FROM!r} needs train.init_from=PATH (the blind policy the run starts from)"
+            )
+        return load_blind_policy(source)
 
     @property
     def copies_own_policy(self) -> bool:

@@ -66,7 +66,13 @@ from torchloco.trainers.imitation_reference import (
     flat_phase_end,
     without_imitation,
 )
-from torchloco.trainers.lookahead_start import check_blind_actor_fits, load_blind_policy, start_from_blind
+from torchloco.trainers.blind_start import (
+    check_blind_actor_fits,
+    load_blind_policy,
+    start_from_blind,
+    takes_actor,
+    taken,
+)
 from torchloco.trainers.ppo_config import TrainConfig, seed_everything, train_config
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
@@ -124,18 +130,18 @@ class PPOTrainer:
         # the screen's settings too: bad ones fail now, not after training
         self._select = run_export.export_selection(cfg_get(cfg, "select"), tc)
         self.clock = RunClock(prior_training_seconds(self._resume, tc))
-        self._init: Teacher | None = None  # the blind policy a fresh lookahead run starts from
+        self._init: Teacher | None = None  # the blind policy a fresh run starts from (train.init_from)
         self._init_record = self._resume.get("init_from") if self._resume is not None else None
-        """What the lookahead run was started from (kept in its checkpoints)."""
-        if self.stage == "lookahead" and self._resume is None:
-            if not tc.init_from:
-                raise ValueError(
-                    "the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt "
-                    "(a blind checkpoint, its export or pretrained:NAME)"
-                )
+        """What the run was started from (kept in its checkpoints)."""
+        if self.stage == "lookahead" and self._resume is None and not tc.init_from:
+            raise ValueError(
+                "the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt "
+                "(a blind checkpoint, its export or pretrained:NAME)"
+            )
+        if tc.init_from and self._resume is None:
             self._init = load_blind_policy(tc.init_from)
-            if tc.init_actor_from_blind:
-                check_blind_actor_fits(self._init, self.model_cfg, tc.init_from)
+            if takes_actor(self.stage, tc):
+                check_blind_actor_fits(self._init, self.model_cfg, tc.init_from, self.stage == "lookahead")
         self.imitation = ImitationReference(self.algo, cfg)
 
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
@@ -155,7 +161,7 @@ class PPOTrainer:
         self.model_cfg = resolve_action_std(self.model_cfg, joint_scale)
         for what, st in (("resume_from", self._resume), ("algo.imitation.reference", self.imitation.checkpoint)):
             check_actuation(st, self.actuation, what)
-        if self._init is not None and tc.init_actor_from_blind:  # its actions must mean the same joint targets here
+        if self._init is not None and takes_actor(self.stage, tc):  # its actions must mean the same joint targets here
             check_actuation({"actuation": self._init.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
         # robots restored from the checkpoint need the env built with the seed they were saved with
         self._env_resume, resume_line = plan_env_resume(
@@ -181,9 +187,7 @@ class PPOTrainer:
         if self._init is not None:
             self._init_record = start_from_blind(self.models, self._init, tc.init_from, tc.init_actor_from_blind)
             self.log_fn(
-                f"[{self.stage}] started from the blind policy {tc.init_from}: mu and delta (frozen)"
-                + (", actor (gamma_ahead weights at zero)" if self._init_record["actor"] else ", a fresh actor")
-                + (", critic" if self._init_record["critic"] else ", a fresh critic")
+                f"[{self.stage}] started from the blind policy {tc.init_from}: {taken(self._init_record, self.models.lookahead)}"
             )
         # a copy of the run's own policy as the reference: the imitation term starts once it is taken
         start = None if self._resume is not None else self.models.policy.state_dict()

@@ -35,8 +35,11 @@ class TrainConfig:
     resume: str | None = None
     """Checkpoint to continue from (policy, value, normalisers, optimiser, LR, curriculum, frames, RNG)."""
     init_from: str | None = None
-    """Lookahead stage: the blind policy whose mu and delta are loaded (and frozen): a blind checkpoint,
-    its export (``recipes/export.py``) or ``pretrained:NAME``."""
+    """The blind policy a run starts from: a blind checkpoint, its export (``recipes/export.py``) or
+    ``pretrained:NAME``. Lookahead stage (required): its mu and delta are loaded and frozen. Blind stage
+    (optional): a fine-tune that goes on training its mu, delta and actor (and critic, when it was trained;
+    an export carries none, so give it ``critic_warmup_iterations``), e.g. with a ``model.mu_ignores``
+    that the policy was not trained with."""
     init_actor_from_blind: bool = True
     """Lookahead stage: also start the actor from the blind actor of ``init_from`` (its weights with those
     of the new ``gamma_{t+dt}`` input at zero, its proprio statistics and action std; the critic too when
