@@ -115,6 +115,56 @@ def test_action_loss_fits_the_heads_actions(tmp_path):
     assert after < 0.5 * before, f"action mse {before:.4f} -> {after:.4f}"
 
 
+def test_train_head_clones_the_teachers_actions_and_keeps_its_copy(tmp_path):
+    """With train_head a copy of the teacher's head learns on the action term beside g_0; it acts in the
+    rollouts, goes into the checkpoint and the export, and comes back on resume; the teacher's head, which
+    makes the labels, stays as it was."""
+    cfg = make_cfg(tmp_path / "a", frames=16 * 8 * 4, action_loss=1.0, train_head=True, head_lr=1e-3)
+    trainer = AdaptationTrainer(cfg, log_fn=quiet)
+    try:
+        teacher_head = {k: v.clone() for k, v in trainer.teacher.models.head.state_dict().items()}
+        assert trainer.head is not trainer.teacher.models.head
+        summary = trainer.train()
+        head = {k: v.clone() for k, v in trainer.head.state_dict().items()}
+    finally:
+        trainer.close()
+    assert all(torch.equal(v, trainer.teacher.models.head.state_dict()[k]) for k, v in teacher_head.items())
+    moved = [k for k in head if not torch.equal(head[k], teacher_head[k])]
+    assert moved and all("norm" not in k for k in moved)  # weights learn, the observation statistics stay
+    from tensordict import TensorDict
+
+    from torchloco.eval.system import load_policy
+
+    gen = torch.Generator().manual_seed(0)
+    td = TensorDict(
+        {keys.PROPRIO: torch.randn(5, 42, generator=gen), keys.PROPRIO_HISTORY: torch.randn(5, 50, 42, generator=gen)},
+        [5],
+    )
+    obs = torch.cat([td[keys.PROPRIO], td[keys.PROPRIO_HISTORY].reshape(5, -1)], -1)
+    want = load_policy(summary["checkpoint"]).module(td.clone()).get(keys.ACTION)
+    assert torch.allclose(load_exported(summary["export"])(obs), want, atol=1e-5)
+    with torch.no_grad():  # the student's head, not the teacher's
+        latents = trainer.g0(td.clone())
+        assert torch.allclose(trainer.head(latents).get(keys.LOC), want, atol=1e-5)
+    resumed = make_cfg(tmp_path / "b", frames=16 * 8 * 5, action_loss=1.0, train_head=True)
+    resumed["train"].update(resume=summary["checkpoint"], init_from=None)
+    trainer = AdaptationTrainer(resumed, log_fn=quiet)
+    try:
+        assert all(torch.equal(v, trainer.head.state_dict()[k]) for k, v in head.items())
+    finally:
+        trainer.close()
+    resumed["adaptation"]["train_head"] = False
+    with pytest.raises(CheckpointError, match="adaptation.train_head = False but the checkpoint was trained with it"):
+        AdaptationTrainer(resumed, log_fn=quiet)
+
+
+def test_train_head_needs_the_action_term():
+    with pytest.raises(ValueError, match="train_head = true with action_loss = 0.0"):
+        adaptation_train_config({"train_head": True})
+    with pytest.raises(ValueError, match="head_lr = 0"):
+        adaptation_train_config({"action_loss": 1.0, "train_head": True, "head_lr": 0})
+
+
 @pytest.mark.parametrize("weights", [{"latent_loss": 0.0, "action_loss": 0.0}, {"action_loss": -1.0}])
 def test_loss_weights_are_checked(weights):
     with pytest.raises(ValueError, match="latent_loss"):

@@ -22,6 +22,7 @@ whose ``gamma_{t+dt}`` comes from vision on a robot).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from pathlib import Path
@@ -46,6 +47,7 @@ from torchloco.modules.adaptation import (
 from torchloco.checkpoint import (
     FORMAT,
     VERSION,
+    CheckpointError,
     checkpoint_name,
     prune,
     rng_state,
@@ -63,8 +65,19 @@ from torchloco.trainers.ppo import EnvFns, seed_everything, train_config
 from torchloco.trainers.teacher import Teacher, load_teacher, teacher_from_state, teacher_state
 
 
-def _deployable(teacher: Teacher, g0: TensorDictModule):
-    return deployable_policy(teacher.models.policy, g0, teacher.models.delta if teacher.lookahead else None)
+def _deployable(teacher: Teacher, g0: TensorDictModule, head: TensorDictModule):
+    return deployable_policy(make_policy(head), g0, teacher.models.delta if teacher.lookahead else None)
+
+
+def _student_head(teacher: Teacher, train: bool) -> TensorDictModule:
+    """The head that acts: the teacher's, or with ``train`` a trainable copy of it (weights only: its
+    observation statistics stay the teacher's)."""
+    if not train:
+        return teacher.models.head
+    head = copy.deepcopy(teacher.models.head)
+    for p in head.parameters():
+        p.requires_grad_(True)
+    return head
 
 
 class AdaptationTrainer:
@@ -108,9 +121,13 @@ class AdaptationTrainer:
         copy_proprio_stats(self.g0, t.models.head)
         self.net: AdaptationNet = self.g0.module
         self.mix = TeacherStudentMix(self.g0)
-        self.acting = make_policy(t.models.head, TensorDictSequential(t.models.encoder, self.mix))
+        self.head = _student_head(t, self.ac.train_head)
+        self.acting = make_policy(self.head, TensorDictSequential(t.models.encoder, self.mix))
         self.labels = t.models.encoder
-        self.optimizer = torch.optim.Adam([p for p in self.net.parameters() if p.requires_grad], lr=self.ac.lr)
+        groups = [{"params": [p for p in self.net.parameters() if p.requires_grad], "lr": self.ac.lr}]
+        if self.ac.train_head:
+            groups.append({"params": [p for p in self.head.parameters() if p.requires_grad], "lr": self.ac.head_lr})
+        self.optimizer = torch.optim.Adam(groups)
         self.lr_schedule = torch.optim.lr_scheduler.StepLR(
             self.optimizer, step_size=self.ac.lr_step, gamma=self.ac.lr_gamma
         )
@@ -169,7 +186,8 @@ class AdaptationTrainer:
             "model": t.model_cfg,
             "actuation": t.actuation,
             "commands": t.commands,
-            "policy": _deployable(t, self.g0).state_dict(),
+            "policy": _deployable(t, self.g0, self.head).state_dict(),
+            **({"head": self.head.state_dict()} if self.ac.train_head else {}),
             "value": t.models.value.state_dict(),
             "adaptation": self.ac.model.to_dict(),
             "g0": self.g0.state_dict(),
@@ -185,6 +203,13 @@ class AdaptationTrainer:
     def _load(self, state: dict[str, Any]) -> None:
         self.g0.load_state_dict(state["g0"])
         self.net.norm.frozen = True
+        if self.ac.train_head != ("head" in state):
+            raise CheckpointError(
+                f"adaptation.train_head = {self.ac.train_head} but the checkpoint was "
+                f"{'' if 'head' in state else 'not '}trained with it: resume with the setting it was trained with"
+            )
+        if self.ac.train_head:
+            self.head.load_state_dict(state["head"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.lr_schedule.load_state_dict(state["lr_schedule"])
         self.frames, self.iteration = int(state["frames"]), int(state["iteration"])
@@ -211,9 +236,12 @@ class AdaptationTrainer:
             td.set(keys.LOC, self._head_loc(td, td.get(keys.LATENT_Z), td.get(keys.LATENT_GAMMA_NOW)))
         return td
 
-    def _head_loc(self, td: TensorDictBase, z: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        """The frozen head's mean action on ``td``'s other inputs and the latents ``z``, ``g`` (differentiable in them)."""
-        head = self.teacher.models.head
+    def _head_loc(
+        self, td: TensorDictBase, z: torch.Tensor, g: torch.Tensor, head: TensorDictModule | None = None
+    ) -> torch.Tensor:
+        """``head``'s mean action (default: the teacher's frozen head) on ``td``'s other inputs and the latents
+        ``z``, ``g`` (differentiable in them)."""
+        head = self.teacher.models.head if head is None else head
         inp = TensorDict(
             {k: td.get(k) for k in head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)},
             batch_size=td.batch_size,
@@ -257,7 +285,8 @@ class AdaptationTrainer:
                 loss = self.ac.latent_loss * (loss_z + loss_g)
                 if self.ac.action_loss > 0:
                     part = targets[idx]
-                    loss_a = torch.nn.functional.mse_loss(self._head_loc(part, pz, pg), part.get(keys.LOC))
+                    loc = self._head_loc(part, pz, pg, self.head)
+                    loss_a = torch.nn.functional.mse_loss(loc, part.get(keys.LOC))
                     loss = loss + self.ac.action_loss * loss_a
                     action_err = loss_a.detach()
                 self.optimizer.zero_grad(set_to_none=True)
@@ -399,7 +428,7 @@ class AdaptationTrainer:
         path = self.run_dir / "export" / "policy.pt"
         source = {"stage": STAGE, "teacher": self.teacher.source, "frames": int(self.frames)}
         export_policy(
-            _deployable(self.teacher, self.g0),
+            _deployable(self.teacher, self.g0, self.head),
             path,
             actuation=self.teacher.actuation,
             commands=self.teacher.commands,

@@ -39,6 +39,13 @@ class AdaptationTrainConfig:
     action_loss: float = 0.0
     """Weight of the MSE between the frozen head's mean actions on ``g_0``'s latents and on the teacher's:
     it weighs each latent error by how much it moves the action (0: off, as released)."""
+    train_head: bool = False
+    """Also train a copy of the teacher's actor head, on the action term only (needs ``action_loss`` > 0):
+    behaviour cloning of the teacher's actions from ``g_0``'s estimates, so that the head can act on what
+    ``g_0`` cannot tell apart, where the released stage keeps the teacher's head (false). The copy acts in
+    the rollouts and goes into the export; the labels stay the frozen teacher's."""
+    head_lr: float = 1e-4
+    """Adam learning rate of the head copy (``train_head``), under the same StepLR as ``g_0``'s."""
     init_g0_from: str | None = None
     """Start ``g_0`` from the ``g_0`` of this adaptation checkpoint, its export or ``pretrained:NAME``
     (:mod:`~torchloco.trainers.adaptation_start`) instead of at random (null, as released): a lookahead
@@ -69,6 +76,13 @@ class AdaptationTrainConfig:
                 f"adaptation.latent_loss = {self.latent_loss}, action_loss = {self.action_loss}; "
                 "expected weights >= 0, not both 0"
             )
+        if self.train_head and not self.action_loss > 0:
+            raise ValueError(
+                f"adaptation.train_head = true with action_loss = {self.action_loss}: the head learns from the "
+                "action term alone; set adaptation.action_loss > 0"
+            )
+        if not self.head_lr > 0:
+            raise ValueError(f"adaptation.head_lr = {self.head_lr}; expected > 0")
 
 
 def adaptation_train_config(node: Any) -> AdaptationTrainConfig:
