@@ -113,10 +113,7 @@ def start_from_blind(models: Models, blind: Teacher, source: str, with_actor: bo
         try:
             models.head.module.load_state_dict(blind.models.head.module.state_dict())
         except RuntimeError as err:
-            raise CheckpointError(
-                f"train.init_from={str(source)!r}: its actor does not fit model.actor_hidden "
-                f"{model_config(blind.model_cfg).actor_hidden} expected: {err}"
-            ) from err
+            raise CheckpointError(f"train.init_from={str(source)!r}: its actor does not fit this run's: {err}") from err
         record["actor"] = True
         record["critic"] = _copy_trained_critic(blind.models.value, models.value)
         return record
