@@ -9,8 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from helpers import point_env
-from test_lookahead_init import FNS, SMALL_MODEL, act, make_cfg, random_obs
+from test_lookahead_init import FNS, SMALL_MODEL, act, blind, make_cfg, random_obs  # noqa: F401 (blind: a fixture)
 from torchloco import keys
 from torchloco.checkpoint import CheckpointError, load_checkpoint
 from torchloco.modules import make_models
@@ -19,17 +18,6 @@ from torchloco.trainers.teacher import load_teacher
 
 VELOCITY = slice(*keys.EXTRINSICS_PARTS["base_velocity"])
 MASKED = {**SMALL_MODEL, "mu_ignores": ["base_velocity"]}
-assert point_env  # the stand-in env of FNS
-
-
-@pytest.fixture(scope="module")
-def blind(tmp_path_factory):
-    """A blind policy (released e_t) trained two iterations, so that its normalisers have statistics."""
-    out = tmp_path_factory.mktemp("blind")
-    trainer = PPOTrainer(make_cfg(out, iterations=2, export=True), env_fns=FNS, log_fn=lambda s: None)
-    summary = trainer.train()
-    trainer.close()
-    return trainer, summary
 
 
 def finetune(run_dir, init_from, model=None, iterations=1, algo=None, **train):
