@@ -51,7 +51,7 @@ class ImitationReference:
     """What ``algo.imitation`` of the composed config ``cfg`` asks for. The constructor reads a reference
     checkpoint (a bad path fails before anything is built); :meth:`build` makes the frozen policy."""
 
-    def __init__(self, algo: PPOConfig, cfg: Any) -> None:
+    def __init__(self, algo: PPOConfig, cfg: Any, init: Teacher | None = None) -> None:
         self.algo = algo
         path = algo.imitation.reference if algo.imitation.enabled else None
         if algo.imitation.enabled and not path:
@@ -63,8 +63,9 @@ class ImitationReference:
         """Whether the run's own policy before its first update is the reference."""
         self.flat_phase_end = flat_phase_end(cfg) if path == FLAT_PHASE else None
         """Frames at which the run's own policy becomes the reference (``None``: not a flat-phase reference)."""
-        self.teacher = self._init_policy(cfg) if path == INIT_FROM else None
-        """The policy of ``train.init_from`` (``reference=init_from``), frozen."""
+        self.teacher = (init or self._init_policy(cfg)) if path == INIT_FROM else None
+        """The policy of ``train.init_from`` (``reference=init_from``), frozen: ``init`` when the trainer has
+        read it already (a fresh run), else read here (a resumed one)."""
         named = path and not self.copies_own_policy and self.teacher is None
         self.checkpoint = load_checkpoint(path) if named else None
         """The reference checkpoint's state (``None``: none named)."""

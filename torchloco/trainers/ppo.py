@@ -142,7 +142,7 @@ class PPOTrainer:
             self._init = load_blind_policy(tc.init_from)
             if takes_actor(self.stage, tc):
                 check_blind_actor_fits(self._init, self.model_cfg, tc.init_from, self.stage == "lookahead")
-        self.imitation = ImitationReference(self.algo, cfg)
+        self.imitation = ImitationReference(self.algo, cfg, self._init)
 
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         self.num_workers = resolve_workers(tc.num_workers, self.device, "train.num_workers")
