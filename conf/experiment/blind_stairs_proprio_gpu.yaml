@@ -6,13 +6,14 @@
 # The released e_t ends in the filtered base velocity (vx, vy, wz), which no robot measures, and the shipped
 # stairs policy leans on it: with that part of e_t held at its mean it climbs 32-35% of the 10-17 cm stairs
 # instead of 72-77%, and its g_0, which has to guess it from joint readings, climbs at best 57%
-# (docs/adaptation.md). Here mu reads those three values as 0 (model.mu_ignores; the critic still reads all
-# of e_t), and mu, delta and the actor go on training from the shipped policy (train.init_from), held by the
-# imitation term to the actions the shipped policy takes with all of e_t (algo.imitation.reference=init_from):
-# PPO where the velocity is not needed, distillation where it was.
+# (docs/adaptation.md). Here mu reads those three values at their running mean (model.mu_ignores; the
+# critic still reads all of e_t), and mu, delta and the actor go on training from the shipped policy
+# (train.init_from), held by the imitation term to the actions the shipped policy takes with all of e_t
+# (algo.imitation.reference=init_from): PPO where the velocity is not needed, distillation where it was.
 # Terrain, rewards and actuation as the shipped policy's recipe (blind_stairs_gpu) at its end: no flat phase,
 # worlds spread over every riser level, flat_low_trunk at -600. The export is the checkpoint chosen by the
-# goal's screen (+select=goal) from the last kept ones.
+# goal's screen (+select=goal) from the last kept ones. Not yet run on a GPU; the CPU preset's 3 M frames
+# give a teacher that climbs 46%, under the shipped g_0 (docs/adaptation.md#a-teacher-blind-to-the-base-velocity).
 defaults:
   - blind_stairs_gpu
   - /select: goal

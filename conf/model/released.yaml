@@ -8,7 +8,7 @@ z_dim: 8                # mu: 23 -> 256 -> 128 -> 8
 gamma_dim: 1            # delta: 2 -> 64 -> 16 -> 1, shared by h_t and h_{t+dt}
 activation: leaky_relu
 mu_hidden: [256, 128]
-mu_ignores: []          # parts of e_t (keys.EXTRINSICS_PARTS) mu reads as 0; the critic reads all of e_t
+mu_ignores: []          # parts of e_t (keys.EXTRINSICS_PARTS) mu reads at their running mean; the critic reads all of e_t
 delta_hidden: [64, 16]
 actor_hidden: [128, 128]
 lookahead_actor_hidden: [128, 128]

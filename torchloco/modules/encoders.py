@@ -71,8 +71,9 @@ def make_mu(
 ) -> TensorDictModule:
     """Extrinsics encoder ``z_t = mu(e_t)``: ``keys.EXTRINSICS`` -> ``keys.LATENT_Z``.
 
-    ``ignores`` names parts of ``e_t`` (``keys.EXTRINSICS_PARTS``) that ``mu`` reads as 0: what no robot
-    measures (the base velocity) then cannot shape ``z_t``, which ``g_0`` must estimate from proprioception."""
+    ``ignores`` names parts of ``e_t`` (``keys.EXTRINSICS_PARTS``) that ``mu`` reads at their running mean:
+    what no robot measures (the base velocity) then cannot shape ``z_t``, which ``g_0`` must estimate from
+    proprioception."""
     if ignores:
         keep = extrinsics_keep(ignores, extrinsics_dim)
         net = MaskedMLP(keep, [extrinsics_dim], hidden, z_dim, activation, normalize=normalize, clip=clip)

@@ -33,8 +33,8 @@ class ModelConfig:
     activation: str = "leaky_relu"
     mu_hidden: list[int] = field(default_factory=lambda: [256, 128])
     mu_ignores: list[str] = field(default_factory=list)
-    """Parts of ``e_t`` that ``mu`` reads as 0 (names in ``keys.EXTRINSICS_PARTS``; released: none). The
-    critic still reads all of ``e_t``."""
+    """Parts of ``e_t`` that ``mu`` reads at their running mean (names in ``keys.EXTRINSICS_PARTS``; released:
+    none). The critic still reads all of ``e_t``."""
     delta_hidden: list[int] = field(default_factory=lambda: [64, 16])
     actor_hidden: list[int] = field(default_factory=lambda: [128, 128])
     """Blind actor ``pi_blind`` hidden sizes."""
