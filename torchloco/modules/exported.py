@@ -16,6 +16,7 @@ from typing import Any
 import torch
 
 from torchloco import keys
+from torchloco.modules.encoders import extrinsics_keep
 from torchloco.modules.factory import Models, ModelConfig, make_models
 
 
@@ -38,8 +39,7 @@ def _groups(state: Mapping[str, torch.Tensor]) -> dict[int, dict[str, torch.Tens
 def _ignored_parts(keep: torch.Tensor) -> list[str]:
     """The ``e_t`` parts (``keys.EXTRINSICS_PARTS``) that a ``mu`` mask zeroes."""
     names = [n for n, (a, b) in keys.EXTRINSICS_PARTS.items() if not keep[a:b].any()]
-    dropped = sum(b - a for n, (a, b) in keys.EXTRINSICS_PARTS.items() if n in names)
-    if dropped != int((keep == 0).sum()):
+    if not torch.equal(extrinsics_keep(names, int(keep.numel())), keep.float()):
         raise ValueError(f"the export's mu mask {keep.tolist()} does not zero whole parts of e_t")
     return names
 
