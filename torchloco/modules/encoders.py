@@ -25,6 +25,10 @@ from torchloco import keys
 from torchloco.modules.mlp import NormalizedMLP
 
 
+MASK = "input_keep"
+"""The name of a masked network's mask in its state dict (:class:`MaskedMLP`)."""
+
+
 class MaskedMLP(NormalizedMLP):
     """A :class:`NormalizedMLP` of one input that never sees the input's values where ``keep`` is 0: they
     reach the MLP as 0 after the normaliser, the normaliser's running mean. A network trained with those
@@ -37,7 +41,7 @@ class MaskedMLP(NormalizedMLP):
         super().__init__(*args, **kwargs)
         if keep.shape != (self.in_dims[0],):
             raise ValueError(f"MaskedMLP: mask of shape {tuple(keep.shape)} for an input of {self.in_dims[0]} values")
-        self.register_buffer("input_keep", keep.float().clone())
+        self.register_buffer(MASK, keep.float().clone())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         self._check((x,))

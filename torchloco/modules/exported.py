@@ -16,7 +16,7 @@ from typing import Any
 import torch
 
 from torchloco import keys
-from torchloco.modules.encoders import extrinsics_keep
+from torchloco.modules.encoders import MASK, extrinsics_keep
 from torchloco.modules.factory import Models, ModelConfig, make_models
 
 
@@ -102,7 +102,7 @@ def models_from_exported(state: Mapping[str, torch.Tensor], lookahead: bool = Fa
         z_dim=z_dim,
         gamma_dim=gamma_dim,
         mu_hidden=mu_hidden,
-        mu_ignores=_ignored_parts(mu_state["input_keep"]) if "input_keep" in mu_state else [],
+        mu_ignores=_ignored_parts(mu_state[MASK]) if MASK in mu_state else [],
         delta_hidden=delta_hidden,
         actor_hidden=actor_hidden,
         lookahead_actor_hidden=actor_hidden,

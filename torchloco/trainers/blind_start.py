@@ -10,10 +10,11 @@ import torch
 
 from torchloco.checkpoint import CheckpointError
 from torchloco.modules import Models, freeze, model_config
+from torchloco.modules.encoders import MASK
 from torchloco.modules.policy import init_lookahead_actor_from_blind
 from torchloco.trainers.teacher import Teacher, load_teacher
 
-MU_MASK = "module.input_keep"
+MU_MASK = f"module.{MASK}"
 """Where a masked mu (``model.mu_ignores``) keeps its mask in its state dict."""
 
 
