@@ -202,6 +202,22 @@ def load_exported(path: str | os.PathLike, map_location: str | torch.device = "c
     return torch.jit.load(str(path), map_location=map_location)
 
 
+@torch.no_grad()
+def check_same_actions(policy: nn.Module, scripted: nn.Module, obs_dim: int, source: str) -> None:
+    """Raise a CheckpointError unless ``policy`` (networks rebuilt from the export ``scripted`` of
+    ``source``) acts as the export does on random observations: the weights cannot show every setting
+    (an activation, say), so a rebuild is only trusted once it gives the same actions."""
+    from torchloco.checkpoint import CheckpointError
+
+    obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
+    diff = float((FlatPolicy(policy.eval())(obs) - scripted(obs)).abs().max())
+    if diff > 1e-4:
+        raise CheckpointError(
+            f"the networks rebuilt from {source!r} act differently from the export (max difference "
+            f"{diff:.2e}); it was not trained with the released model layout"
+        )
+
+
 def export_checkpoint(
     checkpoint: str | os.PathLike, path: str | os.PathLike, overwrite: bool = False
 ) -> dict[str, Any]:

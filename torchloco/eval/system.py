@@ -93,19 +93,6 @@ def _name(key: Any) -> str:
     return key if isinstance(key, str) else "/".join(key)
 
 
-@torch.no_grad()
-def _check_same_actions(policy: torch.nn.Module, scripted: torch.nn.Module, obs_dim: int, source: str) -> None:
-    from torchloco.deploy.export import FlatPolicy
-
-    obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
-    diff = float((FlatPolicy(policy.eval())(obs) - scripted(obs)).abs().max())
-    if diff > 1e-4:
-        raise CheckpointError(
-            f"the networks rebuilt from {source!r} act differently from the export (max difference "
-            f"{diff:.2e}); it was not trained with the released model layout"
-        )
-
-
 def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "cpu"):
     """:func:`load_policy`, with an exported policy rebuilt as TensorDict modules.
 
@@ -113,6 +100,7 @@ def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "c
     a privileged policy) write their latents into the TensorDict, where a collection logs them. The
     rebuilt policy must act as the export does.
     """
+    from torchloco.deploy.export import check_same_actions
     from torchloco.modules.exported import deployable_from_exported, models_from_exported
     from torchloco.pretrained import resolve
 
@@ -133,7 +121,7 @@ def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "c
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cpu = torch.jit.load(str(path), map_location="cpu").eval()
-    _check_same_actions(policy, cpu, int(layout["obs_dim"]), str(source))
+    check_same_actions(policy, cpu, int(layout["obs_dim"]), str(source))
     policy = policy.to(device).eval()
     return dataclasses.replace(loaded, module=policy, inputs=inputs_of(policy))
 

@@ -17,7 +17,7 @@ import torch
 
 from torchloco.modules import Models, freeze, make_models
 from torchloco.pretrained import resolve
-from torchloco.checkpoint import CheckpointError, load_checkpoint
+from torchloco.checkpoint import CheckpointError, is_torchscript, load_checkpoint
 
 TEACHER_STAGES = ("blind", "lookahead")
 
@@ -42,15 +42,6 @@ class Teacher:
         return self.stage == "lookahead"
 
 
-def _is_torchscript(path: Path) -> bool:
-    import zipfile
-
-    if not zipfile.is_zipfile(path):
-        return False
-    with zipfile.ZipFile(path) as z:
-        return any("/code/" in n for n in z.namelist())
-
-
 def load_teacher(source: str | os.PathLike, device: str | torch.device = "cpu") -> Teacher:
     """Read the teacher ``source`` (checkpoint, export or ``pretrained:NAME``) and freeze it.
 
@@ -64,7 +55,7 @@ def load_teacher(source: str | os.PathLike, device: str | torch.device = "cpu") 
             f"teacher {str(source)!r} does not exist (or is not a file); expected a blind or lookahead "
             "checkpoint (runs/<stage>/<date>/checkpoints/ckpt_*.pt), its export, or pretrained:NAME"
         )
-    if _is_torchscript(path):
+    if is_torchscript(path):
         teacher = _from_export(path, str(source))
     else:
         state = load_checkpoint(path)
@@ -93,6 +84,7 @@ def load_teacher(source: str | os.PathLike, device: str | torch.device = "cpu") 
 
 
 def _from_export(path: Path, source: str) -> Teacher:
+    from torchloco.deploy.export import check_same_actions
     from torchloco.modules.exported import models_from_exported
 
     layout_path = path.with_suffix(".json")
@@ -116,25 +108,10 @@ def _from_export(path: Path, source: str) -> Teacher:
         models, cfg = models_from_exported(scripted.state_dict(), lookahead=lookahead)
     except (ValueError, RuntimeError) as err:
         raise CheckpointError(f"cannot rebuild the networks of {source!r}: {err}") from err
-    _check_same_actions(models, scripted, int(layout["obs_dim"]), source)
+    check_same_actions(models.policy, scripted, int(layout["obs_dim"]), source)
     return Teacher(
         models, cfg, "lookahead" if lookahead else "blind", source, layout.get("actuation"), layout.get("commands")
     )
-
-
-@torch.no_grad()
-def _check_same_actions(models: Models, scripted: torch.nn.Module, obs_dim: int, source: str) -> None:
-    """The rebuilt policy must act as the export does (a different activation, say, would not)."""
-    from torchloco.deploy.export import FlatPolicy
-
-    flat = FlatPolicy(models.policy.eval())
-    obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
-    diff = float((flat(obs) - scripted(obs)).abs().max())
-    if diff > 1e-4:
-        raise CheckpointError(
-            f"the networks rebuilt from {source!r} act differently from the export (max difference "
-            f"{diff:.2e}); it was not trained with the released model layout"
-        )
 
 
 def teacher_state(teacher: Teacher) -> dict[str, Any]:
