@@ -22,7 +22,7 @@ def preset(name, *overrides):
 def test_every_preset_composes(name):
     cfg = preset(name)
     assert cfg.stage
-    if cfg.stage in ("blind", "lookahead"):
+    if cfg.stage in ("blind", "lookahead", "student"):
         train_config(cfg.train)  # the trainer accepts its train node
 
 
@@ -89,3 +89,19 @@ def test_lookahead_presets_are_anchored_fine_tunes(name):
     assert set(cfg.env.terrain.mix) <= set(cfg.env.imitation_kinds)
     assert cfg.algo.desired_kl == 0.005 and cfg.algo.min_lr < 1e-5
     assert cfg.train.init_actor_from_blind
+
+
+def test_the_student_preset_trains_where_its_teacher_ended():
+    """The student fine-tunes on the terrain, rewards and actuation the teacher of pretrained:blind_stairs_g0
+    (blind_stairs_gpu) had at the end of its run, with worlds over every riser level."""
+    cfg, teacher = preset("student_blind_stairs_cpu"), preset("blind_stairs_gpu")
+    assert cfg.stage == "student" and cfg.train.init_from == "pretrained:blind_stairs_g0" and cfg.device == "cpu"
+    assert dict(cfg.env.terrain.mix) == dict(teacher.env.terrain.mix) and cfg.env.terrain.chamfer == 0
+    assert list(cfg.env.action_scale) == list(teacher.env.action_scale)
+    (last,) = parse_reward_schedule(train_config(teacher.train).reward_schedule)
+    assert dict(cfg.env.reward_scales) == {**dict(teacher.env.reward_scales), **last.scales}
+    cur, theirs = cfg.env.curriculum, teacher.env.curriculum
+    assert list(cur.levels) == list(theirs.levels) and cur.mode == theirs.mode and cur.min_height == theirs.min_height
+    assert cur.flat_steps == 0 and cur.init_max_level == len(cur.levels) - 1
+    assert cfg.env.proprio_history == 50 and not cfg.algo.imitation.enabled
+    assert cfg.algo.num_envs == cfg.env.num_envs == 512 and cfg.train.num_workers == 2

@@ -182,7 +182,7 @@ def policy_from_checkpoint(state: Mapping[str, Any], model_cfg: Any = None, wher
     """The deployable policy of a checkpoint's state (:func:`torchloco.checkpoint.load_checkpoint`), on the CPU.
 
     A PPO checkpoint gives its stage's policy; an adaptation checkpoint gives the teacher's head
-    behind ``g_0`` (and the lookahead teacher's ``delta``). ``model_cfg`` stands in for checkpoints
+    behind ``g_0`` (and the lookahead teacher's ``delta``), a student checkpoint that head fine-tuned. ``model_cfg`` stands in for checkpoints
     that record no model config.
 
     Raises:
@@ -190,7 +190,7 @@ def policy_from_checkpoint(state: Mapping[str, Any], model_cfg: Any = None, wher
     """
     from torchloco.checkpoint import CheckpointError
 
-    if state["stage"] == "adaptation":  # the teacher's head behind g_0
+    if state["stage"] in ("adaptation", "student"):  # the teacher's head (or its PPO fine-tune) behind g_0
         from torchloco.modules.adaptation import deployable_policy, make_adaptation_module
 
         lookahead = state["teacher"]["stage"] == "lookahead"

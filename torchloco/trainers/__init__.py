@@ -12,6 +12,7 @@ from typing import Any, Callable
 STAGES: dict[str, str] = {
     "blind": "torchloco.trainers.ppo",
     "lookahead": "torchloco.trainers.ppo",
+    "student": "torchloco.trainers.ppo",
     "eval": "torchloco.eval.run",
     "table1": "torchloco.eval.table1",
     "adaptation": "torchloco.trainers.adaptation",

@@ -74,6 +74,8 @@ from torchloco.trainers.blind_start import (
     taken,
 )
 from torchloco.trainers.ppo_config import TrainConfig, seed_everything, train_config
+from torchloco.trainers.student_start import STAGE as STUDENT
+from torchloco.trainers.student_start import check_student_env, loss_policy, student_start, student_models
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
 from torchloco.trainers.ray_collection import CollectorLost
@@ -98,7 +100,7 @@ __all__ = [
     "without_imitation",
 ]
 
-STAGES = ("blind", "lookahead")
+STAGES = ("blind", "lookahead", STUDENT)
 
 
 def _model_cfg_dict(cfg: Any) -> dict:
@@ -138,7 +140,10 @@ class PPOTrainer:
                 "the lookahead stage needs the blind stage's encoders: set train.init_from=PATH/to/blind/ckpt.pt "
                 "(a blind checkpoint, its export or pretrained:NAME)"
             )
-        if tc.init_from and self._resume is None:
+        self._student = student_start(self.stage, self.algo, self._resume, tc)  # a student run's policy, else None
+        if self._student is not None:
+            self.model_cfg = dict(self._student.model_cfg)  # the start's networks, whatever model.* says
+        elif tc.init_from and self._resume is None:
             self._init = load_blind_policy(tc.init_from)
             if takes_actor(self.stage, tc):
                 check_blind_actor_fits(self._init, self.model_cfg, tc.init_from, self.stage == "lookahead")
@@ -163,6 +168,8 @@ class PPOTrainer:
             check_actuation(st, self.actuation, what)
         if self._init is not None and takes_actor(self.stage, tc):  # its actions must mean the same joint targets here
             check_actuation({"actuation": self._init.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
+        if self._student is not None and self._resume is None:
+            check_actuation({"actuation": self._student.actuation}, self.actuation, f"train.init_from={tc.init_from!r}")
         # robots restored from the checkpoint need the env built with the seed they were saved with
         self._env_resume, resume_line = plan_env_resume(
             self._resume, tc.collector, env_fns, tc.env_module, cfg_get(cfg, "env"), self.device, self.num_workers
@@ -179,11 +186,16 @@ class PPOTrainer:
             log_fn=log_fn,
         )
         self.env = self.collection.env  # None with remote collectors: their envs live in their processes
-        self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
+        if self._student is not None:
+            self.models = student_models(self._student)
+        else:
+            self.models = make_models(self.model_cfg, lookahead=self.stage == "lookahead")
         self.models.policy.to(self.device)
         self.models.value.to(self.device)
         self.collection.open(self.models.policy, int(self.algo.steps_per_env))
         check_env_against_models(self.collection, self.models, self.model_cfg)
+        if self._student is not None:
+            self._init_record = check_student_env(self.collection, self._student, self._init_record, self._say)
         if self._init is not None:
             self._init_record = start_from_blind(self.models, self._init, tc.init_from, tc.init_actor_from_blind)
             self.log_fn(
@@ -192,7 +204,8 @@ class PPOTrainer:
         # a copy of the run's own policy as the reference: the imitation term starts once it is taken
         start = None if self._resume is not None else self.models.policy.state_dict()
         algo_now = self.imitation.build(self.model_cfg, self.stage, self.device, start, self._say)
-        self._update = PPOUpdate.build(algo_now, self.models.policy, self.models.value, self.device, self.reference)
+        actor = loss_policy(self.models) if self._student is not None else self.models.policy
+        self._update = PPOUpdate.build(algo_now, actor, self.models.value, self.device, self.reference)
 
         self.frames = 0
         self.iteration = 0
@@ -291,6 +304,7 @@ class PPOTrainer:
             **self.imitation.state_dict(),
             **({"env_state": robots} if (robots := robots_state(self.collection, self.tracker)) is not None else {}),
             **({"init_from": self._init_record} if self._init_record is not None else {}),
+            **(self._student.record() if self._student is not None else {}),
             **({"scheduled_reward_scales": dict(self._rewards.scheduled)} if self._rewards.scheduled else {}),
             # unknown (resumed from a checkpoint without it) stays unknown rather than restarting at 0
             **({"train_seconds": self.train_seconds()} if self.clock.prior is not None else {}),
