@@ -1,8 +1,9 @@
-"""PPO trainer for the blind and lookahead stages: ``run(cfg) -> dict``.
+"""PPO trainer for the blind, lookahead and student stages: ``run(cfg) -> dict``.
 
     python recipes/train.py +stage=blind                      # pi_blind with mu and delta
     python recipes/train.py +stage=lookahead train.init_from=runs/blind/.../checkpoints/ckpt_X.pt
     python recipes/train.py +stage=lookahead train.init_from=pretrained:blind_stairs env.action_scale=[0.45,0.8,0.8]
+    python recipes/train.py +stage=student train.init_from=pretrained:blind_stairs_g0 env.action_scale=[0.45,0.8,0.8]
     python recipes/train.py +stage=blind train.resume=PATH    # continue a run
     python recipes/train.py +stage=blind train.collector=ray  # remote collectors on Ray (docs/cluster.md)
 
@@ -15,7 +16,7 @@ statistics that sampled it), push the weights to the collectors, advance the cur
 stop when a budget is spent (:mod:`~torchloco.trainers.budget`). The imitation term's reference policy
 is :mod:`~torchloco.trainers.imitation_reference`'s.
 
-Config (``conf/stage/{blind,lookahead}.yaml`` + ``conf/model``, ``conf/algo``, ``conf/env``):
+Config (``conf/stage/{blind,lookahead,student}.yaml`` + ``conf/model``, ``conf/algo``, ``conf/env``):
 ``seed``, ``device`` (``auto``: CUDA if present, else CPU), ``run_dir``, ``stage``, ``model.*``,
 ``algo.*`` (:class:`~torchloco.objectives.ppo.PPOConfig`), ``env.*`` (passed to ``make_env``),
 ``train.*`` (:class:`TrainConfig`).
@@ -59,13 +60,7 @@ from torchloco.trainers import interrupt, progress, run_export
 from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
 from torchloco.trainers.env_resume import plan_env_resume, robots_state
-from torchloco.trainers.imitation_reference import (
-    FLAT_PHASE,
-    START,
-    ImitationReference,
-    flat_phase_end,
-    without_imitation,
-)
+from torchloco.trainers.imitation_reference import ImitationReference
 from torchloco.trainers.blind_start import (
     check_blind_actor_fits,
     load_blind_policy,
@@ -74,7 +69,6 @@ from torchloco.trainers.blind_start import (
     taken,
 )
 from torchloco.trainers.ppo_config import TrainConfig, seed_everything, train_config
-from torchloco.trainers.student_start import STAGE as STUDENT
 from torchloco.trainers.student_start import check_student_env, loss_policy, student_start, student_models
 from torchloco.trainers.ppo_update import PPOUpdate
 from torchloco.trainers.progress import EpisodeTracker, batch_metrics, curriculum_metrics, format_progress
@@ -84,23 +78,19 @@ from torchloco.trainers.teacher import Teacher
 
 __all__ = [
     "EnvFns",
-    "FLAT_PHASE",
-    "START",
     "PPOTrainer",
     "TrainConfig",
     "check_blind_actor_fits",
     "check_env_against_models",
     "curriculum_metrics",
-    "flat_phase_end",
     "load_blind_policy",
     "prior_training_seconds",
     "run",
     "seed_everything",
     "train_config",
-    "without_imitation",
 ]
 
-STAGES = ("blind", "lookahead", STUDENT)
+STAGES = ("blind", "lookahead", "student")
 
 
 def _model_cfg_dict(cfg: Any) -> dict:
