@@ -131,6 +131,31 @@ def test_checkpoint_rebuilds_resumes_and_exports_deployable(trained, tmp_path):
     assert out["frames"] == 16 * 8 * 4 and out["iterations"] == 4
 
 
+def test_the_imitation_term_holds_a_student_to_its_start(tmp_path):
+    cfg = make_cfg(tmp_path / "held", iterations=2)
+    cfg["algo"]["imitation"] = {"enabled": True, "reference": "start", "rl_weight": 1.0, "imitation_weight": 20.0}
+    cfg["env"]["imitation_kinds"] = ["flat"]
+    run = PPOTrainer(cfg, log_fn=quiet)
+    try:
+        start = {k: v.clone() for k, v in find_actor_head(run.models.policy).module.state_dict().items()}
+        ref = run.reference  # a frozen copy of the head as the loss runs it: reads g_0's latents from the batch
+        assert keys.PROPRIO_HISTORY not in ref.in_keys and not any(p.requires_grad for p in ref.parameters())
+        assert all(torch.equal(v, start[k]) for k, v in find_actor_head(ref).module.state_dict().items())
+        summary = run.train()
+    finally:
+        run.close()
+    assert any("imitation" in k for k in run.history[-1]), sorted(run.history[-1])
+    # the anchor is kept and comes back on resume
+    cfg = make_cfg(tmp_path / "held2", iterations=3, resume=summary["checkpoint"], init_from=None)
+    cfg["algo"]["imitation"] = dict(run.cfg["algo"]["imitation"])
+    cfg["env"]["imitation_kinds"] = ["flat"]
+    resumed = PPOTrainer(cfg, log_fn=quiet)
+    try:
+        assert all(torch.equal(v, start[k]) for k, v in find_actor_head(resumed.reference).module.state_dict().items())
+    finally:
+        resumed.close()
+
+
 def test_a_student_can_start_from_a_student_checkpoint(trained, tmp_path):
     _, summary, _, _ = trained
     run = PPOTrainer(make_cfg(tmp_path / "again", iterations=1, init_from=summary["checkpoint"]), log_fn=quiet)
@@ -156,9 +181,9 @@ def test_a_student_can_start_from_a_student_checkpoint(trained, tmp_path):
         ({"train": {"init_from": None}}, ValueError, "the student stage needs train.init_from"),
         ({"train": {"init_from": "no/such/file.pt"}}, CheckpointError, "'no/such/file.pt' does not exist"),
         (
-            {"algo": {"imitation": {"enabled": True, "reference": "start"}}},
+            {"algo": {"imitation": {"enabled": True, "reference": "init_from"}}},
             ValueError,
-            "algo.imitation.enabled=true .* not supported by the student stage",
+            r"algo.imitation.reference='init_from': a student run is held to a copy of its own policy",
         ),
         ({"env": {"proprio_history": 40}}, ValueError, r"histories of shape \(40, 42\); g_0 is built for \(50, 42\)"),
         ({"env": {"action_scale": [0.45, 0.45, 0.45]}}, CheckpointError, "action_scale"),

@@ -7,6 +7,7 @@ checkpoints as ``imitation_anchor``."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import Any, Callable
 
@@ -77,16 +78,17 @@ class ImitationReference:
     def build(
         self,
         model_cfg: dict,
-        stage: str,
+        own: torch.nn.Module,
         device: torch.device,
         start_state: dict[str, torch.Tensor] | None = None,
         log_fn: Callable[[str], None] = print,
     ) -> PPOConfig:
         """Make the reference policy: the checkpoint's, or with ``reference=start`` a frozen copy of
         ``start_state`` (the policy a fresh run starts from; ``None`` when resuming: the checkpoint's copy
-        comes back in :meth:`load_state_dict`). Returns the PPO settings to start with: a copy not taken yet
-        adds the imitation term later (:meth:`anchor_policy`)."""
-        self._model_cfg, self._stage, self._device = model_cfg, stage, device
+        comes back in :meth:`load_state_dict`). ``own`` is the run's policy as its loss runs it: a copy is a
+        copy of that module (the student stage's loss runs its head alone). Returns the PPO settings to start
+        with: a copy not taken yet adds the imitation term later (:meth:`anchor_policy`)."""
+        self._model_cfg, self._own, self._device = model_cfg, own, device
         if self.teacher is not None:
             self.policy = self.teacher.models.policy.to(device)
         elif self.checkpoint is not None:
@@ -127,7 +129,9 @@ class ImitationReference:
         update.start_imitation(self.policy, self.algo)
 
     def _copy(self, policy_state: dict[str, torch.Tensor], frames: int, log_fn: Callable[[str], None]) -> None:
-        self.policy = self._frozen({"model": self._model_cfg, "stage": self._stage, "policy": policy_state})
+        self.policy = copy.deepcopy(self._own)
+        self.policy.load_state_dict(policy_state)
+        freeze(self.policy.to(self._device))
         self.anchor = {"policy": {k: v.detach().clone() for k, v in policy_state.items()}, "frames": int(frames)}
         why = "its start" if self.from_start else f"flat phase: the first {self.flat_phase_end:,}"
         log_fn(
@@ -147,5 +151,5 @@ class ImitationReference:
         saved = next((state[k] for k in _ANCHOR_KEYS if k in state), None)
         if saved is not None:
             self.anchor_policy(saved["policy"], saved["frames"], update, log_fn)
-        elif self.from_start:
-            self.anchor_policy(state["policy"], int(state["frames"]), update, log_fn)
+        elif self.from_start:  # the run's policy as just restored from the checkpoint
+            self.anchor_policy(self._own.state_dict(), int(state["frames"]), update, log_fn)

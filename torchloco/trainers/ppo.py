@@ -192,9 +192,9 @@ class PPOTrainer:
                 f"[{self.stage}] started from the blind policy {tc.init_from}: {taken(self._init_record, self.models.lookahead)}"
             )
         # a copy of the run's own policy as the reference: the imitation term starts once it is taken
-        start = None if self._resume is not None else self.models.policy.state_dict()
-        algo_now = self.imitation.build(self.model_cfg, self.stage, self.device, start, self._say)
         actor = loss_policy(self.models) if self._student is not None else self.models.policy
+        start = None if self._resume is not None else actor.state_dict()
+        algo_now = self.imitation.build(self.model_cfg, actor, self.device, start, self._say)
         self._update = PPOUpdate.build(algo_now, actor, self.models.value, self.device, self.reference)
 
         self.frames = 0

@@ -28,10 +28,13 @@ from torchloco.modules import Models, freeze, make_models, make_policy
 from torchloco.modules.adaptation import AdaptationConfig, deployable_policy, make_adaptation_module
 from torchloco.modules.factory import policy_from_checkpoint
 from torchloco.pretrained import resolve
+from torchloco.trainers.imitation_reference import FLAT_PHASE, START
 
 STAGE = "student"
 SOURCE_STAGES = ("adaptation", STAGE)
 """Checkpoints a student run starts from: an adaptation run's, or another student run's."""
+OWN_REFERENCES = (START, FLAT_PHASE)
+"""``algo.imitation.reference`` values a student run takes: a copy of its head as its loss runs it."""
 _EXPECTED = (
     "expected a deployable policy behind g_0 (an adaptation or student checkpoint, its export, or pretrained:NAME)"
 )
@@ -135,16 +138,16 @@ def student_start(stage: str, algo: Any, resume: dict[str, Any] | None, train_cf
     when it resumes, else ``train.init_from``'s.
 
     Raises:
-        ValueError: ``algo.imitation`` is on (its references are blind or lookahead policies, which read other
-            inputs than a student's), or no ``train.init_from`` is given.
+        ValueError: ``algo.imitation`` names a policy other than a copy of the run's own (a checkpoint's or
+            ``init_from``'s reads other inputs than a student's), or no ``train.init_from`` is given.
         CheckpointError: see :func:`load_student`.
     """
     if stage != STAGE:
         return None
-    if algo.imitation.enabled:
+    if algo.imitation.enabled and algo.imitation.reference not in OWN_REFERENCES:
         raise ValueError(
-            f"algo.imitation.enabled=true (reference {algo.imitation.reference!r}) is not supported by the "
-            "student stage; expected algo.imitation.enabled=false"
+            f"algo.imitation.reference={algo.imitation.reference!r}: a student run is held to a copy of its own "
+            f"policy; expected one of {list(OWN_REFERENCES)} (a checkpoint or init_from names a policy with other inputs)"
         )
     if resume is not None:
         return student_from_state(resume, str(train_cfg.resume))
