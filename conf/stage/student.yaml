@@ -15,14 +15,23 @@ defaults:
 stage: student
 
 # A fine-tune, as the lookahead stage: half the blind recipe's steps (desired KL 0.005, a floor low enough
-# for the schedule to hold it); 1024 robots, a size that a CPU also runs (a GPU preset sets more).
+# for the schedule to hold it), anchored to where it starts (the imitation term towards a frozen copy of the
+# start's head, on every sample). Without the anchor the stairs student learns to stand still on its own
+# reward (3 M frames on the CPU: 0.08 m/s for a 0.44 m/s command, stairs 59% -> 27%; docs/adaptation.md).
+# 1024 robots, a size that a CPU also runs (a GPU preset sets more).
 algo:
   num_envs: 1024
   desired_kl: 0.005
   min_lr: 1.0e-6
+  imitation:
+    enabled: true
+    reference: start
+    rl_weight: 1.0
+    imitation_weight: 20.0   # x the mean squared difference of the action means, as the lookahead stage
 
 env:
   num_envs: ${algo.num_envs}
+  imitation_kinds: [flat, stairs_up, stairs_down, incline_up, incline_down, rough]   # the anchor holds everywhere
   proprio_history: 50          # [control steps] = g_0's history (a start with another one says so)
 
 train:

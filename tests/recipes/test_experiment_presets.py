@@ -103,5 +103,8 @@ def test_the_student_preset_trains_where_its_teacher_ended():
     cur, theirs = cfg.env.curriculum, teacher.env.curriculum
     assert list(cur.levels) == list(theirs.levels) and cur.mode == theirs.mode and cur.min_height == theirs.min_height
     assert cur.flat_steps == 0 and cur.init_max_level == len(cur.levels) - 1
-    assert cfg.env.proprio_history == 50 and not cfg.algo.imitation.enabled
+    assert cfg.env.proprio_history == 50  # g_0's
+    # held to its start everywhere: unanchored, the student learns to stand still on the stairs
+    assert cfg.algo.imitation.enabled and cfg.algo.imitation.reference == "start"
+    assert set(cfg.env.imitation_kinds) >= set(cfg.env.terrain.mix)
     assert cfg.algo.num_envs == cfg.env.num_envs == 512 and cfg.train.num_workers == 2
