@@ -132,3 +132,18 @@ def test_fractal_heightfield_range():
     assert h.shape == (40, 40)
     assert h.min() == pytest.approx(0.0) and h.max() == pytest.approx(0.22, rel=1e-5)
     assert not np.allclose(h, fractal_heightfield(cfg, seed=1))
+
+
+def test_height_query_of_a_non_finite_point_is_the_boxes_and_never_indexes_off_the_grid():
+    """An exploded world's position is NaN or inf: the heightfield lookup must not turn it into an index
+    (on a GPU that is a device-side assert inside the graphed observation pass, which ended a run)."""
+    cfg = TerrainConfig(mix={"rough": 1}, rough_samples=40)
+    params = _params(cfg, ["rough"] * 4)
+    hfield = fractal_heightfield(cfg, seed=1)
+    hm = _heightmap(cfg, params, hfield, torch.zeros(4, 3))
+    nan, inf = float("nan"), float("inf")
+    pts = torch.tensor([[nan, 0.0], [0.0, inf], [-inf, nan], [0.1, 0.2]])
+    z = hm.height(torch.arange(4), pts)
+    assert torch.isfinite(z).all()
+    assert torch.equal(z[:3], torch.zeros(3))  # off the field: the ground plane's height
+    assert float(z[3]) == pytest.approx(float(hm.height(torch.tensor([3]), pts[3:])[0]))

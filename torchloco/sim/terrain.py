@@ -303,7 +303,11 @@ class HeightMap:
         rows, cols = self.hfield.shape
         local = pts - origin[:, :2]
         hs = self.half_size
-        inside = (local.abs() <= hs).all(dim=-1)
+        # An exploded world's NaN position would index far outside the grid (a device-side assert on a GPU,
+        # inside the graphed observation pass): it reads the centre instead, and its height is discarded.
+        finite = torch.isfinite(local).all(dim=-1)
+        local = torch.where(finite[:, None], local, torch.zeros_like(local))
+        inside = (local.abs() <= hs).all(dim=-1) & finite
         # MuJoCo: columns run along x, rows along y, both from -half to +half.
         fc = ((local[:, 0] + hs) / (2 * hs) * (cols - 1)).clamp(0, cols - 1 - 1e-6)
         fr = ((local[:, 1] + hs) / (2 * hs) * (rows - 1)).clamp(0, rows - 1 - 1e-6)
