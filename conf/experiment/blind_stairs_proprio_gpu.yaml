@@ -12,8 +12,9 @@
 # (algo.imitation.reference=init_from): PPO where the velocity is not needed, distillation where it was.
 # Terrain, rewards and actuation as the shipped policy's recipe (blind_stairs_gpu) at its end: no flat phase,
 # worlds spread over every riser level, flat_low_trunk at -600. The export is the checkpoint chosen by the
-# goal's screen (+select=goal) from the last kept ones. Not yet run on a GPU; the CPU preset's 3 M frames
-# give a teacher that climbs 46%, under the shipped g_0 (docs/adaptation.md#a-teacher-blind-to-the-base-velocity).
+# goal's screen (+select=goal) from the last kept ones. One run on an H200 (7.6 minutes): a teacher that climbs
+# 69% of the 10-17 cm stairs (the shipped one 74.6%), whose g_0 has half the latent error of the shipped
+# teacher's (docs/adaptation.md#a-teacher-blind-to-the-base-velocity); the CPU preset's 3 M frames give 46%.
 defaults:
   - blind_stairs_gpu
   - /select: goal
