@@ -170,6 +170,22 @@ def test_a_student_can_start_from_a_student_checkpoint(trained, tmp_path):
         run.close()
 
 
+def test_an_export_without_its_layout_is_named(tmp_path):
+    import shutil
+
+    from torchloco.pretrained import resolve
+
+    lone = tmp_path / "policy.pt"
+    shutil.copy(resolve(START), lone)
+    cfg = make_cfg(tmp_path / "bad")
+    cfg["train"]["init_from"] = str(lone)
+    with pytest.raises(
+        CheckpointError, match=r"is a TorchScript policy but its input layout .*policy.json' is missing"
+    ):
+        PPOTrainer(cfg, log_fn=quiet).close()
+    assert not (tmp_path / "bad").exists()
+
+
 @pytest.mark.parametrize(
     ("change", "error", "match"),
     [

@@ -66,7 +66,12 @@ def _from_export(path: Path, source: str) -> StudentStart:
     from torchloco.deploy.export import check_same_actions
     from torchloco.modules.exported import deployable_from_exported
 
-    layout = json.loads(path.with_suffix(".json").read_text()) if path.with_suffix(".json").is_file() else {}
+    layout_path = path.with_suffix(".json")
+    if not layout_path.is_file():
+        raise CheckpointError(
+            f"train.init_from={source!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing"
+        )
+    layout = json.loads(layout_path.read_text())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         scripted = torch.jit.load(str(path), map_location="cpu").eval()
