@@ -8,7 +8,9 @@ its latents keep meaning the teacher's ``z_t`` and ``gamma_t``: they are the lab
 supervision, and the vision module ``g_i`` is trained to predict them. Because ``g_0`` is frozen the PPO loss
 runs the head alone on the latents the collector logged (``LATENT_Z``, ``LATENT_GAMMA_NOW``) instead of
 running ``g_0`` on every history again. The critic reads privileged state (``model.critic_inputs``); an
-export carries none, so a fresh one warms up first (``train.critic_warmup_iterations``).
+export carries none, so a fresh one warms up first (``train.critic_warmup_iterations``). The stage holds the
+head to a frozen copy of its start (``algo.imitation.reference=start``, ``conf/stage/student.yaml``): on its
+own reward alone the stairs student learned to stand still.
 """
 
 from __future__ import annotations
