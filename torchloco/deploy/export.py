@@ -202,6 +202,24 @@ def load_exported(path: str | os.PathLike, map_location: str | torch.device = "c
     return torch.jit.load(str(path), map_location=map_location)
 
 
+def load_exported_with_layout(path: Path, what: str) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
+    """The exported policy ``path`` on the CPU (in eval mode) and its input layout (``<name>.json``).
+
+    Raises:
+        CheckpointError: the layout file is missing; the message starts with ``what`` (how the caller names
+            the file).
+    """
+    from torchloco.checkpoint import CheckpointError
+
+    layout_path = path.with_suffix(".json")
+    if not layout_path.is_file():
+        raise CheckpointError(f"{what} is a TorchScript policy but its input layout {str(layout_path)!r} is missing")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scripted = torch.jit.load(str(path), map_location="cpu").eval()
+    return scripted, json.loads(layout_path.read_text())
+
+
 @torch.no_grad()
 def check_same_actions(policy: nn.Module, scripted: nn.Module, obs_dim: int, source: str) -> None:
     """Raise a CheckpointError unless ``policy`` (networks rebuilt from the export ``scripted`` of

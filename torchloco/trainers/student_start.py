@@ -16,9 +16,7 @@ own reward alone the stairs student learned to stand still.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,18 +63,10 @@ class StudentStart:
 
 
 def _from_export(path: Path, source: str) -> StudentStart:
-    from torchloco.deploy.export import check_same_actions
+    from torchloco.deploy.export import check_same_actions, load_exported_with_layout
     from torchloco.modules.exported import deployable_from_exported
 
-    layout_path = path.with_suffix(".json")
-    if not layout_path.is_file():
-        raise CheckpointError(
-            f"train.init_from={source!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing"
-        )
-    layout = json.loads(layout_path.read_text())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scripted = torch.jit.load(str(path), map_location="cpu").eval()
+    scripted, layout = load_exported_with_layout(path, f"train.init_from={source!r}")
     try:
         policy, model_cfg, adaptation_cfg = deployable_from_exported(scripted.state_dict(), layout)
     except (ValueError, KeyError, RuntimeError) as err:

@@ -6,9 +6,7 @@
 
 from __future__ import annotations
 
-import json
 import os
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,15 +82,10 @@ def load_teacher(source: str | os.PathLike, device: str | torch.device = "cpu") 
 
 
 def _from_export(path: Path, source: str) -> Teacher:
-    from torchloco.deploy.export import check_same_actions
+    from torchloco.deploy.export import check_same_actions, load_exported_with_layout
     from torchloco.modules.exported import models_from_exported
 
-    layout_path = path.with_suffix(".json")
-    if not layout_path.is_file():
-        raise CheckpointError(
-            f"{str(path)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing"
-        )
-    layout = json.loads(layout_path.read_text())
+    scripted, layout = load_exported_with_layout(path, repr(str(path)))
     names = [s["key"] for s in layout.get("inputs", [])]
     blind = ["proprio", "priv/extrinsics", "priv/h_t"]
     if names not in (blind, blind + ["priv/h_ahead"]):
@@ -101,9 +94,6 @@ def _from_export(path: Path, source: str) -> Teacher:
             "lookahead one (+ priv/h_ahead): a policy that already runs behind g_0 cannot teach it"
         )
     lookahead = "priv/h_ahead" in names
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        scripted = torch.jit.load(str(path), map_location="cpu")
     try:
         models, cfg = models_from_exported(scripted.state_dict(), lookahead=lookahead)
     except (ValueError, RuntimeError) as err:
