@@ -147,3 +147,24 @@ def test_height_query_of_a_non_finite_point_is_the_boxes_and_never_indexes_off_t
     assert torch.isfinite(z).all()
     assert torch.equal(z[:3], torch.zeros(3))  # off the field: the ground plane's height
     assert float(z[3]) == pytest.approx(float(hm.height(torch.tensor([3]), pts[3:])[0]))
+
+
+def test_height_query_on_and_past_the_far_edges_of_the_heightfield_stays_on_the_grid():
+    """A robot that walks off the fractal field's +x or +y edge (or looks past it) is clamped to the edge: the
+    first index of its cell must stop at the last cell, not one past the grid (an index-out-of-bounds
+    device-side assert on a GPU, an IndexError on the CPU)."""
+    cfg = TerrainConfig(mix={"rough": 1}, rough_samples=40, rough_size=12.0)
+    hfield = fractal_heightfield(cfg, seed=2)
+    hm = _heightmap(cfg, _params(cfg, ["rough"]), hfield, torch.zeros(1, 3))
+    edge = cfg.rough_size / 2
+    pts = torch.tensor(
+        [[edge, 0.0], [0.0, edge], [edge, edge], [edge + 0.5, 0.0], [0.0, edge + 3.0], [edge - 1e-7, -edge]]
+    )
+    z = hm.height(torch.zeros(len(pts), dtype=torch.long), pts)
+    rows, cols = hfield.shape
+    centre_row, centre_col = (rows - 1) / 2, (cols - 1) / 2
+    assert float(z[0]) == pytest.approx(float(np.interp(centre_row, range(rows), hfield[:, -1])), abs=1e-5)
+    assert float(z[1]) == pytest.approx(float(np.interp(centre_col, range(cols), hfield[-1, :])), abs=1e-5)
+    assert float(z[2]) == pytest.approx(float(hfield[-1, -1]), abs=1e-5)
+    assert torch.equal(z[3:5], torch.zeros(2))  # past the edge: the ground plane
+    assert float(z[5]) == pytest.approx(float(hfield[0, -1]), abs=1e-4)

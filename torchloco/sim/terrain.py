@@ -308,10 +308,12 @@ class HeightMap:
         finite = torch.isfinite(local).all(dim=-1)
         local = torch.where(finite[:, None], local, torch.zeros_like(local))
         inside = (local.abs() <= hs).all(dim=-1) & finite
-        # MuJoCo: columns run along x, rows along y, both from -half to +half.
-        fc = ((local[:, 0] + hs) / (2 * hs) * (cols - 1)).clamp(0, cols - 1 - 1e-6)
-        fr = ((local[:, 1] + hs) / (2 * hs) * (rows - 1)).clamp(0, rows - 1 - 1e-6)
-        c0, r0 = fc.floor().long(), fr.floor().long()
+        # MuJoCo: columns run along x, rows along y, both from -half to +half. The cell's first index stops
+        # at the last cell (cols - 2): a point on or past the far edge would otherwise index one past the
+        # grid (cols - 1 - 1e-6 rounds to cols - 1 in float32).
+        fc = ((local[:, 0] + hs) / (2 * hs) * (cols - 1)).clamp(0, cols - 1)
+        fr = ((local[:, 1] + hs) / (2 * hs) * (rows - 1)).clamp(0, rows - 1)
+        c0, r0 = fc.floor().long().clamp(max=cols - 2), fr.floor().long().clamp(max=rows - 2)
         tx, ty = fc - c0, fr - r0
         hf = self.hfield.to(pts.dtype)
         h00, h01 = hf[r0, c0], hf[r0, c0 + 1]
