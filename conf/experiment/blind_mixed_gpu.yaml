@@ -41,7 +41,7 @@ env:
 train:
   init_from: pretrained:blind_stairs
   critic_warmup_iterations: 20   # an export carries no critic: the first 20 iterations train a fresh one alone
-  max_frames: 39321600           # 200 iterations of 196,608 frames
+  max_frames: 58982400           # 300 iterations of 196,608 frames
   reward_schedule: []
   checkpoint_every: 20
   keep_last: 6
