@@ -46,6 +46,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--command", nargs=2, type=float, default=None, metavar=("VX", "WZ"), help="fixed command [m/s, rad/s]"
     )
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of taking the mean")
+    p.add_argument(
+        "--terminations",
+        choices=["training", "released"],
+        default=None,
+        help="what ends an episode: the env's training rules (default) or the released evaluation's "
+        "(|pitch| <= 0.8 rad, trunk >= 0.10 m on every terrain, no yaw rule)",
+    )
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--device", default=None, help="cpu, cuda:0 or auto (default: auto)")
     p.add_argument("--video", default=None, help="mp4 of one robot (camera frames and a side view)")
@@ -93,6 +100,8 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
         ov.append(f"eval.command={_list(args.command)}")
     if args.stochastic:
         ov.append("eval.deterministic=false")
+    if args.terminations:
+        ov.append(f"eval.terminations={args.terminations}")
     return ov + list(args.overrides)
 
 

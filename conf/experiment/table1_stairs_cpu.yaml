@@ -15,4 +15,7 @@ defaults:
 stage: table1
 table1:
   eval_seeds: [2, 3, 4]
+  tests:                   # the training fall rules, as the recorded table (experiments/table1_stairs_cpu) was measured
+    stairs: {terminations: training}
+    mixed: {terminations: training}
   out_dir: runs/table1_stairs_cpu

@@ -24,6 +24,7 @@ eval:
   command: null            # fixed [vx m/s, wz rad/s]; null: the env's command distribution
   success_fraction: 0.99
   deterministic: true      # mean action; false samples from the policy
+  terminations: training   # what ends an episode: training (env.terminations) or released (the released evaluation's rules)
   terrain_name: null       # label in the report (default: the terrain group chosen)
   episodes_csv: null       # one row per episode
   output: null             # also write the summary JSON here

@@ -14,8 +14,10 @@ eval_seeds: [0, 1, 2]                 # every policy on every test terrain with 
 episodes: 100                         # finished episodes per evaluation
 num_envs: null                        # robots at once in an evaluation; null: min(episodes, 128)
 tests:                                # eval restrictions per test terrain (torchloco/eval/run.py EvalConfig fields)
-  stairs: {kinds: [stairs_up, stairs_down], stair_height: [0.10, 0.17]}
-  mixed: {}
+  # the paper's columns under the released evaluation's fall rules (|pitch| <= 0.8 rad, trunk >= 0.10 m on every
+  # terrain: torchloco/eval/config.py RELEASED_EVAL_TERMINATIONS); flat ground under the training rules
+  stairs: {kinds: [stairs_up, stairs_down], stair_height: [0.10, 0.17], terminations: released}
+  mixed: {terminations: released}
   flat: {command: [0.45, 0.0], paper: false}   # does every policy still walk; the paper has no such column
 out_dir: runs/table1                  # train/<row>_seed<k>/ (checkpoints), eval/*.json, table1.{json,md,png}; reused when called again
 figure: true                          # table1.png (needs matplotlib: pip install -e ".[figures]")

@@ -184,6 +184,8 @@ def test_eval_config_errors_name_the_value():
         EvalConfig(stair_height=[0.17, 0.10])
     with pytest.raises(ValueError, match="eval.command"):
         EvalConfig(command=[0.5])
+    with pytest.raises(ValueError, match="eval.terminations = 'paper'; expected one of \\['training', 'released'\\]"):
+        EvalConfig(terminations="paper")
 
 
 def test_eval_env_config_applies_the_restrictions():
@@ -202,6 +204,28 @@ def test_eval_env_config_applies_the_restrictions():
     assert c.commands.slow_prob == 0 and c.commands.vx == (0.45, 0.45) and c.commands.stairs_wz == (0.0, 0.0)
     rec = eval_env_config(env, ev, 1, camera={"width": 160, "height": 120}, record_kind="stairs_down")
     assert rec.terrain.mix == {"stairs_down": 1.0} and rec.camera.width == 160
+
+
+def test_released_terminations_end_an_episode_only_where_the_released_evaluation_did():
+    """On flat and fractal ground the training rules end an episode at |pitch| > 0.2 rad or a trunk under
+    0.24 m; the released evaluation only at 0.8 rad and 0.10 m, and never for yaw on stairs."""
+    from torchloco.envs.terminations import TerminationContext, Terminations
+
+    env = {"num_envs": 4, "terminations": {"max_roll": 0.5}}
+    trained = eval_env_config(env, EvalConfig(), 4).terminations
+    released = eval_env_config(env, EvalConfig(terminations="released"), 4).terminations
+    assert (trained.max_pitch_flat, trained.min_height_flat, trained.max_yaw_stairs) == (0.2, 0.24, 0.5)
+    assert released.max_roll == 0.5  # what the protocol does not name stays as configured
+    # worlds: flat pitched 0.3 rad; flat trunk at 0.2 m; stairs turned 0.7 rad away; flat pitched 0.9 rad
+    ctx = TerminationContext(
+        rpy=torch.tensor([[0.0, 0.3, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.7], [0.0, 0.9, 0.0]]),
+        trunk_height=torch.tensor([0.3, 0.2, 0.3, 0.3]),
+        on_stairs=torch.tensor([False, False, True, False]),
+        exploded=torch.zeros(4, dtype=torch.bool),
+        body_contact=None,
+    )
+    assert Terminations(trained, torch.device("cpu"))(ctx).ne(0).tolist() == [True, True, True, True]
+    assert Terminations(released, torch.device("cpu"))(ctx).ne(0).tolist() == [False, False, False, True]
 
 
 def _trace(steps=60, frames=True):

@@ -245,12 +245,20 @@ def test_table1_presets_compose():
         paper = compose("config", overrides=["+experiment=table1"])
         stage = compose("config", overrides=["+stage=table1", "train.init_from=pretrained:blind_flat_cpu"])
         single = compose("config", overrides=["+experiment=lookahead_15cm"])
+        cpu = compose("config", overrides=["+experiment=table1_stairs_cpu"])
     tc = table1_config(OmegaConf.to_container(paper.table1, resolve=True))
-    assert (
-        paper.stage == "table1" and tc.blind == "pretrained:blind_stairs" and tc.distances == [0.05, 0.15, 0.25, 0.35]
-    )
+    assert paper.stage == "table1" and tc.blind == "pretrained:blind_mixed" and tc.distances == [0.05, 0.15, 0.25, 0.35]
     assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed", "flat"}
-    assert tc.tests["stairs"] == {"kinds": ["stairs_up", "stairs_down"], "stair_height": [0.10, 0.17]}
+    # the paper's columns under the released evaluation's fall rules, flat ground under the training ones
+    assert tc.tests["stairs"] == {
+        "kinds": ["stairs_up", "stairs_down"],
+        "stair_height": [0.10, 0.17],
+        "terminations": "released",
+    }
+    assert tc.tests["mixed"] == {"terminations": "released"}
+    # the CPU preset keeps the rules its recorded table was measured with
+    cpu_tests = table1_config(OmegaConf.to_container(cpu.table1, resolve=True)).tests
+    assert cpu_tests["stairs"]["terminations"] == cpu_tests["mixed"]["terminations"] == "training"
     assert tc.restrictions("flat") == {"command": [0.45, 0.0]} and tc.paper_tests == ["stairs", "mixed"]
     assert tc.terrains["mixed"]["mix"]["rough"] == 0.2 and tc.out_dir == "runs/table1_lookahead"
     # every run trains as +experiment=lookahead_15cm does, at its own distance

@@ -129,10 +129,13 @@ def test_evaluate_recipe_on_the_export_with_pictures(blind_run):
             str(strip),
             "--episodes-csv",
             str(rows),
+            "--terminations",
+            "released",
         ]
     )
     s = last_json(res.stdout)
     assert s["policy"] == "exported" and s["episodes"] == 2
+    assert s["settings"]["terminations"] == "released"
     assert s["terrain"] == {"name": "stairs", "mix": {"stairs_up": 1.0}, "step_height": [0.10, 0.17]}
     assert set(s["by_kind"]) == {"stairs_up"}
     assert s["recording"]["terrain_kind"] == "stairs_up" and s["recording"]["steps"] >= 1

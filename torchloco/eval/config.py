@@ -15,6 +15,21 @@ from torchloco.eval.policy import LoadedPolicy
 from torchloco.sim.config import TERRAIN_KINDS
 
 
+RELEASED_EVAL_TERMINATIONS = {
+    "max_pitch_flat": 0.8,
+    "max_pitch_stairs": 0.8,
+    "min_height_flat": 0.10,
+    "min_height_stairs": 0.10,
+    "max_yaw_stairs": math.inf,
+}
+"""``env.terminations`` of the released code's evaluation (its ``eval: true`` flag): the stairs limits on every
+terrain (|pitch| <= 0.8 rad, trunk >= 0.10 m above the terrain) and no yaw rule; roll and body contact as trained.
+Under the training rules a blind stairs policy succeeds in 3-5% of the episodes on fractal ground, under these
+in 50-65%: the 0.2 rad pitch limit, not the gait, ends most of them (docs/evaluation.md)."""
+
+TERMINATION_PROTOCOLS = ("training", "released")
+
+
 @dataclass
 class EvalConfig:
     """The ``eval:`` node of ``conf/stage/eval.yaml``."""
@@ -38,6 +53,10 @@ class EvalConfig:
     """An episode succeeds when it lasts at least this fraction of ``env.episode_length`` without falling."""
     deterministic: bool = True
     """Act with the mean action (True) or sample from the policy (False)."""
+    terminations: str = "training"
+    """What ends an episode as a fall: ``training``, the env's rules as the policy was trained (``env.terminations``:
+    off stairs |pitch| > 0.2 rad or a trunk under 0.24 m); ``released``, the released code's evaluation rules
+    (``RELEASED_EVAL_TERMINATIONS``), which the paper's figures were measured with."""
     terrain_name: str | None = None
     """Label of the terrain in the report (``recipes/evaluate.py`` sets it; Hydra's choice otherwise)."""
     episodes_csv: str | None = None
@@ -81,6 +100,10 @@ class EvalConfig:
             if len(c) != 2 or not all(math.isfinite(v) for v in c):
                 raise ValueError(f"eval.command = {self.command}; expected [vx [m/s], wz [rad/s]]")
             self.command = c
+        if self.terminations not in TERMINATION_PROTOCOLS:
+            raise ValueError(
+                f"eval.terminations = {self.terminations!r}; expected one of {list(TERMINATION_PROTOCOLS)}"
+            )
         if not 0 < float(self.success_fraction) <= 1:
             raise ValueError(f"eval.success_fraction = {self.success_fraction}; expected in (0, 1]")
         if self.record_steps is not None and (not isinstance(self.record_steps, int) or self.record_steps < 1):
@@ -141,7 +164,7 @@ def eval_env_config(
     env_cfg: Any, ev: EvalConfig, num_envs: int, camera: dict | None = None, record_kind: str | None = None
 ):
     """The :class:`~torchloco.envs.EnvConfig` to evaluate on: ``env_cfg`` with the curriculum off,
-    ``num_envs`` robots and the ``eval`` restrictions (kinds, riser range, fixed command)."""
+    ``num_envs`` robots and the ``eval`` restrictions (kinds, riser range, fixed command, termination rules)."""
     from torchloco.envs import EnvConfig
 
     base = EnvConfig.from_mapping(env_cfg if env_cfg is not None else {})
@@ -156,6 +179,8 @@ def eval_env_config(
     if ev.stair_height is not None:
         terrain = dataclasses.replace(terrain, step_height=tuple(ev.stair_height))
     c = dataclasses.replace(c, terrain=terrain)
+    if ev.terminations == "released":
+        c = dataclasses.replace(c, terminations=dataclasses.replace(c.terminations, **RELEASED_EVAL_TERMINATIONS))
     if ev.command is not None:
         vx, wz = ev.command
         c = dataclasses.replace(

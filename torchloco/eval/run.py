@@ -126,6 +126,7 @@ def run(cfg: Any) -> dict[str, Any]:
             "episode_length": env_cfg.episode_length,
             "success_fraction": ev.success_fraction,
             "deterministic": ev.deterministic,
+            "terminations": ev.terminations,
             "command": ev.command,
             "curriculum": False,
             "randomization": env_cfg.randomization.enabled,

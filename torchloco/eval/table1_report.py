@@ -77,6 +77,8 @@ def test_description(tc: Table1Config, test: str) -> str:
         text += f"; risers {lo:.2f}-{hi:.2f} m"
     if r.get("command"):
         text += f"; command {r['command'][0]:.2f} m/s, {r['command'][1]:.2f} rad/s"
+    if r.get("terminations", "training") == "released":
+        text += "; the released evaluation's fall rules"
     return text
 
 
