@@ -9,6 +9,7 @@ def test_names_resolve_to_small_shipped_files():
     names = pretrained.names()
     assert {
         "blind_stairs",
+        "blind_mixed",
         "blind_flat_cpu",
         "blind_stairs_g0",
         "lookahead_stairs_15cm",

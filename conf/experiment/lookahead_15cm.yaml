@@ -2,7 +2,8 @@
 # The lookahead policy pi(x_t, z_t, gamma_t, gamma_{t+dt}) at d = 15 cm on the paper's terrain, one GPU:
 #   python recipes/train.py +experiment=lookahead_15cm
 #   python recipes/train.py +experiment=lookahead_15cm train.resume=<run>/checkpoints/ckpt_<frames>.pt   # next segment
-# mu and delta come frozen from pretrained:blind_stairs. The actor starts as that blind actor (its
+# mu and delta come frozen from pretrained:blind_mixed, the stairs policy trained on this same terrain
+# (+experiment=blind_mixed_gpu), so that Table I's 0 cm row sees the terrain of the others. The actor starts as that blind actor (its
 # gamma_{t+dt} weights at zero), so it begins where the blind policy stands and needs far fewer frames
 # than a fresh one. That fixes the actor at the blind actor's size, the released [128, 128]; the paper
 # prints [256, 128] for pi, which needs train.init_actor_from_blind=false (a fresh actor) and
@@ -34,7 +35,7 @@ env:
 model:
   lookahead_actor_hidden: [128, 128]   # = the blind actor's, for the blind start
 train:
-  init_from: pretrained:blind_stairs
+  init_from: pretrained:blind_mixed
   init_actor_from_blind: true
   max_frames: 100000000
   max_total_minutes: 10    # over the resumed segments; train.max_minutes=N caps one segment (a short GPU slice)
