@@ -25,7 +25,7 @@ RELEASED_EVAL_TERMINATIONS = {
 """``env.terminations`` of the released code's evaluation (its ``eval: true`` flag): the stairs limits on every
 terrain (|pitch| <= 0.8 rad, trunk >= 0.10 m above the terrain) and no yaw rule; roll and body contact as trained.
 Under the training rules a blind stairs policy succeeds in 3-5% of the episodes on fractal ground, under these
-in 50-65%: the 0.2 rad pitch limit, not the gait, ends most of them (docs/evaluation.md)."""
+in 40-65%: the 0.2 rad pitch limit ends most of them (docs/environment.md#episodes-termination-and-truncation)."""
 
 TERMINATION_PROTOCOLS = ("training", "released")
 
