@@ -108,3 +108,22 @@ def test_the_student_preset_trains_where_its_teacher_ended():
     assert cfg.algo.imitation.enabled and cfg.algo.imitation.reference == "start"
     assert set(cfg.env.imitation_kinds) >= set(cfg.env.terrain.mix)
     assert cfg.algo.num_envs == cfg.env.num_envs == 512 and cfg.train.num_workers == 2
+
+
+def test_the_paper_terrain_presets_train_on_one_terrain():
+    """Table I's 0 cm row must have seen the lookahead rows' terrain: blind_mixed_gpu (behind
+    pretrained:blind_mixed) trains on the mix lookahead_15cm trains on, conf/terrain/mixed.yaml's, and so does the
+    g_0 of that lookahead policy. The blind fine-tune is held to its climb on the stairs only, so that PPO is free
+    to learn the fractal ground its start never saw, and its screen scores the mixed terrain."""
+    blind, look, g0 = preset("blind_mixed_gpu"), preset("lookahead_15cm"), preset("adaptation_lookahead_15cm")
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        mixed = compose("terrain/mixed")["terrain"]
+    for cfg in (blind, look, g0):
+        assert dict(cfg.env.terrain.mix) == dict(mixed.mix) and cfg.env.terrain.chamfer == mixed.chamfer
+    assert blind.stage == "blind" and blind.train.init_from == "pretrained:blind_stairs"
+    assert look.train.init_from == "pretrained:blind_mixed" and g0.train.init_from == "pretrained:lookahead_15cm"
+    im = blind.algo.imitation
+    assert im.enabled and im.reference == "init_from" and set(blind.env.imitation_kinds) == {"stairs_up", "stairs_down"}
+    assert blind.select.score == "mixed" and blind.select.tests.mixed.terrain == "mixed"
+    assert list(blind.env.action_scale) == list(look.env.action_scale)
+    assert dict(blind.env.reward_scales) == dict(look.env.reward_scales)
