@@ -10,8 +10,7 @@
 # gets its own folder so that the first keeps its start time (.hydra/config.yaml, what
 # benchmarks/time_to_walk.py --run-dir measures from).
 # A preset with a checkpoint screen (+select) screens after its last segment's training, inside the same call:
-# leave it time with SEGMENT_MIN (four evaluations of four checkpoints on the mixed terrain took over 1.5 minutes
-# on an H200).
+# leave it time with SEGMENT_MIN (four tests of four checkpoints are 16 evaluations of about 12 s each on an H200).
 # If the first segment fails, it is tried once more with env.cuda_graph=false in the minutes left (the
 # graphed observation pass is the GPU-only path), so that a fault there still leaves a result, and the
 # log of what failed (train.log) comes back beside the other (train_nograph.log).

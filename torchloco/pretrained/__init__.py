@@ -21,7 +21,7 @@ HERE = Path(__file__).resolve().parent
 MODELS: dict[str, str] = {
     "blind_stairs": "Blind policy pi_blind with mu and delta (privileged inputs: e_t, h_t), trained by PPO on one GPU "
     "in 16.8 minutes on stairs (10% flat); the teacher of blind_stairs_g0 (docs/blind.md).",
-    "blind_mixed": "blind_stairs trained on for 59 M frames (one GPU, 6 minutes) on the paper's terrain: fractal ground, "
+    "blind_mixed": "blind_stairs trained on for 59 M frames (one GPU, 6.5 minutes) on the paper's terrain: fractal ground, "
     "inclines and stairs, 10% flat (+experiment=blind_mixed_gpu); the 0 cm row and the start of Table I on that "
     "terrain (docs/lookahead.md).",
     "blind_stairs_g0": "blind_stairs behind its adaptation module g_0 (DAgger, 55 minutes on a 2-core CPU): reads "
