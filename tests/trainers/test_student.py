@@ -184,6 +184,11 @@ def test_an_export_without_its_layout_is_named(tmp_path):
     ):
         PPOTrainer(cfg, log_fn=quiet).close()
     assert not (tmp_path / "bad").exists()
+    # a layout that is there but cut short is named too
+    lone.with_suffix(".json").write_text('{"inputs": [')
+    with pytest.raises(CheckpointError, match=r"input layout .*policy.json' is unreadable"):
+        PPOTrainer(cfg, log_fn=quiet).close()
+    assert not (tmp_path / "bad").exists()
 
 
 @pytest.mark.parametrize(

@@ -202,22 +202,33 @@ def load_exported(path: str | os.PathLike, map_location: str | torch.device = "c
     return torch.jit.load(str(path), map_location=map_location)
 
 
-def load_exported_with_layout(path: Path, what: str) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
-    """The exported policy ``path`` on the CPU (in eval mode) and its input layout (``<name>.json``).
+def load_exported_with_layout(
+    path: Path, what: str, map_location: str | torch.device = "cpu"
+) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
+    """The exported policy ``path`` (in eval mode, on ``map_location``) and its input layout (``<name>.json``).
 
     Raises:
-        CheckpointError: the layout file is missing; the message starts with ``what`` (how the caller names
-            the file).
+        CheckpointError: the layout file is missing or unreadable, or the policy file is corrupted; the message
+            names the file (``what``: how the caller names the policy).
     """
     from torchloco.checkpoint import CheckpointError
 
     layout_path = path.with_suffix(".json")
     if not layout_path.is_file():
         raise CheckpointError(f"{what} is a TorchScript policy but its input layout {str(layout_path)!r} is missing")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scripted = torch.jit.load(str(path), map_location="cpu").eval()
-    return scripted, json.loads(layout_path.read_text())
+    try:
+        layout = json.loads(layout_path.read_text())
+        if not isinstance(layout, dict) or not isinstance(layout.get("inputs"), list):
+            raise ValueError("expected a JSON object with an 'inputs' list")
+    except ValueError as err:
+        raise CheckpointError(f"input layout {str(layout_path)!r} is unreadable ({type(err).__name__}: {err})") from err
+    try:
+        with warnings.catch_warnings():  # torch.jit is deprecated in favour of torch.export; export_policy writes it
+            warnings.simplefilter("ignore", DeprecationWarning)
+            scripted = load_exported(path, map_location).eval()
+    except Exception as err:  # torch raises several types for corrupt archives
+        raise CheckpointError(f"exported policy {str(path)!r} is corrupted ({type(err).__name__}: {err})") from err
+    return scripted, layout
 
 
 @torch.no_grad()

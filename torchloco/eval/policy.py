@@ -7,9 +7,7 @@ Vision system files (a policy and a vision module composed by reference) load th
 
 from __future__ import annotations
 
-import json
 import os
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +18,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from torchloco import keys
 from torchloco.checkpoint import CheckpointError, is_torchscript, load_checkpoint
-from torchloco.deploy.export import FlatPolicy
+from torchloco.deploy.export import FlatPolicy, load_exported_with_layout
 from torchloco.modules.factory import policy_from_checkpoint
 
 
@@ -121,25 +119,14 @@ def load_policy_file(
         return LoadedPolicy(
             ExportedPolicy(onnx, onnx.layout), ins, "exported", None, None, onnx.actuation, onnx.layout.get("commands")
         )
-    layout_path = p.with_suffix(".json")
     if is_torchscript(p):
-        if not layout_path.is_file():
-            raise CheckpointError(
-                f"{str(p)!r} is a TorchScript policy but its input layout {str(layout_path)!r} is missing"
-            )
+        module, layout = load_exported_with_layout(p, repr(str(p)), map_location=device)
         try:
-            layout = json.loads(layout_path.read_text())
             ins = [(key_of(s["key"]), int(s["stop"]) - int(s["start"])) for s in layout["inputs"]]
         except (ValueError, KeyError, TypeError) as err:
             raise CheckpointError(
-                f"input layout {str(layout_path)!r} is unreadable ({type(err).__name__}: {err})"
+                f"input layout {str(p.with_suffix('.json'))!r} is unreadable ({type(err).__name__}: {err})"
             ) from err
-        try:
-            with warnings.catch_warnings():  # torch.jit is deprecated in favour of torch.export; export.py writes it
-                warnings.simplefilter("ignore", DeprecationWarning)
-                module = torch.jit.load(str(p), map_location=device).eval()
-        except Exception as err:  # torch raises several types for corrupt archives
-            raise CheckpointError(f"exported policy {str(p)!r} is corrupted ({type(err).__name__}: {err})") from err
         return LoadedPolicy(
             ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"), layout.get("commands")
         )
