@@ -10,6 +10,7 @@ def test_names_resolve_to_small_shipped_files():
     assert {
         "blind_stairs",
         "blind_mixed",
+        "blind_mixed_ckpt",
         "blind_flat_cpu",
         "blind_stairs_g0",
         "lookahead_stairs_15cm",

@@ -2,8 +2,9 @@
 # The lookahead policy pi(x_t, z_t, gamma_t, gamma_{t+dt}) at d = 15 cm on the paper's terrain, one GPU:
 #   python recipes/train.py +experiment=lookahead_15cm
 #   python recipes/train.py +experiment=lookahead_15cm train.resume=<run>/checkpoints/ckpt_<frames>.pt   # next segment
-# mu and delta come frozen from pretrained:blind_mixed, the stairs policy trained on this same terrain
-# (+experiment=blind_mixed_gpu), so that Table I's 0 cm row sees the terrain of the others. The actor starts as that blind actor (its
+# mu and delta come frozen from pretrained:blind_mixed_ckpt (the checkpoint behind pretrained:blind_mixed), the
+# stairs policy trained on this same terrain (+experiment=blind_mixed_gpu), so that Table I's 0 cm row sees the
+# terrain of the others; the checkpoint brings its critic, so no critic warm-up. The actor starts as that blind actor (its
 # gamma_{t+dt} weights at zero), so it begins where the blind policy stands and needs far fewer frames
 # than a fresh one. That fixes the actor at the blind actor's size, the released [128, 128]; the paper
 # prints [256, 128] for pi, which needs train.init_actor_from_blind=false (a fresh actor) and
@@ -12,7 +13,8 @@
 # no flat phase (the blind policy already walks), and every world climbs its own riser levels from
 # 10 cm (performance curriculum). Rewards and actuation as the blind_stairs teacher was trained
 # (tools/gpu_blind_run.sh): 8192 robots, action scale (0.45, 0.8, 0.8), the overshoot and low-trunk terms.
-# The budget is a starting point, not a tuned result: 100 M frames or 10 minutes of training over the segments.
+# Budget: 35 M frames (179 iterations, about 3.7 minutes on one H200), in frames so that every Table I row
+# gets the same whatever the GPU.
 defaults:
   - /stage: lookahead
   - override /algo: ppo_gpu
@@ -35,9 +37,9 @@ env:
 model:
   lookahead_actor_hidden: [128, 128]   # = the blind actor's, for the blind start
 train:
-  init_from: pretrained:blind_mixed
+  init_from: pretrained:blind_mixed_ckpt
   init_actor_from_blind: true
-  max_frames: 100000000
-  max_total_minutes: 10    # over the resumed segments; train.max_minutes=N caps one segment (a short GPU slice)
+  max_frames: 35000000
+  max_total_minutes: null  # train.max_minutes=N caps one segment (a short GPU slice); train.resume goes on
   checkpoint_every: 40
   keep_last: 5

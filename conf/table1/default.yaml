@@ -20,4 +20,5 @@ tests:                                # eval restrictions per test terrain (torc
   mixed: {terminations: released}
   flat: {command: [0.45, 0.0], paper: false}   # does every policy still walk; the paper has no such column
 out_dir: runs/table1                  # train/<row>_seed<k>/ (checkpoints), eval/*.json, table1.{json,md,png}; reused when called again
+evaluate: true                        # false: train only (a GPU slice), evaluate at a later call on any machine
 figure: true                          # table1.png (needs matplotlib: pip install -e ".[figures]")

@@ -144,6 +144,23 @@ def test_sweep_resumes_in_segments_and_reuses_finished_runs_and_evaluations(blin
     assert s4["trained"] == ["lookahead_5cm_seed0", "lookahead_15cm_seed0"] and s4["evaluations"] == 12
 
 
+def test_a_train_only_call_trains_every_run_and_leaves_the_evaluations_to_the_next(blind, tmp_path):
+    """table1.evaluate=false: a GPU slice trains, a later call (on any machine) evaluates from the same folder."""
+    ev = FakeEval()
+    cfg = base_cfg(tmp_path, blind)
+    cfg["table1"]["evaluate"] = False
+    s1 = run(cfg, eval_fn=ev, log=lambda s: None)
+    assert s1["trained"] == ["lookahead_5cm_seed0", "lookahead_15cm_seed0"] and not ev.calls
+    assert not s1["complete"] and len(s1["missing"]) == 3 * 2 and "unfinished" not in s1
+    s2 = run(base_cfg(tmp_path, blind), eval_fn=ev, log=lambda s: None,
+             train_fn=lambda c: pytest.fail(f"trained {c['run_dir']} again"))  # fmt: skip
+    assert s2["complete"] and s2["trained"] == [] and s2["evaluations"] == 3 * 2 * 2
+    bad = base_cfg(tmp_path, blind)
+    bad["table1"]["evaluate"] = "no"
+    with pytest.raises(ValueError, match="table1.evaluate = 'no'; expected true or false"):
+        run(bad, eval_fn=ev, log=lambda s: None)
+
+
 def test_bad_input_is_refused_before_anything_is_trained(blind, tmp_path):
     never = dict(train_fn=lambda cfg: pytest.fail("trained"), eval_fn=lambda cfg: pytest.fail("evaluated"), log=print)
     cfg = base_cfg(tmp_path, blind)
@@ -247,7 +264,7 @@ def test_table1_presets_compose():
         single = compose("config", overrides=["+experiment=lookahead_15cm"])
         cpu = compose("config", overrides=["+experiment=table1_stairs_cpu"])
     tc = table1_config(OmegaConf.to_container(paper.table1, resolve=True))
-    assert paper.stage == "table1" and tc.blind == "pretrained:blind_mixed" and tc.distances == [0.05, 0.15, 0.25, 0.35]
+    assert paper.stage == "table1" and tc.blind == "pretrained:blind_mixed_ckpt" and tc.distances == [0.05, 0.15, 0.25, 0.35]
     assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed", "flat"}
     # the paper's columns under the released evaluation's fall rules, flat ground under the training ones
     assert tc.tests["stairs"] == {

@@ -121,7 +121,7 @@ def test_the_paper_terrain_presets_train_on_one_terrain():
     for cfg in (blind, look, g0):
         assert dict(cfg.env.terrain.mix) == dict(mixed.mix) and cfg.env.terrain.chamfer == mixed.chamfer
     assert blind.stage == "blind" and blind.train.init_from == "pretrained:blind_stairs"
-    assert look.train.init_from == "pretrained:blind_mixed" and g0.train.init_from == "pretrained:lookahead_15cm"
+    assert look.train.init_from == "pretrained:blind_mixed_ckpt" and g0.train.init_from == "pretrained:lookahead_15cm"
     im = blind.algo.imitation
     assert im.enabled and im.reference == "init_from" and set(blind.env.imitation_kinds) == {"stairs_up", "stairs_down"}
     assert blind.select.score == "mixed" and blind.select.tests.mixed.terrain == "mixed"

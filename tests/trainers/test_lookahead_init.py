@@ -216,7 +216,7 @@ def test_lookahead_15cm_preset_composes_and_fits_its_blind_start():
     assert cfg.env.lookahead == 0.15 and list(cfg.env.action_scale) == STAIRS_SCALE
     assert cfg.env.terrain == mixed and {"rough", "incline_up", "stairs_up", "flat"} <= set(cfg.env.terrain.mix)
     tc = train_config(cfg.train)
-    assert tc.init_from == "pretrained:blind_mixed" and tc.init_actor_from_blind
+    assert tc.init_from == "pretrained:blind_mixed_ckpt" and tc.init_actor_from_blind
     env = EnvConfig.from_mapping(to_container(cfg.env))
     blind = load_blind_policy(tc.init_from)
     check_blind_actor_fits(blind, to_container(cfg.model), tc.init_from)  # the released [128, 128]

@@ -23,7 +23,8 @@ Everything already done there is reused: a run whose last checkpoint has reached
 trained again, an unfinished one resumes from its last checkpoint (``train.resume``), and an evaluation
 whose JSON (``eval/<row>_<test>_seed<k>.json``) names the same policy and settings is read back. A
 training segment that stops at ``train.max_minutes`` (a short GPU slice) ends the call before any
-evaluation: call again to continue.
+evaluation: call again to continue. With ``table1.evaluate=false`` a call only trains (GPU time for the
+training, the evaluations on any machine later, from the same folder).
 
 The parts: :mod:`~torchloco.eval.table1_config` (settings, rows, the paper's numbers),
 :mod:`~torchloco.eval.table1_runs` (training and evaluating the rows, reuse on disk),
@@ -105,7 +106,8 @@ def run(
     for row in rows:
         if row.policy is not None:
             results[row.run_name], n, r = evaluate_row(
-                base["env"], base["model"], base["device"], tc, row, log, eval_fn, run_missing=unfinished is None
+                base["env"], base["model"], base["device"], tc, row, log, eval_fn,
+                run_missing=tc.evaluate and unfinished is None,
             )
             new, reused = new + n, reused + r
     missing = [
@@ -131,4 +133,6 @@ def run(
     if unfinished is not None:
         summary["unfinished"] = {"run": unfinished.run_name, **(unfinished.training or {})}
         log(f"{unfinished.run_name} has not used its budget yet: call again to go on")
+    elif missing and not tc.evaluate:
+        log(f"table1.evaluate is false: {len(missing)} evaluations left for a later call")
     return summary

@@ -58,6 +58,9 @@ class Table1Config:
     """Where runs, evaluations and the table go; a later call with the same folder reuses them."""
     figure: bool = True
     """Draw ``table1.png`` (needs matplotlib)."""
+    evaluate: bool = True
+    """Run the evaluations that are missing; false: train only (a GPU slice trains, a later call on any machine
+    evaluates), and the table shows what was evaluated before."""
 
     def __post_init__(self) -> None:
         if not self.blind:
@@ -91,6 +94,8 @@ class Table1Config:
                 f"table1.tests {missing} have no terrain: add table1.terrains.NAME (e.g. "
                 f"+terrain@table1.terrains.NAME=stairs); terrains given: {sorted(self.terrains)}"
             )
+        if not isinstance(self.evaluate, bool):
+            raise ValueError(f"table1.evaluate = {self.evaluate!r}; expected true or false")
         self.tests = {k: dict(v or {}) for k, v in self.tests.items()}
         for name, restrictions in self.tests.items():
             shown = restrictions.get("paper", True)

@@ -4,7 +4,7 @@
     python recipes/train.py +stage=adaptation train.init_from=pretrained:blind_stairs
 
 Each model in this folder is an exported TorchScript file (``NAME.pt``) with its input layout
-(``NAME.json``), a CMS checkpoint of ``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``,
+(``NAME.json``), a PPO checkpoint (``NAME_ckpt.pt``: a start for ``train.init_from``), a CMS checkpoint of ``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``,
 ``eval/system.py``: a lookahead policy behind ``g_0`` and a ``g_i``, composed by reference).
 :data:`MODELS` lists them with what they are; :func:`path` resolves a name, :func:`resolve` turns any
 ``pretrained:NAME`` string into the file's path and leaves other paths alone.
@@ -24,6 +24,8 @@ MODELS: dict[str, str] = {
     "blind_mixed": "blind_stairs trained on for 59 M frames (one GPU, 6.5 minutes) on the paper's terrain: fractal ground, "
     "inclines and stairs, 10% flat (+experiment=blind_mixed_gpu); the 0 cm row and the start of Table I on that "
     "terrain (docs/lookahead.md).",
+    "blind_mixed_ckpt": "The PPO checkpoint behind blind_mixed (actor, critic, observation normaliser): the start of "
+    "lookahead_15cm and of every Table I run, whose critic needs no warm-up from it (docs/lookahead.md).",
     "blind_stairs_g0": "blind_stairs behind its adaptation module g_0 (DAgger, 55 minutes on a 2-core CPU): reads "
     "proprio and the 50-step proprio history only, deployable on a robot (docs/adaptation.md).",
     "blind_flat_cpu": "Blind policy trained on flat ground in 30 minutes on a 2-core CPU (docs/blind.md).",
