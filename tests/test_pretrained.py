@@ -14,6 +14,8 @@ def test_names_resolve_to_small_shipped_files():
         "blind_flat_cpu",
         "blind_stairs_g0",
         "lookahead_stairs_15cm",
+        "lookahead_15cm",
+        "lookahead_15cm_g0",
         "lookahead_stairs_15cm_g0",
         "vision_sim",
         "vision_sim_g_i",

@@ -3,8 +3,8 @@
 # vision system deploys (the CMS loop's proprioceptive labels and z_t, gamma_t).
 #   python recipes/train.py +experiment=adaptation_lookahead_15cm
 #   python recipes/train.py +experiment=adaptation_lookahead_15cm train.init_from=<lookahead run>/export/policy.pt
-# pretrained:lookahead_15cm is not shipped yet (+experiment=lookahead_15cm has not run to its budget): until it is,
-# name the lookahead run's export as in the second line.
+# The second line fits a g_0 to your own lookahead run. pretrained:lookahead_15cm_g0 is this preset's export
+# (60 M frames, 3.8 minutes on one H100).
 # The terrain is the teacher's (conf/terrain/mixed.yaml: fractal ground, inclines, stairs, 10% flat), the
 # budget and schedule adaptation_blind_stairs's.
 defaults:

@@ -35,6 +35,12 @@ MODELS: dict[str, str] = {
     "lookahead_stairs_15cm_g0": "lookahead_stairs_15cm behind g_0 (blind_stairs_g0's, fitted by 5 minutes of "
     "DAgger): z_t and gamma_t from proprioception; gamma_{t+dt} from the vision module g_i, or from the "
     "simulator when no g_i is given (docs/cms.md).",
+    "lookahead_15cm": "Lookahead policy at d = 15 cm on the paper's terrain (fractal ground, inclines, stairs, 10% flat), "
+    "fine-tuned from blind_mixed_ckpt (mu and delta frozen) for 35 M frames on one GPU: Table I's 15 cm row "
+    "(+experiment=lookahead_15cm; privileged inputs e_t, h_t, h_{t+dt}; docs/lookahead.md).",
+    "lookahead_15cm_g0": "lookahead_15cm behind its own g_0 (DAgger, 60 M frames, 3.8 minutes on one H100, "
+    "+experiment=adaptation_lookahead_15cm): z_t and gamma_t from proprioception, gamma_{t+dt} from g_i or the "
+    "simulator; the pair the vision system deploys (docs/adaptation.md).",
     "vision_sim": "The vision system of the simulated CMS loop: lookahead_stairs_15cm_g0 with vision_sim_g_i feeding "
     "gamma_{t+dt} from the egocentric camera (day 2 of +experiment=lifelong_stairs_cpu, seed 0; docs/cms.md).",
     "vision_sim_g_i": "The vision module g_i of vision_sim (ShuffleNetV2 x0.5 on grey frames 48 x 36: the current one, "
