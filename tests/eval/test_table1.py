@@ -264,7 +264,11 @@ def test_table1_presets_compose():
         single = compose("config", overrides=["+experiment=lookahead_15cm"])
         cpu = compose("config", overrides=["+experiment=table1_stairs_cpu"])
     tc = table1_config(OmegaConf.to_container(paper.table1, resolve=True))
-    assert paper.stage == "table1" and tc.blind == "pretrained:blind_mixed_ckpt" and tc.distances == [0.05, 0.15, 0.25, 0.35]
+    assert (
+        paper.stage == "table1"
+        and tc.blind == "pretrained:blind_mixed_ckpt"
+        and tc.distances == [0.05, 0.15, 0.25, 0.35]
+    )
     assert tc.eval_seeds == [0, 1, 2] and tc.episodes == 100 and set(tc.tests) == {"stairs", "mixed", "flat"}
     # the paper's columns under the released evaluation's fall rules, flat ground under the training ones
     assert tc.tests["stairs"] == {

@@ -103,11 +103,11 @@ def run(
     # with a run unfinished the time slice is spent: the table shows what was evaluated before
     results: dict[str, dict[str, list[dict]]] = {}
     new = reused = 0
+    run_missing = tc.evaluate and unfinished is None
     for row in rows:
         if row.policy is not None:
             results[row.run_name], n, r = evaluate_row(
-                base["env"], base["model"], base["device"], tc, row, log, eval_fn,
-                run_missing=tc.evaluate and unfinished is None,
+                base["env"], base["model"], base["device"], tc, row, log, eval_fn, run_missing=run_missing
             )
             new, reused = new + n, reused + r
     missing = [
