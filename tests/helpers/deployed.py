@@ -38,15 +38,21 @@ def train_g0(run_dir: Path, teacher: str = "pretrained:blind_stairs", iterations
         trainer.close()
 
 
-def lookahead_teacher(path: Path) -> Path:
-    """An untrained lookahead checkpoint (privileged mu, delta; its head reads gamma_ahead)."""
+def lookahead_teacher(path: Path, encoders_from: str | None = "pretrained:blind_stairs") -> Path:
+    """A lookahead checkpoint with an untrained head (it reads gamma_ahead) on the frozen mu and delta of
+    ``encoders_from``, as the lookahead stage starts from a blind policy, so that its g_0's labels share
+    blind_stairs_g0's latent space (None: random encoders)."""
     from dataclasses import asdict
 
     from torchloco.modules import ModelConfig, make_models
+    from torchloco.trainers.teacher import load_teacher
 
     torch.manual_seed(0)
     cfg = asdict(ModelConfig())
-    return save_small_checkpoint(path, make_models(cfg, lookahead=True), cfg, stage="lookahead", actuation=ACTUATION)
+    models = make_models(cfg, lookahead=True)
+    if encoders_from is not None:
+        models.load_encoders_state_dict(load_teacher(encoders_from).models.encoders_state_dict())
+    return save_small_checkpoint(path, models, cfg, stage="lookahead", actuation=ACTUATION)
 
 
 def vision_checkpoint(

@@ -100,6 +100,7 @@ class StandIns:
         monkeypatch.setattr("torchloco.eval.run.run", self.evaluate)
         monkeypatch.setattr("torchloco.trainers.collect.load_deployed", lambda *a, **k: None)
         monkeypatch.setattr("torchloco.eval.system.lookahead_behind_g0", lambda *a, **k: None)
+        monkeypatch.setattr("torchloco.trainers.adaptation_start.check_same_terrain_latents", lambda *a, **k: None)
 
     def _step(self, name, day):
         self.calls.append((name, day))
@@ -223,6 +224,13 @@ def test_bad_input_is_named_before_anything_runs(lookahead_g0, tmp_path):
     fails(r"lifelong.collect sets \['out_dir'\], which the stage sets", vp, "+lifelong.collect.out_dir=x")
     fails(r"collect config: unknown keys \['secs'\]", vp, "+lifelong.collect.secs=3")
     fails(r"lifelong.days = 0; expected an integer >= 1", vp, "lifelong.days=0")
+    # day 0's labels and the vision days' must be one gamma_t: lookahead_15cm's delta is blind_mixed's, not
+    # blind_stairs's (whose g_0 labels day 0 by default)
+    fails(
+        r"lifelong.policy='pretrained:blind_stairs_g0' and lifelong.vision_policy='pretrained:lookahead_15cm_g0' "
+        r"estimate gamma_t in two latent spaces: .*'pretrained:blind_stairs' and of 'pretrained:lookahead_15cm'",
+        "lifelong.vision_policy=pretrained:lookahead_15cm_g0",
+    )
 
 
 def test_an_empty_collection_is_named_with_its_day(lookahead_g0, tmp_path):

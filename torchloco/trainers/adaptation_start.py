@@ -68,18 +68,40 @@ def check_history(spec: Any, model: AdaptationConfig) -> None:
         )
 
 
-def _trained_on(path: Path, source: str) -> tuple[str, dict]:
-    """The teacher that the ``g_0`` of ``path`` was trained on, and that teacher's encoder weights."""
+def trained_on(path: Path, source: str, what: str = "adaptation.init_g0_from") -> tuple[str, dict]:
+    """The teacher that the ``g_0`` of ``path`` (given as ``what=source``) was trained on, and that teacher's
+    encoder weights (``{"mu": ..., "delta": ...}``)."""
     if is_torchscript(path):  # an export names its teacher in its layout
         teacher = (json.loads(path.with_suffix(".json").read_text()).get("source") or {}).get("teacher")
         if not teacher:
             raise CheckpointError(
-                f"adaptation.init_g0_from={source!r}: its layout ({path.with_suffix('.json')}) does not say which "
+                f"{what}={source!r}: its layout ({path.with_suffix('.json')}) does not say which "
                 "teacher its g_0 was trained on (source.teacher), so its encoders cannot be checked"
             )
         return str(teacher), load_teacher(teacher).models.encoders_state_dict()
     state = load_checkpoint(path)["teacher"]  # an adaptation checkpoint carries its teacher
     return str(state.get("source")), teacher_from_state(state).models.encoders_state_dict()
+
+
+def check_same_terrain_latents(first: str, second: str, names: tuple[str, str]) -> None:
+    """The ``g_0`` of ``first`` and of ``second`` estimate the same ``gamma_t``: their teachers share ``delta``
+    (a lookahead teacher keeps its blind policy's). ``names``: the two settings, for the message.
+
+    Raises:
+        ValueError: the teachers' ``delta`` differ, naming both teachers.
+    """
+    from torchloco.pretrained import resolve
+
+    (a, enc_a), (b, enc_b) = (trained_on(Path(resolve(s)), s, n) for s, n in zip((first, second), names))
+    da, db = enc_a["delta"], enc_b["delta"]
+    if da.keys() != db.keys() or any(
+        da[k].shape != db[k].shape or not torch.equal(da[k].cpu(), db[k].cpu()) for k in da
+    ):
+        raise ValueError(
+            f"{names[0]}={first!r} and {names[1]}={second!r} estimate gamma_t in two latent spaces: their g_0s were "
+            f"trained on the terrain encoders (delta) of {a!r} and of {b!r}, which differ; expected the g_0s of one "
+            "blind policy and of a lookahead policy trained from it"
+        )
 
 
 def _hydra(value: Any) -> str:
@@ -124,7 +146,7 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
             f"adaptation.init_g0_from={source!r} holds a g_0 built with {was}; this run's adaptation.model has "
             f"{', '.join(f'{k}={ours[k]}' for k in differ)}; set {fix} to continue it"
         )
-    trained_on, encoders = _trained_on(Path(resolve(source)), source)
+    teacher_name, encoders = trained_on(Path(resolve(source)), source)
     ours = teacher.models.encoders_state_dict()
     differ = [
         f"{net}.{k}"
@@ -136,7 +158,7 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
     ]
     if differ:
         raise ValueError(
-            f"adaptation.init_g0_from={source!r}: its g_0 was trained on the encoders of {trained_on!r}, and the "
+            f"adaptation.init_g0_from={source!r}: its g_0 was trained on the encoders of {teacher_name!r}, and the "
             f"teacher {teacher.source!r} has other ones ({differ[:3]} differ); its estimates would be of other "
             "latents. Start g_0 at random (adaptation.init_g0_from=null) or from a g_0 of this teacher's blind policy"
         )

@@ -195,6 +195,7 @@ def run(cfg: Any) -> dict[str, Any]:
     """``+stage=lifelong``: run (or resume) the days and return the summary (the recipe prints it as JSON)."""
     from torchloco.envs.make import resolve_device
     from torchloco.eval.system import lookahead_behind_g0
+    from torchloco.trainers.adaptation_start import check_same_terrain_latents
     from torchloco.trainers.collect import load_deployed
 
     t0 = time.time()
@@ -210,6 +211,8 @@ def run(cfg: Any) -> dict[str, Any]:
     check_heldout(env_node, heldout, [seed + d for d in range(c.days)])
     load_deployed(c.policy, "cpu")
     lookahead_behind_g0(c.vision_policy, "cpu")
+    # g_i learns from day 0's labels and the vision days' alike, and feeds the vision policy's gamma_{t+dt}
+    check_same_terrain_latents(c.policy, c.vision_policy, ("lifelong.policy", "lifelong.vision_policy"))
     if c.ceiling:
         _check_ceiling(c.ceiling)
     run_dir.mkdir(parents=True, exist_ok=True)
