@@ -83,6 +83,16 @@ def trained_on(path: Path, source: str, what: str = "adaptation.init_g0_from") -
     return str(state.get("source")), teacher_from_state(state).models.encoders_state_dict()
 
 
+def differing_weights(ours: dict, theirs: dict, nets: tuple[str, ...]) -> list[str]:
+    """``net.key`` of every weight of ``ours[net]`` that ``theirs[net]`` lacks or holds otherwise (encoder states)."""
+    return [
+        f"{net}.{k}"
+        for net in nets
+        for k, v in ours[net].items()
+        if k not in theirs[net] or theirs[net][k].shape != v.shape or not torch.equal(theirs[net][k].cpu(), v.cpu())
+    ]
+
+
 def check_same_terrain_latents(first: str, second: str, names: tuple[str, str]) -> None:
     """The ``g_0`` of ``first`` and of ``second`` estimate the same ``gamma_t``: their teachers share ``delta``
     (a lookahead teacher keeps its blind policy's). ``names``: the two settings, for the message.
@@ -93,10 +103,7 @@ def check_same_terrain_latents(first: str, second: str, names: tuple[str, str]) 
     from torchloco.pretrained import resolve
 
     (a, enc_a), (b, enc_b) = (trained_on(Path(resolve(s)), s, n) for s, n in zip((first, second), names))
-    da, db = enc_a["delta"], enc_b["delta"]
-    if da.keys() != db.keys() or any(
-        da[k].shape != db[k].shape or not torch.equal(da[k].cpu(), db[k].cpu()) for k in da
-    ):
+    if differing_weights(enc_a, enc_b, ("delta",)) or enc_a["delta"].keys() != enc_b["delta"].keys():
         raise ValueError(
             f"{names[0]}={first!r} and {names[1]}={second!r} estimate gamma_t in two latent spaces: their g_0s were "
             f"trained on the terrain encoders (delta) of {a!r} and of {b!r}, which differ; expected the g_0s of one "
@@ -148,14 +155,7 @@ def g0_start(source: str, teacher: Teacher, model: AdaptationConfig) -> dict[str
         )
     teacher_name, encoders = trained_on(Path(resolve(source)), source)
     ours = teacher.models.encoders_state_dict()
-    differ = [
-        f"{net}.{k}"
-        for net in ("mu", "delta")
-        for k, v in ours[net].items()
-        if k not in encoders[net]
-        or encoders[net][k].shape != v.shape
-        or not torch.equal(encoders[net][k].cpu(), v.cpu())
-    ]
+    differ = differing_weights(ours, encoders, ("mu", "delta"))
     if differ:
         raise ValueError(
             f"adaptation.init_g0_from={source!r}: its g_0 was trained on the encoders of {teacher_name!r}, and the "
