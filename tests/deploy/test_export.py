@@ -2,6 +2,7 @@
 nothing overwritten by a bad call."""
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -74,3 +75,33 @@ def test_export_keeps_what_exists_and_refuses_an_export(tmp_path):
     with pytest.raises(CheckpointError, match="does not exist"):
         export_checkpoint(tmp_path / "nope.pt", tmp_path / "x.pt")
     assert not (tmp_path / "x.pt").exists()
+
+
+@pytest.mark.parametrize(
+    "edit, named",
+    [
+        (lambda lay: lay["inputs"][1].pop("stop"), r"input entry \{'key': '[a-z_/]+', 'start': 42"),
+        (lambda lay: lay["inputs"][0].update(key=3), r"input entry \{'key': 3,"),
+        (lambda lay: lay.pop("obs_dim"), r"obs_dim = None; expected an integer"),
+    ],
+)
+def test_a_layout_with_a_bad_entry_is_named_by_every_reader(tmp_path, edit, named):
+    """The evaluator, a teacher start and a student start read layouts through one loader, which checks them."""
+    import shutil
+
+    from torchloco.pretrained import resolve
+    from torchloco.trainers.student_start import load_student
+    from torchloco.trainers.teacher import load_teacher
+
+    for name, read in (
+        ("blind_stairs", load_teacher),
+        ("blind_stairs_g0", load_student),
+        ("blind_stairs", load_policy),
+    ):
+        pt, shipped = tmp_path / f"{name}.pt", Path(resolve(f"pretrained:{name}"))
+        shutil.copy(shipped, pt)
+        layout = json.loads(shipped.with_suffix(".json").read_text())
+        edit(layout)
+        pt.with_suffix(".json").write_text(json.dumps(layout))
+        with pytest.raises(CheckpointError, match=rf"input layout .*{name}.json' is unreadable \(ValueError: {named}"):
+            read(str(pt))

@@ -202,6 +202,20 @@ def load_exported(path: str | os.PathLike, map_location: str | torch.device = "c
     return torch.jit.load(str(path), map_location=map_location)
 
 
+def _check_layout(layout: Any) -> None:
+    """What every reader of a layout relies on: ``obs_dim`` and ``inputs`` entries of a string ``key`` and integer
+    ``start`` < ``stop``. Raises ValueError naming the first entry that is not so."""
+    if not isinstance(layout, dict) or not isinstance(layout.get("inputs"), list):
+        raise ValueError("expected a JSON object with an 'inputs' list")
+    if not isinstance(layout.get("obs_dim"), int):
+        raise ValueError(f"obs_dim = {layout.get('obs_dim')!r}; expected an integer")
+    for entry in layout["inputs"]:
+        ok = isinstance(entry, dict) and isinstance(entry.get("key"), str)
+        ok = ok and all(isinstance(entry.get(k), int) for k in ("start", "stop")) and entry["start"] < entry["stop"]
+        if not ok:
+            raise ValueError(f"input entry {entry!r}; expected {{'key': str, 'start': int, 'stop': int > start}}")
+
+
 def load_exported_with_layout(
     path: Path, what: str, map_location: str | torch.device = "cpu"
 ) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
@@ -218,8 +232,7 @@ def load_exported_with_layout(
         raise CheckpointError(f"{what} is a TorchScript policy but its input layout {str(layout_path)!r} is missing")
     try:
         layout = json.loads(layout_path.read_text())
-        if not isinstance(layout, dict) or not isinstance(layout.get("inputs"), list):
-            raise ValueError("expected a JSON object with an 'inputs' list")
+        _check_layout(layout)
     except ValueError as err:
         raise CheckpointError(f"input layout {str(layout_path)!r} is unreadable ({type(err).__name__}: {err})") from err
     try:

@@ -120,13 +120,8 @@ def load_policy_file(
             ExportedPolicy(onnx, onnx.layout), ins, "exported", None, None, onnx.actuation, onnx.layout.get("commands")
         )
     if is_torchscript(p):
-        module, layout = load_exported_with_layout(p, repr(str(p)), map_location=device)
-        try:
-            ins = [(key_of(s["key"]), int(s["stop"]) - int(s["start"])) for s in layout["inputs"]]
-        except (ValueError, KeyError, TypeError) as err:
-            raise CheckpointError(
-                f"input layout {str(p.with_suffix('.json'))!r} is unreadable ({type(err).__name__}: {err})"
-            ) from err
+        module, layout = load_exported_with_layout(p, repr(str(p)), map_location=device)  # the layout checked
+        ins = [(key_of(s["key"]), s["stop"] - s["start"]) for s in layout["inputs"]]
         return LoadedPolicy(
             ExportedPolicy(module, layout), ins, "exported", None, None, layout.get("actuation"), layout.get("commands")
         )
