@@ -13,8 +13,8 @@
 # no flat phase (the blind policy already walks), and every world climbs its own riser levels from
 # 10 cm (performance curriculum). Rewards and actuation as the blind_stairs teacher was trained
 # (tools/gpu_blind_run.sh): 8192 robots, action scale (0.45, 0.8, 0.8), the overshoot and low-trunk terms.
-# Budget: 35 M frames (179 iterations, about 3.7 minutes on one H200), in frames so that every Table I row
-# gets the same whatever the GPU.
+# Budget: 35 M frames (179 iterations, 3.6-3.7 minutes of training on one H100 or H200), in frames so that
+# every Table I row gets the same whatever the GPU.
 defaults:
   - /stage: lookahead
   - override /algo: ppo_gpu

@@ -4,8 +4,9 @@
     python recipes/train.py +stage=adaptation train.init_from=pretrained:blind_stairs
 
 Each model in this folder is an exported TorchScript file (``NAME.pt``) with its input layout
-(``NAME.json``), a PPO checkpoint (``NAME_ckpt.pt``: a start for ``train.init_from``), a CMS checkpoint of ``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``,
-``eval/system.py``: a lookahead policy behind ``g_0`` and a ``g_i``, composed by reference).
+(``NAME.json``), a PPO checkpoint (``NAME_ckpt.pt``: a start for ``train.init_from``), a CMS checkpoint of
+``g_i`` (``NAME.pt``), or a vision system file alone (``NAME.json``, ``eval/system.py``: a lookahead policy
+behind ``g_0`` and a ``g_i``, composed by reference).
 :data:`MODELS` lists them with what they are; :func:`path` resolves a name, :func:`resolve` turns any
 ``pretrained:NAME`` string into the file's path and leaves other paths alone.
 """
