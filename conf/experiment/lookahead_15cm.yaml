@@ -6,9 +6,10 @@
 # stairs policy trained on this same terrain (+experiment=blind_mixed_gpu), so that Table I's 0 cm row sees the
 # terrain of the others; the checkpoint brings its critic, so no critic warm-up. The actor starts as that blind actor (its
 # gamma_{t+dt} weights at zero), so it begins where the blind policy stands and needs far fewer frames
-# than a fresh one. That fixes the actor at the blind actor's size, the released [128, 128]; the paper
-# prints [256, 128] for pi, which needs train.init_actor_from_blind=false (a fresh actor) and
-# model.lookahead_actor_hidden=[256,128]. Table I (+experiment=table1) uses this start for every distance.
+# than a fresh one. The actor has the paper's size, [256, 128]: the blind actor's [128, 128] is widened
+# around its copy (the new units read every input, gamma_{t+dt} included, and the next layer reads them
+# through zero weights), so it still acts exactly as the blind one at the start. Table I (+experiment=table1)
+# uses this start for every distance. model.lookahead_actor_hidden=[128,128] is the released size.
 # Terrain: the paper's mix of fractal ground, inclines and stairs with 10% flat (conf/terrain/mixed.yaml);
 # no flat phase (the blind policy already walks), and every world climbs its own riser levels from
 # 10 cm (performance curriculum). Rewards and actuation as the blind_stairs teacher was trained
@@ -35,7 +36,7 @@ env:
     flat_steps: 0
     init_max_level: 0
 model:
-  lookahead_actor_hidden: [128, 128]   # = the blind actor's, for the blind start
+  lookahead_actor_hidden: [256, 128]   # the paper's pi; widened from the blind actor's [128, 128]
 train:
   init_from: pretrained:blind_mixed_ckpt
   init_actor_from_blind: true

@@ -155,6 +155,12 @@ def test_a_train_only_call_trains_every_run_and_leaves_the_evaluations_to_the_ne
     s2 = run(base_cfg(tmp_path, blind), eval_fn=ev, log=lambda s: None,
              train_fn=lambda c: pytest.fail(f"trained {c['run_dir']} again"))  # fmt: skip
     assert s2["complete"] and s2["trained"] == [] and s2["evaluations"] == 3 * 2 * 2
+    wider = base_cfg(tmp_path, blind)  # a wider actor is a start the blind one fits, but not these runs
+    wider["model"]["lookahead_actor_hidden"] = [64]
+    with pytest.raises(
+        ValueError, match=r"lookahead_5cm_seed0 holds a run whose actor has hidden sizes \[32\].*is \[64\]"
+    ):
+        run(wider, eval_fn=ev, log=lambda s: None, train_fn=lambda c: pytest.fail("trained"))
     bad = base_cfg(tmp_path, blind)
     bad["table1"]["evaluate"] = "no"
     with pytest.raises(ValueError, match="table1.evaluate = 'no'; expected true or false"):

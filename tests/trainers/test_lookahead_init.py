@@ -159,9 +159,43 @@ def test_lookahead_actor_from_pretrained_blind_stairs(tmp_path):
 
 def test_blind_actor_of_other_hidden_sizes_is_a_clear_error(blind, tmp_path):
     _, summary = blind
-    with pytest.raises(ValueError, match=r"hidden sizes \[32, 16\] but model.lookahead_actor_hidden is \[256, 128\]"):
-        lookahead(tmp_path / "la", summary["checkpoint"], model={**SMALL_MODEL, "lookahead_actor_hidden": [256, 128]})
+    for sizes in ([64, 32, 16], [16, 16]):  # another depth; a narrower layer
+        with pytest.raises(
+            ValueError, match=rf"hidden sizes \[32, 16\] but model.lookahead_actor_hidden is \{sizes}.*at least as wide"
+        ):
+            lookahead(tmp_path / "la", summary["checkpoint"], model={**SMALL_MODEL, "lookahead_actor_hidden": sizes})
     assert not (tmp_path / "la").exists()  # refused before anything was built or written
+
+
+def test_wider_lookahead_actor_is_widened_around_the_blind_one_and_acts_as_it(blind, tmp_path):
+    """The paper's [256, 128] from the released [128, 128], here [64, 24] from [32, 16]: the same actions and
+    std at the start, gamma_{t+dt} read by the new units only, and a gradient on every new weight."""
+    trainer, summary = blind
+    la = lookahead(tmp_path / "la", summary["checkpoint"], model={**SMALL_MODEL, "lookahead_actor_hidden": [64, 24]})
+    try:
+        obs = random_obs()
+        a_blind, s_blind = act(trainer.models.policy, obs)
+        a_la, s_la = act(la.models.policy, obs)
+        torch.testing.assert_close(a_la, a_blind, rtol=0, atol=1e-6)
+        torch.testing.assert_close(s_la, s_blind, rtol=0, atol=0)
+        other = obs.clone().set(keys.TERRAIN_AHEAD, -obs[keys.TERRAIN_AHEAD] + 1.0)
+        torch.testing.assert_close(act(la.models.policy, other)[0], a_blind, rtol=0, atol=1e-6)
+        first, second, out = [m for m in la.models.head.module.body.mlp if isinstance(m, torch.nn.Linear)]
+        assert (
+            first.weight.shape == (64, 42 + 8 + 1 + 1) and second.weight.shape == (24, 64) and out.weight.shape[1] == 24
+        )
+        assert torch.all(first.weight[:32, -1] == 0) and torch.all(first.weight[32:, -1] != 0)  # new units see ahead
+        assert torch.all(second.weight[:16, 32:] == 0) and torch.all(out.weight[:, 16:] == 0)  # read through zeros
+        la.models.head(
+            obs.clone()
+            .set(keys.LATENT_Z, torch.randn(64, 8))
+            .set(keys.LATENT_GAMMA_NOW, torch.randn(64, 1))
+            .set(keys.LATENT_GAMMA_AHEAD, torch.randn(64, 1))
+        )[keys.LOC].square().sum().backward()
+        assert out.weight.grad[:, 16:].abs().sum() > 0 and second.weight.grad[:16, 32:].abs().sum() > 0
+        assert la._init_record["actor_widened_from"] == [32, 16]
+    finally:
+        la.close()
 
 
 def test_init_from_that_is_not_a_blind_policy_is_a_clear_error(blind, tmp_path):
@@ -194,7 +228,7 @@ def test_init_from_that_is_not_a_blind_policy_is_a_clear_error(blind, tmp_path):
 def test_copy_refuses_actors_that_differ_beyond_the_new_input():
     blind = make_models(SMALL_MODEL).head.module
     other = make_models({**SMALL_MODEL, "lookahead_actor_hidden": [32, 8]}, lookahead=True).head.module
-    with pytest.raises(ValueError, match=r"hidden sizes are \[32, 16\].*lookahead actor's \[32, 8\]"):
+    with pytest.raises(ValueError, match=r"hidden sizes are \[32, 16\].*lookahead actor's \[32, 8\].*at least as wide"):
         init_lookahead_actor_from_blind(other, blind)
     with pytest.raises(ValueError, match="plus gamma_ahead"):
         init_lookahead_actor_from_blind(make_models(SMALL_MODEL).head.module, blind)

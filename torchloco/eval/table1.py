@@ -86,7 +86,9 @@ def run(
         "tests": {t: {"terrain": tc.terrains[t], **tc.tests[t]} for t in tc.tests},
         "max_frames": int(tcfg.max_frames),
         "max_total_minutes": tcfg.max_total_minutes,
-        "start": "the blind actor, gamma_ahead weights at zero" if tcfg.init_actor_from_blind else "fresh",
+        "start": "the blind actor, gamma_ahead weights at zero (widened to lookahead_actor_hidden if wider)"
+        if tcfg.init_actor_from_blind
+        else "fresh",
         "lookahead_actor_hidden": (base["model"] or {}).get("lookahead_actor_hidden"),
     }
     trained, unfinished = [], None

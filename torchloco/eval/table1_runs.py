@@ -36,7 +36,22 @@ def training_state(ckpt: Path, train: dict) -> dict[str, Any]:
         "minutes": None if seconds is None else seconds / 60.0,
         "finished": done,
         "init_from": state.get("init_from"),
+        "actor_hidden": [int(h) for h in (state.get("model") or {}).get("lookahead_actor_hidden", [])],
     }
+
+
+def check_run_fits(training: dict[str, Any], model: dict, run_dir: Path) -> None:
+    """Raise a ValueError if the run found in ``run_dir`` has another actor than this sweep's
+    ``model.lookahead_actor_hidden``: reused or resumed, it would stand in a table of other policies."""
+    from torchloco.modules import model_config
+
+    ours = [int(h) for h in model_config(model).lookahead_actor_hidden]
+    if training["actor_hidden"] != ours:
+        raise ValueError(
+            f"table1: {run_dir} holds a run whose actor has hidden sizes {training['actor_hidden']}, but this "
+            f"sweep's model.lookahead_actor_hidden is {ours}; expected the same sizes: set table1.out_dir to "
+            "another folder for this sweep"
+        )
 
 
 def train_config_for(base: dict, row: Row, tc: Table1Config, resume: Path | None) -> dict:
@@ -60,6 +75,7 @@ def train_row(
     last = last_checkpoint(run_dir)
     if last is not None:
         row.training = training_state(last, base["train"])
+        check_run_fits(row.training, base["model"], run_dir)
         if row.training["finished"]:
             row.policy = str(last)
             log(f"{row.run_name}: trained ({row.training['frames']:,} frames), reused")

@@ -226,6 +226,11 @@ def make_critic(
     return ValueOperator(net, in_keys=[CRITIC_INPUTS[n] for n in inputs], out_keys=[keys.STATE_VALUE])
 
 
+def hidden_sizes(actor: ActorNet) -> list[int]:
+    """The widths of ``actor``'s hidden layers, as its weights have them."""
+    return [m.out_features for m in actor.body.mlp if isinstance(m, nn.Linear)][:-1]
+
+
 @torch.no_grad()
 def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> None:
     """Copy the blind actor ``blind`` into the lookahead actor ``lookahead`` so that it acts the same.
@@ -235,9 +240,16 @@ def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> Non
     zero and every other weight, the proprio normaliser's statistics and ``log_std`` are copied, so
     the new input starts out ignored and PPO begins from where the blind policy stands.
 
+    A lookahead actor with wider hidden layers (the same depth; the paper's ``[256, 128]`` from the
+    released ``[128, 128]``) is widened around the copy, function-preserving (Net2Net): the copied
+    units read only what they read in the blind actor (zero weights from the new units and from
+    ``gamma_{t+dt}``), the new units keep their fresh initialisation and read every input,
+    ``gamma_{t+dt}`` included, and the next layer reads them through zero weights. The actor acts
+    exactly as the blind one, and the gradient reaches the new units from the first update.
+
     Raises:
-        ValueError: the two actors differ in anything but that input (hidden sizes, proprio, latent or
-            action sizes); the message names both shapes.
+        ValueError: the two actors differ in anything but that input and wider hidden layers (depth,
+            a narrower layer, proprio, latent or action sizes); the message names both shapes.
     """
     src, dst = blind.body, lookahead.body
     if len(dst.in_dims) != len(src.in_dims) + 1 or dst.in_dims[:-1] != src.in_dims:
@@ -247,12 +259,17 @@ def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> Non
         )
     src_lin = [m for m in src.mlp if isinstance(m, nn.Linear)]
     dst_lin = [m for m in dst.mlp if isinstance(m, nn.Linear)]
-    src_sizes, dst_sizes = [m.out_features for m in src_lin[:-1]], [m.out_features for m in dst_lin[:-1]]
-    if src_sizes != dst_sizes or src_lin[-1].out_features != dst_lin[-1].out_features:
+    src_sizes, dst_sizes = hidden_sizes(blind), hidden_sizes(lookahead)
+    if (
+        len(src_sizes) != len(dst_sizes)
+        or any(d < s for s, d in zip(src_sizes, dst_sizes))
+        or src_lin[-1].out_features != dst_lin[-1].out_features
+    ):
         raise ValueError(
             f"init_lookahead_actor_from_blind: the blind actor's hidden sizes are {src_sizes} "
             f"({src_lin[-1].out_features} actions), the lookahead actor's {dst_sizes} "
-            f"({dst_lin[-1].out_features} actions); they must be equal to copy the weights"
+            f"({dst_lin[-1].out_features} actions); they must have the same depth and actions, each "
+            "lookahead layer at least as wide, to copy the weights"
         )
     if [type(m) for m in src.mlp] != [type(m) for m in dst.mlp]:
         raise ValueError(
@@ -268,14 +285,11 @@ def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> Non
         raise ValueError(
             "init_lookahead_actor_from_blind: one actor normalises its proprio input and the other does not"
         )
-    n_in = sum(src.in_dims)
-    first_src, first_dst = src_lin[0], dst_lin[0]
-    first_dst.weight.zero_()
-    first_dst.weight[:, :n_in].copy_(first_src.weight)
-    first_dst.bias.copy_(first_src.bias)
-    for a, b in zip(src_lin[1:], dst_lin[1:]):
-        b.weight.copy_(a.weight)
-        b.bias.copy_(a.bias)
+    for a, b in zip(src_lin, dst_lin):
+        rows, cols = a.weight.shape
+        b.weight[:rows].zero_()  # copied units: nothing from the new inputs (gamma_{t+dt}, the new units)
+        b.weight[:rows, :cols].copy_(a.weight)
+        b.bias[:rows].copy_(a.bias)
     if src.norm is not None:
         dst.norm.load_state_dict(src.norm.state_dict())
     lookahead.head.log_std.copy_(blind.head.log_std)

@@ -11,7 +11,7 @@ import torch
 from torchloco.checkpoint import CheckpointError
 from torchloco.modules import Models, freeze, model_config
 from torchloco.modules.encoders import MASK
-from torchloco.modules.policy import init_lookahead_actor_from_blind
+from torchloco.modules.policy import hidden_sizes, init_lookahead_actor_from_blind
 from torchloco.trainers.teacher import Teacher, load_teacher
 
 MU_MASK = f"module.{MASK}"
@@ -37,8 +37,9 @@ def load_blind_policy(source: str) -> Teacher:
 
 
 def check_blind_actor_fits(blind: Teacher, model_cfg: Any, source: str, lookahead: bool = True) -> None:
-    """Raise a ValueError naming both sizes if the blind actor's hidden sizes differ from this run's actor's
-    (``model.lookahead_actor_hidden``, or ``model.actor_hidden`` for a blind run)."""
+    """Raise a ValueError naming both sizes if the blind actor cannot start this run's actor: a blind run
+    (``model.actor_hidden``) takes it as it is, a lookahead run (``model.lookahead_actor_hidden``) as it
+    is or widened (the same depth, each layer at least as wide; ``init_lookahead_actor_from_blind``)."""
     theirs = [int(h) for h in model_config(blind.model_cfg).actor_hidden]
     c = model_config(model_cfg)
     ours = [int(h) for h in (c.lookahead_actor_hidden if lookahead else c.actor_hidden)]
@@ -49,10 +50,12 @@ def check_blind_actor_fits(blind: Teacher, model_cfg: Any, source: str, lookahea
             f"train.init_from: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
             f"model.actor_hidden is {ours}; set model.actor_hidden={theirs} to go on training it"
         )
+    if len(ours) == len(theirs) and all(o >= t for o, t in zip(ours, theirs)):
+        return
     raise ValueError(
         f"train.init_actor_from_blind: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
-        f"model.lookahead_actor_hidden is {ours}; set model.lookahead_actor_hidden={theirs} to start "
-        "from its weights, or train.init_actor_from_blind=false to train a fresh actor"
+        f"model.lookahead_actor_hidden is {ours}; expected {len(theirs)} layers, each at least as wide "
+        f"(e.g. {theirs}), to start from its weights, or train.init_actor_from_blind=false to train a fresh actor"
     )
 
 
@@ -65,6 +68,8 @@ def takes_actor(stage: str, train_cfg: Any) -> bool:
 def taken(record: dict[str, Any], lookahead: bool) -> str:
     """What :func:`start_from_blind` took, for the progress output."""
     actor = "actor (gamma_ahead weights at zero)" if lookahead else "actor"
+    if record.get("actor_widened_from"):
+        actor = f"actor (gamma_ahead weights at zero, widened from {record['actor_widened_from']})"
     return (
         f"mu and delta{' (frozen)' if lookahead else ''}, {actor if record['actor'] else 'a fresh actor'}, "
         f"{'critic' if record['critic'] else 'a fresh critic'}"
@@ -126,5 +131,8 @@ def start_from_blind(models: Models, blind: Teacher, source: str, with_actor: bo
         except ValueError as err:
             raise ValueError(f"train.init_from={source!r}: {err}") from err
         record["actor"] = True
+        theirs = hidden_sizes(blind.models.head.module)
+        if theirs != hidden_sizes(models.head.module):
+            record["actor_widened_from"] = theirs
         record["critic"] = _copy_trained_critic(blind.models.value, models.value)
     return record
