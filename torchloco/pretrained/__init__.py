@@ -29,6 +29,9 @@ MODELS: dict[str, str] = {
     "lookahead_15cm and of every Table I run, whose critic needs no warm-up from it (docs/lookahead.md).",
     "blind_stairs_g0": "blind_stairs behind its adaptation module g_0 (DAgger, 55 minutes on a 2-core CPU): reads "
     "proprio and the 50-step proprio history only, deployable on a robot (docs/adaptation.md).",
+    "blind_mixed_g0": "blind_mixed behind its own g_0 (DAgger, 60 M frames, 5.6 minutes on one H200, "
+    "+experiment=adaptation_blind_mixed): deployable, the day-0 system of the CMS loop on the paper's terrain "
+    "(+experiment=lifelong_mixed_cpu; docs/adaptation.md).",
     "blind_flat_cpu": "Blind policy trained on flat ground in 30 minutes on a 2-core CPU (docs/blind.md).",
     "lookahead_stairs_15cm": "Lookahead policy pi(x_t, z_t, gamma_t, gamma_{t+dt}) at d = 15 cm, fine-tuned from "
     "blind_stairs (mu and delta frozen) in 10 minutes on a 2-core CPU; privileged inputs e_t, h_t, h_{t+dt} "
