@@ -41,7 +41,8 @@ MODELS: dict[str, str] = {
     "simulator when no g_i is given (docs/cms.md).",
     "lookahead_15cm": "Lookahead policy at d = 15 cm on the paper's terrain (fractal ground, inclines, stairs, 10% flat), "
     "fine-tuned from blind_mixed_ckpt (mu and delta frozen) for 35 M frames on one GPU: Table I's 15 cm row "
-    "(+experiment=lookahead_15cm; privileged inputs e_t, h_t, h_{t+dt}; docs/lookahead.md).",
+    "(+experiment=lookahead_15cm model.lookahead_actor_hidden=[128,128]; privileged inputs e_t, h_t, h_{t+dt}; "
+    "docs/lookahead.md).",
     "lookahead_15cm_g0": "lookahead_15cm behind its own g_0 (DAgger, 60 M frames, 3.8 minutes on one H100, "
     "+experiment=adaptation_lookahead_15cm): z_t and gamma_t from proprioception, gamma_{t+dt} from g_i or the "
     "simulator; the pair the vision system deploys (docs/adaptation.md).",
