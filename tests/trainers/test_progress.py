@@ -43,3 +43,19 @@ def test_dropped_contacts_are_logged_every_line_and_said_once():
     assert note_physics_overflow(collection, {}, True, said.append) is True and len(said) == 1
     quiet = SimpleNamespace(has_physics_overflow=False)
     assert note_physics_overflow(quiet, last := {}, False, said.append) is False and last == {}
+
+
+def test_recent_episodes_span_an_episode_so_bursts_of_time_outs_do_not_read_as_all_falls():
+    """Robots that start together time out together: 4 robots, 24 steps an iteration, 48-step episodes.
+    Between the bursts only the one robot that falls ends an episode; one iteration would say 100%."""
+    from torchloco.trainers.progress import EpisodeStats, RecentEpisodes
+
+    recent = RecentEpisodes(steps_per_iteration=24)
+    fall = EpisodeStats([1.0], [10], [True])
+    burst = EpisodeStats([5.0, 5.0, 5.0], [48, 48, 48], [False, False, False])
+    shares = [recent.add(ep).fall_rate() for ep in (fall, burst, fall, burst, fall)]
+    assert shares[0] == 1.0  # only a fall seen yet: the window is one iteration
+    assert recent.window == 2  # 48-step episodes over 24-step iterations
+    assert shares[1:] == [0.25, 0.25, 0.25, 0.25]  # one fall in four episodes, whatever the iteration
+    assert recent.stats().count == 4 and recent.stats().mean_length() == (10 + 3 * 48) / 4
+    assert RecentEpisodes(24).stats().count == 0  # nothing added: NaN shares, as for an empty batch

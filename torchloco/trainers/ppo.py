@@ -213,6 +213,7 @@ class PPOTrainer:
         saved = dict(self._resume.get("scheduled_reward_scales") or {}) if self._resume else {}
         self._rewards.start(self.frames, saved, tc.env_module, tc.resume)
         self.tracker = EpisodeTracker()
+        self.recent = progress.RecentEpisodes(self.algo.steps_per_env)  # what the progress line and summary report
         self.history: list[dict[str, Any]] = []
         """Per-iteration statistics of this process's iterations (what is logged)."""
         self.collection.start()
@@ -266,10 +267,9 @@ class PPOTrainer:
     def _make_loggers(self) -> list:
         from torchrl.record.loggers import get_logger
 
-        out = []
-        for kind in self.train_cfg.loggers:
-            out.append(get_logger(kind, logger_name=str(self.run_dir / "logs"), experiment_name=kind))
-        return [lg for lg in out if lg is not None]
+        logs = str(self.run_dir / "logs")
+        made = (get_logger(kind, logger_name=logs, experiment_name=kind) for kind in self.train_cfg.loggers)
+        return [lg for lg in made if lg is not None]
 
     # --- state ---------------------------------------------------------------------------------
     def state_dict(self, curriculum: dict | None = None) -> dict[str, Any]:
@@ -347,8 +347,7 @@ class PPOTrainer:
         self._loggers = self._make_loggers()
         self.clock.start()
         budget = Budget(tc, self.clock, self.frames)
-        self.models.policy.train()
-        self.models.value.train()
+        self.models.policy.train(), self.models.value.train()
         stopped_by = "max_frames" if self.frames >= tc.max_frames else None
         if self.iteration < tc.critic_warmup_iterations:
             self._say(
@@ -363,6 +362,7 @@ class PPOTrainer:
                 self.frames += batch.numel()
                 self.iteration += 1
                 episodes, metrics = self.tracker.update(batch), batch_metrics(batch)
+                recent = self.recent.add(episodes)
                 collect_s = budget.lap()
                 # update (only the critic while it warms up)
                 warming = self.iteration <= tc.critic_warmup_iterations
@@ -400,7 +400,7 @@ class PPOTrainer:
                         self.collection, last, self._overflow_warned, self._say
                     )
                     self.log_fn(
-                        format_progress(self.stage, self.iteration, self.frames, steps_per_s, episodes, metrics, eta)
+                        format_progress(self.stage, self.iteration, self.frames, steps_per_s, recent, metrics, eta)
                     )
                     self._log_scalars(last)
                 # checkpoint
@@ -417,7 +417,7 @@ class PPOTrainer:
     def _finish(self, stopped_by: str, last: dict[str, Any], budget: Budget) -> dict[str, Any]:
         """The final checkpoint and export, the end of the segment's clock, and the summary."""
         tc = self.train_cfg
-        ckpt = self.save()
+        ckpt, recent = self.save(), self.recent.stats()
         export_path, averaged, selected = None, None, None
         if tc.export:
             candidates = run_export.run_candidates(self._earlier, self.checkpoints, self.train_cfg.keep_last)
@@ -448,9 +448,9 @@ class PPOTrainer:
             "first_iteration_s": budget.first_iteration_s,
             "device": str(self.device),
             "num_envs": self.batch_envs,
-            "mean_return": last.get("mean_return", math.nan),
-            "episode_length": last.get("episode_length", math.nan),
-            "fall_rate": last.get("fall_rate", math.nan),
+            "mean_return": recent.mean_return(),
+            "episode_length": recent.mean_length(),
+            "fall_rate": recent.fall_rate(),
             "steps_per_s": last.get("steps_per_s", math.nan),
             "vx": last.get("vx", math.nan),
             "vx_cmd": last.get("vx_cmd", math.nan),

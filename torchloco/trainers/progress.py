@@ -4,6 +4,7 @@ reward terms, and the one-line progress report."""
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import torch
@@ -37,6 +38,42 @@ class EpisodeStats:
     def fall_rate(self) -> float:
         """Terminated episodes / finished episodes (NaN when none finished)."""
         return sum(self.terminated) / self.count if self.count else math.nan
+
+
+class RecentEpisodes:
+    """The episodes that ended over the last iterations spanning the longest episode seen, for the progress
+    line and the summary.
+
+    Time-outs come in bursts: robots that started together time out together, so between bursts only falls
+    end episodes and one iteration's fall share reads 100%. Over as many iterations as the longest episode
+    lasts, every robot ends at least one episode, and the shares are the run's."""
+
+    def __init__(self, steps_per_iteration: int, max_window: int = 200) -> None:
+        self._steps = max(1, int(steps_per_iteration))
+        self._max_window = max(1, int(max_window))
+        self._batches: deque[EpisodeStats] = deque()
+        self._longest = 0
+
+    @property
+    def window(self) -> int:
+        """Iterations the statistics span now."""
+        return min(self._max_window, max(1, math.ceil(self._longest / self._steps)))
+
+    def add(self, ep: EpisodeStats) -> EpisodeStats:
+        """Add one iteration's episodes; returns those of the window, this iteration's included."""
+        self._batches.append(ep)
+        if ep.lengths:
+            self._longest = max(self._longest, max(ep.lengths))
+        while len(self._batches) > self.window:
+            self._batches.popleft()
+        return self.stats()
+
+    def stats(self) -> EpisodeStats:
+        """The episodes of the window (none before the first :meth:`add`)."""
+        b = self._batches
+        return EpisodeStats(
+            [r for e in b for r in e.returns], [n for e in b for n in e.lengths], [t for e in b for t in e.terminated]
+        )
 
 
 class EpisodeTracker:
@@ -144,7 +181,7 @@ def _fmt(x: float, spec: str) -> str:
 def format_progress(
     stage: str, iteration: int, frames: int, steps_per_s: float, ep: EpisodeStats, m: dict[str, float], eta_s: float
 ) -> str:
-    """The one-line progress report printed every iteration."""
+    """The one-line progress report printed every iteration (``ep``: :meth:`RecentEpisodes.add`'s)."""
     return (
         f"[{stage}] it {iteration} | {frames / 1e6:.3f}M frames | {steps_per_s:,.0f} steps/s"
         f" | return {_fmt(ep.mean_return(), '.2f')} | ep len {_fmt(ep.mean_length(), '.0f')}"
