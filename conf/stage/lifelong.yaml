@@ -27,6 +27,8 @@ lifelong:
   baseline: true            # also evaluate lifelong.policy on the held-out staircases (once, baseline/eval.json)
   ceiling: null             # the lookahead teacher of vision_policy (privileged gamma_{t+dt}), evaluated once
                             # beside the days (ceiling/eval.json): the line a perfect g_i would reach
+  perfect_vision: false     # also vision_policy fed the simulator's gamma_{t+dt} instead of g_i's, once
+                            # (perfect_vision/eval.json): the most a perfect g_i could give it behind its g_0
   untrained: false          # also vision_policy with an untrained g_i, once day 0 is collected (untrained/eval.json)
   collect:                  # each day's collection (collect-stage fields; seed = seed + day)
     seconds: 10.0           # [s] simulated per robot: 64 x 10 s = 640 robot-s (about 10 min of data) a day
@@ -34,7 +36,8 @@ lifelong:
     stair_height: [0.10, 0.17]
     num_workers: auto       # one env process per core on the CPU
   heldout:                  # where each day's system is evaluated: staircases the collection never walks
-    seed: 1000              # another seed than every collection's (seed .. seed + days - 1)
+    seed: 1000              # another seed than every collection's (seed .. seed + days - 1); a list: each
+                            # seed's episodes, and their mean
     kinds: [stairs_up, stairs_down]
     stair_height: [0.10, 0.17]    # [m] the issue's 10-17 cm, drawn anew with the held-out seed
     step_lengths: [0.35, 0.45, 0.55]   # [m] treads between the training ones (0.30, 0.40, 0.50, 0.60)

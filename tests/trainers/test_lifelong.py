@@ -94,6 +94,7 @@ class StandIns:
 
     def __init__(self, monkeypatch):
         self.calls: list[tuple[str, int]] = []
+        self.evaluated: list[str] = []  # the checkpoints evaluated, in order
         self.crash: tuple[str, int] | None = None
         monkeypatch.setattr("torchloco.trainers.collect.run", self.collect)
         monkeypatch.setattr("torchloco.trainers.cms.run", self.train)
@@ -134,6 +135,7 @@ class StandIns:
         policy = Path(cfg["eval"]["checkpoint"])
         day = -1 if policy.name != "system.json" or policy.parent.name == "untrained" else int(policy.parent.name[4:])
         self._step("evaluate", day)
+        self.evaluated.append(str(policy))
         return {"success_rate": 0.5 + 0.1 * day, "episodes": 4, "by_kind": {"stairs_up": {"success_rate": 0.5}}}
 
 
@@ -220,7 +222,12 @@ def test_bad_input_is_named_before_anything_runs(lookahead_g0, tmp_path):
         vp,
         "lifelong.heldout.step_lengths=[0.3,0.45]",
     )
-    fails(r"heldout.seed = 2 is also a collection seed \(collections use seeds 0..2\)", vp, "lifelong.heldout.seed=2")
+    fails(r"heldout.seed = 2 shares \[2\] with the collections \(they use seeds 0..2\)", vp, "lifelong.heldout.seed=2")
+    fails(r"heldout.seed = \[1000, 1\] shares \[1\] with the collections", vp, "lifelong.heldout.seed=[1000,1]")
+    for bad in ("[1000,1000]", "[]", "true"):
+        fails(
+            r"heldout.seed = .*; expected an integer or a list of distinct integers", vp, f"lifelong.heldout.seed={bad}"
+        )
     fails(r"lifelong.collect sets \['out_dir'\], which the stage sets", vp, "+lifelong.collect.out_dir=x")
     fails(r"collect config: unknown keys \['secs'\]", vp, "+lifelong.collect.secs=3")
     fails(r"lifelong.days = 0; expected an integer >= 1", vp, "lifelong.days=0")
@@ -305,6 +312,11 @@ def test_the_ceiling_is_evaluated_once_beside_the_days(monkeypatch, tmp_path):
     steps.calls.clear()
     run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=2"))  # without it: the same run
     assert steps.calls == []
+    # lifelong.perfect_vision: the vision policy on the simulator's gamma_{t+dt}, once, beside the same days
+    summary = run(compose(tmp_path, *over, "lifelong.days=2", "lifelong.perfect_vision=true"))
+    assert steps.calls == [("evaluate", -1)] and summary["perfect_vision_success"] == 0.4
+    assert steps.evaluated[-1] == "vision.pt" and (tmp_path / "perfect_vision" / "eval.json").is_file()
+    assert json.loads((tmp_path / "days.json").read_text())["perfect_vision"]["success_rate"] == 0.4
 
 
 def test_a_ceiling_behind_g0_is_refused(tmp_path):
@@ -329,3 +341,30 @@ def test_the_untrained_line_scores_a_random_g_i_on_day_0s_data(monkeypatch, tmp_
     steps.calls.clear()
     run(compose(tmp_path, *over, "lifelong.days=1"))  # done once: not again
     assert steps.calls == []
+
+
+def test_several_held_out_seeds_are_each_evaluated_and_averaged(monkeypatch):
+    """heldout.seed = [a, b]: one evaluation per seed, each env on its own seed; rates averaged, counts added."""
+    from torchloco.eval import run as eval_run
+    from torchloco.trainers.closed_loop import HeldOut, evaluate_policy
+
+    seen = []
+
+    def fake_run(cfg):
+        seed = cfg["seed"]
+        seen.append((seed, cfg["env"]["seed"]))
+        rate = {1000: 0.5, 1001: 0.75}[seed]
+        return {"policy": "exported", "episodes": 4, "success_rate": rate, "success_rate_climbing": rate,
+                "distance": 2.0 * rate, "by_kind": {"stairs_up": {"success_rate": rate / 2, "episodes": 2}},
+                "settings": {"seed": seed}, "seconds": 1.0}  # fmt: skip
+
+    monkeypatch.setattr(eval_run, "run", fake_run)
+    heldout = HeldOut(seed=[1000, 1001], episodes=4, num_envs=4)
+    ev = evaluate_policy("p.pt", {"terrain": {}}, heldout, "cpu")
+    assert seen == [(1000, 1000), (1001, 1001)]
+    assert ev["success_rate"] == 0.625 and ev["distance"] == 1.25 and ev["episodes"] == 8 and ev["seconds"] == 2.0
+    assert ev["by_kind"] == {"stairs_up": {"success_rate": 0.3125, "episodes": 4}} and ev["policy"] == "exported"
+    assert ev["seeds"] == [1000, 1001] and [r["success_rate"] for r in ev["per_seed"]] == [0.5, 0.75]
+    seen.clear()
+    assert "per_seed" not in evaluate_policy("p.pt", {"terrain": {}}, HeldOut(seed=1001, episodes=4), "cpu")
+    assert seen == [(1001, 1001)]  # one seed: the eval stage's summary as it is

@@ -121,4 +121,4 @@ def test_bad_input_is_named_before_anything_runs(system, lookahead_g0, tmp_path)
     fails(
         r"prism.finetune = \{'last_k': 0, 'epochs': 2\}; expected", f"prism.system={system}", "prism.finetune.last_k=0"
     )
-    fails(r"heldout.seed = 101 is also a collection seed", f"prism.system={system}", "prism.heldout.seed=101")
+    fails(r"heldout.seed = 101 shares \[101\] with the collections", f"prism.system={system}", "prism.heldout.seed=101")

@@ -36,8 +36,9 @@ class HeldOut:
     """Where a vision system is evaluated: staircases the collection never walks (another seed, other risers,
     other treads)."""
 
-    seed: int = 1000
-    """Seed of the held-out env (terrain draws, randomisation, commands); never a collection's seed."""
+    seed: int | list[int] = 1000
+    """Seed of the held-out env (terrain draws, randomisation, commands), never a collection's seed; a list
+    evaluates ``episodes`` on each and reports their mean (:func:`merge_seeds`)."""
     kinds: list[str] | None = field(default_factory=lambda: ["stairs_up", "stairs_down"])
     stair_height: list[float] | None = field(default_factory=lambda: [0.10, 0.17])
     """[m] Riser range, drawn per robot with ``seed``."""
@@ -53,12 +54,22 @@ class HeldOut:
     success_fraction: float = 0.99
 
     def __post_init__(self) -> None:
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ValueError(f"heldout.seed = {self.seed!r}; expected an integer")
+        seeds = self.seed if isinstance(self.seed, (list, tuple)) else [self.seed]
+        if (
+            not seeds
+            or any(not isinstance(v, int) or isinstance(v, bool) for v in seeds)
+            or len(set(seeds)) < len(seeds)
+        ):
+            raise ValueError(f"heldout.seed = {self.seed!r}; expected an integer or a list of distinct integers")
+        self.seed = list(seeds) if isinstance(self.seed, (list, tuple)) else self.seed
         self.step_lengths = [float(v) for v in self.step_lengths]
         if not self.step_lengths:
             raise ValueError("heldout.step_lengths is empty; expected tread lengths [m], e.g. [0.35, 0.45, 0.55]")
         self.eval_node()  # the eval stage's own checks, now rather than after a day of collection
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(self.seed) if isinstance(self.seed, list) else [self.seed]
 
     def eval_node(self) -> dict[str, Any]:
         from torchloco.eval.run import eval_config
@@ -76,11 +87,12 @@ class HeldOut:
         return node
 
 
-def heldout_env(env_node: dict, heldout: HeldOut) -> dict:
-    """``env_node`` on the held-out staircases: their treads and seed (kinds and risers go through ``eval``)."""
+def heldout_env(env_node: dict, heldout: HeldOut, seed: int | None = None) -> dict:
+    """``env_node`` on the held-out staircases: their treads and ``seed`` (default: the first held-out seed;
+    kinds and risers go through ``eval``)."""
     node = dict(env_node)
     node["terrain"] = {**dict(node.get("terrain") or {}), "step_lengths": list(heldout.step_lengths)}
-    node["seed"] = heldout.seed
+    node["seed"] = heldout.seeds[0] if seed is None else seed
     return node
 
 
@@ -95,10 +107,11 @@ def check_heldout(env_node: dict, heldout: HeldOut, collect_seeds: list[int]) ->
             f"heldout.step_lengths {heldout.step_lengths} share {shared} with the collection's treads "
             f"(env.terrain.step_lengths = {treads}); expected tread lengths the collection never walks"
         )
-    if heldout.seed in collect_seeds:
+    shared_seeds = sorted(set(heldout.seeds) & set(collect_seeds))
+    if shared_seeds:
         raise ValueError(
-            f"heldout.seed = {heldout.seed} is also a collection seed (collections use seeds "
-            f"{collect_seeds[0]}..{collect_seeds[-1]}); expected another seed"
+            f"heldout.seed = {heldout.seed} shares {shared_seeds} with the collections (they use seeds "
+            f"{collect_seeds[0]}..{collect_seeds[-1]}); expected other seeds"
         )
     EnvConfig.from_mapping(heldout_env(env_node, heldout))  # its own checks (treads >= 0.15 m ...)
 
@@ -213,7 +226,36 @@ def evaluate_policy(policy: str | Path, env_node: dict, heldout: HeldOut, device
     from torchloco.eval.run import run
 
     ev = {**heldout.eval_node(), "checkpoint": str(policy), "num_workers": resolve_workers(heldout.num_workers, device)}
-    return run({"seed": heldout.seed, "device": device, "env": heldout_env(env_node, heldout), "eval": ev})
+    summaries = [
+        run({"seed": seed, "device": device, "env": heldout_env(env_node, heldout, seed), "eval": ev})
+        for seed in heldout.seeds
+    ]
+    return summaries[0] if len(summaries) == 1 else merge_seeds(summaries, heldout.seeds)
+
+
+SUMMED = ("episodes", "steps", "seconds")
+"""Fields of an eval summary that :func:`merge_seeds` adds up over seeds; the other numbers are averaged."""
+
+
+def merge_seeds(summaries: list[dict], seeds: list[int]) -> dict:
+    """One eval summary for several held-out seeds of as many episodes each: every number the summaries share
+    averaged over the seeds (counts and times in :data:`SUMMED` added up), the rest the first seed's, and each
+    seed's own success in ``per_seed``."""
+
+    def merged(items: list, key: str | None = None) -> Any:
+        if all(isinstance(i, dict) for i in items):
+            return {
+                k: merged([i[k] for i in items], k) if all(k in i for i in items) else v for k, v in items[0].items()
+            }
+        if all(isinstance(i, (int, float)) and not isinstance(i, bool) for i in items):
+            return sum(items) if key in SUMMED else sum(items) / len(items)
+        return items[0]
+
+    return {
+        **merged(summaries),
+        "seeds": list(seeds),
+        "per_seed": [{"seed": k, **success_of(s)} for k, s in zip(seeds, summaries)],
+    }
 
 
 def success_of(summary: dict) -> dict[str, Any]:

@@ -81,6 +81,9 @@ class LifelongConfig:
     """The lookahead teacher of ``vision_policy`` (a lookahead checkpoint or export, reading the simulator's
     ``gamma_{t+dt}``), evaluated once on the held-out staircases: the line a perfect ``g_i`` would reach.
     ``None``: no such line."""
+    perfect_vision: bool = False
+    """Also evaluate ``vision_policy`` fed the simulator's ``gamma_{t+dt}`` instead of a ``g_i``'s, once: the most
+    a perfect ``g_i`` could give this policy behind its ``g_0``."""
     untrained: bool = False
     """Also evaluate ``vision_policy`` with an untrained ``g_i`` (random weights, the label statistics of day 0's
     data), once day 0 is collected: the line that shows what training ``g_i`` adds."""
@@ -110,6 +113,7 @@ class LifelongConfig:
 LINES = {
     "baseline": "day-0 policy, no vision",
     "ceiling": "lookahead, simulator's gamma_{t+dt} (ceiling)",
+    "perfect_vision": "lookahead + g_0, simulator's gamma_{t+dt}",
     "untrained": "lookahead + g_0 + untrained g_i",
 }
 """The evaluations beside the days (``<run_dir>/<name>/eval.json``) and their labels in the figure."""
@@ -145,8 +149,9 @@ def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
         k: v for k, v in dict(to_container(cfg_get(cfg, "cms")) or {}).items() if k not in ("out_dir", "num_threads")
     }
     env = {k: v for k, v in env_node.items() if k not in ("device", "seed")}
-    # days may grow on a resume; the ceiling and untrained lines are evaluations beside the days
-    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k not in ("days", "ceiling", "untrained")}
+    # days may grow on a resume; the ceiling, perfect-vision and untrained lines are evaluations beside the days
+    beside = ("days", "ceiling", "perfect_vision", "untrained")
+    lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k not in beside}
     return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
 
 
@@ -226,6 +231,7 @@ def run(cfg: Any) -> dict[str, Any]:
     for name, policy, what in (
         ("baseline", c.policy if c.baseline else None, "(no vision)"),
         ("ceiling", c.ceiling, "(the simulator's gamma_{t+dt})"),
+        ("perfect_vision", c.vision_policy if c.perfect_vision else None, "(behind g_0, the simulator's gamma_{t+dt})"),
     ):
         if not policy:
             continue
