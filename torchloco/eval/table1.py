@@ -58,6 +58,18 @@ def base_training_config(cfg: Any) -> dict:
     return out
 
 
+def _start(from_blind: bool, blind: Any, model: dict) -> str:
+    """How every lookahead actor of the sweep starts, for the table's header."""
+    from torchloco.modules import model_config
+
+    if not from_blind:
+        return "fresh"
+    theirs = [int(h) for h in model_config(blind.model_cfg).actor_hidden]
+    ours = [int(h) for h in model_config(model).lookahead_actor_hidden]
+    widened = "" if theirs == ours else f" widened from {theirs} to {ours}"
+    return f"the blind actor{widened}, gamma_ahead weights at zero"
+
+
 def run(
     cfg: Any,
     train_fn: Callable[[dict], dict] | None = None,
@@ -86,9 +98,7 @@ def run(
         "tests": {t: {"terrain": tc.terrains[t], **tc.tests[t]} for t in tc.tests},
         "max_frames": int(tcfg.max_frames),
         "max_total_minutes": tcfg.max_total_minutes,
-        "start": "the blind actor, gamma_ahead weights at zero (widened to lookahead_actor_hidden if wider)"
-        if tcfg.init_actor_from_blind
-        else "fresh",
+        "start": _start(tcfg.init_actor_from_blind, blind, base["model"]),
         "lookahead_actor_hidden": (base["model"] or {}).get("lookahead_actor_hidden"),
     }
     trained, unfinished = [], None
