@@ -54,14 +54,11 @@ class HeldOut:
     success_fraction: float = 0.99
 
     def __post_init__(self) -> None:
-        seeds = self.seed if isinstance(self.seed, (list, tuple)) else [self.seed]
-        if (
-            not seeds
-            or any(not isinstance(v, int) or isinstance(v, bool) for v in seeds)
-            or len(set(seeds)) < len(seeds)
-        ):
+        if isinstance(self.seed, tuple):
+            self.seed = list(self.seed)
+        seeds = self.seeds
+        if not seeds or any(type(v) is not int for v in seeds) or len(set(seeds)) < len(seeds):
             raise ValueError(f"heldout.seed = {self.seed!r}; expected an integer or a list of distinct integers")
-        self.seed = list(seeds) if isinstance(self.seed, (list, tuple)) else self.seed
         self.step_lengths = [float(v) for v in self.step_lengths]
         if not self.step_lengths:
             raise ValueError("heldout.step_lengths is empty; expected tread lengths [m], e.g. [0.35, 0.45, 0.55]")
@@ -69,6 +66,7 @@ class HeldOut:
 
     @property
     def seeds(self) -> list[int]:
+        """The held-out seeds, one or several."""
         return list(self.seed) if isinstance(self.seed, list) else [self.seed]
 
     def eval_node(self) -> dict[str, Any]:
