@@ -50,12 +50,37 @@ def test_recent_episodes_span_an_episode_so_bursts_of_time_outs_do_not_read_as_a
     Between the bursts only the one robot that falls ends an episode; one iteration would say 100%."""
     from torchloco.trainers.progress import EpisodeStats, RecentEpisodes
 
-    recent = RecentEpisodes(steps_per_iteration=24)
+    recent = RecentEpisodes()
     fall = EpisodeStats([1.0], [10], [True])
     burst = EpisodeStats([5.0, 5.0, 5.0], [48, 48, 48], [False, False, False])
-    shares = [recent.add(ep).fall_rate() for ep in (fall, burst, fall, burst, fall)]
+    shares = []
+    for ep in (fall, burst, fall, burst, fall):
+        recent.add(ep, steps=24)
+        shares.append(recent.stats().fall_rate())
     assert shares[0] == 1.0  # only a fall seen yet: the window is one iteration
     assert recent.window == 2  # 48-step episodes over 24-step iterations
     assert shares[1:] == [0.25, 0.25, 0.25, 0.25]  # one fall in four episodes, whatever the iteration
     assert recent.stats().count == 4 and recent.stats().mean_length() == (10 + 3 * 48) / 4
-    assert RecentEpisodes(24).stats().count == 0  # nothing added: NaN shares, as for an empty batch
+    assert RecentEpisodes().stats().count == 0  # nothing added: NaN shares, as for an empty batch
+
+
+def test_the_tracker_feeds_its_recent_episodes_with_each_batch():
+    """2 robots, 3 steps a batch: robot 0 falls at its 2nd step, robot 1 times out at its 6th (the 2nd batch)."""
+    from torchloco.trainers.progress import EpisodeTracker
+
+    def batch(done_at, term_at):
+        done = torch.zeros(2, 3, 1, dtype=torch.bool)
+        term = torch.zeros(2, 3, 1, dtype=torch.bool)
+        for r, t in done_at:
+            done[r, t] = True
+        for r, t in term_at:
+            term[r, t] = True
+        reward = torch.ones(2, 3, 1)
+        return TensorDict({"next": {keys.DONE: done, keys.TERMINATED: term, keys.REWARD: reward}}, [2, 3])
+
+    tracker = EpisodeTracker()
+    first = tracker.update(batch([(0, 1)], [(0, 1)]))
+    assert first.fall_rate() == 1.0 and tracker.recent.stats().count == 1
+    second = tracker.update(batch([(1, 2)], []))
+    assert second.fall_rate() == 0.0 and second.lengths == [6]
+    assert tracker.recent.window == 2 and tracker.recent.stats().fall_rate() == 0.5  # both batches: 1 fall in 2

@@ -213,7 +213,6 @@ class PPOTrainer:
         saved = dict(self._resume.get("scheduled_reward_scales") or {}) if self._resume else {}
         self._rewards.start(self.frames, saved, tc.env_module, tc.resume)
         self.tracker = EpisodeTracker()
-        self.recent = progress.RecentEpisodes(self.algo.steps_per_env)  # what the progress line and summary report
         self.history: list[dict[str, Any]] = []
         """Per-iteration statistics of this process's iterations (what is logged)."""
         self.collection.start()
@@ -347,7 +346,8 @@ class PPOTrainer:
         self._loggers = self._make_loggers()
         self.clock.start()
         budget = Budget(tc, self.clock, self.frames)
-        self.models.policy.train(), self.models.value.train()
+        self.models.policy.train()
+        self.models.value.train()
         stopped_by = "max_frames" if self.frames >= tc.max_frames else None
         if self.iteration < tc.critic_warmup_iterations:
             self._say(
@@ -362,7 +362,6 @@ class PPOTrainer:
                 self.frames += batch.numel()
                 self.iteration += 1
                 episodes, metrics = self.tracker.update(batch), batch_metrics(batch)
-                recent = self.recent.add(episodes)
                 collect_s = budget.lap()
                 # update (only the critic while it warms up)
                 warming = self.iteration <= tc.critic_warmup_iterations
@@ -399,6 +398,7 @@ class PPOTrainer:
                     self._overflow_warned = progress.note_physics_overflow(
                         self.collection, last, self._overflow_warned, self._say
                     )
+                    recent = self.tracker.recent.stats()  # merged only when a line is printed
                     self.log_fn(
                         format_progress(self.stage, self.iteration, self.frames, steps_per_s, recent, metrics, eta)
                     )
@@ -417,7 +417,7 @@ class PPOTrainer:
     def _finish(self, stopped_by: str, last: dict[str, Any], budget: Budget) -> dict[str, Any]:
         """The final checkpoint and export, the end of the segment's clock, and the summary."""
         tc = self.train_cfg
-        ckpt, recent = self.save(), self.recent.stats()
+        ckpt, recent = self.save(), self.tracker.recent.stats()
         export_path, averaged, selected = None, None, None
         if tc.export:
             candidates = run_export.run_candidates(self._earlier, self.checkpoints, self.train_cfg.keep_last)

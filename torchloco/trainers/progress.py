@@ -48,25 +48,21 @@ class RecentEpisodes:
     end episodes and one iteration's fall share reads 100%. Over as many iterations as the longest episode
     lasts, every robot ends at least one episode, and the shares are the run's."""
 
-    def __init__(self, steps_per_iteration: int, max_window: int = 200) -> None:
-        self._steps = max(1, int(steps_per_iteration))
+    def __init__(self, max_window: int = 200) -> None:
         self._max_window = max(1, int(max_window))
         self._batches: deque[EpisodeStats] = deque()
         self._longest = 0
-
-    @property
-    def window(self) -> int:
+        self.window = 1
         """Iterations the statistics span now."""
-        return min(self._max_window, max(1, math.ceil(self._longest / self._steps)))
 
-    def add(self, ep: EpisodeStats) -> EpisodeStats:
-        """Add one iteration's episodes; returns those of the window, this iteration's included."""
+    def add(self, ep: EpisodeStats, steps: int) -> None:
+        """Add one iteration's episodes (``steps`` per robot)."""
         self._batches.append(ep)
         if ep.lengths:
             self._longest = max(self._longest, max(ep.lengths))
+        self.window = min(self._max_window, max(1, math.ceil(self._longest / max(1, steps))))
         while len(self._batches) > self.window:
             self._batches.popleft()
-        return self.stats()
 
     def stats(self) -> EpisodeStats:
         """The episodes of the window (none before the first :meth:`add`)."""
@@ -82,6 +78,8 @@ class EpisodeTracker:
     def __init__(self) -> None:
         self._ret: torch.Tensor | None = None
         self._len: torch.Tensor | None = None
+        self.recent = RecentEpisodes()
+        """The episodes of the last iterations, which the progress line and the summary report."""
 
     def state_dict(self) -> dict:
         """The running returns and lengths of the episodes not yet finished (kept for an exact resume)."""
@@ -93,7 +91,8 @@ class EpisodeTracker:
 
     @torch.no_grad()
     def update(self, batch: TensorDictBase) -> EpisodeStats:
-        """Add ``batch`` (collector output) and return the episodes that finished in it."""
+        """Add ``batch`` (collector output) and return the episodes that finished in it (also added to
+        :attr:`recent`)."""
         steps = batch.shape[-1]
         reward = batch.get((keys.NEXT, keys.REWARD)).reshape(*batch.shape, -1).sum(-1).reshape(-1, steps).double()
         done = batch.get((keys.NEXT, keys.DONE)).reshape(-1, steps)
@@ -119,6 +118,7 @@ class EpisodeTracker:
             stats.returns = torch.cat(rets).tolist()
             stats.lengths = torch.cat(lens).tolist()
             stats.terminated = torch.cat(terms).bool().tolist()
+        self.recent.add(stats, steps)
         return stats
 
 
@@ -181,7 +181,7 @@ def _fmt(x: float, spec: str) -> str:
 def format_progress(
     stage: str, iteration: int, frames: int, steps_per_s: float, ep: EpisodeStats, m: dict[str, float], eta_s: float
 ) -> str:
-    """The one-line progress report printed every iteration (``ep``: :meth:`RecentEpisodes.add`'s)."""
+    """The one-line progress report printed every iteration (``ep``: :meth:`RecentEpisodes.stats`)."""
     return (
         f"[{stage}] it {iteration} | {frames / 1e6:.3f}M frames | {steps_per_s:,.0f} steps/s"
         f" | return {_fmt(ep.mean_return(), '.2f')} | ep len {_fmt(ep.mean_length(), '.0f')}"
