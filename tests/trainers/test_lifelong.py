@@ -356,7 +356,7 @@ def test_several_held_out_seeds_are_each_evaluated_and_averaged(monkeypatch):
         rate = {1000: 0.5, 1001: 0.75}[seed]
         return {"policy": "exported", "episodes": 4, "success_rate": rate, "success_rate_climbing": rate,
                 "distance": 2.0 * rate, "by_kind": {"stairs_up": {"success_rate": rate / 2, "episodes": 2}},
-                "settings": {"seed": seed}, "seconds": 1.0}  # fmt: skip
+                "settings": {"seed": seed, "num_envs": 4, "success_fraction": 0.99}, "seconds": 1.0}  # fmt: skip
 
     monkeypatch.setattr(eval_run, "run", fake_run)
     heldout = HeldOut(seed=[1000, 1001], episodes=4, num_envs=4)
@@ -365,6 +365,9 @@ def test_several_held_out_seeds_are_each_evaluated_and_averaged(monkeypatch):
     assert ev["success_rate"] == 0.625 and ev["distance"] == 1.25 and ev["episodes"] == 8 and ev["seconds"] == 2.0
     assert ev["by_kind"] == {"stairs_up": {"success_rate": 0.3125, "episodes": 4}} and ev["policy"] == "exported"
     assert ev["seeds"] == [1000, 1001] and [r["success_rate"] for r in ev["per_seed"]] == [0.5, 0.75]
+    # what the seeds share is a setting, kept as it is; the seed itself is the list (never their mean)
+    assert ev["settings"] == {"seed": [1000, 1001], "num_envs": 4, "success_fraction": 0.99}
+    assert type(ev["settings"]["num_envs"]) is int
     seen.clear()
     assert "per_seed" not in evaluate_policy("p.pt", {"terrain": {}}, HeldOut(seed=1001, episodes=4), "cpu")
     assert seen == [(1001, 1001)]  # one seed: the eval stage's summary as it is

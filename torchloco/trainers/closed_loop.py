@@ -232,13 +232,14 @@ def evaluate_policy(policy: str | Path, env_node: dict, heldout: HeldOut, device
 
 
 SUMMED = ("episodes", "steps", "seconds")
-"""Fields of an eval summary that :func:`merge_seeds` adds up over seeds; the other numbers are averaged."""
+"""Fields of an eval summary that :func:`merge_seeds` adds up over seeds."""
 
 
 def merge_seeds(summaries: list[dict], seeds: list[int]) -> dict:
-    """One eval summary for several held-out seeds of as many episodes each: every number the summaries share
-    averaged over the seeds (counts and times in :data:`SUMMED` added up), the rest the first seed's, and each
-    seed's own success in ``per_seed``."""
+    """One eval summary for several held-out seeds of as many episodes each: the counts and times in
+    :data:`SUMMED` added up, every other number that differs between seeds (a measurement) averaged, what
+    they share (the settings) kept as it is, ``settings.seed`` the list of seeds, and each seed's own
+    success in ``per_seed``."""
 
     def merged(items: list, key: str | None = None) -> Any:
         if all(isinstance(i, dict) for i in items):
@@ -246,14 +247,15 @@ def merge_seeds(summaries: list[dict], seeds: list[int]) -> dict:
                 k: merged([i[k] for i in items], k) if all(k in i for i in items) else v for k, v in items[0].items()
             }
         if all(isinstance(i, (int, float)) and not isinstance(i, bool) for i in items):
-            return sum(items) if key in SUMMED else sum(items) / len(items)
+            if key in SUMMED:
+                return sum(items)
+            return items[0] if all(i == items[0] for i in items) else sum(items) / len(items)
         return items[0]
 
-    return {
-        **merged(summaries),
-        "seeds": list(seeds),
-        "per_seed": [{"seed": k, **success_of(s)} for k, s in zip(seeds, summaries)],
-    }
+    out = merged(summaries)
+    if isinstance(out.get("settings"), dict):
+        out["settings"] = {**out["settings"], "seed": list(seeds)}
+    return {**out, "seeds": list(seeds), "per_seed": [{"seed": k, **success_of(s)} for k, s in zip(seeds, summaries)]}
 
 
 def success_of(summary: dict) -> dict[str, Any]:
