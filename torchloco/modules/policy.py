@@ -231,6 +231,12 @@ def hidden_sizes(actor: ActorNet) -> list[int]:
     return [m.out_features for m in actor.body.mlp if isinstance(m, nn.Linear)][:-1]
 
 
+def can_widen(blind: Sequence[int], lookahead: Sequence[int]) -> bool:
+    """Whether a blind actor of hidden sizes ``blind`` can start a lookahead actor of ``lookahead``
+    (:func:`init_lookahead_actor_from_blind`): the same depth, each layer at least as wide."""
+    return len(blind) == len(lookahead) and all(int(d) >= int(s) for s, d in zip(blind, lookahead))
+
+
 @torch.no_grad()
 def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> None:
     """Copy the blind actor ``blind`` into the lookahead actor ``lookahead`` so that it acts the same.
@@ -260,11 +266,7 @@ def init_lookahead_actor_from_blind(lookahead: ActorNet, blind: ActorNet) -> Non
     src_lin = [m for m in src.mlp if isinstance(m, nn.Linear)]
     dst_lin = [m for m in dst.mlp if isinstance(m, nn.Linear)]
     src_sizes, dst_sizes = hidden_sizes(blind), hidden_sizes(lookahead)
-    if (
-        len(src_sizes) != len(dst_sizes)
-        or any(d < s for s, d in zip(src_sizes, dst_sizes))
-        or src_lin[-1].out_features != dst_lin[-1].out_features
-    ):
+    if not can_widen(src_sizes, dst_sizes) or src_lin[-1].out_features != dst_lin[-1].out_features:
         raise ValueError(
             f"init_lookahead_actor_from_blind: the blind actor's hidden sizes are {src_sizes} "
             f"({src_lin[-1].out_features} actions), the lookahead actor's {dst_sizes} "

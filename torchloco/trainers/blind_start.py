@@ -11,7 +11,7 @@ import torch
 from torchloco.checkpoint import CheckpointError
 from torchloco.modules import Models, freeze, model_config
 from torchloco.modules.encoders import MASK
-from torchloco.modules.policy import hidden_sizes, init_lookahead_actor_from_blind
+from torchloco.modules.policy import can_widen, hidden_sizes, init_lookahead_actor_from_blind
 from torchloco.trainers.teacher import Teacher, load_teacher
 
 MU_MASK = f"module.{MASK}"
@@ -50,7 +50,7 @@ def check_blind_actor_fits(blind: Teacher, model_cfg: Any, source: str, lookahea
             f"train.init_from: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
             f"model.actor_hidden is {ours}; set model.actor_hidden={theirs} to go on training it"
         )
-    if len(ours) == len(theirs) and all(o >= t for o, t in zip(ours, theirs)):
+    if can_widen(theirs, ours):
         return
     raise ValueError(
         f"train.init_actor_from_blind: the blind actor of {str(source)!r} has hidden sizes {theirs} but "
