@@ -8,6 +8,10 @@
 # calls on a warm machine), WARP_CACHE (a .tgz of Warp's kernel cache, unpacked into ~/.cache first),
 # RESUME_DIR (a folder of <row>_seed<k>/ckpt_*.pt.part_NN that an earlier call brought back: put under
 # TABLE_DIR/train/<row>_seed<k>/checkpoints/ so that those runs go on from there).
+# Only the runs this call trained come back (a call returns at most 8 files): each as its checkpoint's parts and
+# run.tar.gz (export/ and logs/), beside the call's log. On an H100 one 35 M-frame run takes 4.3-4.8 minutes
+# (125-136 k steps/s), and the first call of a machine adds about 2 minutes of kernel compilation: give the first
+# call one distance, or pass train.max_minutes so that the call ends inside its 10 minutes and the next goes on.
 set -u
 distances=${1:?usage: gpu_table1_run.sh DISTANCES [overrides...]}
 shift
@@ -32,17 +36,20 @@ if [ -n "${RESUME_DIR:-}" ]; then
   done
 fi
 log=$out/table1_$(date +%H%M%S).log
+started=$out/.started
+touch "$started"
 python recipes/table1.py +experiment=table1 table1.out_dir="$table" table1.evaluate=false table1.figure=false \
   "table1.distances=$distances" "$@" > "$log" 2>&1
 rc=$?
-for run in "$table"/train/*/; do  # every run's newest checkpoint (a checkpoint of 8192 robots is ~1.2 MB)
+for run in "$table"/train/*/; do  # the newest checkpoint of each run this call trained (~1.5 MB at 8192 robots)
   name=$(basename "$run")
   ckpt=$(ls "$run"checkpoints/ckpt_*.pt 2>/dev/null | sort | tail -1)
-  [ -n "$ckpt" ] || continue
+  [ -n "$ckpt" ] && [ "$ckpt" -nt "$started" ] || continue
   mkdir -p "$out/$name"
   split -b 15M -d "$ckpt" "$out/$name/$(basename "$ckpt").part_"
-  [ -d "$run/export" ] && cp "$run/export/policy.pt" "$run/export/policy.json" "$out/$name/"
-  [ -d "$run/logs" ] && tar czf "$out/$name/logs.tar.gz" -C "$run" logs
+  packed=$(cd "$run" && ls -d export logs 2>/dev/null)
+  [ -n "$packed" ] && tar czf "$out/$name/run.tar.gz" -C "$run" $packed
 done
+rm -f "$started"
 grep -v "^\[lookahead\] it " "$log" | tail -12 | cut -c1-600
 exit $rc
