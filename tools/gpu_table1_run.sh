@@ -6,12 +6,13 @@
 #   usage: bash tools/gpu_table1_run.sh DISTANCES [extra Hydra overrides...]     e.g. [0.05,0.15]
 # Environment: OUT (default /tmp/table1_gpu), TABLE_DIR (default /tmp/table1: table1.out_dir, kept between
 # calls on a warm machine), WARP_CACHE (a .tgz of Warp's kernel cache, unpacked into ~/.cache first),
-# RESUME_DIR (a folder of <row>_seed<k>/ckpt_*.pt.part_NN that an earlier call brought back: put under
+# RESUME_DIR (a folder of <row>_seed<k>/ckpt_*.pt.part_NN and table1_run.json that an earlier call brought back: put under
 # TABLE_DIR/train/<row>_seed<k>/checkpoints/ so that those runs go on from there).
-# Only the runs this call trained come back (a call returns at most 8 files): each as its checkpoint's parts and
-# run.tar.gz (export/ and logs/), beside the call's log. On an H100 one 35 M-frame run takes 4.3-4.8 minutes
-# (125-136 k steps/s), and the first call of a machine adds about 2 minutes of kernel compilation: give the first
-# call one distance, or pass train.max_minutes so that the call ends inside its 10 minutes and the next goes on.
+# Only the runs this call trained come back (a call returns at most 8 files): each as its checkpoint's parts,
+# run.tar.gz (export/ and logs/) and its recipe table1_run.json (three files a run: two runs a call), beside
+# the call's log. On an H100 one 35 M-frame run takes 4.3-4.8 minutes (125-136 k steps/s), and the first call
+# of a machine adds about 2 minutes of kernel compilation: give the first call one distance, or pass
+# train.max_minutes so that the call ends inside its 10 minutes and the next goes on.
 set -u
 distances=${1:?usage: gpu_table1_run.sh DISTANCES [overrides...]}
 shift
@@ -33,6 +34,7 @@ if [ -n "${RESUME_DIR:-}" ]; then
       [ -f "$dest" ] && continue
       cat "${first%.part_00}"* > "$dest.tmp" && mv "$dest.tmp" "$dest" || { echo "cannot join $first" >&2; exit 2; }
     done
+    [ -f "$row/table1_run.json" ] && cp "$row/table1_run.json" "$table/train/$name/"  # the run's recipe, checked on resume
   done
 fi
 log=$out/table1_$(date +%H%M%S).log
@@ -47,6 +49,7 @@ for run in "$table"/train/*/; do  # the newest checkpoint of each run this call 
   [ -n "$ckpt" ] && [ "$ckpt" -nt "$started" ] || continue
   mkdir -p "$out/$name"
   split -b 15M -d "$ckpt" "$out/$name/$(basename "$ckpt").part_"
+  cp "$run/table1_run.json" "$out/$name/" 2>/dev/null
   packed=$(cd "$run" && ls -d export logs 2>/dev/null)
   [ -n "$packed" ] && tar czf "$out/$name/run.tar.gz" -C "$run" $packed
 done

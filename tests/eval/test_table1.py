@@ -155,12 +155,29 @@ def test_a_train_only_call_trains_every_run_and_leaves_the_evaluations_to_the_ne
     s2 = run(base_cfg(tmp_path, blind), eval_fn=ev, log=lambda s: None,
              train_fn=lambda c: pytest.fail(f"trained {c['run_dir']} again"))  # fmt: skip
     assert s2["complete"] and s2["trained"] == [] and s2["evaluations"] == 3 * 2 * 2
+    never = dict(eval_fn=ev, log=lambda s: None, train_fn=lambda c: pytest.fail("trained"))
     wider = base_cfg(tmp_path, blind)  # a wider actor is a start the blind one fits, but not these runs
     wider["model"]["lookahead_actor_hidden"] = [64]
     with pytest.raises(
+        ValueError,
+        match=r"lookahead_5cm_seed0 holds a run trained with other settings than this sweep's: "
+        r"model.lookahead_actor_hidden = \[32\] there, \[64\] here; expected the same recipe",
+    ):
+        run(wider, **never)
+    other_lr = base_cfg(tmp_path, blind)  # any setting of the recipe, not only the actor: no stale row is reused
+    other_lr["algo"]["lr"] = 5e-4
+    with pytest.raises(ValueError, match=r"algo.lr = 0.001 there, 0.0005 here"):
+        run(other_lr, **never)
+    moved = base_cfg(tmp_path, blind)  # what does not change the policy is no reason to retrain
+    moved["train"].update(num_workers=2, loggers=["csv"], checkpoint_every=5)
+    assert run(moved, **never)["trained"] == []
+    for name in ("lookahead_5cm_seed0", "lookahead_15cm_seed0"):  # runs trained before the record: actor sizes
+        (tmp_path / "table" / "train" / name / "table1_run.json").unlink()
+    assert run(other_lr, **never)["trained"] == []
+    with pytest.raises(
         ValueError, match=r"lookahead_5cm_seed0 holds a run whose actor has hidden sizes \[32\].*is \[64\]"
     ):
-        run(wider, eval_fn=ev, log=lambda s: None, train_fn=lambda c: pytest.fail("trained"))
+        run(wider, **never)
     bad = base_cfg(tmp_path, blind)
     bad["table1"]["evaluate"] = "no"
     with pytest.raises(ValueError, match="table1.evaluate = 'no'; expected true or false"):

@@ -21,7 +21,8 @@ Written to ``table1.out_dir``: ``table1.json``, ``table1.md`` (the paper's numbe
 
 Everything already done there is reused: a run whose last checkpoint has reached the budget is not
 trained again, an unfinished one resumes from its last checkpoint (``train.resume``), and an evaluation
-whose JSON (``eval/<row>_<test>_seed<k>.json``) names the same policy and settings is read back. A
+whose JSON (``eval/<row>_<test>_seed<k>.json``) names the same policy and settings is read back. A run
+found there trained by another recipe (``train/<row>_seed<k>/table1_run.json``) is refused, naming what differs. A
 training segment that stops at ``train.max_minutes`` (a short GPU slice) ends the call before any
 evaluation: call again to continue. With ``table1.evaluate=false`` a call only trains (GPU time for the
 training, the evaluations on any machine later, from the same folder).

@@ -40,12 +40,60 @@ def training_state(ckpt: Path, train: dict) -> dict[str, Any]:
     }
 
 
-def check_run_fits(training: dict[str, Any], model: dict, run_dir: Path) -> None:
-    """Raise a ValueError if the run found in ``run_dir`` has another actor than this sweep's
-    ``model.lookahead_actor_hidden``: reused or resumed, it would stand in a table of other policies."""
+RECIPE_FILE = "table1_run.json"
+"""Written in a row's run folder when its training starts: the recipe (:func:`recipe_of`) it was trained by."""
+
+NOT_RECIPE = frozenset(
+    {"max_frames", "max_minutes", "max_total_minutes", "checkpoint_every", "keep_last", "resume", "export",
+     "export_average", "num_workers", "loggers", "log_every", "collector", "ray"}
+)  # fmt: skip
+"""``train:`` keys that do not decide which policy a run trains: budgets (a larger one resumes a finished run),
+checkpoints and where the robots run."""
+
+
+def recipe_of(cfg: dict) -> dict:
+    """What decides the policy a row's run trains: the seed, ``model``, ``algo``, ``env`` (but its device) and
+    the ``train:`` keys outside :data:`NOT_RECIPE`, as its JSON reads back (so that it compares with a record)."""
+    recipe = strict_json(
+        {
+            "seed": cfg["seed"],
+            "model": cfg["model"],
+            "algo": cfg["algo"],
+            "env": {k: v for k, v in cfg["env"].items() if k != "device"},
+            "train": {k: v for k, v in cfg["train"].items() if k not in NOT_RECIPE},
+        }
+    )
+    return json.loads(json.dumps(recipe, default=str))
+
+
+def differences(theirs: Any, ours: Any, where: str = "") -> list[str]:
+    """``key = theirs there, ours here`` for every dotted key whose values differ."""
+    if isinstance(theirs, dict) and isinstance(ours, dict):
+        out = []
+        for k in sorted(set(theirs) | set(ours), key=str):
+            out += differences(theirs.get(k), ours.get(k), f"{where}.{k}" if where else str(k))
+        return out
+    return [] if theirs == ours else [f"{where} = {theirs!r} there, {ours!r} here"]
+
+
+def check_run_fits(training: dict[str, Any], cfg: dict, run_dir: Path) -> None:
+    """Raise a ValueError if the run found in ``run_dir`` was trained by another recipe than ``cfg`` (the row's
+    training config): reused or resumed, it would stand in a table of other policies. A run without its
+    :data:`RECIPE_FILE` (trained before the sweep wrote one) is checked by its actor's sizes alone."""
     from torchloco.modules import model_config
 
-    ours = [int(h) for h in model_config(model).lookahead_actor_hidden]
+    recorded = read_json(run_dir / RECIPE_FILE)
+    if recorded is not None:
+        diff = differences(recorded, recipe_of(cfg))
+        if diff:
+            more = f" and {len(diff) - 5} more" if len(diff) > 5 else ""
+            raise ValueError(
+                f"table1: {run_dir} holds a run trained with other settings than this sweep's: "
+                f"{'; '.join(diff[:5])}{more}; expected the same recipe (budgets may differ): set table1.out_dir "
+                "to another folder for this sweep"
+            )
+        return
+    ours = [int(h) for h in model_config(cfg["model"]).lookahead_actor_hidden]
     if training["actor_hidden"] != ours:
         raise ValueError(
             f"table1: {run_dir} holds a run whose actor has hidden sizes {training['actor_hidden']}, but this "
@@ -72,10 +120,11 @@ def train_row(
     Returns ``(finished, trained)``: whether the run has used its budget (False: a segment ended at
     ``train.max_minutes``) and whether this call trained it."""
     run_dir = Path(tc.out_dir) / "train" / row.run_name
+    cfg = train_config_for(base, row, tc, None)
     last = last_checkpoint(run_dir)
     if last is not None:
         row.training = training_state(last, base["train"])
-        check_run_fits(row.training, base["model"], run_dir)
+        check_run_fits(row.training, cfg, run_dir)
         if row.training["finished"]:
             row.policy = str(last)
             log(f"{row.run_name}: trained ({row.training['frames']:,} frames), reused")
@@ -83,6 +132,7 @@ def train_row(
         log(f"{row.run_name}: resuming from {last.name} ({row.training['frames']:,} frames)")
     else:
         log(f"{row.run_name}: training from {tc.blind} at d = {row.distance} m")
+        write_json(run_dir / RECIPE_FILE, recipe_of(cfg))
     if train_fn is None:
         from torchloco.trainers.ppo import run as train_fn
     summary = train_fn(train_config_for(base, row, tc, last))
