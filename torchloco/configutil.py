@@ -37,6 +37,17 @@ def strict_json(value: Any) -> Any:
     return value
 
 
+def differences(old: Any, new: Any, where: str = "") -> list[str]:
+    """``key: old -> new`` for every dotted key whose value differs between two nested dicts (a recorded
+    config and the one asked for now)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            out += differences(old.get(k), new.get(k), f"{where}.{k}" if where else str(k))
+        return out
+    return [] if old == new else [f"{where}: {old!r} -> {new!r}"]
+
+
 def dataclass_from(
     cls: type, values: Any, where: str | None = None, *, ignore: tuple[str, ...] = (), sequences: type | None = None
 ) -> Any:

@@ -160,13 +160,13 @@ def test_a_train_only_call_trains_every_run_and_leaves_the_evaluations_to_the_ne
     wider["model"]["lookahead_actor_hidden"] = [64]
     with pytest.raises(
         ValueError,
-        match=r"lookahead_5cm_seed0 holds a run trained with other settings than this sweep's: "
-        r"model.lookahead_actor_hidden = \[32\] there, \[64\] here; expected the same recipe",
+        match=r"lookahead_5cm_seed0 holds a run trained with other settings than this sweep's \(recorded -> now: "
+        r"model.lookahead_actor_hidden: \[32\] -> \[64\]\); expected the same recipe",
     ):
         run(wider, **never)
     other_lr = base_cfg(tmp_path, blind)  # any setting of the recipe, not only the actor: no stale row is reused
     other_lr["algo"]["lr"] = 5e-4
-    with pytest.raises(ValueError, match=r"algo.lr = 0.001 there, 0.0005 here"):
+    with pytest.raises(ValueError, match=r"algo.lr: 0.001 -> 0.0005"):
         run(other_lr, **never)
     moved = base_cfg(tmp_path, blind)  # what does not change the policy is no reason to retrain
     moved["train"].update(num_workers=2, loggers=["csv"], checkpoint_every=5)

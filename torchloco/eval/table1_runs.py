@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 from typing import Any, Callable
 
-from torchloco.configutil import strict_json
+from torchloco.configutil import differences, strict_json
 from torchloco.eval.config import eval_stage_config
 from torchloco.eval.table1_config import FINISHED, Row, Table1Config
 
@@ -66,16 +66,6 @@ def recipe_of(cfg: dict) -> dict:
     return json.loads(json.dumps(recipe, default=str))
 
 
-def differences(theirs: Any, ours: Any, where: str = "") -> list[str]:
-    """``key = theirs there, ours here`` for every dotted key whose values differ."""
-    if isinstance(theirs, dict) and isinstance(ours, dict):
-        out = []
-        for k in sorted(set(theirs) | set(ours), key=str):
-            out += differences(theirs.get(k), ours.get(k), f"{where}.{k}" if where else str(k))
-        return out
-    return [] if theirs == ours else [f"{where} = {theirs!r} there, {ours!r} here"]
-
-
 def check_run_fits(training: dict[str, Any], cfg: dict, run_dir: Path) -> None:
     """Raise a ValueError if the run found in ``run_dir`` was trained by another recipe than ``cfg`` (the row's
     training config): reused or resumed, it would stand in a table of other policies. A run without its
@@ -88,8 +78,8 @@ def check_run_fits(training: dict[str, Any], cfg: dict, run_dir: Path) -> None:
         if diff:
             more = f" and {len(diff) - 5} more" if len(diff) > 5 else ""
             raise ValueError(
-                f"table1: {run_dir} holds a run trained with other settings than this sweep's: "
-                f"{'; '.join(diff[:5])}{more}; expected the same recipe (budgets may differ): set table1.out_dir "
+                f"table1: {run_dir} holds a run trained with other settings than this sweep's (recorded -> "
+                f"now: {'; '.join(diff[:5])}{more}); expected the same recipe (budgets may differ): set table1.out_dir "
                 "to another folder for this sweep"
             )
         return

@@ -321,3 +321,12 @@ def plot_rounds(
     canvas.print_figure(str(tmp), dpi=120)
     os.replace(tmp, path)
     return path
+
+
+def pct(v: float | None) -> str:
+    """A rate as a whole percentage for the progress lines (``n/a`` when unknown)."""
+    return "n/a" if v is None else f"{100 * v:.0f}%"
+
+
+def num(v: float | None, digits: int = 4) -> str:
+    return "n/a" if v is None else f"{v:.{digits}f}"

@@ -35,7 +35,7 @@ from typing import Any
 import torch
 
 from torchloco import keys
-from torchloco.configutil import cfg_get, to_container
+from torchloco.configutil import cfg_get, differences, to_container
 from torchloco.trainers.closed_loop import (
     HeldOut,
     check_heldout,
@@ -43,17 +43,18 @@ from torchloco.trainers.closed_loop import (
     config_from,
     evaluate_policy,
     in_step,
-    plot_rounds,
+    num,
+    pct,
     read_json,
     run_step,
-    system_source,
     success_of,
+    system_source,
     train_vision,
     write_json,
 )
+from torchloco.trainers.lifelong_report import DONE, LINES, days_done, write_report
 
 STAGE = "lifelong"
-DONE = "DONE.json"
 SYSTEM = "system.json"
 SETTINGS = "lifelong.json"
 SET_BY_STAGE = ("policy", "out_dir", "name_prefix")
@@ -110,20 +111,6 @@ class LifelongConfig:
         collect_config({**self.collect, "policy": str(self.policy)})  # its checks, before day 0
 
 
-LINES = {
-    "baseline": "day-0 policy, no vision",
-    "ceiling": "lookahead, simulator's gamma_{t+dt} (ceiling)",
-    "perfect_vision": "lookahead + g_0, simulator's gamma_{t+dt}",
-    "untrained": "lookahead + g_0 + untrained g_i",
-}
-"""The evaluations beside the days (``<run_dir>/<name>/eval.json``) and their labels in the figure."""
-
-
-def _line_summary(ev: dict) -> dict:
-    """A line's entry in ``days.json``: its success numbers (and the untrained ``g_i``'s CMS error)."""
-    return {**success_of(ev), **({"val_cms_error": ev["val_cms_error"]} if "val_cms_error" in ev else {})}
-
-
 def _check_camera(cfg: Any, env_node: dict) -> None:
     cam = env_node.get("camera")
     if not cam:
@@ -155,15 +142,6 @@ def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
     return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
 
 
-def _differences(old: Any, new: Any, where: str = "") -> list[str]:
-    if isinstance(old, dict) and isinstance(new, dict):
-        out = []
-        for k in sorted(set(old) | set(new), key=str):
-            out += _differences(old.get(k), new.get(k), f"{where}.{k}" if where else str(k))
-        return out
-    return [] if old == new else [f"{where}: {old!r} -> {new!r}"]
-
-
 def _check_resume(run_dir: Path, settings: dict) -> None:
     import json
 
@@ -171,29 +149,12 @@ def _check_resume(run_dir: Path, settings: dict) -> None:
     if old is None:
         write_json(run_dir / SETTINGS, settings)
         return
-    diff = _differences(old, json.loads(json.dumps(settings, default=str)))
+    diff = differences(old, json.loads(json.dumps(settings, default=str)))
     if diff:
         raise ValueError(
             f"run_dir {str(run_dir)!r} was started with other settings ({'; '.join(diff[:6])}"
             f"{'; ...' if len(diff) > 6 else ''}): resume with those, or start another run_dir"
         )
-
-
-def days_done(run_dir: Path) -> int:
-    """Days done in ``run_dir`` (their markers are there), counted from day 0.
-
-    Raises:
-        ValueError: a later day has a marker and an earlier one has none (a run_dir put together by hand).
-    """
-    marked = sorted(int(m.parent.name[4:]) for m in run_dir.glob(f"day_*/{DONE}") if m.parent.name[4:].isdigit())
-    n = 0
-    while n in marked:
-        n += 1
-    if any(d > n for d in marked):
-        raise ValueError(
-            f"{str(run_dir)!r}: days {marked} are marked done but day {n} is not; a day builds on the days before it"
-        )
-    return n
 
 
 def run(cfg: Any) -> dict[str, Any]:
@@ -243,17 +204,17 @@ def run(cfg: Any) -> dict[str, Any]:
             ),
         )
         ev = lines[name]
-        print(f"[lifelong] {name}: success {_pct(ev['success_rate'])} over {ev['episodes']} episodes", flush=True)
+        print(f"[lifelong] {name}: success {pct(ev['success_rate'])} over {ev['episodes']} episodes", flush=True)
 
     for d in range(start, c.days):
         _day(d, cfg, c, run_dir, env_node, heldout, seed, device, threads)
-        _report(run_dir, lines)
+        write_report(run_dir, lines)
 
     if c.untrained:
         lines["untrained"] = _untrained_line(cfg, c, run_dir, env_node, heldout, seed, device, threads)
 
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    figure = _report(run_dir, lines)
+    figure = write_report(run_dir, lines)
     return {
         "stage": STAGE,
         "run_dir": str(run_dir),
@@ -319,7 +280,7 @@ def _day(
     before = (read_json(run_dir / f"day_{d - 1:02d}" / DONE) or {}).get("samples_total", 0) if d else 0
     print(
         f"{tag}: g_{d + 1} on {runs} runs ({vis['samples']['train']} + {vis['samples']['val']} samples): validation "
-        f"CMS error {_num(vis['val_cms_error'])} (train {_num(vis['train_cms_error'])})",
+        f"CMS error {num(vis['val_cms_error'])} (train {num(vis['train_cms_error'])})",
         flush=True,
     )
     if (
@@ -355,9 +316,9 @@ def _day(
     }
     write_json(day / DONE, record)  # last: the day is done
     print(
-        f"{tag}: held-out success {_pct(ev['success_rate'])} over {ev['episodes']} episodes ("
-        + ", ".join(f"{k} {_pct(v)}" for k, v in record["by_kind"].items())
-        + f"; climbing counted {_pct(ev.get('success_rate_climbing'))}, distance {_num(ev.get('distance'), 2)} m)",
+        f"{tag}: held-out success {pct(ev['success_rate'])} over {ev['episodes']} episodes ("
+        + ", ".join(f"{k} {pct(v)}" for k, v in record["by_kind"].items())
+        + f"; climbing counted {pct(ev.get('success_rate_climbing'))}, distance {num(ev.get('distance'), 2)} m)",
         flush=True,
     )
     return record
@@ -387,8 +348,8 @@ def _untrained_line(
         lambda: in_step("lifelong untrained (evaluate)", lambda: evaluate_policy(system, env_node, heldout, device)),
     )
     print(
-        f"[lifelong] untrained: success {_pct(ev['success_rate'])} over {ev['episodes']} episodes, validation CMS "
-        f"error {_num(vis['val_cms_error'])}",
+        f"[lifelong] untrained: success {pct(ev['success_rate'])} over {ev['episodes']} episodes, validation CMS "
+        f"error {num(vis['val_cms_error'])}",
         flush=True,
     )
     return {**ev, "val_cms_error": vis["val_cms_error"]}
@@ -408,39 +369,3 @@ def _check_ceiling(source: str) -> None:
             f"lifelong.ceiling = {source!r} (stage {policy.stage!r}); expected the lookahead teacher: a lookahead "
             "checkpoint or export that reads the simulator's gamma_{t+dt} and latents, without g_0 or vision"
         )
-
-
-def _report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
-    """``days.json`` and ``success_by_day.png`` from the days marked done; ``lines``: the evaluations beside
-    the days (``baseline``, ``ceiling``, ``untrained``)."""
-    records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    write_json(
-        run_dir / "days.json",
-        {"days": records, **{name: _line_summary(lines[name]) if name in lines else None for name in LINES}},
-    )
-    if not records:
-        return None
-    x = [r["day"] for r in records]
-    series = {"vision system (held-out)": [r["success_rate"] for r in records]}
-    if any(r.get("success_rate_climbing") is not None for r in records):  # a robot standing before the stairs survives
-        series["climbing counted (up-stairs must gain 5 cm)"] = [r.get("success_rate_climbing") for r in records]
-    for kind in sorted({k for r in records for k in r["by_kind"]}):
-        series[kind] = [r["by_kind"].get(kind) for r in records]
-    drawn = {label: lines[name]["success_rate"] for name, label in LINES.items() if name in lines}
-    return plot_rounds(
-        run_dir / "success_by_day.png",
-        x,
-        series,
-        xlabel="day (g_i trained on days 0..day)",
-        title="Lifelong CMS: held-out success by day",
-        lines=drawn or None,
-        lower=("val CMS error", [r["val_cms_error"] for r in records]),
-    )
-
-
-def _pct(v: float | None) -> str:
-    return "n/a" if v is None else f"{100 * v:.0f}%"
-
-
-def _num(v: float | None, digits: int = 4) -> str:
-    return "n/a" if v is None else f"{v:.{digits}f}"

@@ -37,6 +37,8 @@ from torchloco.trainers.closed_loop import (
     config_from,
     evaluate_policy,
     in_step,
+    num,
+    pct,
     plot_rounds,
     read_json,
     run_step,
@@ -147,7 +149,7 @@ def run(cfg: Any) -> dict[str, Any]:
         ),
     )
     reference = ref["success_rate"]
-    print(f"[prism] reference: held-out success {_pct(reference)}", flush=True)
+    print(f"[prism] reference: held-out success {pct(reference)}", flush=True)
 
     results: dict[str, list[dict]] = {}
     current = vision
@@ -223,8 +225,8 @@ def _phase(
     )
     records = [{"trial": 0, **success_of(ev), "vision": vision}]
     print(
-        f"{tag} trial 0/{c.trials}: held-out success {_pct(ev['success_rate'])} before adapting "
-        f"(reference {_pct(reference)})",
+        f"{tag} trial 0/{c.trials}: held-out success {pct(ev['success_rate'])} before adapting "
+        f"(reference {pct(reference)})",
         flush=True,
     )
     for t in range(1, c.trials + 1):
@@ -237,8 +239,8 @@ def _phase(
         print(
             f"{tag} trial {t}/{c.trials}: {done['collected']['runs']} runs ({done['collected']['robot_seconds']:.0f} "
             f"robot-s), fine-tuned {', '.join(done['trained_layers'])} for {c.finetune['epochs']} epochs (train CMS "
-            f"error {_num(done['train_cms_error'])}): held-out success {_pct(done['success_rate'])} "
-            f"(before adapting {_pct(records[0]['success_rate'])}, reference {_pct(reference)})",
+            f"error {num(done['train_cms_error'])}): held-out success {pct(done['success_rate'])} "
+            f"(before adapting {pct(records[0]['success_rate'])}, reference {pct(reference)})",
             flush=True,
         )
     return records, vision
@@ -354,11 +356,3 @@ def _report(
         lines={"camera as trained": reference},
     )
     return {**report, "report": str(run_dir / "prism.json"), "figure": str(figure) if figure else None}
-
-
-def _pct(v: float | None) -> str:
-    return "n/a" if v is None else f"{100 * v:.0f}%"
-
-
-def _num(v: float | None) -> str:
-    return "n/a" if v is None else f"{v:.4f}"
