@@ -290,22 +290,29 @@ def plot_rounds(
     except ImportError:
         print(f"note: no figure {path}: matplotlib is missing (pip install -e '.[figures]')", flush=True)
         return None
-    fig = Figure(figsize=(6.0, 5.0 if lower else 3.6), layout="constrained")
+    # the legend goes beside the axes, where it hides no point; equal values stay visible: each series has its
+    # own marker, the first (the headline) thick and large beneath the others, each reference line its own dash
+    # and its value
+    fig = Figure(figsize=(8.6, 5.0 if lower else 3.6), layout="constrained")
     canvas = FigureCanvasAgg(fig)
     axes = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1]) if lower else [fig.subplots()]
     ax = axes[0]
+    markers = "osv^Dp"
     for i, (label, ys) in enumerate(series.items()):
         pts = [(a, b) for a, b in zip(x, ys) if b is not None]
         if pts:
-            ax.plot(*zip(*pts), marker="o", lw=2.0 if i == 0 else 1.2, label=label)
+            first = i == 0
+            ax.plot(*zip(*pts), marker=markers[i % len(markers)], ms=8 if first else 5, lw=2.4 if first else 1.2,
+                    zorder=2 if first else 3, label=label)  # fmt: skip
+    dashes = ["--", ":", "-.", (0, (6, 2, 1, 2, 1, 2))]
     for j, (label, y) in enumerate((lines or {}).items()):
         if y is not None:
-            ax.axhline(y, ls="--", lw=1.0, color=f"C{len(series) + j}", label=label)
+            ax.axhline(y, ls=dashes[j % len(dashes)], lw=1.3, color=f"C{len(series) + j}", label=f"{label}: {pct(y)}")
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("success rate")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     if lower:
         label, ys = lower
         pts = [(a, b) for a, b in zip(x, ys) if b is not None]

@@ -46,10 +46,17 @@ def write_report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
     """``days.json`` and ``success_by_day.png`` from the days marked done; ``lines``: the evaluations beside
     the days (``baseline``, ``ceiling``, ``untrained``)."""
     records = [read_json(run_dir / f"day_{d:02d}" / DONE) for d in range(days_done(run_dir))]
-    write_json(
-        run_dir / "days.json",
-        {"days": records, **{name: line_summary(lines[name]) if name in lines else None for name in LINES}},
-    )
+    report = {"days": records, **{name: line_summary(lines[name]) if name in lines else None for name in LINES}}
+    write_json(run_dir / "days.json", report)
+    return draw(run_dir / "success_by_day.png", report)
+
+
+def draw(path: Path, report: dict) -> Path | None:
+    """The success-by-day figure of a ``days.json`` (``report``); None without days (or without matplotlib).
+
+    python -c "import json, torchloco.trainers.lifelong_report as r; r.draw('fig.png', json.load(open('days.json')))"
+    """
+    records = report["days"]
     if not records:
         return None
     x = [r["day"] for r in records]
@@ -58,9 +65,9 @@ def write_report(run_dir: Path, lines: dict[str, dict]) -> Path | None:
         series["climbing counted (up-stairs must gain 5 cm)"] = [r.get("success_rate_climbing") for r in records]
     for kind in sorted({k for r in records for k in r["by_kind"]}):
         series[kind] = [r["by_kind"].get(kind) for r in records]
-    drawn = {label: lines[name]["success_rate"] for name, label in LINES.items() if name in lines}
+    drawn = {label: report[name]["success_rate"] for name, label in LINES.items() if report.get(name)}
     return plot_rounds(
-        run_dir / "success_by_day.png",
+        Path(path),
         x,
         series,
         xlabel="day (g_i trained on days 0..day)",

@@ -347,12 +347,18 @@ def _report(
         ),
     }
     write_json(run_dir / "prism.json", {**report, "trials_detail": results})
-    figure = plot_rounds(
-        run_dir / "prism_success.png",
-        list(range(c.trials + 1)),
-        {f"camera turned {c.yaw:.2f} rad": rotated, "camera turned back": success["restored"]},
-        xlabel=f"trial (0: before adapting; then fine-tune of the last {c.finetune['last_k']} layers)",
-        title="Prism test: held-out success per trial",
-        lines={"camera as trained": reference},
-    )
+    figure = draw(run_dir / "prism_success.png", report)
     return {**report, "report": str(run_dir / "prism.json"), "figure": str(figure) if figure else None}
+
+
+def draw(path: Path, report: dict) -> Path | None:
+    """The success-per-trial figure of a ``prism.json`` (``report``); None without matplotlib."""
+    success, turns = report["success"], report["trials"]
+    return plot_rounds(
+        Path(path),
+        list(range(turns + 1)),
+        {f"camera turned {report['yaw']:.2f} rad": success["rotated"], "camera turned back": success["restored"]},
+        xlabel=f"trial (0: before adapting; then fine-tune of the last {report['finetune']['last_k']} layers)",
+        title="Prism test: held-out success per trial",
+        lines={"camera as trained": report["reference_success"]},
+    )
