@@ -286,6 +286,10 @@ def test_table1_presets_compose():
         stage = compose("config", overrides=["+stage=table1", "train.init_from=pretrained:blind_flat_cpu"])
         single = compose("config", overrides=["+experiment=lookahead_15cm"])
         cpu = compose("config", overrides=["+experiment=table1_stairs_cpu"])
+        released = compose("config", overrides=["+experiment=table1_released_actor"])
+        released_by_hand = compose(
+            "config", overrides=["+experiment=table1", "model.lookahead_actor_hidden=[128,128]"]
+        )  # how the recorded released-size table was made: the preset must be that config, in its own folder
     tc = table1_config(OmegaConf.to_container(paper.table1, resolve=True))
     assert (
         paper.stage == "table1"
@@ -316,3 +320,10 @@ def test_table1_presets_compose():
         and stage.table1.blind == "pretrained:blind_flat_cpu"
         and stage.algo.name == "ppo_released"
     )
+    assert list(released.model.lookahead_actor_hidden) == [128, 128] and list(paper.model.lookahead_actor_hidden) == [
+        256,
+        128,
+    ]
+    assert released.table1.out_dir == "runs/table1_released_actor"
+    released.table1.out_dir = released_by_hand.table1.out_dir
+    assert released == released_by_hand
