@@ -46,7 +46,7 @@ def _teacher_batch(trainer):
     """One batch with the teacher driving every robot: the held-out states the error is measured on."""
     trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
     batch = next(iter(trainer.collector)).reshape(-1)
-    targets = trainer._targets(batch)
+    targets = trainer.dagger.targets(batch)
     return batch.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
 
 
@@ -56,9 +56,9 @@ def test_dagger_lowers_the_latent_error(tmp_path):
     trainer = AdaptationTrainer(cfg, log_fn=quiet)
     try:
         hist, z, g = _teacher_batch(trainer)
-        before = trainer._errors(hist, z, g)
+        before = trainer.dagger.errors(hist, z, g)
         summary = trainer.train()
-        after = trainer._errors(hist, z, g)
+        after = trainer.dagger.errors(hist, z, g)
     finally:
         trainer.close()
     assert summary["iterations"] == 40
@@ -96,13 +96,13 @@ def test_action_loss_fits_the_heads_actions(tmp_path):
     try:
         trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
         batch = next(iter(trainer.collector)).reshape(-1)
-        targets = trainer._targets(batch)
+        targets = trainer.dagger.targets(batch)
         hist = batch.get(keys.PROPRIO_HISTORY)
 
         def action_error():
             with torch.no_grad():
                 pz, pg = trainer.net(hist)
-                return float(((trainer._head_loc(targets, pz, pg) - targets.get(keys.LOC)) ** 2).mean())
+                return float(((trainer.dagger.head_loc(targets, pz, pg) - targets.get(keys.LOC)) ** 2).mean())
 
         before = action_error()
         summary = trainer.train()

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
@@ -55,6 +55,7 @@ from torchloco.checkpoint import (
     set_rng_state,
 )
 from torchloco.trainers import interrupt
+from torchloco.trainers.adaptation_update import DaggerUpdate
 from torchloco.trainers.adaptation_start import STAGE, check_history, check_teacher_fits, g0_start, load_resume
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
     TeacherStudentMix,
@@ -130,6 +131,9 @@ class AdaptationTrainer:
         self.optimizer = torch.optim.Adam(groups)
         self.lr_schedule = torch.optim.lr_scheduler.StepLR(
             self.optimizer, step_size=self.ac.lr_step, gamma=self.ac.lr_gamma
+        )
+        self.dagger = DaggerUpdate(
+            self.net, self.head, t.models.head, self.labels, self.optimizer, self.lr_schedule, self.ac
         )
         self.frames = self.iteration = 0
         self.checkpoints: list[Path] = []
@@ -222,89 +226,9 @@ class AdaptationTrainer:
         return path
 
     # --- one iteration ------------------------------------------------------------------------------
-    @torch.no_grad()
-    def _targets(self, flat: TensorDictBase) -> TensorDict:
-        """The teacher's latents on the visited states (never the mixed ones the head acted on), with the
-        head's other inputs and, when the action loss is on, the teacher's mean action ``LOC``."""
-        head_keys = [k for k in self.teacher.models.head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)]
-        td = TensorDict({k: flat.get(k) for k in self.labels.in_keys}, batch_size=flat.batch_size, device=flat.device)
-        self.labels(td)
-        for k in head_keys:
-            if k not in td.keys(True, True):
-                td.set(k, flat.get(k))
-        if self.ac.action_loss > 0:
-            td.set(keys.LOC, self._head_loc(td, td.get(keys.LATENT_Z), td.get(keys.LATENT_GAMMA_NOW)))
-        return td
-
-    def _head_loc(
-        self, td: TensorDictBase, z: torch.Tensor, g: torch.Tensor, head: TensorDictModule | None = None
-    ) -> torch.Tensor:
-        """``head``'s mean action (default: the teacher's frozen head) on ``td``'s other inputs and the latents
-        ``z``, ``g`` (differentiable in them)."""
-        head = self.teacher.models.head if head is None else head
-        inp = TensorDict(
-            {k: td.get(k) for k in head.in_keys if k not in (keys.LATENT_Z, keys.LATENT_GAMMA_NOW)},
-            batch_size=td.batch_size,
-            device=td.device,
-        )
-        inp.set(keys.LATENT_Z, z)
-        inp.set(keys.LATENT_GAMMA_NOW, g)
-        return head(inp).get(keys.LOC)
-
-    @torch.no_grad()
-    def _errors(self, hist: torch.Tensor, z: torch.Tensor, g: torch.Tensor, chunk: int = 65536) -> tuple[float, float]:
-        se_z = se_g = 0.0
-        for i in range(0, hist.shape[0], chunk):
-            pz, pg = self.net(hist[i : i + chunk])
-            se_z += float(((pz - z[i : i + chunk]) ** 2).mean(-1).sum())
-            se_g += float(((pg - g[i : i + chunk]) ** 2).mean(-1).sum())
-        n = max(hist.shape[0], 1)
-        return se_z / n, se_g / n
-
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """Fit ``g_0`` to the teacher's latents on ``batch``. ``mse_*``: the error on the first minibatch
-        before any step on this batch (states ``g_0`` was not trained on); ``train_mse_*``: the last minibatch's."""
-        flat = batch.reshape(-1)
-        hist = flat.get(keys.PROPRIO_HISTORY)
-        targets = self._targets(flat)
-        z, g = targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
-        n = hist.shape[0]
-        mb = max(1, n // self.ac.minibatches)
-        fresh: tuple[float, float] | None = None
-        loss_z = loss_g = torch.zeros((), device=hist.device)
-        self.net.train()
-        for _ in range(self.ac.epochs):
-            perm = torch.randperm(n, device=hist.device)
-            for i in range(self.ac.minibatches):
-                idx = perm[i * mb : (i + 1) * mb]
-                pz, pg = self.net(hist[idx])
-                loss_z = torch.nn.functional.mse_loss(pz, z[idx])
-                loss_g = torch.nn.functional.mse_loss(pg, g[idx])
-                if fresh is None:
-                    fresh = (loss_z.item(), loss_g.item())
-                loss = self.ac.latent_loss * (loss_z + loss_g)
-                if self.ac.action_loss > 0:
-                    part = targets[idx]
-                    loc = self._head_loc(part, pz, pg, self.head)
-                    loss_a = torch.nn.functional.mse_loss(loc, part.get(keys.LOC))
-                    loss = loss + self.ac.action_loss * loss_a
-                    action_err = loss_a.detach()
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                self.optimizer.step()
-                loss_z, loss_g = loss_z.detach(), loss_g.detach()
-        self.lr_schedule.step()
-        self.net.eval()
-        out = {
-            "mse_z": fresh[0],
-            "mse_gamma": fresh[1],
-            "train_mse_z": loss_z.item(),
-            "train_mse_gamma": loss_g.item(),
-            "lr": float(self.optimizer.param_groups[0]["lr"]),
-        }
-        if self.ac.action_loss > 0:
-            out["train_mse_action"] = float(action_err)
-        return out
+        """Fit ``g_0`` to the teacher's latents on ``batch`` (:class:`~torchloco.trainers.adaptation_update.DaggerUpdate`)."""
+        return self.dagger(batch)
 
     def _student_episodes(self, batch: TensorDictBase) -> dict[str, float]:
         """Episodes that ended in ``batch``, on the robots the student drove and on the teacher's: counts and
@@ -453,8 +377,8 @@ class AdaptationTrainer:
             with set_exploration_type(ExplorationType.DETERMINISTIC):
                 for _ in range(self.ac.heldout_steps):
                     flat = td.reshape(-1)
-                    targets = self._targets(flat)
-                    ez, eg = self._errors(
+                    targets = self.dagger.targets(flat)
+                    ez, eg = self.dagger.errors(
                         flat.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
                     )
                     se_z, se_g = se_z + ez, se_g + eg
