@@ -5,7 +5,7 @@ taken from the privileged encoder or from g_0, and with parts of e_t replaced by
     python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --mean-part contact --seed 0
 
 --from-g0 names the latents g_0 supplies (z, gamma_t, both or none); --mean-part replaces one part of e_t
-(contact, payload_com, motor, friction, vel, vx) by its mean over the teacher's own stairs rollouts (MEANS,
+(contact, payload_com, motor, friction, vel, vx, vy, wz, vx_vy) by its mean over the teacher's own stairs rollouts (MEANS,
 50 robots x 400 steps, seed 5) before mu encodes it. Prints one line: the success and fall rates over
 100 episodes (recipes/evaluate.py's metrics, mean action, randomised dynamics).
 """
@@ -30,6 +30,9 @@ PARTS = {
     "friction": (19, 20),
     "vel": (20, 23),
     "vx": (20, 21),
+    "vy": (21, 22),
+    "wz": (22, 23),
+    "vx_vy": (20, 22),  # the yaw rate kept: what an IMU's gyro would give g_0
 }
 MEANS = [0.5846, 0.4907, 0.5008, 0.5724, 0.6855, -0.0003, -0.0015, 0.9998, 0.9988, 0.9974, 0.9962, 0.9989,
          0.9972, 0.9987, 1.0036, 0.9929, 0.9943, 1.0043, 0.9979, 1.1398, 0.3108, -0.0032, 0.0108]  # fmt: skip
