@@ -45,6 +45,8 @@ lifelong:
     num_envs: 64
     num_workers: auto
     command: null           # null: the env's stairs commands (vx 0.4-0.5 m/s)
+    terminations: training  # what ends an episode: the env's rules (yaw limit included); released: the
+                            # released evaluation's, as Table I and the paper's simulated numbers
 
 data:
   val_fraction: 0.2         # by run (robot-episode): the validation CMS error per day

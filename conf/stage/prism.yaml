@@ -39,6 +39,7 @@ prism:
     num_envs: 64
     num_workers: auto
     command: null
+    terminations: training
 
 data:
   val_fraction: 0.0         # a trial's data is small: train on all of it

@@ -189,6 +189,12 @@ def test_resuming_with_other_settings_or_a_gap_in_the_days_is_named(monkeypatch,
                 "lifelong.heldout.seed=7",
             )
         )
+    with pytest.raises(ValueError, match=r"lifelong.heldout.terminations: None -> 'released'"):
+        run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=1", "lifelong.baseline=false",
+                    "lifelong.heldout.terminations=released"))  # fmt: skip
+    # a run recorded before heldout.terminations existed has the default: it resumes
+    assert "terminations" not in json.loads((tmp_path / "lifelong.json").read_text())["lifelong"]["heldout"]
+    run(compose(tmp_path, "lifelong.vision_policy=vision.pt", "lifelong.days=1", "lifelong.baseline=false"))
     (tmp_path / "day_02").mkdir()
     (tmp_path / "day_02" / "DONE.json").write_text("{}")
     with pytest.raises(ValueError, match=r"days \[0, 2\] are marked done but day 1 is not"):
@@ -371,3 +377,12 @@ def test_several_held_out_seeds_are_each_evaluated_and_averaged(monkeypatch):
     seen.clear()
     assert "per_seed" not in evaluate_policy("p.pt", {"terrain": {}}, HeldOut(seed=1001, episodes=4), "cpu")
     assert seen == [(1001, 1001)]  # one seed: the eval stage's summary as it is
+
+
+def test_heldout_rules_reach_the_evaluation():
+    from torchloco.trainers.closed_loop import HeldOut
+
+    assert HeldOut().eval_node()["terminations"] == "training"
+    assert HeldOut(terminations="released").eval_node()["terminations"] == "released"
+    with pytest.raises(ValueError, match=r"eval.terminations = 'paper'; expected one of \['training', 'released'\]"):
+        HeldOut(terminations="paper")

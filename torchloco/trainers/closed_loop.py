@@ -52,6 +52,9 @@ class HeldOut:
     command: list[float] | None = None
     """Fixed ``[vx [m/s], wz [rad/s]]``; None: the env's command rule on stairs."""
     success_fraction: float = 0.99
+    terminations: str = "training"
+    """What ends an episode as a fall (``eval.terminations``): ``training``, the env's rules, yaw limit included;
+    ``released``, the released evaluation's, which Table I and the paper's simulated numbers use."""
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, tuple):
@@ -79,6 +82,7 @@ class HeldOut:
             "stair_height": self.stair_height,
             "command": self.command,
             "success_fraction": self.success_fraction,
+            "terminations": self.terminations,
             "num_workers": 1 if self.num_workers == "auto" else self.num_workers,
         }
         eval_config(node)

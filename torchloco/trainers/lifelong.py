@@ -139,6 +139,8 @@ def _settings(cfg: Any, c: LifelongConfig, env_node: dict, seed: int) -> dict:
     # days may grow on a resume; the ceiling, perfect-vision and untrained lines are evaluations beside the days
     beside = ("days", "ceiling", "perfect_vision", "untrained")
     lifelong = {k: v for k, v in dataclasses.asdict(c).items() if k not in beside}
+    if lifelong["heldout"].get("terminations") == "training":  # the default: runs recorded before the option resume
+        del lifelong["heldout"]["terminations"]
     return {"seed": seed, "lifelong": lifelong, "env": env, "data": data, "cms": cms}
 
 
