@@ -4,8 +4,8 @@
     python benchmarks/collect_rate.py --policy runs/adaptation/<date>/checkpoints/ckpt_<frames>.pt --workers 2
 
 Runs the stage's own loop (:func:`torchloco.trainers.collect.collect`: policy + ``g_0`` as TensorDict
-modules, env step, the 15 Hz camera, per-robot buffers, one native log per robot-episode written by a
-background thread) after a short warm-up, on the ``stairs`` preset by default. The policy is ``--policy``,
+modules, env step, the 15 Hz camera, per-robot buffers, one native log per robot-episode written by
+background threads) after a short warm-up, on the ``stairs`` preset by default. The policy is ``--policy``,
 else ``pretrained:blind_stairs_g0`` when shipped, else ``pretrained:blind_stairs``'s head behind a fresh
 ``g_0`` (same cost per step; its robots fall more, so resets weigh a little more). The logs go to a temp
 folder that is removed afterwards (``--keep DIR`` keeps them). The last line printed is one JSON object

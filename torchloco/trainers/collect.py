@@ -48,7 +48,11 @@ from torchloco.trainers.episode_recorder import PRIV_KEYS, STEP_KEYS, EpisodeRec
 
 STAGE = "collect"
 MAX_PENDING_WRITES = 64
-"""Finished episodes queued for the writer thread before the collection waits for it."""
+"""Finished episodes queued for the writer threads before the collection waits for them."""
+WRITER_THREADS = 4
+"""Logs written at once. A write mostly waits on the disk (every file is fsynced before its chunk is
+committed), so several overlap; at a collection's end every robot's episode is written at once, and one
+thread made that drain a tenth of a 5 s collection's wall time."""
 
 
 def _write(log, out_dir: Path, authors: bool, chunk_steps: int) -> Path:
@@ -88,7 +92,7 @@ def collect(
     """Run ``policy`` on ``env`` (camera on) for ``steps`` control steps and write one log per robot-episode.
 
     Returns counts (runs written, episodes ended, frames, skipped episodes), the simulated robot-seconds, the
-    wall time and the rate. Logs are written by a background thread while the robots walk on.
+    wall time and the rate. Logs are written by background threads while the robots walk on.
 
     Raises:
         ValueError: the env has no camera, the policy writes no ``g_0`` latents, or nothing was written.
@@ -112,7 +116,7 @@ def collect(
             step_keys[keys.PRIV_LOG_GAMMA_AHEAD] = keys.LATENT_GAMMA_AHEAD
     m = int(env.batch_size.numel())
     rec = EpisodeRecorder(m, episode_length, dt, camera_rate, step_keys)
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="collect-writer")
+    pool = ThreadPoolExecutor(max_workers=WRITER_THREADS, thread_name_prefix="collect-writer")
     pending: list[Future] = []
     counts = {"runs": 0, "episodes_ended": 0, "frames": 0, "steps_logged": 0, "skipped_no_frame": 0, "partial": 0}
     names: list[str] = []
