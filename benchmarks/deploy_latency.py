@@ -10,7 +10,7 @@
   batch 1. Eager is the deployable copy (BatchNorm folded, channels-last: ``inference_model``).
 
 Each backend is measured as a deployment loads it: TorchScript and ONNX from the files
-:mod:`torchloco.deploy.onnx_export` writes, ONNX Runtime through ``OnnxModule.run`` on numpy inputs.
+:mod:`torchloco.deploy.torchscript_export` and :mod:`torchloco.deploy.onnx_export` write, ONNX Runtime through ``OnnxModule.run`` on numpy inputs.
 ``torch.set_num_threads(1)`` and onnxruntime ``intra_op_num_threads=1``. The backends take turns in
 blocks of calls, so a change of load on a shared machine falls on all of them. Reports median and
 p99 [ms] per backend, the largest output difference from eager, and the machine's load average.
@@ -33,7 +33,8 @@ import torch
 from torch import nn
 
 from torchloco.deploy.export import FlatPolicy
-from torchloco.deploy.onnx_export import export_onnx, export_torchscript, load_torchscript
+from torchloco.deploy.onnx_export import export_onnx
+from torchloco.deploy.torchscript_export import export_torchscript, load_torchscript
 from torchloco.deploy.onnx_runtime import OnnxModule
 from torchloco.deploy.vision_export import export_vision_onnx, export_vision_torchscript
 from torchloco.modules import make_models, with_latent_producer

@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from torchloco.configutil import strict_json
     from torchloco.deploy.networks import load_deployment
-    from torchloco.deploy.onnx_export import ExportError
+    from torchloco.deploy.export_record import ExportError
     from torchloco.deploy.recorder import RunRecorder
     from torchloco.deploy.runtime import Runtime, RuntimeConfig
 

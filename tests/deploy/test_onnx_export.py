@@ -11,14 +11,9 @@ from torch import nn
 
 from torchloco.deploy.export import FlatPolicy, export_policy
 from torchloco.deploy.onnx_runtime import OnnxModule, OnnxPolicy
-from torchloco.deploy.onnx_export import (
-    ExportError,
-    export_onnx,
-    export_policy_onnx,
-    export_torchscript,
-    load_torchscript,
-    record_path,
-)
+from torchloco.deploy.export_record import ExportError, record_path
+from torchloco.deploy.onnx_export import export_onnx, export_policy_onnx
+from torchloco.deploy.torchscript_export import export_torchscript, load_torchscript
 from torchloco.deploy.vision_export import export_vision_onnx, export_vision_torchscript
 from torchloco.modules import make_models
 from torchloco.modules.vision import make_vision_predictor

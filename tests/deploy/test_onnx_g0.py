@@ -10,7 +10,8 @@ import torch
 
 from torchloco.deploy.export import FlatPolicy, export_policy
 from torchloco.deploy.networks import Network, load_deployment
-from torchloco.deploy.onnx_export import export_policy_onnx, load_torchscript
+from torchloco.deploy.onnx_export import export_policy_onnx
+from torchloco.deploy.torchscript_export import load_torchscript
 from torchloco.deploy.onnx_runtime import OnnxPolicy
 from torchloco.deploy.system_export import export_deployment
 from torchloco.modules import make_models

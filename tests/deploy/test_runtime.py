@@ -13,7 +13,8 @@ import torch
 from torchloco.deploy.export import export_policy
 from torchloco.deploy.interface import Frame, RobotState, RobotStopped
 from torchloco.deploy.networks import MANIFEST_FORMAT, load_deployment
-from torchloco.deploy.onnx_export import ExportError, export_torchscript
+from torchloco.deploy.export_record import ExportError
+from torchloco.deploy.torchscript_export import export_torchscript
 from torchloco.deploy.runtime import Runtime, RuntimeConfig
 from torchloco.deploy.system_export import LatentsOfG0
 from torchloco.deploy.vision_export import export_vision_torchscript

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchloco.deploy.onnx_export import ExportError, load_torchscript
+from torchloco.deploy.export_record import ExportError
+from torchloco.deploy.torchscript_export import load_torchscript
 from torchloco.deploy.onnx_runtime import OnnxModule
 
 MANIFEST_FORMAT = "torchloco.deployment"

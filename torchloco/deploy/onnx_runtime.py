@@ -10,16 +10,16 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from torchloco.deploy.onnx_export import (
+from torchloco.deploy.export_record import (
     BATCH,
     ExportError,
-    _not_a_checkpoint,
-    _read_record,
-    _session,
-    _zip_kind,
+    not_a_checkpoint,
+    read_record,
     record_kind,
     record_path,
+    zip_kind,
 )
+from torchloco.deploy.onnx_export import inference_session
 
 
 class OnnxModule:
@@ -44,17 +44,17 @@ class OnnxModule:
         what = f"a {expect!r} ONNX export" if expect else "an ONNX export"
         if not path.is_file():
             raise ExportError(f"{str(path)!r} does not exist (or is not a file); expected {what}")
-        zkind = _zip_kind(path)
-        _not_a_checkpoint(path, zkind, what)
+        zkind = zip_kind(path)
+        not_a_checkpoint(path, zkind, what)
         if zkind == "torchscript":
             raise ExportError(
                 f"{str(path)!r} is a TorchScript export, not ONNX; expected {what} "
-                "(load TorchScript with torchloco.deploy.onnx_export.load_torchscript)"
+                "(load TorchScript with torchloco.deploy.torchscript_export.load_torchscript)"
             )
-        self.path, self.record = path, _read_record(path, "onnx", expect)
+        self.path, self.record = path, read_record(path, "onnx", expect)
         self.kind = record_kind(self.record)
         try:
-            self.session = _session(path, threads)
+            self.session = inference_session(path, threads)
         except ImportError:
             raise
         except Exception as err:  # onnxruntime raises its own types for a damaged model

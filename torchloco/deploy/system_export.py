@@ -26,7 +26,9 @@ import torch
 from torch import nn
 
 from torchloco.deploy.networks import MANIFEST_FORMAT, MANIFEST_VERSION, Network
-from torchloco.deploy.onnx_export import ExportError, export_onnx, export_policy_onnx, export_torchscript
+from torchloco.deploy.export_record import ExportError
+from torchloco.deploy.onnx_export import export_onnx, export_policy_onnx
+from torchloco.deploy.torchscript_export import export_torchscript
 
 SUFFIX = {"torchscript": ".pt", "onnx": ".onnx"}
 
@@ -118,9 +120,9 @@ def _export_vision(
 
 
 def _is_export(path: Path) -> bool:
-    from torchloco.deploy.onnx_export import _zip_kind
+    from torchloco.deploy.export_record import zip_kind
 
-    return path.is_file() and _zip_kind(path) == "torchscript"
+    return path.is_file() and zip_kind(path) == "torchscript"
 
 
 def export_deployment(

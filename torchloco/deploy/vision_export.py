@@ -20,7 +20,8 @@ import torch
 from torch import nn
 
 from torchloco import keys
-from torchloco.deploy.onnx_export import OPSET, export_onnx, export_torchscript
+from torchloco.deploy.onnx_export import OPSET, export_onnx
+from torchloco.deploy.torchscript_export import export_torchscript
 from torchloco.modules.vision import VisionPredictor, fused_for_inference
 
 KIND = "vision"

@@ -108,7 +108,7 @@ def load_policy_file(
     if not p.is_file():
         raise CheckpointError(f"policy {str(p)!r} does not exist (or is not a file)")
     if p.suffix == ".onnx":  # deploy.onnx_export's policy, run by onnxruntime on the CPU
-        from torchloco.deploy.onnx_export import ExportError
+        from torchloco.deploy.export_record import ExportError
         from torchloco.deploy.onnx_runtime import OnnxPolicy
 
         try:
