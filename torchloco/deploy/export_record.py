@@ -200,6 +200,19 @@ def read_record(path: Path, fmt: str, expect: str | None) -> dict[str, Any]:
     return record
 
 
+def existing_export(path: Path, what: str) -> str | None:
+    """Check that ``path`` is a file and not a training checkpoint; return its :func:`zip_kind`.
+
+    Raises:
+        ExportError: no such file, or a ``torch.save`` checkpoint where ``what`` (an export) was expected.
+    """
+    if not path.is_file():
+        raise ExportError(f"{str(path)!r} does not exist (or is not a file); expected {what}")
+    zkind = zip_kind(path)
+    not_a_checkpoint(path, zkind, what)
+    return zkind
+
+
 def not_a_checkpoint(path: Path, zip_kind: str | None, what: str) -> None:
     if zip_kind == "checkpoint":
         raise ExportError(

@@ -13,11 +13,10 @@ import torch
 from torchloco.deploy.export_record import (
     BATCH,
     ExportError,
-    not_a_checkpoint,
+    existing_export,
     read_record,
     record_kind,
     record_path,
-    zip_kind,
 )
 from torchloco.deploy.onnx_export import inference_session
 
@@ -42,10 +41,7 @@ class OnnxModule:
     def __init__(self, path: str | os.PathLike, expect: str | None = None, threads: int = 1):
         path = Path(path)
         what = f"a {expect!r} ONNX export" if expect else "an ONNX export"
-        if not path.is_file():
-            raise ExportError(f"{str(path)!r} does not exist (or is not a file); expected {what}")
-        zkind = zip_kind(path)
-        not_a_checkpoint(path, zkind, what)
+        zkind = existing_export(path, what)
         if zkind == "torchscript":
             raise ExportError(
                 f"{str(path)!r} is a TorchScript export, not ONNX; expected {what} "

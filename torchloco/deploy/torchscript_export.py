@@ -21,16 +21,15 @@ from torchloco.deploy.export_record import (
     EvalMode,
     ExportError,
     as_tuple,
+    existing_export,
     graph_record,
     input_names_of,
-    not_a_checkpoint,
     probe_inputs,
     read_record,
     record_path,
     reference_output,
     tmp_beside,
     write_json,
-    zip_kind,
 )
 
 
@@ -102,10 +101,7 @@ def load_torchscript(
     """
     path = Path(path)
     what = f"a {expect!r} TorchScript export" if expect else "a TorchScript export"
-    if not path.is_file():
-        raise ExportError(f"{str(path)!r} does not exist (or is not a file); expected {what}")
-    zkind = zip_kind(path)
-    not_a_checkpoint(path, zkind, what)
+    zkind = existing_export(path, what)
     if zkind is None:
         onnx_hint = " (it has an ONNX record: load it with OnnxModule)" if record_path(path, "onnx").is_file() else ""
         raise ExportError(
