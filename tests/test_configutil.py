@@ -1,4 +1,4 @@
-"""The one dataclass-from-node loader, resolve_device and resolve_workers."""
+"""The one dataclass-from-node loader, resolve_device, resolve_workers and the one atomic JSON writer."""
 
 from dataclasses import dataclass, field
 
@@ -41,3 +41,25 @@ def test_resolve_device_and_workers():
     assert resolve_workers("3", "cpu") == 3
     with pytest.raises(ValueError, match=r"train.num_workers = 0; expected an integer >= 1 or 'auto'"):
         resolve_workers(0, "cpu", "train.num_workers")
+
+
+def test_write_json_is_atomic_and_strict(tmp_path, monkeypatch):
+    import json
+    import math
+    import os
+
+    from torchloco.configutil import write_json
+
+    path = tmp_path / "a" / "b.json"
+    assert write_json(path, {"x": math.nan, "p": tmp_path}) == path
+    assert json.loads(path.read_text()) == {"x": None, "p": str(tmp_path)}  # strict JSON, paths as text
+    write_json(path, {"x": math.nan}, strict=False)
+    assert math.isnan(json.loads(path.read_text())["x"])
+
+    def crash(*_):
+        raise OSError("disk gone")
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(OSError):
+        write_json(path, {"x": 2})
+    assert math.isnan(json.loads(path.read_text())["x"])  # the previous file is whole

@@ -37,6 +37,25 @@ def strict_json(value: Any) -> Any:
     return value
 
 
+def write_json(path: Any, obj: Any, *, indent: int = 2, strict: bool = True) -> Any:
+    """``obj`` as JSON at ``path`` (folders made): a temp file beside it, fsync, then a rename, so that a crash
+    leaves the previous file whole or none, never half of one. ``strict``: NaN / inf written as ``null``
+    (:func:`strict_json`); values JSON cannot hold are written as their ``str``. Returns the path."""
+    import json
+    import os
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w") as f:
+        json.dump(strict_json(obj) if strict else obj, f, indent=indent, default=str)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
 def differences(old: Any, new: Any, where: str = "") -> list[str]:
     """``key: old -> new`` for every dotted key whose value differs between two nested dicts (a recorded
     config and the one asked for now)."""

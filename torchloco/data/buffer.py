@@ -28,7 +28,7 @@ from torchrl.data import LazyMemmapStorage, TensorDictReplayBuffer
 
 from torchloco import keys as K
 from torchloco.data.log import RolloutLog
-from torchloco.data.native import write_json_atomic
+from torchloco.configutil import write_json
 from torchloco.data.samples import SampleConfig, make_samples, target_names
 
 RUNS_JSON = "cms_runs.json"
@@ -165,9 +165,11 @@ class CMSBuffer:
         tmp.mkdir()
         if len(self):
             self.rb.dumps(tmp / "rb")
-        write_json_atomic(
+        write_json(
             tmp / RUNS_JSON,
             {"capacity": self.capacity, "sample_cfg": self.sample_cfg.to_dict(), "runs": self.runs, "size": len(self)},
+            indent=1,
+            strict=False,
         )
         old = path.with_name(f".{path.name}.old")
         if old.exists():

@@ -30,6 +30,7 @@ import torch
 from tensordict import TensorDict
 
 from torchloco import keys as K
+from torchloco.configutil import write_json
 from torchloco.data.log import FRAME_KEYS, LogFormatError, RolloutLog, validate_log
 
 FORMAT_TAG = "torchloco-rollout-v1"
@@ -44,17 +45,6 @@ def _fsync_dir(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def write_json_atomic(path: Path, obj) -> None:
-    """Write ``obj`` as JSON to ``path`` through a temp file and ``os.replace``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=1, default=str)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def is_native_run(path) -> bool:
@@ -108,7 +98,9 @@ class RolloutWriter:
             if info.get("frame_kind") != frame_kind:
                 raise LogFormatError(f"{log_json}: frame_kind {info.get('frame_kind')!r}, writer has {frame_kind!r}")
         else:
-            write_json_atomic(log_json, {"format": FORMAT_TAG, "frame_kind": frame_kind, "meta": meta or {}})
+            write_json(
+                log_json, {"format": FORMAT_TAG, "frame_kind": frame_kind, "meta": meta or {}}, indent=1, strict=False
+            )
         for tmp in self.run_dir.glob(".chunk_*.tmp"):
             shutil.rmtree(tmp)
         done = [int(m.group(1)) for p in self.run_dir.iterdir() if (m := _CHUNK_RE.match(p.name))]

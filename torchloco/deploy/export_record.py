@@ -56,12 +56,6 @@ def tmp_beside(path: Path) -> Path:
     return path.with_name(f".{path.name}.tmp{os.getpid()}")
 
 
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = tmp_beside(path)
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
-
-
 def dtype_name(dtype: torch.dtype) -> str:
     return str(dtype).removeprefix("torch.")
 

@@ -37,8 +37,8 @@ from torchloco.deploy.export_record import (
     record_path,
     reference_output,
     tmp_beside,
-    write_json,
 )
+from torchloco.configutil import write_json
 
 OPSET = 17
 """ONNX opset written: read by onnxruntime >= 1.13 and TensorRT >= 8.6, so older robot runtimes load it."""
@@ -142,7 +142,7 @@ def export_onnx(
         "onnx": onnx.__version__,
         "max_abs_diff": diff,
     }
-    write_json(record_path(path, "onnx"), record)
+    write_json(record_path(path, "onnx"), record, strict=False)
     return record
 
 

@@ -29,8 +29,8 @@ from torchloco.deploy.export_record import (
     record_path,
     reference_output,
     tmp_beside,
-    write_json,
 )
+from torchloco.configutil import write_json
 
 
 def export_torchscript(
@@ -84,7 +84,7 @@ def export_torchscript(
     record = dict(layout or {})
     record.update(format="torchscript", kind=kind)
     record["graph"] = {**graph_record(names, output_name, inputs, out, True), "frozen": freeze, "max_abs_diff": diff}
-    write_json(record_path(path, "torchscript"), record)
+    write_json(record_path(path, "torchscript"), record, strict=False)
     return record
 
 

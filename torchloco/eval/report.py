@@ -4,13 +4,13 @@ up-hill terrain, and one CSV row per episode."""
 from __future__ import annotations
 
 import csv
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from torchloco.configutil import write_json
 from torchloco.eval import metrics
 from torchloco.sim.config import TERRAIN_KINDS  # names of the ``log/terrain_kind`` values, in order
 
@@ -103,12 +103,4 @@ def write_csv(path: str, per: dict[str, torch.Tensor]) -> None:
 def write_summary(path: str | os.PathLike, summary: dict[str, Any]) -> Path:
     """``summary`` as JSON at ``path``: a temp file beside it, then a rename, so a crash (or a second
     evaluation killed mid-write) leaves the previous file whole or none, never half of one."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as f:
-        f.write(json.dumps(summary, indent=2, default=str))
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, p)
-    return p
+    return write_json(path, summary, strict=False)

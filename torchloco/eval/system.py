@@ -31,6 +31,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 
 from torchloco import keys
 from torchloco.checkpoint import CheckpointError
+from torchloco.configutil import write_json
 from torchloco.eval.policy import LoadedPolicy, inputs_of, load_policy_file
 
 SYSTEM_FORMAT = "torchloco.vision_system"
@@ -77,16 +78,9 @@ def write_system(path: str | os.PathLike, policy: str | os.PathLike, vision: str
     p = Path(path)
     if p.suffix != ".json":
         raise ValueError(f"a vision system file is JSON: {str(p)!r} should end in .json")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")  # write, then rename: a crash leaves no half-written file
-    tmp.write_text(
-        json.dumps(
-            {"format": SYSTEM_FORMAT, "version": SYSTEM_VERSION, "policy": str(policy), "vision": str(vision)}, indent=2
-        )
-        + "\n"
+    return write_json(
+        p, {"format": SYSTEM_FORMAT, "version": SYSTEM_VERSION, "policy": str(policy), "vision": str(vision)}
     )
-    os.replace(tmp, p)
-    return p
 
 
 def _name(key: Any) -> str:

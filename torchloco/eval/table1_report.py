@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from torchloco.eval.table1_config import EXTRA_METRICS, METRICS, PAPER, Row, Table1Config
-from torchloco.eval.table1_runs import write_json
+from torchloco.configutil import write_json
 
 
 def spread(values: list[float]) -> dict[str, Any]:

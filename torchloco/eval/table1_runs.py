@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 from pathlib import Path
 from typing import Any, Callable
 
-from torchloco.configutil import differences, strict_json
+from torchloco.configutil import differences, strict_json, write_json
 from torchloco.eval.config import eval_stage_config
 from torchloco.eval.table1_config import FINISHED, Row, Table1Config
 
@@ -211,11 +210,3 @@ def read_json(path: Path) -> dict | None:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-
-
-def write_json(path: Path, value: Any) -> None:
-    """Write atomically: an interrupted call leaves no half-written evaluation to be reused."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(strict_json(value), indent=2, default=str))
-    os.replace(tmp, path)

@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import torch
 
-from torchloco.configutil import cfg_get, strict_json, to_container
+from torchloco.configutil import cfg_get, to_container, write_json
 
 
 def config_from(cls: type, node: Any, where: str) -> Any:
@@ -132,19 +132,6 @@ def read_json(path: Path) -> dict | None:
     """The JSON at ``path``, None when absent."""
     path = Path(path)
     return json.loads(path.read_text()) if path.is_file() else None
-
-
-def write_json(path: Path, obj: Any) -> Path:
-    """``obj`` as strict JSON at ``path``: a temp file, fsync, then rename (a crash keeps the previous file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as f:
-        json.dump(strict_json(obj), f, indent=1, default=str)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
 
 
 def run_step(path: Path, fn: Callable[[], dict]) -> tuple[dict, bool]:

@@ -35,7 +35,7 @@ from typing import Any
 import torch
 
 from torchloco import keys
-from torchloco.configutil import cfg_get, differences, to_container
+from torchloco.configutil import cfg_get, differences, to_container, write_json
 from torchloco.trainers.closed_loop import (
     HeldOut,
     check_heldout,
@@ -50,7 +50,6 @@ from torchloco.trainers.closed_loop import (
     success_of,
     system_source,
     train_vision,
-    write_json,
 )
 from torchloco.trainers.lifelong_report import DONE, LINES, days_done, write_report
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from torchloco.trainers.closed_loop import plot_rounds, read_json, success_of, write_json
+from torchloco.configutil import write_json
+from torchloco.trainers.closed_loop import plot_rounds, read_json, success_of
 
 DONE = "DONE.json"
 """A day's marker, written last: the day is done only once it exists."""

@@ -29,7 +29,7 @@ from typing import Any
 
 import torch
 
-from torchloco.configutil import cfg_get, to_container
+from torchloco.configutil import cfg_get, to_container, write_json
 from torchloco.trainers.closed_loop import (
     HeldOut,
     check_heldout,
@@ -45,7 +45,6 @@ from torchloco.trainers.closed_loop import (
     system_source,
     success_of,
     train_vision,
-    write_json,
 )
 
 STAGE = "prism"
