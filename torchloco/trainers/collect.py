@@ -50,9 +50,9 @@ STAGE = "collect"
 MAX_PENDING_WRITES = 64
 """Finished episodes queued for the writer threads before the collection waits for them."""
 WRITER_THREADS = 4
-"""Logs written at once. A write mostly waits on the disk (every file is fsynced before its chunk is
-committed), so several overlap; at a collection's end every robot's episode is written at once, and one
-thread made that drain a tenth of a 5 s collection's wall time."""
+"""Logs written at once. About half of a write waits on fsync (every file of a chunk before its commit), and
+those waits overlap across threads: 26 -> 23 ms an episode with four; the rest holds the GIL. It matters at a
+collection's end, when every robot's episode is written at once."""
 
 
 def _write(log, out_dir: Path, authors: bool, chunk_steps: int) -> Path:
