@@ -283,3 +283,12 @@ def test_trace_checks_shapes():
             profile_x=tr.profile_x,
             profile_z=tr.profile_z,
         )
+
+
+def test_an_export_rebuilt_as_tensordict_modules_lands_on_the_requested_device():
+    # The rebuild once mixed the export's tensors (on the requested device) with new CPU ones and failed
+    # on CUDA; "meta" stands in for a second device on a CPU-only machine.
+    from torchloco.eval.system import tensordict_policy
+
+    loaded = tensordict_policy("pretrained:blind_stairs_g0", "meta")
+    assert {p.device.type for p in loaded.module.parameters()} == {"meta"}

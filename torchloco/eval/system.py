@@ -103,18 +103,19 @@ def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "c
         return loaded
     path = Path(resolve(source))
     layout = json.loads(path.with_suffix(".json").read_text())
-    scripted = loaded.module.module
-    names = [s["key"] for s in layout.get("inputs", [])]
-    try:
-        if "proprio_history" in names:
-            policy = deployable_from_exported(scripted.state_dict(), layout)[0]
-        else:
-            policy = models_from_exported(scripted.state_dict(), lookahead="priv/h_ahead" in names)[0].policy
-    except (ValueError, RuntimeError, KeyError) as err:
-        raise CheckpointError(f"cannot rebuild the networks of {str(source)!r} as TensorDict modules: {err}") from err
+    # Rebuilt on the CPU, checked there against the export, then moved: the rebuild mixes the export's
+    # tensors with new ones, which on another device would meet CPU tensors.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cpu = torch.jit.load(str(path), map_location="cpu").eval()
+    names = [s["key"] for s in layout.get("inputs", [])]
+    try:
+        if "proprio_history" in names:
+            policy = deployable_from_exported(cpu.state_dict(), layout)[0]
+        else:
+            policy = models_from_exported(cpu.state_dict(), lookahead="priv/h_ahead" in names)[0].policy
+    except (ValueError, RuntimeError, KeyError) as err:
+        raise CheckpointError(f"cannot rebuild the networks of {str(source)!r} as TensorDict modules: {err}") from err
     check_same_actions(policy, cpu, int(layout["obs_dim"]), str(source))
     policy = policy.to(device).eval()
     return dataclasses.replace(loaded, module=policy, inputs=inputs_of(policy))
