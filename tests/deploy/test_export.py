@@ -77,6 +77,24 @@ def test_export_keeps_what_exists_and_refuses_an_export(tmp_path):
     assert not (tmp_path / "x.pt").exists()
 
 
+def test_an_export_that_fails_to_write_leaves_the_earlier_one_and_no_temp_file(tmp_path, monkeypatch):
+    import torchloco.deploy.export as export_module
+
+    ckpt = _checkpoint(tmp_path)
+    out = tmp_path / "out" / "policy.pt"
+    export_checkpoint(ckpt, out)
+    before = out.read_bytes(), out.with_suffix(".json").read_text()
+
+    def disk_full(*args, **kwargs):
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(export_module, "write_json", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        export_checkpoint(ckpt, out, overwrite=True)
+    assert (out.read_bytes(), out.with_suffix(".json").read_text()) == before
+    assert sorted(p.name for p in out.parent.iterdir()) == ["policy.json", "policy.pt"]
+
+
 @pytest.mark.parametrize(
     "edit, named",
     [

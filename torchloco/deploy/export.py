@@ -31,6 +31,8 @@ from tensordict.nn import ProbabilisticTensorDictModule, TensorDictModule, Tenso
 from torch import nn
 
 from torchloco import keys
+from torchloco.configutil import write_json
+from torchloco.deploy.export_record import tmp_beside
 
 
 @dataclass
@@ -167,8 +169,6 @@ def export_policy(
             traced = torch.jit.trace(flat, example, check_trace=False)
     finally:
         policy.train(was_training)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    traced.save(str(tmp))
     layout = {
         "format": "torchscript",
         "obs_dim": flat.obs_dim,
@@ -187,13 +187,15 @@ def export_policy(
         layout["source"] = dict(source)
     with torch.no_grad():
         layout["output"]["dim"] = int(traced(example).shape[-1])
-    json_path = path.with_suffix(".json")
-    tmp_json = json_path.with_name(f".{json_path.name}.tmp{os.getpid()}")
-    tmp_json.write_text(json.dumps(layout, indent=2))
-    # both written aside, then renamed back to back, the layout first: a policy file that exists has its
-    # layout beside it, whenever a crash comes
-    os.replace(tmp_json, json_path)
-    os.replace(tmp, path)
+    # the policy written aside, then the layout put in place, then the policy: a policy file that exists
+    # has its layout beside it, whenever a crash comes
+    tmp = tmp_beside(path)
+    try:
+        traced.save(str(tmp))
+        write_json(path.with_suffix(".json"), layout)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return layout
 
 

@@ -17,7 +17,6 @@ module is export code: it imports the TensorDict modules; the runtime never impo
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from torchloco.configutil import write_json
 from torchloco.deploy.networks import MANIFEST_FORMAT, MANIFEST_VERSION, Network
 from torchloco.deploy.export_record import ExportError
 from torchloco.deploy.onnx_export import export_onnx, export_policy_onnx
@@ -55,12 +55,6 @@ def _tensordict_policy(source: str | os.PathLike):
             "needs a policy behind g_0: an adaptation checkpoint or its export"
         )
     return loaded, g0
-
-
-def _write_manifest(path: Path, manifest: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 @torch.no_grad()
@@ -195,5 +189,5 @@ def export_deployment(
     }
     if vision is not None:
         manifest["vision"] = _export_vision(vision, out, fmt, frame_spacing, camera_rate)
-    _write_manifest(manifest_path, manifest)
+    write_json(manifest_path, manifest)
     return manifest
