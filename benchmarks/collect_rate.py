@@ -27,6 +27,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def say(msg: str) -> None:
+    """Progress on stderr, so that stdout's last line stays the JSON record."""
+    print(f"[collect_rate] {msg}", file=sys.stderr, flush=True)
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
@@ -111,6 +116,7 @@ def main(argv=None) -> None:
     env_cfg = eval_env_config(node, EvalConfig(), args.num_envs)
     dt = env_cfg.physics_dt * env_cfg.substeps
     load_before = os.getloadavg()
+    say(f"building {args.num_envs} robots on {args.device} ({args.terrain}; the first run compiles Warp's kernels)")
     t_build = time.perf_counter()
     env = make_env(env_cfg, device=args.device, num_workers=args.workers, seed=0)
     build_s = time.perf_counter() - t_build
@@ -123,9 +129,11 @@ def main(argv=None) -> None:
         log_gamma_ahead=vision_producer(loaded.module) is not None,
     )
     try:
+        say(f"built in {build_s:.1f} s; warm-up: {args.warmup:g} simulated s per robot")
         warm = collect(
             env, loaded.module, out / "warmup", steps=max(1, round(args.warmup / dt)), name_prefix="w_", **common
         )
+        say(f"measuring: {args.seconds:g} simulated s per robot, camera {args.width}x{args.height} at {args.rate:g} Hz")
         res = collect(
             env, loaded.module, out / "logs", steps=max(1, round(args.seconds / dt)), name_prefix="b_", **common
         )
