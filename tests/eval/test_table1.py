@@ -327,3 +327,30 @@ def test_table1_presets_compose():
     assert released.table1.out_dir == "runs/table1_released_actor"
     released.table1.out_dir = released_by_hand.table1.out_dir
     assert released == released_by_hand
+
+
+def test_the_recorded_paper_size_table_was_trained_by_the_preset_as_it_stands():
+    """experiments/table1_paper_actor_gpu keeps each run's recipe: +experiment=table1 must still train those runs."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from torchloco.configutil import differences
+    from torchloco.eval.table1 import base_training_config
+    from torchloco.eval.table1_config import plan, table1_config
+    from torchloco.eval.table1_runs import recipe_of, train_config_for
+
+    root = Path(__file__).resolve().parents[2]
+    with initialize_config_dir(str(root / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["+experiment=table1"])
+    base = base_training_config(cfg)
+    node = dict(OmegaConf.to_container(cfg.table1, resolve=True))
+    node.setdefault("blind", base["train"]["init_from"])
+    tc = table1_config(node)
+    record = root / "experiments" / "table1_paper_actor_gpu" / "recipes"
+    rows = [row for row in plan(tc) if row.distance is not None]
+    assert sorted(f"{row.run_name}.json" for row in rows) == sorted(p.name for p in record.iterdir())
+    for row in rows:
+        recorded = json.loads((record / f"{row.run_name}.json").read_text())
+        assert differences(recorded, recipe_of(train_config_for(base, row, tc, None))) == [], row.run_name
