@@ -24,7 +24,8 @@ def _head_std(head: Mapping[str, torch.Tensor]) -> tuple[Any, list[float]]:
     """``(min_std, init_std)`` of an exported Gaussian head: its std floor (0.2 when the export predates
     it) and its std, never below that floor."""
     min_std = head["head.min_std"].tolist() if "head.min_std" in head else 0.2
-    return min_std, torch.maximum(head["head.log_std"].exp(), torch.as_tensor(min_std)).tolist()
+    std = head["head.log_std"].exp()
+    return min_std, torch.maximum(std, torch.as_tensor(min_std, dtype=std.dtype, device=std.device)).tolist()
 
 
 def _groups(state: Mapping[str, torch.Tensor]) -> dict[int, dict[str, torch.Tensor]]:
