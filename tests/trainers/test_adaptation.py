@@ -261,3 +261,67 @@ def test_resume_refuses_other_sizes(tmp_path):
     cfg["train"]["resume"] = ckpt
     with pytest.raises(CheckpointError, match="embed_dim"):
         AdaptationTrainer(cfg, log_fn=quiet)
+
+
+SCREEN = {
+    "last": 3,
+    "seed": 7,
+    "episodes": 2,
+    "tests": {"flat": {"terrain": "flat", "command": [0.35, 0.0]}},
+    "terrains": {"flat": {"mix": {"flat": 1.0}}},
+    "floor": ["flat"],
+    "line": 0.9,
+}
+
+
+def test_a_select_node_exports_the_screened_checkpoint(tmp_path, monkeypatch):
+    """As in the PPO stages: the newest kept checkpoints are screened on the select node's seed and the
+    chosen one (here the oldest of three, the only one over the line) is the export."""
+    calls = []
+
+    def fake_eval(cfg):
+        ckpt = cfg["eval"]["checkpoint"]
+        calls.append((Path(ckpt).name, cfg["seed"]))
+        return {"success_rate": 1.0 if load_checkpoint(ckpt)["frames"] == 16 * 8 * 2 else 0.5, "vx_error": 0.05}
+
+    monkeypatch.setattr("torchloco.eval.run.run", fake_eval)
+    cfg = make_cfg(tmp_path, frames=16 * 8 * 4)
+    cfg["train"]["keep_last"] = 3
+    cfg["select"] = dict(SCREEN)
+    trainer = AdaptationTrainer(cfg, log_fn=quiet)
+    try:
+        summary = trainer.train()
+    finally:
+        trainer.close()
+    kept = sorted((tmp_path / "checkpoints").glob("ckpt_*.pt"))
+    assert len(calls) == 3 and {c[0] for c in calls} == {p.name for p in kept} and {c[1] for c in calls} == {7}
+    assert summary["export_selected"] == str(kept[0]) and Path(summary["select_screen"]).is_file()
+    layout = json.loads(Path(summary["export"]).with_suffix(".json").read_text())
+    assert layout["source"]["frames"] == 16 * 8 * 2
+    from tensordict import TensorDict
+
+    from torchloco.eval.system import load_policy
+
+    chosen = load_policy(kept[0]).module
+    gen = torch.Generator().manual_seed(0)
+    td = TensorDict(
+        {keys.PROPRIO: torch.randn(5, 42, generator=gen), keys.PROPRIO_HISTORY: torch.randn(5, 50, 42, generator=gen)},
+        [5],
+    )
+    obs = torch.cat([td[keys.PROPRIO], td[keys.PROPRIO_HISTORY].reshape(5, -1)], -1)
+    with torch.no_grad():
+        torch.testing.assert_close(load_exported(summary["export"])(obs), chosen(td.clone()).get(keys.ACTION))
+
+
+def test_an_adaptation_checkpoint_goes_through_the_real_screen(tmp_path):
+    from torchloco.eval.select import screen, select_config
+
+    trainer = AdaptationTrainer(make_cfg(tmp_path, frames=16 * 8), log_fn=quiet)
+    try:
+        ckpt = trainer.train()["checkpoint"]
+    finally:
+        trainer.close()
+    sc = select_config({**SCREEN, "last": 1, "episodes": 1, "num_envs": 1})
+    env = {**ENV, "episode_length": 20}
+    (row,) = screen([Path(ckpt)], env, None, "cpu", sc, quiet)
+    assert row["checkpoint"] == ckpt and 0.0 <= row["success"]["flat"] <= 1.0 and "flat" in row["vx_error"]

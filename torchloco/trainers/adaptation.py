@@ -17,7 +17,10 @@ seeds) measures it with the student in control.
 Writes, like the PPO stages: progress lines with ETA, CSV / TensorBoard logs, atomic checkpoints
 (resume with ``train.resume``), and at the end the deployable policy ``export/policy.pt``: one
 TorchScript file reading ``[proprio, proprio_history]`` (plus ``priv/h_ahead`` for a lookahead teacher,
-whose ``gamma_{t+dt}`` comes from vision on a robot).
+whose ``gamma_{t+dt}`` comes from vision on a robot). With a ``select:`` node (``- /select: goal`` in a
+preset's defaults) the run ends by screening its newest kept checkpoints (:mod:`torchloco.eval.select`, one
+evaluation seed of its own) and exports the chosen one, as the PPO stages do: DAgger runs of one recipe end
+tens of points apart on the stairs (docs/adaptation.md), and so do neighbouring checkpoints.
 """
 
 from __future__ import annotations
@@ -49,12 +52,13 @@ from torchloco.checkpoint import (
     VERSION,
     CheckpointError,
     checkpoint_name,
+    load_checkpoint,
     prune,
     rng_state,
     save_checkpoint,
     set_rng_state,
 )
-from torchloco.trainers import interrupt
+from torchloco.trainers import interrupt, run_export
 from torchloco.trainers.adaptation_update import DaggerUpdate
 from torchloco.trainers.adaptation_start import STAGE, check_history, check_teacher_fits, g0_start, load_resume
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
@@ -91,6 +95,7 @@ class AdaptationTrainer:
             raise ValueError(f"AdaptationTrainer: stage {stage!r}; expected {STAGE!r}")
         self.train_cfg = tc = train_config(cfg_get(cfg, "train"))
         self.ac = adaptation_train_config(cfg_get(cfg, "adaptation"))
+        self._select = run_export.export_selection(cfg_get(cfg, "select"), tc)
         self.device = resolve_device(cfg_get(cfg, "device", "auto"))
         # every file the config names is read before anything is built or written
         self._resume = load_resume(tc.resume, self.ac.model) if tc.resume else None
@@ -297,7 +302,13 @@ class AdaptationTrainer:
                     break
                 self._set_share()
         ckpt = self.save()
-        export_path = self._export() if tc.export else None
+        selected = None
+        if tc.export:
+            candidates = run_export.run_candidates([], self.checkpoints, tc.keep_last)
+            selected = run_export.select_for_export(
+                self._select, candidates, stopped_by, self.cfg, self.device, self.run_dir, self.log_fn
+            )
+        export_path = self._export(selected) if tc.export else None
         heldout = self.heldout_errors() if self.ac.heldout_steps else {}
         return {
             "stage": STAGE,
@@ -314,6 +325,11 @@ class AdaptationTrainer:
             **heldout,
             "checkpoint": str(ckpt),
             "export": str(export_path) if export_path else None,
+            **(
+                {"export_selected": str(selected), "select_screen": str(self.run_dir / "select.json")}
+                if selected
+                else {}
+            ),
             "run_dir": str(self.run_dir),
         }
 
@@ -346,13 +362,21 @@ class AdaptationTrainer:
         ]
         return [lg for lg in out if lg is not None]
 
-    def _export(self) -> Path:
+    def _export(self, selected: Path | None = None) -> Path:
+        """``export/policy.pt``: the final deployable policy, or that of the ``selected`` checkpoint."""
         from torchloco.deploy.export import export_policy
 
         path = self.run_dir / "export" / "policy.pt"
-        source = {"stage": STAGE, "teacher": self.teacher.source, "frames": int(self.frames)}
+        policy = _deployable(self.teacher, self.g0, self.head)
+        frames = int(self.frames)
+        if selected is not None:
+            state = load_checkpoint(selected)
+            policy = copy.deepcopy(policy)
+            policy.load_state_dict(state["policy"])
+            frames = int(state["frames"])
+        source = {"stage": STAGE, "teacher": self.teacher.source, "frames": frames}
         export_policy(
-            _deployable(self.teacher, self.g0, self.head),
+            policy,
             path,
             actuation=self.teacher.actuation,
             commands=self.teacher.commands,
