@@ -59,6 +59,7 @@ from torchloco.checkpoint import (
     set_rng_state,
 )
 from torchloco.trainers import interrupt, run_export
+from torchloco.trainers.adaptation_heldout import heldout_latent_errors
 from torchloco.trainers.adaptation_update import DaggerUpdate
 from torchloco.trainers.adaptation_start import STAGE, check_history, check_teacher_fits, g0_start, load_resume
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
@@ -384,44 +385,17 @@ class AdaptationTrainer:
         )
         return path
 
-    @torch.no_grad()
     def heldout_errors(self) -> dict[str, float]:
-        """Latent errors of ``g_0`` with the student in control, on an env of other seeds than training's
-        (``heldout_steps`` control steps of every robot; errors accumulated step by step, nothing stored)."""
-        from torchrl.envs.utils import set_exploration_type
-
+        """Latent errors of ``g_0`` with the student in control, ``heldout_steps`` control steps of every robot
+        on an env of other seeds than training's (:func:`~torchloco.trainers.adaptation_heldout.heldout_latent_errors`)."""
         env = self.env_fns.make_env(
             self.env_node, device=self.device, num_workers=self.num_workers, seed=self.seed + 1_000_000
         )
-        se_z = se_g = 0.0
-        ended = fell = 0
         try:
-            self.mix.use_teacher = torch.zeros(tuple(env.batch_size), dtype=torch.bool, device=self.device)
-            td = env.reset()
-            with set_exploration_type(ExplorationType.DETERMINISTIC):
-                for _ in range(self.ac.heldout_steps):
-                    flat = td.reshape(-1)
-                    targets = self.dagger.targets(flat)
-                    ez, eg = self.dagger.errors(
-                        flat.get(keys.PROPRIO_HISTORY), targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
-                    )
-                    se_z, se_g = se_z + ez, se_g + eg
-                    td = self.acting(td)
-                    td, nxt = env.step_and_maybe_reset(td)
-                    ended += int(td.get((keys.NEXT, keys.DONE)).sum())
-                    fell += int(td.get((keys.NEXT, keys.TERMINATED)).sum())
-                    td = nxt
+            return heldout_latent_errors(env, self.acting, self.mix, self.dagger, self.ac.heldout_steps, self.device)
         finally:
             env.close()
             self._set_share()
-        n = self.ac.heldout_steps
-        return {
-            "heldout_mse_z": se_z / n,
-            "heldout_mse_gamma": se_g / n,
-            "heldout_steps": n * int(env.batch_size.numel()),
-            "heldout_episodes_ended": ended,
-            "heldout_falls": fell,
-        }
 
     def close(self) -> None:
         try:
