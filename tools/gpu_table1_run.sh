@@ -10,9 +10,11 @@
 # TABLE_DIR/train/<row>_seed<k>/checkpoints/ so that those runs go on from there).
 # Only the runs this call trained come back (a call returns at most 8 files): each as its checkpoint's parts,
 # run.tar.gz (export/ and logs/) and its recipe table1_run.json (three files a run: two runs a call), beside
-# the call's log. On an H100 one 35 M-frame run takes 4.3-4.8 minutes (125-136 k steps/s), and the first call
-# of a machine adds about 2 minutes of kernel compilation: give the first call one distance, or pass
-# train.max_minutes so that the call ends inside its 10 minutes and the next goes on.
+# the call's log. One 35 M-frame run takes 4.3-4.8 minutes on an H100 (125-136 k steps/s), 3.1-3.5 minutes of
+# training (about 4.2 minutes a call) on an H200, and the first call of a machine adds 2-3 minutes of kernel
+# compilation: give the first call one distance, two later calls of an H200 fit in one 10-minute call when each
+# runs the script on its own distance (what the first one trained comes back even if the second is cut off),
+# or pass train.max_minutes so that the call ends inside its 10 minutes and the next goes on.
 set -u
 distances=${1:?usage: gpu_table1_run.sh DISTANCES [overrides...]}
 shift
