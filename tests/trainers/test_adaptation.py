@@ -291,6 +291,7 @@ def test_a_select_node_exports_the_screened_checkpoint(tmp_path, monkeypatch):
     trainer = AdaptationTrainer(cfg, log_fn=quiet)
     try:
         summary = trainer.train()
+        measured = {k: v.clone() for k, v in trainer.g0.state_dict().items()}  # what the held-out errors ran
     finally:
         trainer.close()
     kept = sorted((tmp_path / "checkpoints").glob("ckpt_*.pt"))
@@ -298,6 +299,7 @@ def test_a_select_node_exports_the_screened_checkpoint(tmp_path, monkeypatch):
     assert summary["export_selected"] == str(kept[0]) and Path(summary["select_screen"]).is_file()
     layout = json.loads(Path(summary["export"]).with_suffix(".json").read_text())
     assert layout["source"]["frames"] == 16 * 8 * 2
+    assert all(torch.equal(v, load_checkpoint(kept[0])["g0"][k]) for k, v in measured.items())
     from tensordict import TensorDict
 
     from torchloco.eval.system import load_policy

@@ -210,7 +210,8 @@ class AdaptationTrainer:
             "rng": rng_state(),
         }
 
-    def _load(self, state: dict[str, Any]) -> None:
+    def _load_networks(self, state: dict[str, Any]) -> None:
+        """``g_0`` (and the trained head) of an adaptation checkpoint of this run's settings."""
         self.g0.load_state_dict(state["g0"])
         self.net.norm.frozen = True
         if self.ac.train_head != ("head" in state):
@@ -220,6 +221,9 @@ class AdaptationTrainer:
             )
         if self.ac.train_head:
             self.head.load_state_dict(state["head"])
+
+    def _load(self, state: dict[str, Any]) -> None:
+        self._load_networks(state)
         self.optimizer.load_state_dict(state["optimizer"])
         self.lr_schedule.load_state_dict(state["lr_schedule"])
         self.frames, self.iteration = int(state["frames"]), int(state["iteration"])
@@ -310,6 +314,8 @@ class AdaptationTrainer:
                 self._select, candidates, stopped_by, self.cfg, self.device, self.run_dir, self.log_fn
             )
         export_path = self._export(selected) if tc.export else None
+        if selected is not None:  # the held-out errors are the exported g_0's; training is over
+            self._load_networks(load_checkpoint(selected))
         heldout = self.heldout_errors() if self.ac.heldout_steps else {}
         return {
             "stage": STAGE,
