@@ -94,29 +94,28 @@ def tensordict_policy(source: str | os.PathLike, device: str | torch.device = "c
     a privileged policy) write their latents into the TensorDict, where a collection logs them. The
     rebuilt policy must act as the export does.
     """
+    from torchloco.checkpoint import is_torchscript
     from torchloco.deploy.export import check_same_actions
     from torchloco.modules.exported import deployable_from_exported, models_from_exported
     from torchloco.pretrained import resolve
 
-    loaded = load_policy(source, device)
-    if loaded.kind != "exported":
-        return loaded
     path = Path(resolve(source))
-    layout = json.loads(path.with_suffix(".json").read_text())
+    if not (path.is_file() and is_torchscript(path)):  # a checkpoint or a system: TensorDict modules already
+        return load_policy(source, device)
     # Rebuilt on the CPU, checked there against the export, then moved: the rebuild mixes the export's
     # tensors with new ones, which on another device would meet CPU tensors.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        cpu = torch.jit.load(str(path), map_location="cpu").eval()
+    loaded = load_policy(source, "cpu")
+    scripted = loaded.module.module
+    layout = json.loads(path.with_suffix(".json").read_text())
     names = [s["key"] for s in layout.get("inputs", [])]
     try:
         if "proprio_history" in names:
-            policy = deployable_from_exported(cpu.state_dict(), layout)[0]
+            policy = deployable_from_exported(scripted.state_dict(), layout)[0]
         else:
-            policy = models_from_exported(cpu.state_dict(), lookahead="priv/h_ahead" in names)[0].policy
+            policy = models_from_exported(scripted.state_dict(), lookahead="priv/h_ahead" in names)[0].policy
     except (ValueError, RuntimeError, KeyError) as err:
         raise CheckpointError(f"cannot rebuild the networks of {str(source)!r} as TensorDict modules: {err}") from err
-    check_same_actions(policy, cpu, int(layout["obs_dim"]), str(source))
+    check_same_actions(policy, scripted, int(layout["obs_dim"]), str(source))
     policy = policy.to(device).eval()
     return dataclasses.replace(loaded, module=policy, inputs=inputs_of(policy))
 
