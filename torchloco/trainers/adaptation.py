@@ -313,9 +313,12 @@ class AdaptationTrainer:
             selected = run_export.select_for_export(
                 self._select, candidates, stopped_by, self.cfg, self.device, self.run_dir, self.log_fn
             )
-        export_path = self._export(selected) if tc.export else None
-        if selected is not None:  # the held-out errors are the exported g_0's; training is over
-            self._load_networks(load_checkpoint(selected))
+        frames = self.frames
+        if selected is not None:  # training is over: the chosen g_0 is the one exported and measured
+            state = load_checkpoint(selected)
+            self._load_networks(state)
+            frames = int(state["frames"])
+        export_path = self._export(frames) if tc.export else None
         heldout = self.heldout_errors() if self.ac.heldout_steps else {}
         return {
             "stage": STAGE,
@@ -369,21 +372,14 @@ class AdaptationTrainer:
         ]
         return [lg for lg in out if lg is not None]
 
-    def _export(self, selected: Path | None = None) -> Path:
-        """``export/policy.pt``: the final deployable policy, or that of the ``selected`` checkpoint."""
+    def _export(self, frames: int) -> Path:
+        """``export/policy.pt``: the deployable policy as it stands, trained for ``frames``."""
         from torchloco.deploy.export import export_policy
 
         path = self.run_dir / "export" / "policy.pt"
-        policy = _deployable(self.teacher, self.g0, self.head)
-        frames = int(self.frames)
-        if selected is not None:
-            state = load_checkpoint(selected)
-            policy = copy.deepcopy(policy)
-            policy.load_state_dict(state["policy"])
-            frames = int(state["frames"])
-        source = {"stage": STAGE, "teacher": self.teacher.source, "frames": frames}
+        source = {"stage": STAGE, "teacher": self.teacher.source, "frames": int(frames)}
         export_policy(
-            policy,
+            _deployable(self.teacher, self.g0, self.head),
             path,
             actuation=self.teacher.actuation,
             commands=self.teacher.commands,
