@@ -3,6 +3,9 @@ loader (:func:`dataclass_from`), :func:`resolve_device` and :func:`resolve_worke
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
 from typing import Any
 
 
@@ -41,10 +44,6 @@ def write_json(path: Any, obj: Any, *, indent: int = 2, strict: bool = True) -> 
     """``obj`` as JSON at ``path`` (folders made): a temp file beside it, fsync, then a rename, so that a crash
     leaves the previous file whole or none, never half of one. ``strict``: NaN / inf written as ``null``
     (:func:`strict_json`); values JSON cannot hold are written as their ``str``. Returns the path."""
-    import json
-    import os
-    from pathlib import Path
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
@@ -121,8 +120,6 @@ def resolve_device(device: Any = None):
 def resolve_workers(num_workers: int | str | None, device: Any, where: str = "num_workers") -> int:
     """``None`` / ``"auto"`` -> one process on CUDA (the GPU simulator runs every env in one), else one
     per core (Warp's CPU kernels are single-threaded); otherwise an integer >= 1."""
-    import os
-
     import torch
 
     if num_workers is None or str(num_workers) == "auto":

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from torchloco.configutil import dataclass_from, strict_json, to_container
+from torchloco.configutil import dataclass_from, to_container, write_json
 from torchloco.eval.goal import reaches, success_of
 
 __all__ = ["SelectConfig", "select_config", "screen", "choose"]
@@ -143,7 +143,6 @@ def choose(rows: list[dict], sc: SelectConfig) -> dict:
 
 def write_screen(path: Path, rows: list[dict], chosen: dict, sc: SelectConfig) -> Path:
     """``select.json``: the rule's settings, every row and the choice; written whole or not at all."""
-    from torchloco.eval.report import write_summary
 
     value = {
         "rule": {
@@ -157,4 +156,4 @@ def write_screen(path: Path, rows: list[dict], chosen: dict, sc: SelectConfig) -
         "rows": rows,
         "chosen": chosen["checkpoint"],
     }
-    return write_summary(path, strict_json(value))
+    return write_json(path, value)
