@@ -55,10 +55,12 @@ def test_ctrl_c_to_the_process_group_does_not_cost_the_last_rows(tmp_path):
 def test_a_dead_writer_is_named_at_the_next_tick_and_keeps_its_commits(tmp_path):
     rec = RunRecorder(tmp_path / "run", formats=("native",), chunk_steps=20)
     _record(rec, range(50))
-    deadline = 200
-    while len(list((tmp_path / "run" / "native").glob("chunk_*"))) < 2 and deadline:  # two chunks committed
+    # two chunks committed before the kill; the writer process imports torch first, which on a loaded
+    # 2-core machine can take most of a minute
+    deadline = time.monotonic() + 120
+    while len(list((tmp_path / "run" / "native").glob("chunk_*"))) < 2 and time.monotonic() < deadline:
         time.sleep(0.05)
-        deadline -= 1
+    assert len(list((tmp_path / "run" / "native").glob("chunk_*"))) == 2, "the writer committed no two chunks"
     rec._process.kill()
     rec._process.wait()
     with pytest.raises(RuntimeError, match="recorder stopped.*exit code"):
