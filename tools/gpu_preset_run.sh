@@ -10,7 +10,8 @@
 # gets its own folder so that the first keeps its start time (.hydra/config.yaml, what
 # benchmarks/time_to_walk.py --run-dir measures from).
 # A preset with a checkpoint screen (+select) screens after its last segment's training, inside the same call:
-# leave it time with SEGMENT_MIN (four tests of four checkpoints are 16 evaluations of about 12 s each on an H200).
+# leave it time with SEGMENT_MIN (four tests of four checkpoints are 16 evaluations of about 12 s each on an H200);
+# its select.json comes back beside the export.
 # If the first segment fails, it is tried once more with env.cuda_graph=false in the minutes left (the
 # graphed observation pass is the GPU-only path), so that a fault there still leaves a result, and the
 # log of what failed (train.log) comes back beside the other (train_nograph.log).
@@ -66,6 +67,7 @@ if ! train "$log" "$@"; then
   train "$log" env.cuda_graph=false "$@" || { tail -25 "$log" >&2; exit 1; }
 fi
 cp "$dir/export/policy.pt" "$dir/export/policy.json" "$out/"
+[ -f "$dir/select.json" ] && cp "$dir/select.json" "$out/"   # the screen (+select): every row and the choice
 ckpt=$(tail -1 "$log" | python -c "import json,sys; print(json.loads(sys.stdin.read())['checkpoint'])")
 rm -f "$out"/ckpt_*.pt.part_*
 split -b 15M -d "$ckpt" "$out/$(basename "$ckpt").part_" || echo "cannot split $ckpt into $out" >&2
