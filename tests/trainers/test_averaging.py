@@ -113,3 +113,21 @@ def test_recipe_writes_an_evaluable_checkpoint_and_keeps_what_exists(tmp_path, c
     layout = export_checkpoint(out, tmp_path / "policy.pt")
     assert layout["source"]["averaged_from"][2] == {"checkpoint": str(paths[2]), "frames": 12288, "weight": 1 / 3}
     assert "averaged_from" not in export_checkpoint(paths[0], tmp_path / "plain.pt")["source"]
+
+
+def test_an_adaptation_checkpoint_averages_its_g0_with_the_policy_that_holds_it(tmp_path):
+    """An adaptation checkpoint keeps g_0 twice: inside the deployable ``policy`` and as ``g0`` (what
+    ``adaptation.init_g0_from`` and resuming read). Both must be the mean, or the two copies disagree."""
+    paths = _checkpoints(tmp_path)
+    for i, path in enumerate(paths):
+        state = load_checkpoint(path)
+        torch.manual_seed(100 + i)
+        state["g0"] = {"module.out.weight": torch.randn(9, 96), "module.norm.count": torch.tensor(7)}
+        state["head"] = {"mlp.0.weight": torch.randn(4, 3)}
+        torch.save(state, path)
+    states = [load_checkpoint(p) for p in paths]
+    avg = average_checkpoints(paths)
+    for entry, name in (("g0", "module.out.weight"), ("head", "mlp.0.weight")):
+        expected = torch.stack([s[entry][name] for s in states]).mean(0)
+        assert torch.allclose(avg[entry][name], expected, atol=1e-6), entry
+    assert int(avg["g0"]["module.norm.count"]) == 7

@@ -20,7 +20,9 @@ import torch
 
 from torchloco.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
-AVERAGED = ("policy", "value", "encoders")  # entries holding network state
+AVERAGED = ("policy", "value", "encoders", "g0", "head")
+"""Entries holding network state. An adaptation checkpoint keeps ``g_0`` (``g0``) and its trained head (``head``)
+apart from the deployable ``policy`` that holds them too: both copies are averaged, or they would disagree."""
 SAME = ("stage", "model", "actuation", "commands")  # entries that must agree
 
 
