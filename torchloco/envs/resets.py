@@ -18,6 +18,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from torchloco import keys
+from torchloco.sim.inplace import where_into
 
 
 def where_worlds(mask: torch.Tensor, new: torch.Tensor, old: torch.Tensor) -> torch.Tensor:
@@ -132,17 +133,17 @@ class Resets:
         m1 = mask[:, None]
         sim.reset_where(mask)
         sim.set_gains_where(mask, draws.column("kp"), draws.column("kd"), draws.column("motor_strength"))
-        st["command"].copy_(torch.where(m1, draws.column("command"), st["command"]))
-        st["cmd_timer"].copy_(torch.where(mask, draws.column("cmd_period")[:, 0].long(), st["cmd_timer"]))
-        st["rand_timer"].copy_(torch.where(mask, draws.column("rand_period")[:, 0].long(), st["rand_timer"]))
+        where_into(st["command"], m1, draws.column("command"))
+        where_into(st["cmd_timer"], mask, draws.column("cmd_period")[:, 0].long())
+        where_into(st["rand_timer"], mask, draws.column("rand_period")[:, 0].long())
         st["push_timer"].masked_fill_(mask, cfg.push_every)
         for name in ("prev_action", "filtered_vel", "odometry", "cmd_odometry", "step", "episode_return"):
             st[name].masked_fill_(mask.view(-1, *([1] * (st[name].dim() - 1))), 0)
         st["action_queue"].masked_fill_(m1[None], 0)
-        st["prev_joint_q"].copy_(torch.where(m1, sim.default_joint_q, st["prev_joint_q"]))
+        where_into(st["prev_joint_q"], m1, sim.default_joint_q)
         # Episode numbers in world order, counted on the device.
         k = env._episode_counter + torch.cumsum(mask, 0) - 1
-        st["episode_id"].copy_(torch.where(mask, cfg.episode_id_offset + cfg.episode_id_stride * k, st["episode_id"]))
+        where_into(st["episode_id"], mask, cfg.episode_id_offset + cfg.episode_id_stride * k)
         env._episode_counter += mask.sum()
         env._reset_since |= mask
         if env._history is not None:

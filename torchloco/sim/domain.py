@@ -11,6 +11,7 @@ import torch
 import warp as wp
 
 import newton
+from torchloco.sim.inplace import where_into
 from torchloco.sim.randomization import DomainParams
 from torchloco.sim.world_ids import as_ids
 
@@ -53,8 +54,7 @@ class SimDomain:
         device. No host synchronisation: the host record ``domain`` is updated by :meth:`record_gains`."""
         m1 = mask[:, None]
         for name, value in (("kp", kp), ("kd", kd), ("motor_strength", motor_strength)):
-            target = getattr(self, name)
-            target.copy_(torch.where(m1, value, target))
+            where_into(getattr(self, name), m1, value)
 
     def record_gains(self, world_ids, kp: torch.Tensor, kd: torch.Tensor, motor_strength: torch.Tensor) -> None:
         """Note in ``domain`` (host) the gains that :meth:`set_gains_where` gave worlds ``world_ids``."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import torch
 
 import newton
+from torchloco.sim.inplace import where_into
 from torchloco.sim.math import yaw_to_quat
 from torchloco.sim.world_ids import as_ids
 
@@ -68,8 +69,8 @@ class SimResets:
         mask = mask.to(self.device)
         m1 = mask[:, None]
         start_q, covered = self._start_coords()
-        self._q_all.copy_(torch.where(m1 & covered, start_q, self._q_all))
-        self.joint_targets.copy_(torch.where(m1, self.default_joint_q, self.joint_targets))
+        where_into(self._q_all, m1 & covered, start_q)
+        where_into(self.joint_targets, m1, self.default_joint_q)
         self._world_mask_t[:-1].copy_(mask)
         self._world_mask_t[-1:].zero_()
         self._finish_reset()
