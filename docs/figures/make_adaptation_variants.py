@@ -27,6 +27,7 @@ ROWS = [  # (label, record, where it ran)
     ("released loss, seed 1", EXP / "adaptation_blind_stairs_cpu/seed1/evals", "CPU"),
     ("released loss, screened (seed 0)", EXP / "adaptation_blind_stairs_cpu/select/goal.json", "CPU"),
     ("mean of the 6 screened checkpoints", EXP / "adaptation_blind_stairs_cpu/select/averaged/avg6", "CPU"),
+    ("learning rate decayed twice as early, screened", EXP / "adaptation_blind_stairs_cpu/lr_step100/evals", "CPU"),
     ("windows end at the newest step", EXP / "adaptation_blind_stairs_cpu/aligned/final", "CPU"),
     ("trained on at 5e-4 (seeds 0-1)", EXP / "adaptation_blind_stairs_cpu/continued", "CPU"),
     ("action term, seed 0", EXP / "adaptation_blind_stairs_cpu/action_loss/evals", "CPU"),
