@@ -74,7 +74,7 @@ def main() -> None:
     ax.set_yticklabels([f"{label} [{where}]" if i else label for i, (label, _, where) in enumerate(rows)][::-1])
     ax.tick_params(axis="y", labelsize=8)
     ax.set_xlim(0, 100)
-    ax.set_xlabel("stairs 10-17 cm: climbing success per evaluation seed, 100 episodes each [%]")
+    ax.set_xlabel("stairs 10-17 cm: climbing success per seed, 100 episodes each [%]")
     ax.set_title("g_0 behind pretrained:blind_stairs: every recorded variant", fontsize=10)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
