@@ -3,10 +3,12 @@ taken from the privileged encoder or from g_0, and with parts of e_t replaced by
 
     python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --from-g0 z --seed 0
     python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --mean-part contact --seed 0
+    python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --z-offset=0,0,0.1,0,0,0.16,0,0 --seed 100
 
 --from-g0 names the latents g_0 supplies (z, gamma_t, both or none); --mean-part replaces one part of e_t
 (contact, payload_com, motor, friction, vel, vx, vy, wz, vx_vy) by its mean over the teacher's own stairs rollouts (MEANS,
-50 robots x 400 steps, seed 5) before mu encodes it. Prints one line: the success and fall rates over
+50 robots x 400 steps, seed 5) before mu encodes it; --z-offset adds a constant to the z the head reads (the mean
+error of one g_0 or another, z_bias.py's "bias" line). Prints one line: the success and fall rates over
 100 episodes (recipes/evaluate.py's metrics, mean action, randomised dynamics).
 """
 
@@ -39,11 +41,13 @@ MEANS = [0.5846, 0.4907, 0.5008, 0.5724, 0.6855, -0.0003, -0.0015, 0.9998, 0.998
 
 
 class Mixed(TensorDictModuleBase):
-    """Privileged encoder, then g_0; the head reads g_0's value of the latents in ``from_g0``."""
+    """Privileged encoder, then g_0; the head reads g_0's value of the latents in ``from_g0``, and ``z`` plus
+    ``z_offset``."""
 
-    def __init__(self, encoder, g0, head, from_g0: list[str], part: tuple[int, int] | None) -> None:
+    def __init__(self, encoder, g0, head, from_g0: list[str], part: tuple[int, int] | None, z_offset=None) -> None:
         super().__init__()
         self.encoder, self.g0, self.head, self.from_g0, self.part = encoder, g0, head, from_g0, part
+        self.z_offset = z_offset
         self.in_keys = sorted(set(encoder.in_keys) | set(g0.in_keys) | set(head.in_keys), key=str)
         self.out_keys = [keys.ACTION]
 
@@ -58,9 +62,33 @@ class Mixed(TensorDictModuleBase):
         for k, v in priv.items():
             if k[1] not in self.from_g0:
                 td.set(k, v)
+        if self.z_offset is not None:
+            td.set(keys.LATENT_Z, td.get(keys.LATENT_Z) + self.z_offset)
         td = self.head(td)
         td.set(keys.ACTION, td.get(keys.LOC))
         return td
+
+
+def stairs_env(teacher: str, kind: str, seed: int, history: int):
+    """The evaluation env of ``teacher`` on stairs of ``kind``, 10-17 cm, 50 robots, with the proprio history on."""
+    from _policy_env import policy_and_env_node
+
+    from torchloco.envs.locomotion import LocomotionEnv
+    from torchloco.eval.config import EvalConfig, eval_env_config
+
+    _, node = policy_and_env_node(teacher, [])
+    cfg = eval_env_config(node, EvalConfig(checkpoint=teacher, kinds=[kind], stair_height=[0.10, 0.17]), 50)
+    cfg.seed, cfg.proprio_history = seed, history
+    return LocomotionEnv(cfg), cfg
+
+
+def parse_offset(text: str | None) -> torch.Tensor | None:
+    if text is None:
+        return None
+    offset = torch.tensor([float(v) for v in text.split(",")])
+    if offset.numel() != 8:
+        raise SystemExit(f"--z-offset {text!r}: expected 8 comma-separated numbers (z has 8 values)")
+    return offset
 
 
 def main() -> None:
@@ -69,14 +97,11 @@ def main() -> None:
     p.add_argument("--g0", default="pretrained:blind_stairs_g0")
     p.add_argument("--from-g0", nargs="*", default=[], choices=["z", "gamma_t"])
     p.add_argument("--mean-part", choices=sorted(PARTS), default=None)
+    p.add_argument("--z-offset", default=None, help="eight comma-separated numbers added to the z the head reads")
     p.add_argument("--kind", default="stairs_up")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=100)
     a = p.parse_args()
-    from _policy_env import policy_and_env_node
-
-    from torchloco.envs.locomotion import LocomotionEnv
-    from torchloco.eval.config import EvalConfig, eval_env_config
     from torchloco.eval.rollout import evaluate
     from torchloco.eval.system import adaptation_module, tensordict_policy
     from torchloco.trainers.teacher import load_teacher
@@ -84,14 +109,13 @@ def main() -> None:
     torch.set_num_threads(1)
     teacher = load_teacher(a.teacher)
     g0 = adaptation_module(tensordict_policy(a.g0).module)
-    policy = Mixed(teacher.models.encoder, g0, teacher.models.head, a.from_g0, PARTS.get(a.mean_part)).eval()
-    _, node = policy_and_env_node(a.teacher, [])
-    cfg = eval_env_config(node, EvalConfig(checkpoint=a.teacher, kinds=[a.kind], stair_height=[0.10, 0.17]), 50)
-    cfg.seed, cfg.proprio_history = a.seed, g0.module.cfg.history
-    env = LocomotionEnv(cfg)
+    offset = parse_offset(a.z_offset)
+    policy = Mixed(teacher.models.encoder, g0, teacher.models.head, a.from_g0, PARTS.get(a.mean_part), offset).eval()
+    env, cfg = stairs_env(a.teacher, a.kind, a.seed, g0.module.cfg.history)
     per, _ = evaluate(env, policy, a.episodes, cfg.episode_length, env.sim.control_dt)
     print(
-        f"from g_0: {a.from_g0 or 'none'} | e_t part at its mean: {a.mean_part or 'none'} | {a.kind} seed {a.seed}: "
+        f"from g_0: {a.from_g0 or 'none'} | e_t part at its mean: {a.mean_part or 'none'} | "
+        f"z offset: {a.z_offset or 'none'} | {a.kind} seed {a.seed}: "
         f"success {per['success'].mean():.2f}, fell {per['fell'].mean():.2f} ({a.episodes} episodes)"
     )
 

@@ -14,6 +14,9 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "tools"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from latent_swap import stairs_env  # noqa: E402
 
 from torchloco import keys  # noqa: E402
 
@@ -25,20 +28,14 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=100)
     p.add_argument("--steps", type=int, default=400)
     a = p.parse_args()
-    from _policy_env import policy_and_env_node
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from torchloco.envs.locomotion import LocomotionEnv
-    from torchloco.eval.config import EvalConfig, eval_env_config
     from torchloco.eval.system import adaptation_module, tensordict_policy
     from torchloco.trainers.teacher import load_teacher
 
     torch.set_num_threads(1)
     teacher = load_teacher(a.teacher)
-    _, node = policy_and_env_node(a.teacher, [])
-    cfg = eval_env_config(node, EvalConfig(checkpoint=a.teacher, kinds=["stairs_up"], stair_height=[0.10, 0.17]), 50)
-    cfg.seed, cfg.proprio_history = a.seed, 50
-    env = LocomotionEnv(cfg)
+    env, _ = stairs_env(a.teacher, "stairs_up", a.seed, 50)
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         ro = env.rollout(a.steps, teacher.models.policy, break_when_any_done=False).reshape(-1)
         z = teacher.models.encoder(ro.select(*teacher.models.encoder.in_keys).clone()).get(keys.LATENT_Z)
