@@ -39,6 +39,8 @@ EXTRINSICS_PARTS = {
     "base_velocity": (20, 23),
 }
 """Where each part of ``e_t`` lies, ``name: (start, end)``: the names ``model.mu_ignores`` takes."""
+BASE_VELOCITY_VALUES = {"vx": (20, 21), "vy": (21, 22), "yaw_rate": (22, 23)}
+"""The three values of ``e_t``'s ``base_velocity`` one by one, ``name: (start, end)``."""
 TERRAIN_NOW = (PRIV, "h_t")
 """``h_t``, 2 values: rear-foot minus front-foot terrain height on the right and left side [m]."""
 TERRAIN_AHEAD = (PRIV, "h_ahead")

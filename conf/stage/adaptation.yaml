@@ -32,6 +32,8 @@ adaptation:
   heldout_steps: 600        # [control steps] of the held-out rollout at the end (other seeds); 0: none
   latent_loss: 1.0          # weight of MSE(z) + MSE(gamma_t) (released: the only term)
   action_loss: 0.0          # weight of MSE(head(g_0's latents), head(teacher's latents)) on the mean actions; 0: off
+  readout_loss: 0.0         # weight of the error in z along a linear readout of z to readout_parts of e_t (refit on each batch); 0: off
+  readout_parts: [yaw_rate] # keys.EXTRINSICS_PARTS names or vx / vy / yaw_rate
   train_head: false         # also train a copy of the teacher's head on the action term (behaviour cloning); false: released
   head_lr: 1.0e-4           # Adam rate of that copy (same StepLR)
   init_g0_from: null        # g_0 starts from this g_0 (adaptation checkpoint, export, pretrained:NAME) when the

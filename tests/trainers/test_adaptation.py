@@ -13,6 +13,8 @@ from torchloco.deploy.export import load_exported
 from torchloco.modules import make_models
 from torchloco.modules.adaptation import AdaptationConfig, make_adaptation_module
 from torchloco.trainers.adaptation import AdaptationTrainer, adaptation_train_config, teacher_share
+from torchloco.trainers.adaptation_config import readout_columns
+from torchloco.trainers.adaptation_update import fit_readout
 from torchloco.checkpoint import CheckpointError, load_checkpoint
 
 ENV = {"num_envs": 16, "episode_length": 200, "terrain": {"mix": {"flat": 1.0}}, "action_scale": [0.45, 0.8, 0.8]}
@@ -115,6 +117,62 @@ def test_action_loss_fits_the_heads_actions(tmp_path):
     assert after < 0.5 * before, f"action mse {before:.4f} -> {after:.4f}"
 
 
+def test_fit_readout_recovers_a_linear_map_of_z():
+    gen = torch.Generator().manual_seed(0)
+    z = torch.randn(4000, 8, generator=gen)
+    w = torch.randn(8, 2, generator=gen)
+    parts = 3.0 + z @ w * torch.tensor([2.0, 0.5]) + 0.01 * torch.randn(4000, 2, generator=gen)
+    readout, r2 = fit_readout(z, parts)
+    assert r2 > 0.999
+    standardised = (parts - parts.mean(0)) / parts.std(0)
+    assert ((z - z.mean(0)) @ readout - standardised).abs().mean() < 0.01
+    _, r2_noise = fit_readout(z, torch.randn(4000, 1, generator=gen))
+    assert r2_noise < 0.01
+
+
+def test_readout_loss_fits_g0_along_what_z_says_of_the_yaw_rate(tmp_path):
+    """With only the readout term, g_0's z comes to tell the yaw rate as the teacher's z does: the error
+    along the readout falls; its R^2 and error are in each iteration's record and progress line."""
+    cfg = make_cfg(
+        tmp_path,
+        frames=16 * 8 * 30,
+        teacher_share=[1.0, 1.0],
+        lr_step=1000,
+        epochs=4,
+        latent_loss=0.0,
+        readout_loss=1.0,
+    )
+    cfg["train"]["checkpoint_every"] = 0
+    lines = []
+    trainer = AdaptationTrainer(cfg, log_fn=lines.append)
+    try:
+        trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
+        batch = next(iter(trainer.collector)).reshape(-1)
+        z = trainer.dagger.targets(batch).get(keys.LATENT_Z)
+        readout, _ = fit_readout(z, batch.get(keys.EXTRINSICS)[:, 22:23])
+        hist = batch.get(keys.PROPRIO_HISTORY)
+
+        def readout_error():
+            with torch.no_grad():
+                return float(((trainer.net(hist)[0] - z) @ readout).pow(2).mean())
+
+        before = readout_error()
+        trainer.train()
+        after = readout_error()
+    finally:
+        trainer.close()
+    last = trainer.history[-1]
+    assert last["train_mse_readout"] >= 0 and 0 < last["readout_r2"] <= 1
+    assert "readout" in lines[-1] and "R^2" in lines[-1]
+    assert after < 0.7 * before, f"readout mse {before:.4f} -> {after:.4f}"
+
+
+def test_readout_parts_are_checked():
+    assert readout_columns(adaptation_train_config({"readout_parts": ["vx", "yaw_rate", "friction"]})) == [20, 22, 19]
+    with pytest.raises(ValueError, match=r"readout_parts = \['yaw'\]; expected one or more of .*yaw_rate"):
+        adaptation_train_config({"readout_parts": ["yaw"]})
+
+
 def test_train_head_clones_the_teachers_actions_and_keeps_its_copy(tmp_path):
     """With train_head a copy of the teacher's head learns on the action term beside g_0; it acts in the
     rollouts, goes into the checkpoint and the export, and comes back on resume; the teacher's head, which
@@ -165,7 +223,9 @@ def test_train_head_needs_the_action_term():
         adaptation_train_config({"action_loss": 1.0, "train_head": True, "head_lr": 0})
 
 
-@pytest.mark.parametrize("weights", [{"latent_loss": 0.0, "action_loss": 0.0}, {"action_loss": -1.0}])
+@pytest.mark.parametrize(
+    "weights", [{"latent_loss": 0.0, "action_loss": 0.0}, {"action_loss": -1.0}, {"readout_loss": -1.0}]
+)
 def test_loss_weights_are_checked(weights):
     with pytest.raises(ValueError, match="latent_loss"):
         adaptation_train_config({**weights})

@@ -358,7 +358,9 @@ class AdaptationTrainer:
 
         return (
             f"[{STAGE}] it {s['iteration']:5d}  frames {s['frames']:>12,}  {s['steps_per_s']:>9,.0f} steps/s  "
-            f"mse z {s['mse_z']:.4f} gamma {s['mse_gamma']:.4f}  teacher share {s['teacher_share']:.2f}  "
+            f"mse z {s['mse_z']:.4f} gamma {s['mse_gamma']:.4f}  "
+            + (f"readout {s['train_mse_readout']:.3f} (R^2 {s['readout_r2']:.2f})  " if "readout_r2" in s else "")
+            + f"teacher share {s['teacher_share']:.2f}  "
             f"episodes that fell: student {falls('student')}, teacher {falls('teacher')}  lr {s['lr']:.1e}  "
             f"ETA {eta_txt}"
         )

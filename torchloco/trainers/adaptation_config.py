@@ -39,6 +39,14 @@ class AdaptationTrainConfig:
     action_loss: float = 0.0
     """Weight of the MSE between the frozen head's mean actions on ``g_0``'s latents and on the teacher's:
     it weighs each latent error by how much it moves the action (0: off, as released)."""
+    readout_loss: float = 0.0
+    """Weight of an extra term on ``g_0``'s error in ``z`` along what ``z`` says of ``readout_parts``: the
+    MSE between a linear readout of ``g_0``'s ``z`` and of the teacher's, the readout fit by least squares
+    from the teacher's ``z`` to those parts of ``e_t`` (standardised) on each batch.
+    ``MSE(z)`` weighs every direction of ``z`` alike; this weighs the ones that carry those parts (0: off,
+    as released)."""
+    readout_parts: tuple[str, ...] = ("yaw_rate",)
+    """Parts of ``e_t`` the readout term reads (``keys.EXTRINSICS_PARTS`` or ``keys.BASE_VELOCITY_VALUES``)."""
     train_head: bool = False
     """Also train a copy of the teacher's actor head, on the action term only (needs ``action_loss`` > 0):
     behaviour cloning of the teacher's actions from ``g_0``'s estimates, so that the head can act on what
@@ -71,10 +79,19 @@ class AdaptationTrainConfig:
             )
         if not isinstance(self.heldout_steps, int) or self.heldout_steps < 0:
             raise ValueError(f"adaptation.heldout_steps = {self.heldout_steps!r}; expected an integer >= 0")
-        if not (self.latent_loss >= 0 and self.action_loss >= 0 and self.latent_loss + self.action_loss > 0):
+        weights = {"latent_loss": self.latent_loss, "action_loss": self.action_loss, "readout_loss": self.readout_loss}
+        if not (all(w >= 0 for w in weights.values()) and sum(weights.values()) > 0):
             raise ValueError(
-                f"adaptation.latent_loss = {self.latent_loss}, action_loss = {self.action_loss}; "
-                "expected weights >= 0, not both 0"
+                "adaptation."
+                + ", ".join(f"{k} = {v}" for k, v in weights.items())
+                + "; expected weights >= 0, not all 0"
+            )
+        self.readout_parts = tuple(str(v) for v in self.readout_parts)
+        known = {**keys.EXTRINSICS_PARTS, **keys.BASE_VELOCITY_VALUES}
+        unknown = [v for v in self.readout_parts if v not in known]
+        if unknown or not self.readout_parts:
+            raise ValueError(
+                f"adaptation.readout_parts = {list(self.readout_parts)}; expected one or more of {list(known)}"
             )
         if self.train_head and not self.action_loss > 0:
             raise ValueError(
@@ -83,6 +100,12 @@ class AdaptationTrainConfig:
             )
         if not self.head_lr > 0:
             raise ValueError(f"adaptation.head_lr = {self.head_lr}; expected > 0")
+
+
+def readout_columns(ac: AdaptationTrainConfig) -> list[int]:
+    """Indices into ``e_t`` of ``ac.readout_parts``, in order."""
+    known = {**keys.EXTRINSICS_PARTS, **keys.BASE_VELOCITY_VALUES}
+    return [i for name in ac.readout_parts for i in range(*known[name])]
 
 
 def adaptation_train_config(node: Any) -> AdaptationTrainConfig:

@@ -1,6 +1,7 @@
 """One DAgger iteration of the adaptation stage (:mod:`torchloco.trainers.adaptation`): the teacher's latents on
 the states visited as labels, ``MSE(z) + MSE(gamma_t)`` (and, with ``adaptation.action_loss``, the head's mean
-actions on ``g_0``'s latents against the teacher's), one optimiser pass over the batch."""
+actions on ``g_0``'s latents against the teacher's; with ``adaptation.readout_loss``, the error in ``z`` along
+what ``z`` says of chosen parts of ``e_t``), one optimiser pass over the batch."""
 
 from __future__ import annotations
 
@@ -10,7 +11,20 @@ from tensordict.nn import TensorDictModule
 
 from torchloco import keys
 from torchloco.modules.adaptation import AdaptationNet
-from torchloco.trainers.adaptation_config import AdaptationTrainConfig
+from torchloco.trainers.adaptation_config import AdaptationTrainConfig, readout_columns
+
+
+@torch.no_grad()
+def fit_readout(z: torch.Tensor, parts: torch.Tensor, ridge: float = 1e-3) -> tuple[torch.Tensor, float]:
+    """Least squares from ``z [N, Z]`` to ``parts [N, P]``, each standardised: the map ``[Z, P]`` (without
+    its offset, which cancels in a difference of two ``z``) and the fit's R^2, mean over the parts."""
+    z, y = z.double(), parts.double()
+    zc = z - z.mean(0)
+    yc = (y - y.mean(0)) / y.std(0).clamp_min(1e-6)
+    a = zc.T @ zc / len(z) + ridge * torch.eye(z.shape[1], dtype=z.dtype, device=z.device)
+    w = torch.linalg.solve(a, zc.T @ yc / len(z))
+    r2 = 1.0 - (yc - zc @ w).pow(2).mean(0) / yc.var(0, unbiased=False).clamp_min(1e-12)
+    return w.float(), float(r2.mean())
 
 
 class DaggerUpdate:
@@ -76,6 +90,8 @@ class DaggerUpdate:
         hist = flat.get(keys.PROPRIO_HISTORY)
         targets = self.targets(flat)
         z, g = targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
+        if self.ac.readout_loss > 0:  # refit on every batch: the states visited move as g_0 takes over
+            readout, readout_r2 = fit_readout(z, flat.get(keys.EXTRINSICS)[..., readout_columns(self.ac)])
         n = hist.shape[0]
         mb = max(1, n // self.ac.minibatches)
         fresh: tuple[float, float] | None = None
@@ -97,6 +113,10 @@ class DaggerUpdate:
                     loss_a = torch.nn.functional.mse_loss(loc, part.get(keys.LOC))
                     loss = loss + self.ac.action_loss * loss_a
                     action_err = loss_a.detach()
+                if self.ac.readout_loss > 0:
+                    loss_r = ((pz - z[idx]) @ readout).pow(2).mean()
+                    loss = loss + self.ac.readout_loss * loss_r
+                    readout_err = loss_r.detach()
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.optimizer.step()
@@ -112,4 +132,7 @@ class DaggerUpdate:
         }
         if self.ac.action_loss > 0:
             out["train_mse_action"] = float(action_err)
+        if self.ac.readout_loss > 0:
+            out["train_mse_readout"] = float(readout_err)
+            out["readout_r2"] = readout_r2
         return out
