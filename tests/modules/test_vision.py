@@ -5,8 +5,8 @@ import torch
 from tensordict import TensorDict
 
 from torchloco import keys as K
+from torchloco.modules.shufflenet import ShuffleNetV2Features
 from torchloco.modules.vision import (
-    ShuffleNetV2Features,
     count_parameters,
     inference_model,
     make_vision_module,
