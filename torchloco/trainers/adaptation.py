@@ -61,6 +61,7 @@ from torchloco.checkpoint import (
 from torchloco.trainers import interrupt, run_export
 from torchloco.trainers.adaptation_heldout import heldout_latent_errors
 from torchloco.trainers.adaptation_update import DaggerUpdate
+from torchloco.trainers.loggers import log_scalars, make_loggers
 from torchloco.trainers.adaptation_start import STAGE, check_history, check_teacher_fits, g0_start, load_resume
 from torchloco.trainers.adaptation_config import (  # the stage's settings, re-exported here
     TeacherStudentMix,
@@ -257,7 +258,7 @@ class AdaptationTrainer:
     def train(self) -> dict[str, Any]:
         tc = self.train_cfg
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        loggers = self._make_loggers()
+        loggers = make_loggers(self.run_dir / "logs", tc.loggers)
         t0 = time.time()
         t_train = None
         budget_s = float(tc.max_minutes) * 60.0 if tc.max_minutes else math.inf
@@ -294,10 +295,7 @@ class AdaptationTrainer:
                 t_iter = now
                 if self.iteration % max(tc.log_every, 1) == 0:
                     self.log_fn(self._progress(last, eta))
-                    for lg in loggers:
-                        for k, v in last.items():
-                            if isinstance(v, (int, float)) and math.isfinite(float(v)):
-                                lg.log_scalar(k, float(v), step=self.frames)
+                    log_scalars(loggers, last, self.frames)
                 if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
                     self.save()
                 if self.frames >= tc.max_frames:
@@ -364,15 +362,6 @@ class AdaptationTrainer:
             f"episodes that fell: student {falls('student')}, teacher {falls('teacher')}  lr {s['lr']:.1e}  "
             f"ETA {eta_txt}"
         )
-
-    def _make_loggers(self) -> list:
-        from torchrl.record.loggers import get_logger
-
-        out = [
-            get_logger(kind, logger_name=str(self.run_dir / "logs"), experiment_name=kind)
-            for kind in self.train_cfg.loggers
-        ]
-        return [lg for lg in out if lg is not None]
 
     def _export(self, frames: int) -> Path:
         """``export/policy.pt``: the deployable policy as it stands, trained for ``frames``."""

@@ -35,6 +35,7 @@ from torchloco.data.buffer import recover_dump
 from torchloco.modules.vision import VisionPredictor, checkpoint_state, load_vision_checkpoint, make_vision_predictor
 from torchloco.checkpoint import save_checkpoint
 from torchloco.trainers import interrupt
+from torchloco.trainers.loggers import log_scalars, make_loggers
 
 log = logging.getLogger(__name__)
 
@@ -309,9 +310,7 @@ def run(cfg: DictConfig) -> dict:
         trained = model.train_last_layers(int(ft.last_k) if ft.get("last_k") else None)
         print(f"[cms] fine-tuning {trained} of {ft.checkpoint} for {epochs} epochs", flush=True)
 
-    from torchrl.record.loggers import get_logger
-
-    logger = get_logger("csv", logger_name=str(out_dir), experiment_name="cms")
+    loggers = make_loggers(out_dir, ["csv"], name="cms")
     ckpt_path = out_dir / BEST_NAME
     print(
         f"[cms] {len(train_runs)} train runs ({train_idx.numel()} samples), {len(val_runs)} validation runs "
@@ -320,9 +319,7 @@ def run(cfg: DictConfig) -> dict:
     )
 
     def on_epoch(epoch, m):
-        for k in ("train_cms_error", "val_cms_error", "lr", "samples_per_s"):
-            if not (isinstance(m[k], float) and math.isnan(m[k])):
-                logger.log_scalar(k, m[k], step=epoch)
+        log_scalars(loggers, {k: m[k] for k in ("train_cms_error", "val_cms_error", "lr", "samples_per_s")}, epoch)
         print(
             f"[cms] epoch {epoch}/{epochs} train {m['train_cms_error']:.4f} val {m['val_cms_error']:.4f} "
             f"lr {m['lr']:.2e} ({m['epoch_s']:.1f} s, {m['samples_per_s']:.0f} samples/s)",

@@ -61,6 +61,7 @@ from torchloco.trainers.budget import Budget, RunClock, prior_training_seconds
 from torchloco.trainers.collection import EnvFns, check_env_against_models, make_collection
 from torchloco.trainers.env_resume import plan_env_resume, robots_state
 from torchloco.trainers.imitation_reference import ImitationReference
+from torchloco.trainers.loggers import log_scalars, make_loggers
 from torchloco.trainers.blind_start import (
     check_blind_actor_fits,
     load_blind_policy,
@@ -263,13 +264,6 @@ class PPOTrainer:
     def lr_schedule(self):
         return self._update.lr_schedule
 
-    def _make_loggers(self) -> list:
-        from torchrl.record.loggers import get_logger
-
-        logs = str(self.run_dir / "logs")
-        made = (get_logger(kind, logger_name=logs, experiment_name=kind) for kind in self.train_cfg.loggers)
-        return [lg for lg in made if lg is not None]
-
     # --- state ---------------------------------------------------------------------------------
     def state_dict(self, curriculum: dict | None = None) -> dict[str, Any]:
         """Everything a checkpoint holds (readable with ``torch.load(weights_only=True)``); ``curriculum``:
@@ -343,7 +337,7 @@ class PPOTrainer:
         """Run until a budget of ``train:`` is spent (:mod:`~torchloco.trainers.budget`); returns the summary dict."""
         tc = self.train_cfg
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self._loggers = self._make_loggers()
+        self._loggers = make_loggers(self.run_dir / "logs", self.train_cfg.loggers)
         self.clock.start()
         budget = Budget(tc, self.clock, self.frames)
         self.models.policy.train()
@@ -402,7 +396,7 @@ class PPOTrainer:
                     self.log_fn(
                         format_progress(self.stage, self.iteration, self.frames, steps_per_s, recent, metrics, eta)
                     )
-                    self._log_scalars(last)
+                    log_scalars(self._loggers, last, self.frames)
                 # checkpoint
                 if tc.checkpoint_every and self.iteration % tc.checkpoint_every == 0:
                     self.save()
@@ -479,12 +473,6 @@ class PPOTrainer:
         )
         self._say(msg)
         return CollectorLost(msg, index=err.index)
-
-    def _log_scalars(self, values: dict[str, Any]) -> None:
-        for lg in self._loggers or []:
-            for k, v in values.items():
-                if isinstance(v, (int, float)) and math.isfinite(float(v)):
-                    lg.log_scalar(k, float(v), step=self.frames)
 
     def close(self) -> None:
         """Shut the collector and the env down."""
