@@ -34,9 +34,14 @@ ROWS = [  # (label, record, where it ran)
     ("action term, seed 1", EXP / "adaptation_blind_stairs_cpu/action_loss/seed1/evals", "CPU"),
     ("action term + trained head, seed 0", EXP / "adaptation_blind_stairs_cpu/train_head/evals", "CPU"),
     ("action term + trained head, seed 1", EXP / "adaptation_blind_stairs_cpu/train_head/seed1/evals", "CPU"),
+    ("yaw-rate readout term, seed 0", EXP / "adaptation_blind_stairs_cpu/readout", "CPU"),
     ("released windows, 60 M frames", EXP / "adaptation_blind_stairs_gpu/released", "GPU"),
     ("windows end at the newest step", EXP / "adaptation_blind_stairs_gpu/aligned", "GPU"),
     ("the same, screened", EXP / "adaptation_blind_stairs_gpu/select/goal.json", "GPU"),
+    ("yaw-rate readout term, seed 0", EXP / "adaptation_blind_stairs_gpu/readout/w1", "GPU"),
+    ("yaw-rate readout term, seed 1", EXP / "adaptation_blind_stairs_gpu/readout/w1_seed1", "GPU"),
+    ("readout term at weight 3", EXP / "adaptation_blind_stairs_gpu/readout/w3", "GPU"),
+    ("readout term, windows end at the newest step", EXP / "adaptation_blind_stairs_gpu/readout/w1_aligned", "GPU"),
     ("PPO on the student's head", EXP / "student_blind_stairs_gpu/goal", "GPU"),
 ]
 
