@@ -81,19 +81,18 @@ def test_a_pending_ctrl_c_stops_the_loop_before_a_batch_trains(tmp_path, monkeyp
         trainer.close()
 
 
-def test_action_loss_fits_the_heads_actions(tmp_path):
-    """With only the action term, g_0 learns latents on which the frozen head acts as on the teacher's."""
+def one_term_cfg(run_dir, **term):
+    """30 iterations with the teacher driving every robot and the latent term off: what ``term`` alone trains."""
     cfg = make_cfg(
-        tmp_path,
-        frames=16 * 8 * 30,
-        teacher_share=[1.0, 1.0],
-        lr_step=1000,
-        epochs=4,
-        latent_loss=0.0,
-        action_loss=1.0,
-        heldout_steps=4,
+        run_dir, frames=16 * 8 * 30, teacher_share=[1.0, 1.0], lr_step=1000, epochs=4, latent_loss=0.0, **term
     )
     cfg["train"]["checkpoint_every"] = 0
+    return cfg
+
+
+def test_action_loss_fits_the_heads_actions(tmp_path):
+    """With only the action term, g_0 learns latents on which the frozen head acts as on the teacher's."""
+    cfg = one_term_cfg(tmp_path, action_loss=1.0, heldout_steps=4)
     trainer = AdaptationTrainer(cfg, log_fn=quiet)
     try:
         trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
@@ -133,16 +132,7 @@ def test_fit_readout_recovers_a_linear_map_of_z():
 def test_readout_loss_fits_g0_along_what_z_says_of_the_yaw_rate(tmp_path):
     """With only the readout term, g_0's z comes to tell the yaw rate as the teacher's z does: the error
     along the readout falls; its R^2 and error are in each iteration's record and progress line."""
-    cfg = make_cfg(
-        tmp_path,
-        frames=16 * 8 * 30,
-        teacher_share=[1.0, 1.0],
-        lr_step=1000,
-        epochs=4,
-        latent_loss=0.0,
-        readout_loss=1.0,
-    )
-    cfg["train"]["checkpoint_every"] = 0
+    cfg = one_term_cfg(tmp_path, readout_loss=1.0)
     lines = []
     trainer = AdaptationTrainer(cfg, log_fn=lines.append)
     try:
