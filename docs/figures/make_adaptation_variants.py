@@ -35,6 +35,7 @@ ROWS = [  # (label, record, where it ran)
     ("action term + trained head, seed 0", EXP / "adaptation_blind_stairs_cpu/train_head/evals", "CPU"),
     ("action term + trained head, seed 1", EXP / "adaptation_blind_stairs_cpu/train_head/seed1/evals", "CPU"),
     ("yaw-rate readout term, seed 0", EXP / "adaptation_blind_stairs_cpu/readout", "CPU"),
+    ("readout term over contacts and velocity", EXP / "adaptation_blind_stairs_cpu/readout/contacts_velocity", "CPU"),
     ("released windows, 60 M frames", EXP / "adaptation_blind_stairs_gpu/released", "GPU"),
     ("windows end at the newest step", EXP / "adaptation_blind_stairs_gpu/aligned", "GPU"),
     ("the same, screened", EXP / "adaptation_blind_stairs_gpu/select/goal.json", "GPU"),
