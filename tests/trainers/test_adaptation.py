@@ -139,7 +139,7 @@ def test_readout_loss_fits_g0_along_what_z_says_of_the_yaw_rate(tmp_path):
         trainer.mix.use_teacher = torch.ones(tuple(trainer.env.batch_size), dtype=torch.bool)
         batch = next(iter(trainer.collector)).reshape(-1)
         z = trainer.dagger.targets(batch).get(keys.LATENT_Z)
-        readout, _ = fit_readout(z, batch.get(keys.EXTRINSICS)[:, 22:23])
+        readout, _ = fit_readout(z, batch.get(keys.EXTRINSICS)[:, trainer.dagger.readout_columns])
         hist = batch.get(keys.PROPRIO_HISTORY)
 
         def readout_error():

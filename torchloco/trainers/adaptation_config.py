@@ -15,6 +15,10 @@ from torchloco.configutil import dataclass_from
 from torchloco.modules.adaptation import AdaptationConfig
 
 
+READOUT_PARTS = {**keys.EXTRINSICS_PARTS, **keys.BASE_VELOCITY_VALUES}
+"""What ``adaptation.readout_parts`` may name: ``name: (start, end)`` in ``e_t``."""
+
+
 @dataclass
 class AdaptationTrainConfig:
     """``adaptation:`` in ``conf/stage/adaptation.yaml``."""
@@ -87,11 +91,10 @@ class AdaptationTrainConfig:
                 + "; expected weights >= 0, not all 0"
             )
         self.readout_parts = tuple(str(v) for v in self.readout_parts)
-        known = {**keys.EXTRINSICS_PARTS, **keys.BASE_VELOCITY_VALUES}
-        unknown = [v for v in self.readout_parts if v not in known]
+        unknown = [v for v in self.readout_parts if v not in READOUT_PARTS]
         if unknown or not self.readout_parts:
             raise ValueError(
-                f"adaptation.readout_parts = {list(self.readout_parts)}; expected one or more of {list(known)}"
+                f"adaptation.readout_parts = {list(self.readout_parts)}; expected one or more of {list(READOUT_PARTS)}"
             )
         if self.train_head and not self.action_loss > 0:
             raise ValueError(
@@ -104,8 +107,7 @@ class AdaptationTrainConfig:
 
 def readout_columns(ac: AdaptationTrainConfig) -> list[int]:
     """Indices into ``e_t`` of ``ac.readout_parts``, in order."""
-    known = {**keys.EXTRINSICS_PARTS, **keys.BASE_VELOCITY_VALUES}
-    return [i for name in ac.readout_parts for i in range(*known[name])]
+    return [i for name in ac.readout_parts for i in range(*READOUT_PARTS[name])]
 
 
 def adaptation_train_config(node: Any) -> AdaptationTrainConfig:

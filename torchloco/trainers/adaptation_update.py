@@ -43,6 +43,8 @@ class DaggerUpdate:
     ) -> None:
         self.net, self.head, self.teacher_head, self.labels = net, head, teacher_head, labels
         self.optimizer, self.lr_schedule, self.ac = optimizer, lr_schedule, ac
+        self.readout_columns = readout_columns(ac)
+        """Where ``adaptation.readout_parts`` lie in ``e_t`` (read once, not on every batch)."""
 
     @torch.no_grad()
     def targets(self, flat: TensorDictBase) -> TensorDict:
@@ -91,7 +93,7 @@ class DaggerUpdate:
         targets = self.targets(flat)
         z, g = targets.get(keys.LATENT_Z), targets.get(keys.LATENT_GAMMA_NOW)
         if self.ac.readout_loss > 0:  # refit on every batch: the states visited move as g_0 takes over
-            readout, readout_r2 = fit_readout(z, flat.get(keys.EXTRINSICS)[..., readout_columns(self.ac)])
+            readout, readout_r2 = fit_readout(z, flat.get(keys.EXTRINSICS)[..., self.readout_columns])
         n = hist.shape[0]
         mb = max(1, n // self.ac.minibatches)
         fresh: tuple[float, float] | None = None
