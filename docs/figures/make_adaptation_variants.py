@@ -36,6 +36,7 @@ ROWS = [  # (label, record, where it ran)
     ("action term + trained head, seed 1", EXP / "adaptation_blind_stairs_cpu/train_head/seed1/evals", "CPU"),
     ("yaw-rate readout term, seed 0", EXP / "adaptation_blind_stairs_cpu/readout", "CPU"),
     ("readout term over contacts and velocity", EXP / "adaptation_blind_stairs_cpu/readout/contacts_velocity", "CPU"),
+    ("yaw-rate readout term + trained head, seed 0", EXP / "adaptation_blind_stairs_cpu/readout_head", "CPU"),
     ("released windows, 60 M frames", EXP / "adaptation_blind_stairs_gpu/released", "GPU"),
     ("windows end at the newest step", EXP / "adaptation_blind_stairs_gpu/aligned", "GPU"),
     ("the same, screened", EXP / "adaptation_blind_stairs_gpu/select/goal.json", "GPU"),
@@ -43,6 +44,8 @@ ROWS = [  # (label, record, where it ran)
     ("yaw-rate readout term, seed 1", EXP / "adaptation_blind_stairs_gpu/readout/w1_seed1", "GPU"),
     ("readout term at weight 3", EXP / "adaptation_blind_stairs_gpu/readout/w3", "GPU"),
     ("readout term, windows end at the newest step", EXP / "adaptation_blind_stairs_gpu/readout/w1_aligned", "GPU"),
+    ("128 channels (released 32)", EXP / "adaptation_blind_stairs_gpu/capacity/embed128", "GPU"),
+    ("history of 100 steps (released 50)", EXP / "adaptation_blind_stairs_gpu/capacity/history100", "GPU"),
     ("PPO on the student's head", EXP / "student_blind_stairs_gpu/goal", "GPU"),
 ]
 

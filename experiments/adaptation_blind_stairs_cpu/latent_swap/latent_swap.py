@@ -4,11 +4,15 @@ taken from the privileged encoder or from g_0, and with parts of e_t replaced by
     python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --from-g0 z --seed 0
     python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --mean-part contact --seed 0
     python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --z-offset=0,0,0.1,0,0,0.16,0,0 --seed 100
+    python experiments/adaptation_blind_stairs_cpu/latent_swap/latent_swap.py --from-g0 z gamma_t --teacher-along wz --seed 0
 
 --from-g0 names the latents g_0 supplies (z, gamma_t, both or none); --mean-part replaces one part of e_t
 (contact, payload_com, motor, friction, vel, vx, vy, wz, vx_vy) by its mean over the teacher's own stairs rollouts (MEANS,
 50 robots x 400 steps, seed 5) before mu encodes it; --z-offset adds a constant to the z the head reads (the mean
-error of one g_0 or another, z_bias.py's "bias" line). Prints one line: the success and fall rates over
+error of one g_0 or another, z_bias.py's "bias" line); --teacher-along gives g_0's z the teacher's value along the
+directions of z that a linear readout to those parts of e_t uses (fit on the teacher's own rollouts, as MEANS), g_0's
+value elsewhere: the deployed policy as if g_0 estimated just those parts as well as the teacher's z holds them
+(wz: what a gyro in g_0's input could give). Prints one line: the success and fall rates over
 100 episodes (recipes/evaluate.py's metrics, mean action, randomised dynamics).
 """
 
@@ -44,10 +48,11 @@ class Mixed(TensorDictModuleBase):
     """Privileged encoder, then g_0; the head reads g_0's value of the latents in ``from_g0``, and ``z`` plus
     ``z_offset``."""
 
-    def __init__(self, encoder, g0, head, from_g0: list[str], part: tuple[int, int] | None, z_offset=None) -> None:
+    def __init__(self, encoder, g0, head, from_g0: list[str], part, z_offset=None, along=None) -> None:
         super().__init__()
         self.encoder, self.g0, self.head, self.from_g0, self.part = encoder, g0, head, from_g0, part
         self.z_offset = z_offset
+        self.along = along  # [8, 8] projection onto the directions of z the teacher's value is kept along
         self.in_keys = sorted(set(encoder.in_keys) | set(g0.in_keys) | set(head.in_keys), key=str)
         self.out_keys = [keys.ACTION]
 
@@ -62,6 +67,9 @@ class Mixed(TensorDictModuleBase):
         for k, v in priv.items():
             if k[1] not in self.from_g0:
                 td.set(k, v)
+        if self.along is not None:
+            z = td.get(keys.LATENT_Z)
+            td.set(keys.LATENT_Z, z + (priv[keys.LATENT_Z] - z) @ self.along)
         if self.z_offset is not None:
             td.set(keys.LATENT_Z, td.get(keys.LATENT_Z) + self.z_offset)
         td = self.head(td)
@@ -82,6 +90,24 @@ def stairs_env(teacher: str, kind: str, seed: int, history: int):
     return LocomotionEnv(cfg), cfg
 
 
+def readout_projection(teacher, name: str, parts: list[str]) -> torch.Tensor:
+    """The projection onto the directions of z that a least-squares readout from the teacher's z to ``parts`` of
+    e_t uses, fit on the teacher's own stairs-up rollout (50 robots x 400 steps, seed 5, the MEANS rollout)."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    cols = [i for part in parts for i in range(*PARTS[part])]
+    env, _ = stairs_env(name, "stairs_up", 5, 0)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        ro = env.rollout(400, teacher.models.policy, break_when_any_done=False).reshape(-1)
+        z = teacher.models.encoder(ro.select(*teacher.models.encoder.in_keys).clone()).get(keys.LATENT_Z)
+    env.close()
+    e = ro.get(keys.EXTRINSICS)[:, cols].double()
+    x = torch.cat([z.double(), torch.ones(len(z), 1, dtype=torch.float64)], 1)
+    w = torch.linalg.lstsq(x, e).solution[:-1]  # [8, k]: the readout's weights on z
+    q, _ = torch.linalg.qr(w)
+    return (q @ q.T).float()  # symmetric: z @ P projects the rows
+
+
 def parse_offset(text: str | None) -> torch.Tensor | None:
     if text is None:
         return None
@@ -98,6 +124,7 @@ def main() -> None:
     p.add_argument("--from-g0", nargs="*", default=[], choices=["z", "gamma_t"])
     p.add_argument("--mean-part", choices=sorted(PARTS), default=None)
     p.add_argument("--z-offset", default=None, help="eight comma-separated numbers added to the z the head reads")
+    p.add_argument("--teacher-along", nargs="*", default=[], choices=sorted(PARTS))
     p.add_argument("--kind", default="stairs_up")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=100)
@@ -110,12 +137,14 @@ def main() -> None:
     teacher = load_teacher(a.teacher)
     g0 = adaptation_module(tensordict_policy(a.g0).module)
     offset = parse_offset(a.z_offset)
-    policy = Mixed(teacher.models.encoder, g0, teacher.models.head, a.from_g0, PARTS.get(a.mean_part), offset).eval()
+    along = readout_projection(teacher, a.teacher, a.teacher_along) if a.teacher_along else None
+    policy = Mixed(teacher.models.encoder, g0, teacher.models.head, a.from_g0, PARTS.get(a.mean_part), offset, along)
+    policy.eval()
     env, cfg = stairs_env(a.teacher, a.kind, a.seed, g0.module.cfg.history)
     per, _ = evaluate(env, policy, a.episodes, cfg.episode_length, env.sim.control_dt)
     print(
         f"from g_0: {a.from_g0 or 'none'} | e_t part at its mean: {a.mean_part or 'none'} | "
-        f"z offset: {a.z_offset or 'none'} | {a.kind} seed {a.seed}: "
+        f"z offset: {a.z_offset or 'none'} | teacher's z along: {a.teacher_along or 'none'} | {a.kind} seed {a.seed}: "
         f"success {per['success'].mean():.2f}, fell {per['fell'].mean():.2f} ({a.episodes} episodes)"
     )
 
