@@ -37,6 +37,7 @@ ROWS = [  # (label, record, where it ran)
     ("yaw-rate readout term, seed 0", EXP / "adaptation_blind_stairs_cpu/readout", "CPU"),
     ("readout term over contacts and velocity", EXP / "adaptation_blind_stairs_cpu/readout/contacts_velocity", "CPU"),
     ("yaw-rate readout term + trained head, seed 0", EXP / "adaptation_blind_stairs_cpu/readout_head", "CPU"),
+    ("yaw-rate readout term + trained head, seed 1", EXP / "adaptation_blind_stairs_cpu/readout_head/seed1", "CPU"),
     ("released windows, 60 M frames", EXP / "adaptation_blind_stairs_gpu/released", "GPU"),
     ("windows end at the newest step", EXP / "adaptation_blind_stairs_gpu/aligned", "GPU"),
     ("the same, screened", EXP / "adaptation_blind_stairs_gpu/select/goal.json", "GPU"),
