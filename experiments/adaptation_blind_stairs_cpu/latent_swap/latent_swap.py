@@ -48,7 +48,9 @@ class Mixed(TensorDictModuleBase):
     """Privileged encoder, then g_0; the head reads g_0's value of the latents in ``from_g0``, and ``z`` plus
     ``z_offset``."""
 
-    def __init__(self, encoder, g0, head, from_g0: list[str], part, z_offset=None, along=None) -> None:
+    def __init__(
+        self, encoder, g0, head, from_g0: list[str], part: tuple[int, int] | None, z_offset=None, along=None
+    ) -> None:
         super().__init__()
         self.encoder, self.g0, self.head, self.from_g0, self.part = encoder, g0, head, from_g0, part
         self.z_offset = z_offset
@@ -124,7 +126,13 @@ def main() -> None:
     p.add_argument("--from-g0", nargs="*", default=[], choices=["z", "gamma_t"])
     p.add_argument("--mean-part", choices=sorted(PARTS), default=None)
     p.add_argument("--z-offset", default=None, help="eight comma-separated numbers added to the z the head reads")
-    p.add_argument("--teacher-along", nargs="*", default=[], choices=sorted(PARTS))
+    p.add_argument(
+        "--teacher-along",
+        nargs="*",
+        default=[],
+        choices=sorted(PARTS),
+        help="parts of e_t whose directions in z take the teacher's value",
+    )
     p.add_argument("--kind", default="stairs_up")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=100)
