@@ -14,7 +14,7 @@
 # worlds spread over every riser level, flat_low_trunk at -600. The export is the checkpoint chosen by the
 # goal's screen (+select=goal) from the last kept ones. One run on an H200 (7.6 minutes): a teacher that climbs
 # 69% of the 10-17 cm stairs (the shipped one 74.6%), whose g_0 has half the latent error of the shipped
-# teacher's (docs/adaptation.md#a-teacher-blind-to-the-base-velocity); the CPU preset's 3 M frames give 46%.
+# teacher's (docs/adaptation_variants.md#a-teacher-blind-to-the-base-velocity); the CPU preset's 3 M frames give 46%.
 defaults:
   - blind_stairs_gpu
   - /select: goal
