@@ -25,8 +25,8 @@ for task in "$@"; do
   case $kind in train|eval) ;; *) echo "task $task: expected train:NAME|OVERRIDES or eval:NAME" >&2; exit 2 ;; esac
   names+=("$n"); mkdir -p "/tmp/res/$n"
   if [ "$kind" = train ]; then
-    # shellcheck disable=SC2086  # the overrides are separate words
     # cut at the deadline so that the tars below still run (the preset's own train.max_minutes does not know it)
+    # shellcheck disable=SC2086  # the overrides are separate words
     OUT=/tmp/res/$n RUN_DIR=/tmp/run_$n BUDGET_MIN=$(( (deadline - $(date +%s)) / 60 )) \
       timeout $(( deadline - $(date +%s) - 20 )) bash "$here/gpu_preset_run.sh" "$preset" $ov > "/tmp/res/$n/summary.txt" 2>&1
     rm -f /tmp/res/"$n"/ckpt_*.pt.part_*   # the checkpoint stays in /tmp/run_NAME; a tar of its parts would not fit

@@ -29,16 +29,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "tools"))
 
 from torchloco import keys  # noqa: E402
 
-PARTS = {
-    "contact": (0, 4),
-    "payload_com": (4, 7),
-    "motor": (7, 19),
-    "friction": (19, 20),
-    "vel": (20, 23),
-    "vx": (20, 21),
-    "vy": (21, 22),
-    "wz": (22, 23),
-    "vx_vy": (20, 22),  # the yaw rate kept: what an IMU's gyro would give g_0
+E, V = keys.EXTRINSICS_PARTS, keys.BASE_VELOCITY_VALUES
+PARTS = {  # the script's short names for the parts of e_t (keys.py says where each lies)
+    "contact": E["contacts"],
+    "payload_com": E["payload_com"],
+    "motor": E["motor_strength"],
+    "friction": E["friction"],
+    "vel": E["base_velocity"],
+    "vx": V["vx"],
+    "vy": V["vy"],
+    "wz": V["yaw_rate"],
+    "vx_vy": (V["vx"][0], V["vy"][1]),  # the yaw rate kept: what an IMU's gyro would give g_0
 }
 MEANS = [0.5846, 0.4907, 0.5008, 0.5724, 0.6855, -0.0003, -0.0015, 0.9998, 0.9988, 0.9974, 0.9962, 0.9989,
          0.9972, 0.9987, 1.0036, 0.9929, 0.9943, 1.0043, 0.9979, 1.1398, 0.3108, -0.0032, 0.0108]  # fmt: skip
@@ -93,9 +94,12 @@ def stairs_env(teacher: str, kind: str, seed: int, history: int):
 
 
 def readout_projection(teacher, name: str, parts: list[str]) -> torch.Tensor:
-    """The projection onto the directions of z that a least-squares readout from the teacher's z to ``parts`` of
-    e_t uses, fit on the teacher's own stairs-up rollout (50 robots x 400 steps, seed 5, the MEANS rollout)."""
+    """The projection onto the directions of z that the readout term's least-squares map from the teacher's z to
+    ``parts`` of e_t uses (``fit_readout``), fit on the teacher's own stairs-up rollout (50 robots x 400 steps,
+    seed 5, the MEANS rollout)."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from torchloco.trainers.adaptation_update import fit_readout
 
     cols = [i for part in parts for i in range(*PARTS[part])]
     env, _ = stairs_env(name, "stairs_up", 5, 0)
@@ -103,10 +107,8 @@ def readout_projection(teacher, name: str, parts: list[str]) -> torch.Tensor:
         ro = env.rollout(400, teacher.models.policy, break_when_any_done=False).reshape(-1)
         z = teacher.models.encoder(ro.select(*teacher.models.encoder.in_keys).clone()).get(keys.LATENT_Z)
     env.close()
-    e = ro.get(keys.EXTRINSICS)[:, cols].double()
-    x = torch.cat([z.double(), torch.ones(len(z), 1, dtype=torch.float64)], 1)
-    w = torch.linalg.lstsq(x, e).solution[:-1]  # [8, k]: the readout's weights on z
-    q, _ = torch.linalg.qr(w)
+    w, _ = fit_readout(z, ro.get(keys.EXTRINSICS)[:, cols])  # [8, k]: the readout's weights on z
+    q, _ = torch.linalg.qr(w.double())
     return (q @ q.T).float()  # symmetric: z @ P projects the rows
 
 
